@@ -1,0 +1,124 @@
+"""Benchmarks: each measures ours and its baseline in the same run (medians, ratios).
+
+``run_benchmark(name)`` runs one and returns a :class:`BenchResult`; the CLI
+``sma-opt bench NAME [--json FILE]`` prints its table and writes its JSON
+(at least ``name``, ``ours_s``, ``baseline``, ``baseline_s``, ``speedup`` and an
+agreement figure). Committed copies live in ``reports/bench/NAME.json``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from typing import Any
+
+from sma_opt.atomic import write_json_atomic
+
+#: name -> "module:function" returning a BenchResult; imported only when run.
+BENCHMARKS: dict[str, str] = {
+    "model": "sma_opt.bench.model_bench:run",
+}
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """Outcome of one benchmark.
+
+    Attributes
+    ----------
+    name : str
+        Benchmark name.
+    ours_s, baseline_s : float
+        Median wall time (s) of the headline measurement, ours and baseline.
+    baseline : str
+        What the baseline is.
+    agreement : dict
+        Figures showing both computed the same thing.
+    rows : list of dict
+        The full table (one dict per line; keys are the columns).
+    details : dict
+        Anything else worth recording (sizes, compile times, machine).
+    """
+
+    name: str
+    ours_s: float
+    baseline: str
+    baseline_s: float
+    agreement: dict[str, float]
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def speedup(self) -> float:
+        return self.baseline_s / self.ours_s
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "ours_s": self.ours_s,
+            "baseline": self.baseline,
+            "baseline_s": self.baseline_s,
+            "speedup": self.speedup,
+            "agreement": self.agreement,
+            "rows": self.rows,
+            "details": self.details,
+        }
+
+    def table(self) -> str:
+        """The rows as an aligned text table, then the headline and agreement."""
+        lines = []
+        if self.rows:
+            columns = list(self.rows[0])
+            cells = [[_fmt(row.get(c)) for c in columns] for row in self.rows]
+            widths = [max(len(c), *(len(r[i]) for r in cells)) for i, c in enumerate(columns)]
+            lines.append("  ".join(c.ljust(w) for c, w in zip(columns, widths)))
+            lines.append("  ".join("-" * w for w in widths))
+            lines.extend("  ".join(v.ljust(w) for v, w in zip(r, widths)) for r in cells)
+            lines.append("")
+        lines.append(f"{self.name}: ours {self.ours_s:.4g} s, baseline ({self.baseline}) {self.baseline_s:.4g} s, speedup {self.speedup:.3g}x")
+        lines.append("agreement: " + ", ".join(f"{k} = {v:.3g}" for k, v in self.agreement.items()))
+        return "\n".join(lines)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def median_time(function: Callable[[], Any], repeats: int, warmup: int = 1) -> float:
+    """Median wall time (s) of ``function()`` over ``repeats`` calls after ``warmup`` calls."""
+    for _ in range(warmup):
+        function()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def machine_info() -> dict[str, Any]:
+    return {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def run_benchmark(name: str, repeats: int = 7, json_path: str | os.PathLike[str] | None = None) -> BenchResult:
+    """Run benchmark ``name``; write its JSON to ``json_path`` if given."""
+    if name not in BENCHMARKS:
+        raise KeyError(f"unknown benchmark '{name}'; available: {', '.join(sorted(BENCHMARKS))}")
+    module_name, function_name = BENCHMARKS[name].split(":")
+    result: BenchResult = getattr(importlib.import_module(module_name), function_name)(repeats=repeats)
+    if json_path is not None:
+        write_json_atomic(result.to_dict(), json_path)
+    return result

@@ -1,0 +1,85 @@
+"""The ``sma-opt`` command line: parses, calls the library, writes files; no logic."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from sma_opt.errors import SmaOptError
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="sma-opt")
+def main() -> None:
+    """sma-opt: design, identify and control shape memory alloy wire actuators."""
+
+
+@main.group()
+def params() -> None:
+    """Built-in parameter sets (values in SI, with units and sources)."""
+
+
+@params.command("list")
+def params_list() -> None:
+    """List the built-in parameter sets."""
+    from sma_opt.parameters import available_sets, load_parameters
+
+    for name in available_sets():
+        pset = load_parameters(name)
+        click.echo(f"{name:28s} {pset.source}")
+
+
+@params.command("show")
+@click.argument("name")
+@click.option("--json", "as_json", is_flag=True, help="Print the set as JSON (name, source, parameters).")
+def params_show(name: str, as_json: bool) -> None:
+    """Show the parameter set NAME (a built-in name or a .json file)."""
+    from sma_opt.parameters import SPECS, load_parameters
+
+    pset = _or_exit(load_parameters, name)
+    if as_json:
+        click.echo(json.dumps(pset.to_dict(), indent=2))
+        return
+    click.echo(f"{pset.name}: {pset.source}")
+    if pset.description:
+        click.echo(pset.description)
+    click.echo("")
+    rows = []
+    for key, entry in pset.entries.items():
+        spec = SPECS[key]
+        shown = f"{entry.value * spec.display_scale:.6g} {spec.display_unit}"
+        rows.append((key, spec.symbol, f"{entry.value:.6g} {entry.unit}", shown, entry.source + (" [corrected]" if entry.note else "")))
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for row in rows:
+        click.echo("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[4])
+
+
+@main.command("bench")
+@click.argument("name")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
+@click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported).")
+def bench(name: str, json_path: str | None, repeats: int) -> None:
+    """Run the benchmark NAME (ours and its baseline, same run) and print a table."""
+    from sma_opt.bench import BENCHMARKS, run_benchmark
+
+    if name not in BENCHMARKS:
+        raise click.BadParameter(f"unknown benchmark '{name}'; available: {', '.join(sorted(BENCHMARKS))}", param_hint="NAME")
+    result = _or_exit(run_benchmark, name, repeats=repeats, json_path=json_path)
+    click.echo(result.table())
+    if json_path:
+        click.echo(f"wrote {json_path}")
+
+
+def _or_exit(function, *args, **kwargs):
+    """Call ``function``; turn sma-opt errors into a one-line message and exit code 2."""
+    try:
+        return function(*args, **kwargs)
+    except SmaOptError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
