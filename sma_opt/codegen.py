@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from sma_opt.errors import SmaOptError
 
@@ -18,7 +19,11 @@ class CodegenError(SmaOptError, RuntimeError):
     """The C compiler is missing or failed."""
 
 
-def compile_function(function: ca.Function, flags: tuple[str, ...] = ("-O2",), cache_dir: str | os.PathLike[str] | None = None) -> ca.Function:
+#: -fno-math-errno only stops libm from setting errno (lets gcc inline sqrt); no change in results.
+DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fno-math-errno")
+
+
+def compile_function(function: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, cache_dir: str | os.PathLike[str] | None = None) -> ca.Function:
     """Generate C for ``function``, compile it to a shared library, and load it.
 
     Parameters
@@ -57,3 +62,48 @@ def compile_function(function: ca.Function, flags: tuple[str, ...] = ("-O2",), c
                 raise CodegenError(f"compiling {function.name()} failed:\n{done.stderr[-2000:]}")
             os.replace(tmp_library, library)
     return ca.external(function.name(), str(library))
+
+
+class BufferedFunction:
+    """Call a CasADi Function on numpy arrays through CasADi's FunctionBuffer.
+
+    A plain ``function(x, u)`` call converts every argument to a ``DM`` and
+    back (about 10-30 us); this binds preallocated numpy arrays once and
+    evaluates in place (under 1 us for a small compiled Function). Inputs and
+    outputs must be dense.
+
+    The arrays returned are the internal output buffers, overwritten by the
+    next call: copy them if you keep them.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        for i in range(function.n_in()):
+            if not function.sparsity_in(i).is_dense():
+                raise ValueError(f"BufferedFunction: input {i} ('{function.name_in(i)}') of {function.name()} is sparse")
+        for i in range(function.n_out()):
+            if not function.sparsity_out(i).is_dense():
+                raise ValueError(f"BufferedFunction: output {i} ('{function.name_out(i)}') of {function.name()} is sparse")
+        self.function = function
+        self._inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._flat_outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._outputs = [
+            flat.reshape(function.size_out(i), order="F") for i, flat in enumerate(self._flat_outputs)
+        ]
+        self._buffer, self._evaluate = function.buffer()
+        for i, array in enumerate(self._inputs):
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate(self._flat_outputs):
+            self._buffer.set_res(i, memoryview(array))
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        if len(args) != len(self._inputs):
+            raise TypeError(f"{self.function.name()} takes {len(self._inputs)} inputs, got {len(args)}")
+        for i, (target, value) in enumerate(zip(self._inputs, args)):
+            flat = np.ravel(np.asarray(value, dtype=float), order="F")
+            if flat.size != target.size:
+                raise ValueError(
+                    f"{self.function.name()}: input '{self.function.name_in(i)}' needs {target.size} values, got {flat.size}"
+                )
+            target[:] = flat
+        self._evaluate()
+        return self._outputs

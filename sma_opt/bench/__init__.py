@@ -113,12 +113,12 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-def run_benchmark(name: str, repeats: int = 7, json_path: str | os.PathLike[str] | None = None) -> BenchResult:
-    """Run benchmark ``name``; write its JSON to ``json_path`` if given."""
+def run_benchmark(name: str, repeats: int = 7, json_path: str | os.PathLike[str] | None = None, **options: Any) -> BenchResult:
+    """Run benchmark ``name`` (``options`` go to its ``run``); write its JSON to ``json_path`` if given."""
     if name not in BENCHMARKS:
         raise KeyError(f"unknown benchmark '{name}'; available: {', '.join(sorted(BENCHMARKS))}")
     module_name, function_name = BENCHMARKS[name].split(":")
-    result: BenchResult = getattr(importlib.import_module(module_name), function_name)(repeats=repeats)
+    result: BenchResult = getattr(importlib.import_module(module_name), function_name)(repeats=repeats, **options)
     if json_path is not None:
         write_json_atomic(result.to_dict(), json_path)
     return result

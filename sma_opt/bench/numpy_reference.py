@@ -35,7 +35,7 @@ def rates_numpy(stress: np.ndarray, temperature: np.ndarray, p: ParameterSet) ->
     tau = p["attempt_time"]
 
     def martensite(a: np.ndarray) -> np.ndarray:
-        with np.errstate(over="ignore", under="ignore"):
+        with np.errstate(all="ignore"):  # the branch np.where discards may be 0/0
             return np.where(a >= 0, 1.0 / special.erfcx(np.abs(a)), np.exp(-a * a) / special.erfc(a)) / tau
 
     sigma_a_eff = AUSTENITE_WELL_FLOOR * (1.0 + _softplus(sigma_a / AUSTENITE_WELL_FLOOR - 1.0))

@@ -1,0 +1,1 @@
+"""Wire physics as CasADi expressions: special functions, transition rates, one wire."""

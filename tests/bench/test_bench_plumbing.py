@@ -1,0 +1,34 @@
+"""The benchmark machinery (not its speed: speed targets live in the benchmarks themselves)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from sma_opt.bench import run_benchmark
+from sma_opt.bench.model_bench import random_batch
+from sma_opt.bench.numpy_reference import rhs_numpy
+from sma_opt.model.wire import WireModel
+from sma_opt.parameters import load_parameters
+
+
+def test_model_benchmark_writes_required_fields(tmp_path):
+    path = tmp_path / "model.json"
+    result = run_benchmark("model", repeats=1, json_path=path, batch=500, single=50)
+    data = json.loads(path.read_text())
+    for key in ("name", "ours_s", "baseline", "baseline_s", "speedup", "agreement"):
+        assert key in data
+    assert data["name"] == "model"
+    assert data["speedup"] == data["baseline_s"] / data["ours_s"]
+    assert data["agreement"]["rhs_max_rel_diff_compiled_vs_numpy"] < 1e-9
+    assert data["agreement"]["jacobian_max_rel_diff_vs_central_differences"] < 1e-2
+    assert "speedup" in result.table()
+
+
+def test_numpy_baseline_agrees_with_casadi_model(shipped_params):
+    """The baseline shares no rate code with the model: agreement cross-checks both."""
+    states, inputs = random_batch(2000, seed=7)
+    ours = np.array(WireModel(shipped_params).rhs_stress_function.map(2000)(states, inputs))
+    base = rhs_numpy(states, inputs, shipped_params)
+    np.testing.assert_allclose(ours, base, rtol=1e-9, atol=1e-12)

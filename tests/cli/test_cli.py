@@ -1,0 +1,60 @@
+"""The sma-opt command line, run through click's test runner and as a real subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from click.testing import CliRunner
+
+from sma_opt.cli import main
+from sma_opt.parameters import available_sets, load_parameters
+
+
+def test_params_list_names_every_set():
+    result = CliRunner().invoke(main, ["params", "list"])
+    assert result.exit_code == 0
+    for name in available_sets():
+        assert name in result.output
+
+
+def test_params_show_json_has_name_source_and_parameters():
+    result = CliRunner().invoke(main, ["params", "show", "furst2012_opposing", "--json"])
+    assert result.exit_code == 0
+    data = json.loads(result.output)
+    assert data["name"] == "furst2012_opposing"
+    assert "Tables 8 and 9" in data["source"]
+    entry = data["parameters"]["modulus_austenite"]
+    assert entry == {"value": 71.1e9, "unit": "Pa", "source": "Table 8, row E_A (71.1e9 Pa)"}
+    assert set(data["parameters"]) == set(load_parameters("furst2012_opposing"))
+
+
+def test_params_show_table_uses_field_units():
+    result = CliRunner().invoke(main, ["params", "show", "furst2012_single_spring"])
+    assert result.exit_code == 0
+    assert "75 GPa" in result.output and "0.34 N/mm" in result.output and "[corrected]" in result.output
+
+
+def test_unknown_set_is_a_clear_error():
+    result = CliRunner().invoke(main, ["params", "show", "furst2012_oposing"])
+    assert result.exit_code == 2
+    assert "did you mean 'furst2012_opposing'" in result.output
+
+
+def test_unknown_benchmark_is_a_clear_error():
+    result = CliRunner().invoke(main, ["bench", "nope"])
+    assert result.exit_code == 2
+    assert "available: model" in result.output
+
+
+def test_import_does_not_pull_in_matplotlib_or_casadi():
+    code = "import sys, sma_opt, sma_opt.parameters, sma_opt.cli; print('matplotlib' in sys.modules, 'casadi' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False"]
+
+
+def test_model_import_does_not_pull_in_matplotlib():
+    code = "import sys, sma_opt.model.wire; print('matplotlib' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"
