@@ -54,6 +54,9 @@ from sma_opt.parameters import ParameterSet
 #: Boltzmann constant, J/K (exact SI value; Table 6 prints the older 1.38044e-23).
 BOLTZMANN = 1.380649e-23
 
+#: Smooth floor (K) on the temperature entering the rates, so that no trial state gives NaN.
+TEMPERATURE_FLOOR = 20.0
+
 #: Width (Pa) of the smooth floor on the austenite-well half-width sigma_A.
 AUSTENITE_WELL_FLOOR = 0.2e6
 
@@ -145,6 +148,9 @@ def log_transition_rates(stress, temperature, constants: RateConstants):
         Wire temperature T, K (> 0).
     """
     c = constants
+    # Integrators probe wild trial states; a smooth floor far below any physical
+    # temperature (20 K; exact to 1e-17 K above 60 K) keeps sqrt(1/T) finite there.
+    temperature = soft_floor(temperature, TEMPERATURE_FLOOR, 1.0)
     q_m = ca.sqrt(c.activation_volume / (2.0 * c.modulus_martensite * BOLTZMANN * temperature))
     q_a = q_m * math.sqrt(c.modulus_martensite / c.modulus_austenite)
     sigma_a, sigma_m = transformation_stresses(temperature, c)

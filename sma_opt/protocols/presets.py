@@ -1,0 +1,82 @@
+"""The dissertation's experiment protocols as presets (2.1.2.5-2.1.2.6, 2.1.3.4, B.3.3)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from sma_opt.errors import SmaOptError
+from sma_opt.parameters import ParameterSet
+from sma_opt.protocols.protocol import Protocol
+from sma_opt.protocols.steps import (
+    AlternatingActuation,
+    ConstantOpposingPower,
+    PreStrain,
+    PreStress,
+    PreTreatment,
+    Rest,
+    TensileCycles,
+    TrianglePower,
+    per_length,
+)
+
+
+def single_spring_triangle(params: ParameterSet, pre_stress_Pa: float = 150e6, frequency_hz: float = 0.1,
+                           amplitude_W_per_mm: float = 0.008, cycles: int = 10) -> Protocol:
+    """2.1.2.5 steps 2-7: heat 0.012 W/mm for 10 s, cool 10 s, pre-stress, then triangle power cycles."""
+    length = params["wire_length"]
+    return Protocol((
+        PreTreatment(per_length(0.012, length), 10.0, 10.0),
+        PreStress(pre_stress_Pa, 10.0),
+        Rest(2.0),
+        TrianglePower(per_length(amplitude_W_per_mm, length), frequency_hz, cycles),
+    ), f"single SMA-spring, {pre_stress_Pa / 1e6:g} MPa, {frequency_hz:g} Hz")
+
+
+def opposing_alternating(params: ParameterSet, pre_strain: float | None = 0.025, pre_stress_Pa: float | None = None,
+                         frequency_hz: float = 0.1, amplitude_W: float = 0.25, cycles: int = 5) -> Protocol:
+    """2.1.3.4: pre-treatment (0.3 W), pre-strain or pre-stress, then alternating actuation (Table 10)."""
+    if (pre_strain is None) == (pre_stress_Pa is None):
+        raise ValueError("give exactly one of pre_strain and pre_stress_Pa")
+    prepare = PreStrain(pre_strain) if pre_strain is not None else PreStress(pre_stress_Pa)
+    label = f"{pre_strain * 100:g} % pre-strain" if pre_strain is not None else f"{pre_stress_Pa / 1e6:g} MPa pre-stress"
+    return Protocol((PreTreatment(0.3, 10.0, 10.0), prepare, Rest(2.0),
+                     AlternatingActuation(amplitude_W, frequency_hz, cycles)),
+                    f"opposing pair, {label}, alternating {frequency_hz:g} Hz")
+
+
+def opposing_constant_power(params: ParameterSet, opposing_W: float = 0.15, pre_strain: float = 0.0333) -> Protocol:
+    """2.1.3.4: pre-treatment, pre-strain, wire 2 at constant power, wire 1 cycled 5 x 0.25 W at 0.1 Hz."""
+    return Protocol((PreTreatment(0.3, 10.0, 10.0), PreStrain(pre_strain), Rest(2.0),
+                     ConstantOpposingPower(opposing_W, 0.25, 0.1, 5, 5.0)),
+                    f"opposing pair, constant opposing power {opposing_W:g} W")
+
+
+def tensile_test(params: ParameterSet, power_W_per_mm: float = 0.0045, cycles: int = 2) -> Protocol:
+    """B.3.3 steps 1c-1i: pull to 300 MPa, heat 0.006 W/mm stress-free, cool, heat at P_set 10 s, 0-6 % cycles at 0.6 %/s."""
+    length = params["wire_length"]
+    return Protocol((PreStress(300e6, 5.0), PreStress(0.0, 2.0),
+                     PreTreatment(per_length(0.006, length), 10.0, 10.0, twin=False),
+                     Rest(10.0, per_length(power_W_per_mm, length)),
+                     TensileCycles(0.06, 0.006, cycles, per_length(power_W_per_mm, length))),
+                    f"tensile test at {power_W_per_mm:g} W/mm")
+
+
+PRESETS: dict[str, Callable[[ParameterSet], Protocol]] = {
+    "single_spring_triangle": single_spring_triangle,
+    "opposing_alternating": opposing_alternating,
+    "opposing_constant_power": opposing_constant_power,
+    "tensile_test": tensile_test,
+}
+
+
+class UnknownPresetError(SmaOptError, KeyError):
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def preset(name: str, params: ParameterSet) -> Protocol:
+    """The preset protocol ``name`` for a parameter set."""
+    try:
+        return PRESETS[name](params)
+    except KeyError:
+        raise UnknownPresetError(f"unknown protocol preset '{name}'; available: {', '.join(PRESETS)}") from None

@@ -1,0 +1,88 @@
+"""A protocol: an ordered, printable list of steps, loadable from JSON."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sma_opt.errors import SmaOptError
+from sma_opt.protocols.steps import STEP_TYPES, Segment, Step
+
+
+class ProtocolError(SmaOptError, ValueError):
+    """A malformed protocol (file)."""
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Steps run one after the other, each starting from the state the previous left."""
+
+    steps: tuple[Step, ...]
+    name: str = "protocol"
+
+    def __post_init__(self) -> None:
+        steps = tuple(self.steps)
+        if not steps:
+            raise ProtocolError("a protocol needs at least one step")
+        for i, step in enumerate(steps):
+            if not isinstance(step, Step):
+                raise ProtocolError(f"protocol step {i + 1} is a {type(step).__name__}, not a Step")
+        object.__setattr__(self, "steps", steps)
+
+    def segments(self, n_wires: int) -> list[Segment]:
+        return [segment for step in self.steps for segment in step.segments(n_wires)]
+
+    def duration(self, n_wires: int) -> float:
+        """Total duration (s) for a system of ``n_wires``."""
+        return sum(segment.duration_s for segment in self.segments(n_wires))
+
+    def __str__(self) -> str:
+        lines = [f"{self.name}:"]
+        lines += [f"  {i}. {step.describe()}" for i, step in enumerate(self.steps, 1)]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "steps": [step.to_dict() for step in self.steps]}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], origin: str = "<dict>") -> Protocol:
+        if not isinstance(data, dict) or "steps" not in data:
+            raise ProtocolError(f"{origin}: a protocol is an object with a 'steps' list")
+        steps = []
+        for i, raw in enumerate(data["steps"], 1):
+            if not isinstance(raw, dict) or "step" not in raw:
+                raise ProtocolError(f"{origin}: step {i} must be an object with a 'step' field naming its type")
+            kind = raw["step"]
+            if kind not in STEP_TYPES:
+                raise ProtocolError(f"{origin}: step {i} has unknown type '{kind}'; known: {', '.join(STEP_TYPES)}")
+            fields = {k: (tuple(map(tuple, v)) if k == "powers_W" else tuple(v) if isinstance(v, list) else v)
+                      for k, v in raw.items() if k != "step"}
+            try:
+                steps.append(STEP_TYPES[kind](**fields))
+            except TypeError as exc:
+                raise ProtocolError(f"{origin}: step {i} ({kind}): {exc}") from None
+            except ValueError as exc:
+                raise ProtocolError(f"{origin}: step {i} ({kind}): {exc}") from None
+        return cls(tuple(steps), str(data.get("name", Path(origin).stem if origin != "<dict>" else "protocol")))
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> Protocol:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ProtocolError(f"protocol file '{path}' does not exist") from None
+        except json.JSONDecodeError as exc:
+            raise ProtocolError(f"{path}: not valid JSON ({exc})") from None
+        return cls.from_dict(data, origin=str(path))
+
+
+def protocol(*steps: Step, name: str = "protocol") -> Protocol:
+    """Shorthand: ``protocol(PreTreatment(0.6), PreStress(150e6), TrianglePower(0.4, 0.1))``."""
+    return Protocol(tuple(steps), name)
+
+

@@ -1,0 +1,357 @@
+"""``simulate(system, parameters, protocol)``: run a protocol on a wire system with CasADi's CVODES.
+
+Each protocol segment is one CVODES integration (BDF, Newton with the exact
+Jacobian CasADi derives) over the segment's output grid. Inputs are CasADi
+expressions of time (ramps, triangle waves, alternating gates) or linear
+interpolants of time series, so the integrator sees them exactly. Integrators
+are built once per (system, mode, waveform kind, grid) and cached on the
+system: repeating a run only pays for the integration (build once, step many).
+
+Mechanical equilibrium is the closed form of each system; nothing iterates
+outside CVODES, and CVODES failures raise :class:`SimulationError` naming the
+segment.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from sma_opt.atomic import write_text_atomic
+from sma_opt.errors import SmaOptError
+from sma_opt.model.rates import RateSmoothing
+from sma_opt.parameters import ParameterSet, load_parameters
+from sma_opt.protocols.protocol import Protocol
+from sma_opt.protocols.steps import LevelProfile, PowerProfile, Segment
+from sma_opt.systems import WireSystem, system_class
+
+#: Per-sample columns every result has, in CSV order, before the model-only columns.
+LOG_COLUMNS = ("time_s", "power_W", "resistance_ohm", "force_N", "displacement_m")
+
+
+class SimulationError(SmaOptError, RuntimeError):
+    """The integrator failed, or the inputs are unusable."""
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Integration settings.
+
+    Attributes
+    ----------
+    sample_rate_hz : float
+        Output samples per second (the integrator's own steps are adaptive).
+    rtol, atol : float
+        CVODES relative and absolute tolerances (states: phase fractions and K).
+    jit : bool
+        Compile the integrator's functions to C with the system compiler (about
+        a second once per integrator; worth it for long or repeated runs).
+    """
+
+    sample_rate_hz: float = 100.0
+    rtol: float = 1e-7
+    atol: float = 1e-9
+    jit: bool = False
+
+    def __post_init__(self) -> None:
+        if not (0 < self.sample_rate_hz <= 1e6):
+            raise ValueError(f"sample_rate_hz must lie in (0, 1e6], got {self.sample_rate_hz}")
+        for name in ("rtol", "atol"):
+            value = getattr(self, name)
+            if not (0 < value < 1):
+                raise ValueError(f"{name} must lie in (0, 1), got {value}")
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of a simulated protocol.
+
+    Attributes
+    ----------
+    system : str
+        System name.
+    parameters : str
+        Parameter-set name.
+    protocol : Protocol
+        What was run.
+    columns : dict of str -> ndarray
+        ``time_s``, per-wire ``power_W``, ``resistance_ohm``, ``force_N``, ``strain``,
+        ``stress_Pa``, ``x_plus``, ``x_minus``, ``temperature_K`` (suffixed ``_1``, ``_2``
+        for several wires), ``displacement_m`` and ``segment`` (index of the protocol
+        segment), all SI; see docs/log_format.md.
+    segment_labels : tuple of str
+        Label of each segment.
+    """
+
+    system: str
+    parameters: str
+    protocol: Protocol
+    columns: dict[str, np.ndarray]
+    segment_labels: tuple[str, ...] = ()
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.columns[name]
+        except KeyError:
+            raise KeyError(f"no column '{name}'; columns: {', '.join(self.columns)}") from None
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.columns["time_s"]
+
+    def to_dataframe(self):
+        """The columns as a pandas DataFrame (pandas is imported on demand)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.columns)
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write the log-format CSV (docs/log_format.md) atomically."""
+        write_text_atomic(self.to_dataframe().to_csv(index=False, float_format="%.10g"), path)
+
+
+# ----------------------------------------------------------------------------------------------
+# Waveforms as CasADi expressions
+
+
+def triangle(x):
+    """0 at integer x, 1 at half-integers, linear in between."""
+    return 1.0 - ca.fabs(2.0 * (x - ca.floor(x)) - 1.0)
+
+
+def _level_expression(t, values):
+    start, end, ramp, amplitude, frequency = (values[i] for i in range(5))
+    return start + (end - start) * ca.fmin(t / ramp, 1.0) + amplitude * triangle(frequency * t)
+
+
+def _power_expressions(t, values, profile: PowerProfile, n_wires: int) -> list:
+    constant, amplitude = values[0:n_wires], values[n_wires : 2 * n_wires]
+    frequency, delay = values[2 * n_wires], values[2 * n_wires + 1]
+    local = t - delay
+    started = local >= 0
+    wave = triangle(frequency * local)
+    if profile.kind == "triangle":
+        return [constant[i] + ca.if_else(started, amplitude[i] * wave, 0.0) for i in range(n_wires)]
+    if profile.kind == "alternating":
+        period = ca.floor(frequency * local)
+        slot = period - n_wires * ca.floor(period / n_wires)
+        return [constant[i] + ca.if_else(ca.logic_and(started, slot == i), amplitude[i] * wave, 0.0)
+                for i in range(n_wires)]
+    raise ValueError(f"unknown power kind {profile.kind!r}")
+
+
+def _series_interpolant(name: str, times: Sequence[float], values: Sequence[float]) -> ca.Function:
+    return ca.interpolant(name, "linear", [list(times)], list(values))
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+def _resolve_system(system, parameters, smoothing) -> WireSystem:
+    if isinstance(system, WireSystem):
+        if parameters is not None and parameters is not system.params:
+            raise ValueError("pass parameters either in the system or as 'parameters', not both")
+        return system
+    params = parameters if isinstance(parameters, ParameterSet) else load_parameters(parameters)
+    cls = system_class(system) if isinstance(system, str) else system
+    return cls(params, smoothing)
+
+
+def _grid(duration: float, rate: float) -> np.ndarray:
+    count = max(1, int(round(duration * rate)))
+    return np.linspace(0.0, duration, count + 1)
+
+
+def _segment_parameters(system: WireSystem, segment: Segment, lock: list[float], level: LevelProfile) -> list[float]:
+    n = system.n_wires
+    power = segment.power
+    values = list(lock) + [0.0] * (system.n_lock - len(lock))
+    values += [level.start, level.start if level.end is None else level.end, level.ramp_s, level.amplitude, level.frequency_hz]
+    if power.kind in ("triangle", "alternating"):
+        values += list(power.constant_W) + list(power.amplitude_W) + [power.frequency_hz, power.delay_s]
+    return [float(v) for v in values]
+
+
+def _build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, settings: SimulationSettings):
+    """Integrator and output Function for one segment shape."""
+    n = system.n_wires
+    series = segment.power.kind == "series" or segment.level.series is not None
+    sym = ca.MX if series else ca.SX
+    x, t = sym.sym("x", system.n_states), sym.sym("t")
+    n_params = system.n_lock + 5 + (2 * n + 2 if segment.power.kind != "series" else 0)
+    p = sym.sym("p", n_params)
+    lock = [p[i] for i in range(system.n_lock)]
+    level_values = p[system.n_lock : system.n_lock + 5]
+    if segment.level.series is not None:
+        level = _series_interpolant("level_series", *segment.level.series)(t)
+    else:
+        level = _level_expression(t, level_values)
+    if segment.power.kind == "series":
+        times, rows = segment.power.series
+        powers = [_series_interpolant(f"power_series_{i}", times, row)(t) for i, row in enumerate(rows)]
+    else:
+        powers = _power_expressions(t, p[system.n_lock + 5 :], segment.power, n)
+    stresses = system.stresses(x, mode, level, lock)
+    ode = system.rhs(x, stresses, powers)
+    frequency = segment.power.frequency_hz if segment.power.kind != "series" else 0.0
+    frequency = max(frequency, segment.level.frequency_hz)
+    max_step = grid[-1] / 20.0
+    if frequency > 0:
+        max_step = min(max_step, 0.125 / frequency)
+    options: dict[str, Any] = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": 1_000_000,
+                               "max_step_size": max_step, "print_stats": False,
+                               # CasADi's default sparse QR turns the 1e-150 Jacobian entries of a
+                               # stable phase into 0/0; sparse LU (CSparse) handles them.
+                               "linear_solver": "csparse"}
+    if settings.jit:
+        options.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
+    integrator = ca.integrator("segment", "cvodes", {"x": x, "p": p, "t": t, "ode": ode}, 0.0, list(grid), options)
+    outputs = system.outputs(x, stresses)
+    names = list(outputs) + [f"power_W{system.suffix(i)}" for i in range(n)]
+    output_function = ca.Function("segment_outputs", [x, t, p], [ca.vertcat(*outputs.values(), *powers)])
+    return integrator, output_function, names
+
+
+def _cached_build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, settings: SimulationSettings):
+    if segment.power.kind == "series" or segment.level.series is not None:
+        return _build(system, mode, segment, grid, settings)
+    cache = system.__dict__.setdefault("_integrator_cache", {})
+    key = (mode, segment.power.kind, grid.size, float(grid[-1]), settings)
+    if key not in cache:
+        cache[key] = _build(system, mode, segment, grid, settings)
+    return cache[key]
+
+
+def simulate(
+    system: str | type[WireSystem] | WireSystem,
+    parameters: ParameterSet | str | None,
+    protocol: Protocol,
+    *,
+    initial_state: Sequence[float] | None = None,
+    settings: SimulationSettings | None = None,
+    smoothing: RateSmoothing | None = None,
+    progress: bool = False,
+) -> SimulationResult:
+    """Run ``protocol`` on ``system`` with ``parameters``.
+
+    Parameters
+    ----------
+    system : str, WireSystem class or instance
+        ``"single_wire"``, ``"single_spring"``, ``"opposing"``, a class, or a built system
+        (then ``parameters`` must be None or the system's own).
+    parameters : ParameterSet or str
+        A set or the name of a built-in set.
+    protocol : Protocol
+        The steps to run.
+    initial_state : sequence of float, optional
+        ``[x+, x-, T (K)]`` per wire; default: every wire austenite at ambient.
+    settings : SimulationSettings, optional
+        Sample rate and tolerances.
+    smoothing : RateSmoothing, optional
+        Rate ceiling for the wire model (default exact rates).
+    progress : bool
+        Show a progress bar over the segments.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    system = _resolve_system(system, parameters, smoothing)
+    settings = settings or SimulationSettings()
+    state = np.asarray(initial_state if initial_state is not None else system.initial_state(), dtype=float)
+    if state.shape != (system.n_states,):
+        raise ValueError(f"initial_state needs {system.n_states} values ([x+, x-, T] per wire), got {state.size}")
+    segments = protocol.segments(system.n_wires)
+
+    mode, lock = "stress", []
+    current = {"stress": 0.0, "strain": 0.0}
+    strains_now, stresses_now = _equilibrium(system, state, mode, 0.0, lock)
+    current["strain"] = float(np.mean(strains_now))
+    chunks: list[dict[str, np.ndarray]] = []
+    labels = []
+    offset, nsteps = 0.0, 0
+    iterator = segments
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(segments, desc="simulate", unit="segment")
+    for index, segment in enumerate(iterator):
+        new_mode = segment.mode or mode
+        if new_mode == "coupled" and (mode != "coupled" or not lock):
+            lock = system.lock_values(list(strains_now), list(stresses_now))
+        if new_mode == "stress":
+            current["stress"] = float(stresses_now[0])
+        current["strain"] = float(np.mean(strains_now))
+        mode = new_mode
+        level = segment.level
+        start = level.start if level.start is not None else current.get(mode, 0.0)
+        level = LevelProfile(start, level.end if level.end is not None else start, level.ramp_s, level.amplitude,
+                             level.frequency_hz, level.series)
+        if segment.mode is None and mode != "coupled":
+            level = LevelProfile(current[mode], current[mode])
+        grid = _grid(segment.duration_s, settings.sample_rate_hz)
+        integrator, output_function, names = _cached_build(system, mode, segment, grid, settings)
+        parameters_now = _segment_parameters(system, segment, lock if mode == "coupled" else [], level)
+        try:
+            solution = integrator(x0=state, p=parameters_now)
+        except RuntimeError as exc:
+            raise SimulationError(f"segment {index + 1} ('{segment.label}') failed to integrate: {exc}") from None
+        states = np.array(solution["xf"])
+        if not np.all(np.isfinite(states)):
+            raise SimulationError(f"segment {index + 1} ('{segment.label}') produced non-finite states")
+        nsteps += int(integrator.stats().get("nsteps", 0))
+        values = np.array(output_function.map(grid.size)(states, grid, np.tile(np.array(parameters_now)[:, None], grid.size)))
+        chunk = {"time_s": offset + grid}
+        chunk.update({name: values[i] for i, name in enumerate(names)})
+        for k, name in enumerate(system.state_names()):
+            chunk[name.replace("temperature", "temperature_K")] = states[k]
+        chunk["segment"] = np.full(grid.size, index)
+        if chunks:  # the first sample repeats the previous segment's last
+            chunk = {k: v[1:] for k, v in chunk.items()}
+        chunks.append(chunk)
+        labels.append(segment.label)
+        state = states[:, -1]
+        if segment.end_transform is not None:
+            state = segment.end_transform(state)
+        strains_now, stresses_now = _equilibrium(system, state, mode, float(level_end(level, segment)), lock)
+        offset += segment.duration_s
+    columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+    ordered = _ordered_columns(system, columns)
+    return SimulationResult(system.name, system.params.name, protocol, ordered, tuple(labels), {"cvodes_steps": nsteps})
+
+
+def level_end(level: LevelProfile, segment: Segment) -> float:
+    """Boundary value at the end of a segment (for the state carried into the next one)."""
+    if level.series is not None:
+        return level.series[1][-1]
+    t = segment.duration_s
+    value = level.start + (level.end - level.start) * min(t / level.ramp_s, 1.0)
+    if level.amplitude:
+        x = level.frequency_hz * t
+        value += level.amplitude * (1.0 - abs(2.0 * (x - math.floor(x)) - 1.0))
+    return value
+
+
+def _equilibrium(system: WireSystem, state: np.ndarray, mode: str, level: float, lock: list[float]):
+    """Numeric wire strains and stresses of ``state`` under ``mode``."""
+    stresses = system.stresses(ca.DM(state), mode, level, lock)
+    strains = system.strains(ca.DM(state), stresses)
+    return [float(e) for e in strains], [float(s) for s in stresses]
+
+
+def _ordered_columns(system: WireSystem, columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    order = ["time_s"]
+    for base in ("power_W", "resistance_ohm", "force_N"):
+        order += [f"{base}{system.suffix(i)}" for i in range(system.n_wires)]
+    order.append("displacement_m")
+    for base in ("strain", "stress_Pa", "x_plus", "x_minus", "temperature_K"):
+        order += [f"{base}{system.suffix(i)}" for i in range(system.n_wires)]
+    order.append("segment")
+    return {name: columns[name] for name in order}

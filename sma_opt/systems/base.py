@@ -1,0 +1,154 @@
+"""What every wire system shares: states, boundary-condition modes, outputs.
+
+A system is ``n`` identical wires (one :class:`~sma_opt.model.wire.WireModel`)
+with a mechanical coupling. Its differential state is the wires' states side
+by side, ``[x+_1, x-_1, T_1, x+_2, ...]``. Mechanical equilibrium is algebraic
+and linear in the wire strains for every system here, so it is solved in
+closed form (no Newton iteration anywhere).
+
+Three boundary-condition modes cover every protocol step:
+
+``stress``
+    All wires carry a prescribed stress ``level`` (Pa): stress-free heating and
+    cooling, pre-stressing by load control. (Wires in series with a free
+    junction carry the same force.)
+``strain``
+    The wires are in series with their junctions free and the total length is
+    prescribed: the mean wire strain is ``level``. Equal stresses,
+    ``sigma = (n level - sum A_i) / sum B_i`` with ``A_i = eps_T (x+_i - x-_i)``
+    and ``B_i`` the compliance (eqs. 2.21, 2.22): pre-straining and
+    displacement-controlled tensile tests.
+``coupled``
+    The system's own structure (spring, locked junction, joint) with its ends
+    fixed, referred to the configuration at the moment of locking (``lock``,
+    see :meth:`WireSystem.lock_values`).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+
+from sma_opt.model.rates import RateSmoothing
+from sma_opt.model.wire import STATE_NAMES, WireModel
+from sma_opt.parameters import ParameterSet
+
+MODES = ("stress", "strain", "coupled")
+
+
+@dataclass(frozen=True, eq=False)
+class WireSystem(ABC):
+    """Base class: ``n_wires`` identical wires and a coupling.
+
+    Parameters
+    ----------
+    params : ParameterSet
+        Wire (and structure) parameters, SI.
+    smoothing : RateSmoothing or None
+        Passed to the wire model (``None``: exact rates).
+    """
+
+    params: ParameterSet
+    smoothing: RateSmoothing | None = None
+
+    #: Name used on the command line and in logs.
+    name = "system"
+    #: Number of wires.
+    n_wires = 1
+    #: Number of values that describe the locked configuration (see lock_values).
+    n_lock = 0
+
+    @cached_property
+    def wire(self) -> WireModel:
+        return WireModel(self.params, self.smoothing)
+
+    @property
+    def n_states(self) -> int:
+        return 3 * self.n_wires
+
+    @property
+    def cross_section(self) -> float:
+        """Wire cross-section, m^2."""
+        return math.pi * self.params["wire_radius"] ** 2
+
+    def state_names(self) -> list[str]:
+        """Names of the state components, with per-wire suffixes when ``n_wires > 1``."""
+        return [f"{name}{self.suffix(i)}" for i in range(self.n_wires) for name in STATE_NAMES]
+
+    def suffix(self, wire: int) -> str:
+        """Column suffix of wire ``wire`` (0-based): ``''`` for one wire, else ``_1``, ``_2``, ..."""
+        return "" if self.n_wires == 1 else f"_{wire + 1}"
+
+    def split(self, state) -> list:
+        """The per-wire 3-vectors of a system state."""
+        return [state[3 * i : 3 * i + 3] for i in range(self.n_wires)]
+
+    # Equilibrium -----------------------------------------------------------------------
+    def _offsets_and_compliances(self, state):
+        wires = self.split(state)
+        offsets = [self.wire.transformation_strain(w[0], w[1]) for w in wires]
+        compliances = [self.wire.compliance(w[0], w[1]) for w in wires]
+        return offsets, compliances
+
+    def stresses(self, state, mode: str, level, lock) -> list:
+        """Wire stresses (Pa) in ``mode`` at boundary value ``level`` and lock values ``lock``."""
+        offsets, compliances = self._offsets_and_compliances(state)
+        if mode == "stress":
+            return [level] * self.n_wires
+        if mode == "strain":
+            common = (self.n_wires * level - sum(offsets)) / sum(compliances)
+            return [common] * self.n_wires
+        if mode == "coupled":
+            strains = self.coupled_strains(offsets, compliances, lock)
+            return [(e - a) / b for e, a, b in zip(strains, offsets, compliances)]
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+
+    def strains(self, state, stresses) -> list:
+        """Wire strains from the stresses, eq. 2.8."""
+        return [self.wire.strain(s, w[0], w[1]) for s, w in zip(stresses, self.split(state))]
+
+    @abstractmethod
+    def coupled_strains(self, offsets, compliances, lock) -> list:
+        """Wire strains in the coupled mode, closed form (each system derives its own)."""
+
+    @abstractmethod
+    def lock_values(self, strains: list[float], stresses: list[float]) -> list[float]:
+        """The ``n_lock`` numbers that fix the coupled configuration, from the strains and stresses at locking."""
+
+    @abstractmethod
+    def displacement(self, strains, stresses):
+        """The system's displacement output, m (see docs/log_format.md)."""
+
+    # Dynamics ----------------------------------------------------------------------------
+    def rhs(self, state, stresses, powers):
+        """``d state / dt`` given the wire stresses (Pa) and powers (W)."""
+        return ca.vertcat(*[self.wire.rhs_at_stress(w, s, p) for w, s, p in zip(self.split(state), stresses, powers)])
+
+    def outputs(self, state, stresses) -> dict[str, object]:
+        """Named outputs (SI) as CasADi expressions: per wire strain, stress, force, resistance; displacement."""
+        strains = self.strains(state, stresses)
+        out: dict[str, object] = {}
+        for i, (w, sigma, eps) in enumerate(zip(self.split(state), stresses, strains)):
+            s = self.suffix(i)
+            out[f"strain{s}"] = eps
+            out[f"stress_Pa{s}"] = sigma
+            out[f"force_N{s}"] = sigma * self.cross_section
+            out[f"resistance_ohm{s}"] = self.wire.resistance(w[2], w[0], w[1], sigma)
+        out["displacement_m"] = self.displacement(strains, stresses)
+        return out
+
+    def initial_state(self, x_plus: float = 0.0, x_minus: float = 0.0, temperature: float | None = None) -> list[float]:
+        """Every wire in the same state; temperature defaults to ambient (K)."""
+        temp = self.params["ambient_temperature"] if temperature is None else temperature
+        for name, value in (("x_plus", x_plus), ("x_minus", x_minus)):
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"initial {name} must lie in [0, 1], got {value}")
+        if x_plus + x_minus > 1.0:
+            raise ValueError(f"initial x_plus + x_minus must be at most 1, got {x_plus + x_minus}")
+        if not temp > 0:
+            raise ValueError(f"initial temperature must be positive (K), got {temp}")
+        return [x_plus, x_minus, temp] * self.n_wires
