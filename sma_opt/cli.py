@@ -56,6 +56,46 @@ def params_show(name: str, as_json: bool) -> None:
         click.echo("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[4])
 
 
+@main.command("simulate")
+@click.argument("system")
+@click.option("--params", "params_name", required=True, help="Built-in parameter set name or a set file (.json).")
+@click.option("--protocol", "protocol_name", required=True, help="Protocol preset name or a protocol file (.json).")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CSV file to write (log format).")
+@click.option("--rate", "sample_rate_hz", type=click.FloatRange(min=0.001, max=1e5), default=100.0, show_default=True,
+              help="Output samples per second.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, is_flag=False, flag_value="",
+              help="Also save a figure (PNG); default name: the CSV's with .png.")
+@click.option("--smooth/--exact", default=False, show_default=True, help="Smoothed (rate ceiling) or exact transition rates.")
+def simulate_command(system: str, params_name: str, protocol_name: str, out_path: str, sample_rate_hz: float,
+                     plot_path: str | None, smooth: bool) -> None:
+    """Run a protocol on SYSTEM (single_wire, single_spring, opposing) and write a CSV."""
+    from pathlib import Path
+
+    from sma_opt.model.rates import RateSmoothing
+    from sma_opt.parameters import load_parameters
+    from sma_opt.protocols import Protocol, preset
+    from sma_opt.simulate import SimulationSettings, simulate
+    from sma_opt.systems import system_class
+
+    cls = _or_exit(system_class, system)
+    params = _or_exit(load_parameters, params_name)
+    if protocol_name.endswith(".json") or Path(protocol_name).exists():
+        protocol = _or_exit(Protocol.from_file, protocol_name)
+    else:
+        protocol = _or_exit(preset, protocol_name, params)
+    click.echo(str(protocol))
+    result = _or_exit(simulate, cls, params, protocol, settings=SimulationSettings(sample_rate_hz=sample_rate_hz),
+                      smoothing=RateSmoothing() if smooth else None, progress=True)
+    result.to_csv(out_path)
+    click.echo(f"wrote {out_path} ({len(result.time)} samples, {result.time[-1]:g} s)")
+    if plot_path is not None:
+        from sma_opt.plotting import plot_simulation
+
+        target = plot_path or str(Path(out_path).with_suffix(".png"))
+        plot_simulation(result, path=target)
+        click.echo(f"wrote {target}")
+
+
 @main.command("bench")
 @click.argument("name")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
@@ -76,7 +116,7 @@ def _or_exit(function, *args, **kwargs):
     """Call ``function``; turn sma-opt errors into a one-line message and exit code 2."""
     try:
         return function(*args, **kwargs)
-    except SmaOptError as exc:
+    except (SmaOptError, ValueError) as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
 

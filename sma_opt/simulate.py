@@ -17,13 +17,14 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from sma_opt.atomic import write_text_atomic
+from sma_opt.codegen import BufferedFunction, compile_function
 from sma_opt.errors import SmaOptError
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.parameters import ParameterSet, load_parameters
@@ -94,7 +95,6 @@ class SimulationResult:
     protocol: Protocol
     columns: dict[str, np.ndarray]
     segment_labels: tuple[str, ...] = ()
-    stats: dict[str, Any] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -208,15 +208,38 @@ def _build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, se
     options: dict[str, Any] = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": 1_000_000,
                                "max_step_size": max_step, "print_stats": False,
                                # CasADi's default sparse QR turns the 1e-150 Jacobian entries of a
-                               # stable phase into 0/0; sparse LU (CSparse) handles them.
-                               "linear_solver": "csparse"}
+                               # stable phase into 0/0; dense LU (LAPACK) handles them, and is the
+                               # fastest choice for these few states.
+                               "linear_solver": "lapacklu"}
     if settings.jit:
         options.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
     integrator = ca.integrator("segment", "cvodes", {"x": x, "p": p, "t": t, "ode": ode}, 0.0, list(grid), options)
     outputs = system.outputs(x, stresses)
     names = list(outputs) + [f"power_W{system.suffix(i)}" for i in range(n)]
     output_function = ca.Function("segment_outputs", [x, t, p], [ca.vertcat(*outputs.values(), *powers)])
-    return integrator, output_function, names
+    mapped = output_function.map(grid.size)
+    if settings.jit and not series:
+        mapped = compile_function(mapped)
+    return _SegmentRunner(BufferedFunction(integrator), BufferedFunction(mapped), names)
+
+
+@dataclass
+class _SegmentRunner:
+    """A built segment: integrator and output map, called through preallocated buffers."""
+
+    integrator: BufferedFunction
+    outputs: BufferedFunction
+    names: list[str]
+
+    def run(self, x0: np.ndarray, parameters: list[float], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        function = self.integrator.function
+        args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        args[function.index_in("x0")] = x0
+        args[function.index_in("p")] = np.asarray(parameters, dtype=float)
+        states = self.integrator(*args)[function.index_out("xf")].copy()
+        tiled = np.repeat(np.asarray(parameters, dtype=float)[:, None], grid.size, axis=1)
+        values = self.outputs(states, grid, tiled)[0].copy()
+        return states, values
 
 
 def _cached_build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, settings: SimulationSettings):
@@ -276,7 +299,7 @@ def simulate(
     current["strain"] = float(np.mean(strains_now))
     chunks: list[dict[str, np.ndarray]] = []
     labels = []
-    offset, nsteps = 0.0, 0
+    offset = 0.0
     iterator = segments
     if progress:
         from tqdm import tqdm
@@ -297,17 +320,15 @@ def simulate(
         if segment.mode is None and mode != "coupled":
             level = LevelProfile(current[mode], current[mode])
         grid = _grid(segment.duration_s, settings.sample_rate_hz)
-        integrator, output_function, names = _cached_build(system, mode, segment, grid, settings)
+        runner = _cached_build(system, mode, segment, grid, settings)
         parameters_now = _segment_parameters(system, segment, lock if mode == "coupled" else [], level)
         try:
-            solution = integrator(x0=state, p=parameters_now)
+            states, values = runner.run(state, parameters_now, grid)
         except RuntimeError as exc:
             raise SimulationError(f"segment {index + 1} ('{segment.label}') failed to integrate: {exc}") from None
-        states = np.array(solution["xf"])
         if not np.all(np.isfinite(states)):
             raise SimulationError(f"segment {index + 1} ('{segment.label}') produced non-finite states")
-        nsteps += int(integrator.stats().get("nsteps", 0))
-        values = np.array(output_function.map(grid.size)(states, grid, np.tile(np.array(parameters_now)[:, None], grid.size)))
+        names = runner.names
         chunk = {"time_s": offset + grid}
         chunk.update({name: values[i] for i, name in enumerate(names)})
         for k, name in enumerate(system.state_names()):
@@ -324,7 +345,7 @@ def simulate(
         offset += segment.duration_s
     columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
     ordered = _ordered_columns(system, columns)
-    return SimulationResult(system.name, system.params.name, protocol, ordered, tuple(labels), {"cvodes_steps": nsteps})
+    return SimulationResult(system.name, system.params.name, protocol, ordered, tuple(labels))
 
 
 def level_end(level: LevelProfile, segment: Segment) -> float:

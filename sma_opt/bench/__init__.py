@@ -23,6 +23,7 @@ from sma_opt.atomic import write_json_atomic
 #: name -> "module:function" returning a BenchResult; imported only when run.
 BENCHMARKS: dict[str, str] = {
     "model": "sma_opt.bench.model_bench:run",
+    "simulate": "sma_opt.bench.simulate_bench:run",
 }
 
 

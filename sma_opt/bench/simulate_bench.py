@@ -1,0 +1,118 @@
+"""``sma-opt bench simulate``: 100 s of the opposing pair, alternating 0.5 Hz, sampled at 1 kHz.
+
+Ours: :func:`sma_opt.simulate.simulate` (CVODES, JIT-compiled right-hand side,
+integrator built once and reused: the first call's build time is reported
+separately). Baseline: scipy's ``solve_ivp`` on the same right-hand side and
+exact Jacobian (compiled CasADi Functions called through buffers, the fastest
+way to feed scipy), same tolerances, ``t_eval`` on the same 1 kHz grid; both
+BDF (CVODES' own method) and Radau are timed, and the faster is the baseline.
+The agreement figure is the largest difference in wire-1 strain.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from sma_opt.bench import BenchResult, machine_info, median_time
+from sma_opt.codegen import BufferedFunction, compile_function
+from sma_opt.parameters import load_parameters
+from sma_opt.protocols import AlternatingActuation, PreStrain, PreTreatment, Protocol
+from sma_opt.simulate import SimulationSettings, simulate
+from sma_opt.systems import OpposingPair
+
+PARAMETER_SET = "furst2012_opposing"
+DURATION_S = 100.0
+FREQUENCY_HZ = 0.5
+AMPLITUDE_W = 0.35  # Table 10: 0.35 W at 0.5 Hz
+SAMPLE_RATE_HZ = 1000.0
+RTOL, ATOL = 1e-6, 1e-8
+
+
+def _prepared_state(system: OpposingPair) -> np.ndarray:
+    """Both wires pre-treated and pre-strained to 3.33 % (2.1.3.4), released to zero force."""
+    prep = simulate(system, None, Protocol((PreTreatment(0.3), PreStrain(0.0333))))
+    names = ["x_plus_1", "x_minus_1", "temperature_K_1", "x_plus_2", "x_minus_2", "temperature_K_2"]
+    return np.array([prep[n][-1] for n in names])
+
+
+def _scipy_problem(system: OpposingPair, start: np.ndarray):
+    """The locked opposing pair under alternating power, as compiled (t, x) -> rhs, jacobian, strain."""
+    x, t = ca.SX.sym("x", 6), ca.SX.sym("t")
+    stresses0 = system.stresses(ca.DM(start), "stress", 0.0, [])
+    strains0 = system.strains(ca.DM(start), stresses0)
+    lock = system.lock_values([float(e) for e in strains0], [float(s) for s in stresses0])
+    stresses = system.stresses(x, "coupled", 0.0, lock)
+    period = ca.floor(FREQUENCY_HZ * t)
+    phase = FREQUENCY_HZ * t - period
+    wave = AMPLITUDE_W * (1 - ca.fabs(2 * phase - 1))
+    slot = period - 2 * ca.floor(period / 2)
+    powers = [ca.if_else(slot == 0, wave, 0.0), ca.if_else(slot == 1, wave, 0.0)]
+    ode = system.rhs(x, stresses, powers)
+    rhs = BufferedFunction(compile_function(ca.Function("bench_rhs", [t, x], [ode])))
+    jac = BufferedFunction(compile_function(ca.Function("bench_rhs_jacobian", [t, x], [ca.densify(ca.jacobian(ode, x))])))
+    strain = ca.Function("bench_strain_1", [x], [system.strains(x, stresses)[0]])
+    return rhs, jac, strain
+
+
+def run(repeats: int = 5, baseline_repeats: int = 3) -> BenchResult:
+    system = OpposingPair(load_parameters(PARAMETER_SET))
+    start = _prepared_state(system)
+    protocol = Protocol((AlternatingActuation(AMPLITUDE_W, FREQUENCY_HZ, int(DURATION_S * FREQUENCY_HZ / 2)),), "bench")
+    settings = SimulationSettings(sample_rate_hz=SAMPLE_RATE_HZ, rtol=RTOL, atol=ATOL, jit=True)
+
+    def ours():
+        return simulate(system, None, protocol, initial_state=start, settings=settings)
+
+    build_start = time.perf_counter()
+    result = ours()  # builds and JIT-compiles the integrator once
+    first_call_s = time.perf_counter() - build_start
+    ours_s = median_time(ours, repeats, warmup=0)
+
+    rhs, jac, strain = _scipy_problem(system, start)
+    grid = result.time
+
+    def scipy_run(method: str):
+        return solve_ivp(lambda t, y: rhs(t, y)[0].ravel().copy(), (0.0, DURATION_S), start, method=method,
+                         jac=lambda t, y: jac(t, y)[0].copy(), t_eval=grid, rtol=RTOL, atol=ATOL)
+
+    baseline_times, differences, steps = {}, {}, {}
+    for method in ("BDF", "Radau"):
+        solution = scipy_run(method)
+        if not solution.success:
+            raise RuntimeError(f"scipy {method} failed: {solution.message}")
+        strain_ref = np.array(strain.map(grid.size)(solution.y)).ravel()
+        differences[method] = float(np.max(np.abs(result["strain_1"] - strain_ref)))
+        steps[method] = int(solution.nfev)
+        baseline_times[method] = median_time(lambda: scipy_run(method), baseline_repeats, warmup=0)
+    best = min(baseline_times, key=baseline_times.get)
+    stroke = float(result["strain_1"].max() - result["strain_1"].min())
+    rows = [{"implementation": "sma-opt simulate (CVODES, JIT)", "median_s": ours_s, "max_strain_diff_vs_ours": 0.0}]
+    rows += [{"implementation": f"scipy solve_ivp {m}", "median_s": baseline_times[m], "max_strain_diff_vs_ours": differences[m]}
+             for m in baseline_times]
+    return BenchResult(
+        name="simulate",
+        ours_s=ours_s,
+        baseline=f"scipy solve_ivp {best}, same rhs and Jacobian (compiled), same tolerances",
+        baseline_s=baseline_times[best],
+        agreement={"max_strain_diff": differences[best], "max_strain_diff_bdf": differences["BDF"],
+                   "max_strain_diff_radau": differences["Radau"]},
+        rows=rows,
+        details={
+            "parameter_set": PARAMETER_SET,
+            "protocol": str(protocol),
+            "duration_s": DURATION_S,
+            "sample_rate_hz": SAMPLE_RATE_HZ,
+            "samples": int(grid.size),
+            "rtol": RTOL,
+            "atol": ATOL,
+            "first_call_with_build_s": first_call_s,
+            "stroke_strain_1": stroke,
+            "scipy_rhs_evaluations": steps,
+            "targets": {"speedup_at_least": 20.0, "ours_s_at_most": 0.05},
+            "machine": machine_info(),
+        },
+    )
