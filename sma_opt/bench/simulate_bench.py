@@ -58,10 +58,12 @@ def _scipy_problem(system: OpposingPair, start: np.ndarray):
     return rhs, jac, strain
 
 
-def run(repeats: int = 5, baseline_repeats: int = 3) -> BenchResult:
+def run(repeats: int = 5, baseline_repeats: int = 3, duration_s: float = DURATION_S) -> BenchResult:
     system = OpposingPair(load_parameters(PARAMETER_SET))
     start = _prepared_state(system)
-    protocol = Protocol((AlternatingActuation(AMPLITUDE_W, FREQUENCY_HZ, int(DURATION_S * FREQUENCY_HZ / 2)),), "bench")
+    rounds = max(1, int(round(duration_s * FREQUENCY_HZ / 2)))
+    duration_s = rounds * 2 / FREQUENCY_HZ
+    protocol = Protocol((AlternatingActuation(AMPLITUDE_W, FREQUENCY_HZ, rounds),), "bench")
     settings = SimulationSettings(sample_rate_hz=SAMPLE_RATE_HZ, rtol=RTOL, atol=ATOL, jit=True)
 
     def ours():
@@ -76,7 +78,7 @@ def run(repeats: int = 5, baseline_repeats: int = 3) -> BenchResult:
     grid = result.time
 
     def scipy_run(method: str):
-        return solve_ivp(lambda t, y: rhs(t, y)[0].ravel().copy(), (0.0, DURATION_S), start, method=method,
+        return solve_ivp(lambda t, y: rhs(t, y)[0].ravel().copy(), (0.0, duration_s), start, method=method,
                          jac=lambda t, y: jac(t, y)[0].copy(), t_eval=grid, rtol=RTOL, atol=ATOL)
 
     baseline_times, differences, steps = {}, {}, {}
@@ -104,7 +106,7 @@ def run(repeats: int = 5, baseline_repeats: int = 3) -> BenchResult:
         details={
             "parameter_set": PARAMETER_SET,
             "protocol": str(protocol),
-            "duration_s": DURATION_S,
+            "duration_s": duration_s,
             "sample_rate_hz": SAMPLE_RATE_HZ,
             "samples": int(grid.size),
             "rtol": RTOL,

@@ -32,3 +32,12 @@ def test_numpy_baseline_agrees_with_casadi_model(shipped_params):
     ours = np.array(WireModel(shipped_params).rhs_stress_function.map(2000)(states, inputs))
     base = rhs_numpy(states, inputs, shipped_params)
     np.testing.assert_allclose(ours, base, rtol=1e-9, atol=1e-12)
+
+
+def test_simulate_benchmark_short_run_agrees_with_scipy(tmp_path):
+    path = tmp_path / "simulate.json"
+    run_benchmark("simulate", repeats=1, json_path=path, baseline_repeats=1, duration_s=4.0)
+    data = json.loads(path.read_text())
+    assert data["name"] == "simulate" and data["details"]["duration_s"] == 4.0
+    assert data["agreement"]["max_strain_diff"] < 1e-4
+    assert data["details"]["samples"] == 4001

@@ -58,3 +58,36 @@ def test_model_import_does_not_pull_in_matplotlib():
     code = "import sys, sma_opt.model.wire; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+def test_simulate_writes_csv_and_plot(tmp_path):
+    out = tmp_path / "run.csv"
+    result = CliRunner().invoke(main, ["simulate", "opposing", "--params", "furst2012_opposing", "--protocol",
+                                       "opposing_alternating", "--out", str(out), "--rate", "20", "--plot"])
+    assert result.exit_code == 0, result.output
+    assert "1. pre-treatment" in result.output
+    import pandas as pd
+
+    df = pd.read_csv(out)
+    assert df.columns[0] == "time_s" and "resistance_ohm_2" in df.columns
+    assert (tmp_path / "run.png").stat().st_size > 10_000
+
+
+def test_simulate_unknown_preset_and_system():
+    result = CliRunner().invoke(main, ["simulate", "opposing", "--params", "furst2012_opposing", "--protocol", "nope", "--out", "x.csv"])
+    assert result.exit_code == 2 and "available" in result.output
+    result = CliRunner().invoke(main, ["simulate", "nozle", "--params", "furst2012_opposing", "--protocol", "nope", "--out", "x.csv"])
+    assert result.exit_code == 2 and "unknown system" in result.output
+
+
+def test_simulate_protocol_file(tmp_path):
+    from sma_opt.protocols import PreTreatment, Protocol, TrianglePower
+
+    protocol = Protocol((PreTreatment(0.64), TrianglePower(0.3, 1.0, 2)), "file protocol")
+    path = tmp_path / "protocol.json"
+    path.write_text(json.dumps(protocol.to_dict()))
+    out = tmp_path / "run.csv"
+    result = CliRunner().invoke(main, ["simulate", "single_spring", "--params", "furst2012_single_spring", "--protocol", str(path),
+                                       "--out", str(out), "--rate", "20"])
+    assert result.exit_code == 0, result.output
+    assert "file protocol" in result.output
