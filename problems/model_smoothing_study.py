@@ -25,6 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from sma_opt.atomic import write_json_atomic, write_text_atomic
+from sma_opt.plotting.save import save_figure
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.model.wire import WireModel
 from sma_opt.parameters import load_parameters
@@ -165,10 +166,7 @@ def _plot(runs, iso, path: Path) -> None:
     axes[2].set(xlabel="strain (%)", ylabel="stress (MPa)", title="isothermal strain cycles")
     axes[2].legend(fontsize=8)
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path, dpi=120)
 
 
 if __name__ == "__main__":

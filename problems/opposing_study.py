@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from sma_opt.atomic import write_json_atomic
+from sma_opt.plotting.save import save_figure
 from sma_opt.parameters import load_parameters
 from sma_opt.protocols.presets import opposing_alternating, opposing_constant_power
 from sma_opt.reporting import Comparison, write_report
@@ -78,10 +79,7 @@ def plot_group(cases: dict, title: str, path: Path) -> None:
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def main() -> int:

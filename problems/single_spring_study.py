@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from sma_opt.atomic import write_json_atomic
+from sma_opt.plotting.save import save_figure
 from sma_opt.parameters import load_parameters
 from sma_opt.protocols import preset
 from sma_opt.protocols.presets import single_spring_triangle
@@ -80,10 +81,7 @@ def plot_group(cases: dict, title: str, path: Path, label_unit: str) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def main() -> int:

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
+
+from sma_opt.plotting.save import save_figure
 
 
 def plot_simulation(result, path: str | os.PathLike[str] | None = None, axes=None):
@@ -46,8 +47,5 @@ def plot_simulation(result, path: str | os.PathLike[str] | None = None, axes=Non
     axes[0].set_title(f"{result.system}, {result.parameters}: {result.protocol.name}")
     fig.tight_layout()
     if path is not None:
-        target = Path(path)
-        tmp = target.with_name(f".{target.stem}.tmp{target.suffix}")
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, target)
+        save_figure(fig, path, close=False)
     return fig

@@ -75,6 +75,11 @@ class WireSystem(ABC):
         """Wire cross-section, m^2."""
         return math.pi * self.params["wire_radius"] ** 2
 
+    @property
+    def spring_modulus(self) -> float:
+        """``K = k L0 / A_c``: the bias spring's stiffness as stress per unit wire strain, Pa."""
+        return self.params["spring_stiffness"] * self.params["wire_length"] / self.cross_section
+
     def state_names(self) -> list[str]:
         """Names of the state components, with per-wire suffixes when ``n_wires > 1``."""
         return [f"{name}{self.suffix(i)}" for i in range(self.n_wires) for name in STATE_NAMES]

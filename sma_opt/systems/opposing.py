@@ -31,11 +31,6 @@ class OpposingPair(WireSystem):
     n_wires = 2
     n_lock = 3
 
-    @property
-    def spring_modulus(self) -> float:
-        """``K = k L0 / A_c``, Pa."""
-        return self.params["spring_stiffness"] * self.params["wire_length"] / self.cross_section
-
     def coupled_strains(self, offsets, compliances, lock) -> list:
         eps1_l, eps2_l, s_l = lock[0], lock[1], lock[2]
         k = self.spring_modulus

@@ -51,11 +51,6 @@ class SingleSpring(WireSystem):
     n_wires = 1
     n_lock = 2
 
-    @property
-    def spring_modulus(self) -> float:
-        """``K = k L0 / A_c``: spring stiffness as a stress per unit wire strain, Pa."""
-        return self.params["spring_stiffness"] * self.params["wire_length"] / self.cross_section
-
     def coupled_strains(self, offsets, compliances, lock) -> list:
         eps_p, sigma_p = lock[0], lock[1]
         k = self.spring_modulus
