@@ -214,7 +214,7 @@ def _build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, se
     if settings.jit:
         options.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
     integrator = ca.integrator("segment", "cvodes", {"x": x, "p": p, "t": t, "ode": ode}, 0.0, list(grid), options)
-    outputs = system.outputs(x, stresses)
+    outputs = system.outputs(x, stresses, mode, lock)
     names = list(outputs) + [f"power_W{system.suffix(i)}" for i in range(n)]
     output_function = ca.Function("segment_outputs", [x, t, p], [ca.vertcat(*outputs.values(), *powers)])
     mapped = output_function.map(grid.size)
@@ -374,5 +374,6 @@ def _ordered_columns(system: WireSystem, columns: dict[str, np.ndarray]) -> dict
     order.append("displacement_m")
     for base in ("strain", "stress_Pa", "x_plus", "x_minus", "temperature_K"):
         order += [f"{base}{system.suffix(i)}" for i in range(system.n_wires)]
+    order += [name for name in columns if name not in order and name != "segment"]
     order.append("segment")
     return {name: columns[name] for name in order}

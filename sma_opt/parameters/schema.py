@@ -89,6 +89,16 @@ _SPECS = [
     ParameterSpec("wire_radius", "R_SMA", "m", "wire radius", 1e-6, 5e-3, "um", 1e6),
     ParameterSpec("wire_length", "L_0", "m", "austenitic reference length of the wire", 1e-4, 10.0, "mm", 1e3),
     ParameterSpec("spring_stiffness", "k", "N/m", "linear bias spring stiffness", 0.0, 1e7, "N/mm", 1e-3),
+    # Compliant joint of the nozzle (Table 1, 1.3.2.1, 2.1.4)
+    ParameterSpec("wire_strands", "n_s", "1", "parallel strands per actuator (a wire looped out and back: 2)", 1.0, 10.0),
+    ParameterSpec("attach_axial_body", "a", "m", "axial coordinate of the wire attachment on the fixed structure", 0.0, 0.5, "mm", 1e3),
+    ParameterSpec("attach_radius_body", "r_B", "m", "radial coordinate of the wire attachment on the fixed structure", 0.0, 0.5, "mm", 1e3),
+    ParameterSpec("attach_axial_moving", "b", "m", "axial coordinate of the wire attachment on the moving structure", 0.0, 0.5, "mm", 1e3),
+    ParameterSpec("attach_radius_moving", "r_H", "m", "radial coordinate of the wire attachment on the moving structure", 0.0, 0.5, "mm", 1e3),
+    ParameterSpec("joint_length", "c", "m", "arc length of the compliant joint", 1e-5, 1.0, "mm", 1e3),
+    ParameterSpec("joint_bending_stiffness", "EI/c", "N m/rad", "bending moment per radian of the joint (eq. 1.15)", 1e-7, 1e3),
+    ParameterSpec("joint_axial_stiffness", "k_a", "N/m", "axial stiffness of the joint (compression by the wire forces)", 1.0, 1e9, "N/mm", 1e-3),
+    ParameterSpec("tip_length", "L_tip", "m", "distance from the joint's moving end to the tracked tip", 0.0, 1.0, "mm", 1e3),
     # Resistance model (Tables 7, 9, 16; eqs. 2.31-2.38)
     ParameterSpec("resistivity_austenite", "rho_0A", "ohm m", "resistivity of austenite at the reference temperature", 1e-8, 1e-5),
     ParameterSpec("resistivity_martensite", "rho_0M", "ohm m", "resistivity of martensite (M+ and M-) at the reference temperature", 1e-8, 1e-5),

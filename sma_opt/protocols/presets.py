@@ -61,11 +61,35 @@ def tensile_test(params: ParameterSet, power_W_per_mm: float = 0.0045, cycles: i
                     f"tensile test at {power_W_per_mm:g} W/mm")
 
 
+def nozzle_single_actuator(params: ParameterSet, actuator: int = 1, frequency_hz: float = 0.1,
+                           power_W_per_mm: float = 0.005, cycles: int = 5, pre_stress_Pa: float = 160e6) -> Protocol:
+    """2.1.4.3: wires prepared (1.3.2.1: 0.0015 W/mm stress-free, cool, twinned), pre-stressed, one actuator cycled.
+
+    The pre-stress is not reported; 160 MPa detwins the model wire fully (about 4.6 % strain; the text's
+    wires sit near 4.1 %).
+    """
+    length = params["wire_length"]
+    return Protocol((PreTreatment(per_length(0.0015, length), 10.0, 10.0), PreStress(pre_stress_Pa, 10.0), Rest(2.0),
+                     TrianglePower(per_length(power_W_per_mm, length), frequency_hz, cycles, wire=actuator)),
+                    f"nozzle, actuator {actuator} at {frequency_hz:g} Hz")
+
+
+def nozzle_mercedes(params: ParameterSet, frequency_hz: float = 0.05, power_W_per_mm: float = 0.005, cycles: int = 2,
+                    pre_stress_Pa: float = 160e6) -> Protocol:
+    """2.1.4.3, Fig. 110-111: each actuator in turn heated and cooled (the "Mercedes star")."""
+    length = params["wire_length"]
+    return Protocol((PreTreatment(per_length(0.0015, length), 10.0, 10.0), PreStress(pre_stress_Pa, 10.0), Rest(2.0),
+                     AlternatingActuation(per_length(power_W_per_mm, length), frequency_hz, cycles)),
+                    f"nozzle, Mercedes star at {frequency_hz:g} Hz")
+
+
 PRESETS: dict[str, Callable[[ParameterSet], Protocol]] = {
     "single_spring_triangle": single_spring_triangle,
     "opposing_alternating": opposing_alternating,
     "opposing_constant_power": opposing_constant_power,
     "tensile_test": tensile_test,
+    "nozzle_single_actuator": nozzle_single_actuator,
+    "nozzle_mercedes": nozzle_mercedes,
 }
 
 

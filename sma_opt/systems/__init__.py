@@ -1,13 +1,14 @@
-"""Wire systems: a single wire, the single SMA-spring, the opposing pair."""
+"""Wire systems: a single wire, the single SMA-spring, the opposing pair, the three-wire nozzle joint."""
 
 from __future__ import annotations
 
 from sma_opt.errors import SmaOptError
 from sma_opt.systems.base import MODES, WireSystem
+from sma_opt.systems.nozzle import NozzleJoint
 from sma_opt.systems.opposing import OpposingPair
 from sma_opt.systems.single import SingleSpring, SingleWire
 
-SYSTEMS: dict[str, type[WireSystem]] = {cls.name: cls for cls in (SingleWire, SingleSpring, OpposingPair)}
+SYSTEMS: dict[str, type[WireSystem]] = {cls.name: cls for cls in (SingleWire, SingleSpring, OpposingPair, NozzleJoint)}
 
 
 class UnknownSystemError(SmaOptError, KeyError):
@@ -23,4 +24,4 @@ def system_class(name: str) -> type[WireSystem]:
         raise UnknownSystemError(f"unknown system '{name}'; available: {', '.join(SYSTEMS)}") from None
 
 
-__all__ = ["MODES", "SYSTEMS", "OpposingPair", "SingleSpring", "SingleWire", "WireSystem", "system_class"]
+__all__ = ["MODES", "SYSTEMS", "NozzleJoint", "OpposingPair", "SingleSpring", "SingleWire", "WireSystem", "system_class"]

@@ -61,6 +61,9 @@ class WireSystem(ABC):
     n_wires = 1
     #: Number of values that describe the locked configuration (see lock_values).
     n_lock = 0
+    #: Whether the wires are in series (strain mode: equal stress, mean strain prescribed);
+    #: otherwise each wire is held at the prescribed strain.
+    series_wires = True
 
     @cached_property
     def wire(self) -> WireModel:
@@ -74,6 +77,11 @@ class WireSystem(ABC):
     def cross_section(self) -> float:
         """Wire cross-section, m^2."""
         return math.pi * self.params["wire_radius"] ** 2
+
+    @property
+    def strands(self) -> int:
+        """Parallel strands per actuator (force = strands x stress x cross-section)."""
+        return int(round(self.params["wire_strands"])) if "wire_strands" in self.params else 1
 
     @property
     def spring_modulus(self) -> float:
@@ -105,6 +113,8 @@ class WireSystem(ABC):
         if mode == "stress":
             return [level] * self.n_wires
         if mode == "strain":
+            if not self.series_wires:
+                return [(level - a) / b for a, b in zip(offsets, compliances)]
             common = (self.n_wires * level - sum(offsets)) / sum(compliances)
             return [common] * self.n_wires
         if mode == "coupled":
@@ -133,18 +143,26 @@ class WireSystem(ABC):
         """``d state / dt`` given the wire stresses (Pa) and powers (W)."""
         return ca.vertcat(*[self.wire.rhs_at_stress(w, s, p) for w, s, p in zip(self.split(state), stresses, powers)])
 
-    def outputs(self, state, stresses) -> dict[str, object]:
-        """Named outputs (SI) as CasADi expressions: per wire strain, stress, force, resistance; displacement."""
+    def outputs(self, state, stresses, mode: str = "coupled", lock=()) -> dict[str, object]:
+        """Named outputs (SI) as CasADi expressions: per wire strain, stress, force, resistance; displacement.
+
+        Systems add their own (see :meth:`extra_outputs`).
+        """
         strains = self.strains(state, stresses)
         out: dict[str, object] = {}
         for i, (w, sigma, eps) in enumerate(zip(self.split(state), stresses, strains)):
             s = self.suffix(i)
             out[f"strain{s}"] = eps
             out[f"stress_Pa{s}"] = sigma
-            out[f"force_N{s}"] = sigma * self.cross_section
+            out[f"force_N{s}"] = self.strands * sigma * self.cross_section
             out[f"resistance_ohm{s}"] = self.wire.resistance(w[2], w[0], w[1], sigma)
         out["displacement_m"] = self.displacement(strains, stresses)
+        out.update(self.extra_outputs(state, mode, lock))
         return out
+
+    def extra_outputs(self, state, mode: str, lock) -> dict[str, object]:
+        """System-specific output columns (none by default)."""
+        return {}
 
     def initial_state(self, x_plus: float = 0.0, x_minus: float = 0.0, temperature: float | None = None) -> list[float]:
         """Every wire in the same state; temperature defaults to ambient (K)."""
