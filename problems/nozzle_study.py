@@ -94,7 +94,7 @@ def main() -> int:
                    "0.005 W/mm heats the model wire (h = 160 W/m^2K) to ~490 K, far past full transformation; the real joint stops it earlier"),
         Comparison("largest tip displacement along actuators 1 / 2 / 3 (mm)", "2.1.4.3", "about 6, 6.0-6.5",
                    ", ".join(f"{1e3 * v:.2f}" for v in tip_max.values()), f"{1e3 * tip_max[1] - 6:+.2f}",
-                   "the joint stiffnesses and tip length are estimates (see the parameter notes); fit them to a real joint"),
+                   "the joint stiffnesses are estimates (see the parameter notes) and the model wire contracts fully; the 20.6 mm tip section is from 1.3.2.1"),
         Comparison("largest bending angle (degrees)", "1.4.1, Fig. 20", "about 16 (measured)", f"{bend_max:.1f}",
                    f"{bend_max - 16:+.1f}", "same cause; the uniform-arc prediction for 4 % to 1 % is 22.2 degrees"),
         Comparison("0.5 Hz: tip returns to zero between cycles", "2.1.4.3, Fig. 104", "no, follows inner loops",
