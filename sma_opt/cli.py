@@ -96,6 +96,37 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
         click.echo(f"wrote {target}")
 
 
+@main.command("design")
+@click.argument("problem", type=click.Choice(["bat", "nozzle"]))
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the result JSON here.")
+@click.option("--report-dir", type=click.Path(file_okay=False), default="reports/design", show_default=True,
+              help="Folder for the report (markdown, JSON, figures).")
+@click.option("--starts", type=click.IntRange(1, 1000), default=16, show_default=True, help="Ipopt multi-starts.")
+def design(problem: str, json_path: str | None, report_dir: str, starts: int) -> None:
+    """Solve a joint design problem with Ipopt and write its report."""
+    from sma_opt.atomic import write_json_atomic
+    from sma_opt.design.report import bat_report, nozzle_report
+
+    if problem == "bat":
+        from sma_opt.design.bat import solve_bat
+
+        result = _or_exit(solve_bat, starts=starts).to_dict()
+        report = bat_report(result, report_dir)
+    else:
+        from sma_opt.design.nozzle import solve_nozzle
+
+        result = _or_exit(solve_nozzle, starts=starts)
+        report = nozzle_report(result, report_dir)
+    click.echo(f"{problem}: theta = {result['theta_deg']:.2f} deg, R = {result['R_mm']:.3f} mm, status {result['status']}")
+    for name, value in result["variables"].items():
+        shown = "-" if value is None else "0" if abs(value) < 1e-9 else f"{value:.6g}"
+        click.echo(f"  {name:8s} {shown}")
+    click.echo(f"report: {report}")
+    if json_path:
+        write_json_atomic(result, json_path)
+        click.echo(f"wrote {json_path}")
+
+
 @main.command("bench")
 @click.argument("name")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
