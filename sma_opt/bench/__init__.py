@@ -24,6 +24,7 @@ from sma_opt.atomic import write_json_atomic
 BENCHMARKS: dict[str, str] = {
     "model": "sma_opt.bench.model_bench:run",
     "simulate": "sma_opt.bench.simulate_bench:run",
+    "design": "sma_opt.bench.design_bench:run",
 }
 
 

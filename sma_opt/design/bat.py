@@ -136,7 +136,8 @@ class DesignResult:
 class BatDesignNLP:
     """The discretised NLP, built once; ``solve`` runs Ipopt from given starts."""
 
-    def __init__(self, problem: BatDesignProblem) -> None:
+    def __init__(self, problem: BatDesignProblem, compiled: bool = False) -> None:
+        """``compiled=True`` JIT-compiles the NLP's functions (about a second; pays off for repeated solves)."""
         self.problem = problem
         n = len(VARIABLES)
         x = ca.SX.sym("x", n)
@@ -173,9 +174,12 @@ class BatDesignNLP:
         self.lbx, self.ubx = np.append(lbx, 0.0), np.append(ubx, math.pi)
         objective = -theta
         self.f = objective
+        # mu_init 1e-2: the starts are interior and well scaled, so the barrier can start small.
         options = {"ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10, "constr_viol_tol": 1e-10, "max_iter": 3000,
-                               "fixed_variable_treatment": "make_constraint"},
+                             "mu_init": 1e-2},
                    "print_time": False}
+        if compiled:
+            options.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
         self.solver = ca.nlpsol("bat_design", "ipopt", {"x": z, "f": objective, "g": g}, options)
         lam_g, lam_x = ca.SX.sym("lam_g", g.numel()), ca.SX.sym("lam_x", z.numel())
         lagrangian_gradient = ca.gradient(objective, z) + ca.mtimes(ca.jacobian(g, z).T, lam_g) + lam_x
