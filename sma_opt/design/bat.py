@@ -63,6 +63,7 @@ class BatDesignProblem:
     bounds: dict = field(default_factory=lambda: dict(TABLE_2_BOUNDS))  # Table 2 units
     fixed: dict = field(default_factory=lambda: dict(EQ_1_25_FIXED))  # Table 2 units
     path_points: int = 24
+    min_theta_deg: float = 1.0  # a "design" bending less than this is reported as an error
     mass: float = 0.0  # kg, moved structure (gravity term, off by default as in Table 3)
     cg_lever: float = 0.0  # m, x_cg of eq. 1.16
 
@@ -221,7 +222,12 @@ def solve_bat(problem: BatDesignProblem | None = None, starts: int = 16, seed: i
         raise DesignError(f"no start converged to a feasible design (Ipopt: {', '.join(statuses)}); smallest violation "
                           f"{worst['violation']:.3g} in '{_most_violated(nlp, worst)}'")
     best = min(feasible, key=lambda r: -r["z"][-1])
-    return _result(nlp, best, runs, feasible)
+    result = _result(nlp, best, runs, feasible)
+    if result.theta_deg < problem.min_theta_deg:
+        limits = "; ".join(c["constraint"] for c in result.active_constraints) or "none"
+        raise DesignError(f"the limits allow no bending worth the name (theta = {result.theta_deg:.3g} deg < "
+                          f"min_theta_deg = {problem.min_theta_deg:g}); active: {limits}")
+    return result
 
 
 def _most_violated(nlp: BatDesignNLP, run: dict) -> str:
