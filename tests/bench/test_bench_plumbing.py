@@ -41,3 +41,11 @@ def test_simulate_benchmark_short_run_agrees_with_scipy(tmp_path):
     assert data["name"] == "simulate" and data["details"]["duration_s"] == 4.0
     assert data["agreement"]["max_strain_diff"] < 1e-4
     assert data["details"]["samples"] == 4001
+
+
+def test_design_benchmark_same_optimum(tmp_path):
+    path = tmp_path / "design.json"
+    run_benchmark("design", repeats=2, json_path=path)
+    data = json.loads(path.read_text())
+    assert data["agreement"]["best_theta_diff_deg"] < 1e-3
+    assert data["details"]["slsqp_feasible_starts"] >= 1

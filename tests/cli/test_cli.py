@@ -91,3 +91,24 @@ def test_simulate_protocol_file(tmp_path):
                                        "--out", str(out), "--rate", "20"])
     assert result.exit_code == 0, result.output
     assert "file protocol" in result.output
+
+
+def test_design_bat_writes_json_and_report(tmp_path):
+    out = tmp_path / "bat.json"
+    result = CliRunner().invoke(main, ["design", "bat", "--json", str(out), "--report-dir", str(tmp_path / "design"),
+                                       "--starts", "4"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    for key in ("theta_deg", "R_mm", "variables", "active_constraints", "status", "iterations", "solve_time_s"):
+        assert key in data
+    assert set(data["variables"]) == {"a", "r_B", "b", "r_H", "c", "L0A", "d_SMA", "eps_SMA", "eps_pre", "E", "B_J", "H_J"}
+    assert data["variables"]["E"] == 30000.0  # MPa
+    assert (tmp_path / "design" / "bat.md").exists() and (tmp_path / "design" / "bat_joint.png").exists()
+
+
+def test_design_nozzle_has_table1_angle(tmp_path):
+    out = tmp_path / "nozzle.json"
+    result = CliRunner().invoke(main, ["design", "nozzle", "--json", str(out), "--report-dir", str(tmp_path / "d"), "--starts", "3"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert abs(data["table1_theta_deg"] - 22.16) < 0.01
