@@ -152,9 +152,9 @@ def log_transition_rates(stress, temperature, constants: RateConstants):
     # temperature (20 K; exact to 1e-17 K above 60 K) keeps sqrt(1/T) finite there.
     temperature = soft_floor(temperature, TEMPERATURE_FLOOR, 1.0)
     q_m = ca.sqrt(c.activation_volume / (2.0 * c.modulus_martensite * BOLTZMANN * temperature))
-    q_a = q_m * math.sqrt(c.modulus_martensite / c.modulus_austenite)
+    q_a = q_m * ca.sqrt(c.modulus_martensite / c.modulus_austenite)  # ca: constants may be symbolic when fitting
     sigma_a, sigma_m = transformation_stresses(temperature, c)
-    log_tau = math.log(c.attempt_time)
+    log_tau = ca.log(c.attempt_time)
 
     # Martensite wells, eq. 2.3.
     log_p_plus_a = log_erfc_ratio(q_m * (sigma_m - stress)) - log_tau

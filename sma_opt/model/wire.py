@@ -20,7 +20,7 @@ from functools import cached_property
 import casadi as ca
 
 from sma_opt.model.rates import RateConstants, RateSmoothing, transformation_stresses, transition_rates
-from sma_opt.parameters import WIRE_KEYS, ParameterSet
+from sma_opt.parameters import WIRE_KEYS, ParameterSet, ParameterView
 
 #: Names of the state components, in order.
 STATE_NAMES = ("x_plus", "x_minus", "temperature")
@@ -32,8 +32,9 @@ class WireModel:
 
     Parameters
     ----------
-    params : ParameterSet
-        Must contain :data:`sma_opt.parameters.WIRE_KEYS`.
+    params : ParameterSet or ParameterView
+        Must contain :data:`sma_opt.parameters.WIRE_KEYS` (a view may hold CasADi symbols
+        for the constants being fitted).
     smoothing : RateSmoothing or None
         ``None`` (default): the exact rates. A :class:`RateSmoothing` puts a
         smooth ceiling on the transition rates (for optimisation and MPC).
@@ -43,8 +44,8 @@ class WireModel:
     smoothing: RateSmoothing | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.params, ParameterSet):
-            raise TypeError(f"WireModel.params must be a ParameterSet, got {type(self.params).__name__}")
+        if not isinstance(self.params, (ParameterSet, ParameterView)):
+            raise TypeError(f"WireModel.params must be a ParameterSet or ParameterView, got {type(self.params).__name__}")
         self.params.require(*WIRE_KEYS)
         if self.smoothing is not None and not isinstance(self.smoothing, RateSmoothing):
             raise TypeError("WireModel.smoothing must be a RateSmoothing or None")

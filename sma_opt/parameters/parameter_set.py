@@ -163,6 +163,43 @@ class ParameterSet(Mapping[str, float]):
         )
 
 
+class ParameterView(Mapping):
+    """A parameter set with some values replaced by CasADi symbols (for fitting).
+
+    Reads like the set it wraps (``view[key]``, ``require``, ``name``); the keys in
+    ``symbols`` return their symbol instead of the stored float.
+    """
+
+    def __init__(self, base: ParameterSet, symbols: Mapping[str, Any]) -> None:
+        for key in symbols:
+            base.entry(key)  # raises UnknownParameterError with suggestions
+        self._base = base
+        self._symbols = dict(symbols)
+        self.name = base.name
+
+    def __getitem__(self, key: str):
+        if key in self._symbols:
+            return self._symbols[key]
+        return self._base[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._base)
+
+    def __len__(self) -> int:
+        return len(self._base)
+
+    def require(self, *keys: str) -> None:
+        self._base.require(*keys)
+
+    def entry(self, key: str) -> Parameter:
+        return self._base.entry(key)
+
+    @property
+    def base(self) -> ParameterSet:
+        """The wrapped set (its numeric values are the start values of a fit)."""
+        return self._base
+
+
 def _spec(key: str, where: str) -> ParameterSpec:
     try:
         return SPECS[key]

@@ -1,0 +1,462 @@
+"""Fit model constants to logged tests: direct collocation (Radau IIA) with Ipopt, Gauss-Newton uncertainty.
+
+For every log, the states at its samples and at the collocation points of each sample interval
+are decision variables; the collocation equations of the model (``sma_opt.identify.models``)
+with the log's inputs (linear between samples) are equality constraints; the objective is half
+the sum of squared output residuals, each divided by the channel's noise level
+(:attr:`FitSettings.noise`). The constants to fit enter as scaled variables ``z = theta /
+theta_start`` (order one); the initial states are fitted too unless fixed. Exact first and second
+derivatives come from CasADi; Ipopt solves.
+
+The same discretisation, stepped interval by interval (a Radau IIA integrator whose Newton
+solve is checked, see :func:`forward`), initialises the fit, predicts logs and makes synthetic
+data, so a noise-free synthetic log is reproduced exactly at the true constants.
+
+Uncertainty: at the optimum the states are eliminated through the constraints (implicit
+function theorem on the sparse collocation Jacobian), giving the sensitivity ``J`` of the
+weighted residuals to the constants (and initial states); the covariance is ``(J^T J)^-1``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+
+import casadi as ca
+import numpy as np
+
+from sma_opt.errors import SmaOptError
+from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.models import FitModel, model_class
+from sma_opt.model.rates import RateSmoothing
+from sma_opt.parameters import SPECS, Parameter, ParameterSet, ParameterView
+
+#: Default noise levels (standard deviations) of the channels, SI (issue: resistance 0.05 ohm,
+#: displacement 1 um, force 1 mN; strain of an extensometer 1e-4).
+DEFAULT_NOISE = {"strain": 1e-4, "resistance_ohm": 0.05, "displacement_m": 1e-6, "force_N": 1e-3}
+
+
+class FitError(SmaOptError, RuntimeError):
+    """The fit or a forward simulation failed."""
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Settings of the fit.
+
+    Attributes
+    ----------
+    degree : int
+        Radau collocation points per sample interval (3: order 5).
+    smoothing : RateSmoothing or None
+        Rate ceiling used while fitting (default on: the collocation equations of the exact
+        model are needlessly stiff; the smoothed model differs by under 0.01 % strain, see
+        docs/model.md).
+    noise : dict
+        Standard deviation per output channel, SI.
+    fit_initial_state : bool
+        Fit each log's initial state (within bounds) or hold it at the model's guess.
+    max_iter, tol : Ipopt settings.
+    progress : bool
+        Show a progress bar of Ipopt's iterations.
+    """
+
+    degree: int = 3
+    smoothing: RateSmoothing | None = field(default_factory=RateSmoothing)
+    noise: dict = field(default_factory=lambda: dict(DEFAULT_NOISE))
+    fit_initial_state: bool = True
+    max_iter: int = 300
+    tol: float = 1e-9
+    progress: bool = False
+
+
+def _collocation(degree: int):
+    tau = [0.0] + list(ca.collocation_points(degree, "radau"))
+    c = np.zeros((degree + 1, degree + 1))
+    for j in range(degree + 1):
+        poly = np.poly1d([1.0])
+        for r in range(degree + 1):
+            if r != j:
+                poly *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
+        derivative = np.polyder(poly)
+        for r in range(degree + 1):
+            c[j, r] = derivative(tau[r])
+    return np.array(tau), c
+
+
+class _LogProblem:
+    """Symbolic pieces of one log: interval residual and output Functions."""
+
+    def __init__(self, model: FitModel, theta: ca.SX, degree: int, noise: dict):
+        self.model = model
+        ns, nu = len(model.state_names), len(model.input_columns)
+        self.ns, self.nu = ns, nu
+        tau, c = _collocation(degree)
+        self.tau = tau
+        x_start, x_end = ca.SX.sym("x_start", ns), ca.SX.sym("x_end", ns)
+        x_inner = ca.SX.sym("x_inner", ns, degree - 1)
+        u0, u1, h = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu), ca.SX.sym("h")
+        columns = [x_start] + [x_inner[:, i] for i in range(degree - 1)] + [x_end]
+        residuals = []
+        for r in range(1, degree + 1):
+            slope = sum(c[j, r] * columns[j] for j in range(degree + 1))
+            u = u0 + tau[r] * (u1 - u0)
+            residuals.append(slope - h * model.rhs(columns[r], u))
+        self.interval = ca.Function("interval", [x_start, x_inner, x_end, u0, u1, h, theta], [ca.vertcat(*residuals)])
+        x, u = ca.SX.sym("x", ns), ca.SX.sym("u", nu)
+        outputs = model.outputs(x, u)
+        self.channels = [name for name in model.output_columns]
+        self.output = ca.Function("outputs", [x, u, theta], [ca.vertcat(*[outputs[n] for n in self.channels])])
+        self.degree = degree
+
+
+def _inputs(model: FitModel, log: LoggedTest) -> np.ndarray:
+    missing = [c for c in model.input_columns if not log.has(c)]
+    if missing:
+        raise FitError(f"{log.path}: the {model.name} model needs input column(s) {', '.join(missing)}")
+    return np.vstack([log[c] for c in model.input_columns])
+
+
+def forward(model: FitModel, log: LoggedTest, theta_values: np.ndarray, theta: ca.SX, x0: np.ndarray,
+            degree: int = 3, with_interior: bool = False):
+    """States at the log's samples from the Radau IIA discretisation, interval by interval.
+
+    With ``with_interior=True`` also returns the states at the interior collocation points,
+    ``(ns * (degree - 1), n - 1)``, the layout of the fit's variables.
+
+    Each interval's collocation equations are solved by Newton's method (CasADi ``newton``
+    rootfinder) from the previous state; a failure raises FitError naming the interval.
+    """
+    problem = _LogProblem(model, theta, degree, {})
+    ns, d = problem.ns, degree
+    z = ca.SX.sym("z", ns * d)
+    x_start, u0, u1, h = ca.SX.sym("xs", ns), ca.SX.sym("u0", problem.nu), ca.SX.sym("u1", problem.nu), ca.SX.sym("h")
+    inner = ca.reshape(z[: ns * (d - 1)], ns, d - 1)
+    end = z[ns * (d - 1):]
+    residual = problem.interval(x_start, inner, end, u0, u1, h, theta)
+    solver = ca.rootfinder("radau_step", "newton", ca.Function("g", [z, ca.vertcat(x_start, u0, u1, h, theta)], [residual]),
+                           {"abstol": 1e-13, "max_iter": 60, "error_on_fail": True})
+    inputs, times = _inputs(model, log), log.time
+    states = np.empty((ns, times.size))
+    interior = np.empty((ns * (d - 1), max(times.size - 1, 0)))
+    states[:, 0] = x0
+    guess = np.tile(x0, d)
+    for k in range(times.size - 1):
+        args = np.concatenate([states[:, k], inputs[:, k], inputs[:, k + 1], [times[k + 1] - times[k]], theta_values])
+        try:
+            solution = np.array(solver(guess, args)).ravel()
+        except RuntimeError:
+            raise FitError(f"{log.path}: the Radau step from t = {times[k]:g} s to {times[k + 1]:g} s did not converge") from None
+        states[:, k + 1] = solution[ns * (d - 1):]
+        interior[:, k] = solution[: ns * (d - 1)]
+        guess = solution
+    return (states, interior) if with_interior else states
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Outcome of :func:`fit`."""
+
+    parameters: ParameterSet
+    names: list[str]
+    values: dict[str, float]
+    stderr: dict[str, float]
+    correlation: np.ndarray
+    rms: dict[str, dict[str, float]]
+    warnings: list[str]
+    status: str
+    iterations: int
+    cost: float
+    solve_time_s: float
+    signals: dict[str, dict[str, np.ndarray]]
+
+    def summary(self) -> dict:
+        """JSON summary: ``parameters`` (name -> value, stderr) and ``rms`` per log and channel."""
+        return {"parameters": {k: {"value": self.values[k], "stderr": self.stderr[k], "unit": SPECS[k].unit} for k in self.names},
+                "rms": self.rms, "correlation": {"names": self.names, "matrix": self.correlation.tolist()},
+                "warnings": self.warnings, "status": self.status, "iterations": self.iterations, "cost": self.cost,
+                "solve_time_s": self.solve_time_s}
+
+
+def _default_bounds(name: str, start: float) -> tuple[float, float]:
+    spec = SPECS[name]
+    if start > 0:
+        return max(spec.minimum, start / 4.0), min(spec.maximum, start * 4.0)
+    return spec.minimum, spec.maximum
+
+
+def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
+        bounds: dict[str, tuple[float, float]] | None = None, settings: FitSettings | None = None) -> FitResult:
+    """Fit the constants ``names`` (keys of ``start``) to ``logs`` with the ``system`` model."""
+    settings = settings or FitSettings()
+    if not logs:
+        raise FitError("fit needs at least one log")
+    if not names:
+        raise FitError("name at least one constant to fit")
+    bounds = dict(bounds or {})
+    for name in list(bounds) + list(names):
+        start.entry(name)
+    scales = np.array([abs(start[n]) if start[n] != 0 else 1.0 for n in names])
+    lower, upper = [], []
+    for name, scale in zip(names, scales):
+        lo, hi = bounds.get(name, _default_bounds(name, start[name]))
+        if not lo <= start[name] <= hi:
+            raise FitError(f"start value {name} = {start[name]:g} lies outside its bounds [{lo:g}, {hi:g}] {SPECS[name].unit}")
+        lower.append(lo / scale)
+        upper.append(hi / scale)
+    theta = ca.SX.sym("theta", len(names))
+    view = ParameterView(start, {n: theta[i] for i, n in enumerate(names)})
+    cls = model_class(system)
+    z_param = ca.MX.sym("z_param", len(names))
+    theta_mx = z_param * scales
+    variables, lbw, ubw, guess = [z_param], list(lower), list(upper), [1.0] * len(names)
+    constraints, lbg, ubg = [], [], []
+    residual_blocks, per_log = [], []
+    for log in logs:
+        model = cls(view, settings.smoothing, dict(log.metadata))
+        problem = _LogProblem(model, theta, settings.degree, settings.noise)
+        ns, d, n = problem.ns, settings.degree, log.time.size
+        inputs = _inputs(model, log)
+        missing = [c for c in problem.channels if not log.has(c)]
+        channels = [c for c in problem.channels if log.has(c)]
+        if not channels:
+            raise FitError(f"{log.path}: none of the {model.name} outputs ({', '.join(problem.channels)}) is in the log")
+        x0 = model.initial_guess(log)
+        start_values = np.array([start[nm] for nm in names])
+        try:
+            trajectory, interior = forward(model, log, start_values, theta, x0, d, with_interior=True)
+        except FitError as exc:
+            raise FitError(f"simulating with the start values failed: {exc}") from None
+        scale = model.state_scale()
+        lo_x, hi_x = model.state_bounds()
+        x_samples = ca.MX.sym(f"x_{len(per_log)}", ns, n)
+        x_inner = ca.MX.sym(f"xi_{len(per_log)}", ns * (d - 1), n - 1)
+        variables += [ca.vec(x_samples), ca.vec(x_inner)]
+        sample_lo = np.tile((lo_x / scale)[:, None], n)
+        sample_hi = np.tile((hi_x / scale)[:, None], n)
+        if not settings.fit_initial_state:
+            sample_lo[:, 0] = sample_hi[:, 0] = x0 / scale
+        lbw += list(sample_lo.ravel(order="F"))
+        ubw += list(sample_hi.ravel(order="F"))
+        guess += list((trajectory / scale[:, None]).ravel(order="F"))
+        inner_guess = interior / np.tile(scale, d - 1)[:, None]
+        lbw += list(np.tile(np.tile(lo_x / scale, d - 1)[:, None], n - 1).ravel(order="F"))
+        ubw += list(np.tile(np.tile(hi_x / scale, d - 1)[:, None], n - 1).ravel(order="F"))
+        guess += list(inner_guess.ravel(order="F"))
+        xs = x_samples * np.tile(scale[:, None], (1, n))
+        xi = x_inner * np.tile(np.tile(scale, d - 1)[:, None], (1, n - 1))
+        steps = np.diff(log.time)
+        mapped = problem.interval.map(n - 1)
+        inner_blocks = ca.reshape(xi, ns, (d - 1) * (n - 1))
+        res = mapped(xs[:, :-1], inner_blocks, xs[:, 1:], inputs[:, :-1], inputs[:, 1:], steps[None, :], ca.repmat(theta_mx, 1, n - 1))
+        constraints.append(ca.vec(res))
+        lbg += [0.0] * (ns * d * (n - 1))
+        ubg += [0.0] * (ns * d * (n - 1))
+        if ns >= 2:  # phase fractions at the start: x+ + x- <= 1
+            constraints.append(xs[0, 0] + xs[1, 0])
+            lbg.append(-ca.inf)
+            ubg.append(1.0)
+        outputs = problem.output.map(n)(xs, inputs, ca.repmat(theta_mx, 1, n))
+        rows = [problem.channels.index(c) for c in channels]
+        measured = np.vstack([log[c] for c in channels])
+        sigma = np.array([settings.noise.get(c, 1.0) for c in channels])[:, None]
+        weighted = (outputs[rows, :] - measured) / sigma
+        residual_blocks.append(ca.vec(weighted))
+        per_log.append({"log": log, "channels": channels, "missing": missing, "problem": problem, "n": n, "rows": rows,
+                        "measured": measured, "sigma": sigma, "x_samples": x_samples, "scale": scale, "model": model})
+    w = ca.vertcat(*variables)
+    residual = ca.vertcat(*residual_blocks)
+    g = ca.vertcat(*constraints)
+    objective = 0.5 * ca.sumsqr(residual)
+    # The start is a consistent trajectory: keep Ipopt from pushing it off (bound_push).
+    options = {"ipopt": {"print_level": 0, "sb": "yes", "tol": settings.tol, "max_iter": settings.max_iter,
+                         "constr_viol_tol": 1e-10, "bound_push": 1e-8, "bound_frac": 1e-8}, "print_time": False,
+               "expand": True}
+    bar = None
+    if settings.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=settings.max_iter, desc="fit (Ipopt iterations)", unit="it")
+        options["iteration_callback"] = _ProgressCallback("fit_progress", w.numel(), g.numel(), len(names) * 0, bar)
+    _check_finite(w, objective, g, np.array(guess))
+    solver = ca.nlpsol("fit", "ipopt", {"x": w, "f": objective, "g": g}, options)
+    begin = time.perf_counter()
+    solution = solver(x0=guess, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    elapsed = time.perf_counter() - begin
+    if bar is not None:
+        bar.close()
+    stats = solver.stats()
+    if not stats["success"]:
+        raise FitError(f"Ipopt did not converge: {stats['return_status']} after {stats['iter_count']} iterations "
+                       "(try other start values, bounds, or fewer constants)")
+    w_opt = np.array(solution["x"]).ravel()
+    z_opt = w_opt[: len(names)]
+    values = {n: float(z_opt[i] * scales[i]) for i, n in enumerate(names)}
+    stderr, correlation, warnings = _uncertainty(w, residual, g, z_param, per_log, w_opt, names, scales, settings,
+                                                 np.array(lower), np.array(upper), z_opt)
+    residual_value = np.array(ca.Function("residual", [w], [residual])(w_opt)).ravel()
+    rms, signals, offset = {}, {}, 0
+    for block in per_log:
+        count = len(block["channels"]) * block["n"]
+        weighted = residual_value[offset: offset + count].reshape(block["n"], len(block["channels"])).T
+        offset += count
+        errors = weighted * block["sigma"]
+        name = block["log"].name
+        rms[name] = {c: float(np.sqrt(np.mean(errors[i] ** 2))) for i, c in enumerate(block["channels"])}
+        signals[name] = {"time_s": block["log"].time, **{f"measured_{c}": block["measured"][i] for i, c in enumerate(block["channels"])},
+                         **{f"fitted_{c}": block["measured"][i] + errors[i] for i, c in enumerate(block["channels"])}}
+        for c in block["missing"]:
+            warnings.append(f"{name}: channel '{c}' is not in the log and was not fitted")
+    fitted = _fitted_set(start, values, stderr, logs, rms)
+    return FitResult(fitted, list(names), values, stderr, correlation, rms, warnings, stats["return_status"],
+                     int(stats["iter_count"]), float(solution["f"]), elapsed, signals)
+
+
+def _check_finite(w, objective, g, guess: np.ndarray) -> None:
+    """Raise FitError if the NLP's values or first derivatives are not finite at the start."""
+    lam = ca.MX.sym("lam", g.numel())
+    lagrangian = objective + ca.dot(lam, g)
+    checks = {"objective": objective, "constraints": g, "objective gradient": ca.gradient(objective, w),
+              "constraint Jacobian": ca.jacobian(g, w)}
+    for label, expression in checks.items():
+        value = ca.Function("check", [w], [expression])(guess)
+        values = value.nonzeros() if hasattr(value, "nonzeros") else np.array(value).ravel()
+        if not np.all(np.isfinite(values)):
+            raise FitError(f"the fit's {label} is not finite at the start point (a start value or log value out of range?)")
+    hessian = ca.Function("check_hessian", [w, lam], [ca.hessian(lagrangian, w)[0]])(guess, np.ones(g.numel()))
+    if not np.all(np.isfinite(hessian.nonzeros())):
+        raise FitError("the fit's Hessian is not finite at the start point")
+
+
+def _uncertainty(w, residual, g, z_param, per_log, w_opt, names, scales, settings, lower, upper, z_opt):
+    """Gauss-Newton standard errors of the constants, states eliminated through the constraints."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    n_param = len(names)
+    # Free "parameters" of the uncertainty: the constants and, if fitted, the initial states.
+    q_index = list(range(n_param))
+    offset = n_param
+    for block in per_log:
+        ns, n, d = block["problem"].ns, block["n"], block["problem"].degree
+        if settings.fit_initial_state:
+            q_index += list(range(offset, offset + ns))
+        offset += ns * n + ns * (d - 1) * (n - 1)
+    q_index = np.array(q_index)
+    all_index = np.arange(w.numel())
+    s_index = np.setdiff1d(all_index, q_index)
+    jac_g = ca.Function("jac_g", [w], [ca.jacobian(g, w)])
+    jac_r = ca.Function("jac_r", [w], [ca.jacobian(residual, w)])
+    G = sp.csc_matrix(jac_g(w_opt).sparse())
+    R = sp.csc_matrix(jac_r(w_opt).sparse())
+    equality_rows = []
+    row = 0
+    for block in per_log:
+        ns, n, d = block["problem"].ns, block["n"], block["problem"].degree
+        count = ns * d * (n - 1)
+        equality_rows += list(range(row, row + count))
+        row += count + (1 if ns >= 2 else 0)
+    G = G[equality_rows, :]
+    G_s, G_q = G[:, s_index], G[:, q_index]
+    try:
+        ds_dq = -spla.spsolve(G_s.tocsc(), G_q.toarray())
+    except RuntimeError as exc:  # pragma: no cover - singular collocation Jacobian
+        raise FitError(f"the collocation Jacobian is singular at the optimum ({exc})") from None
+    ds_dq = np.atleast_2d(ds_dq).reshape(len(s_index), len(q_index))
+    J = R[:, q_index].toarray() + R[:, s_index] @ ds_dq
+    warnings = []
+    information = J.T @ J
+    # Covariance from the SVD of J: directions the data do not see (an unexcited initial state,
+    # say) are dropped instead of being inverted into noise.
+    _, singular, vt = np.linalg.svd(J, full_matrices=False)
+    keep = singular > singular[0] * 1e-10 if singular.size else singular.astype(bool)
+    covariance_z = (vt[keep].T / singular[keep] ** 2) @ vt[keep]
+    if not np.all(keep):
+        warnings.append(f"{int(np.sum(~keep))} direction(s) of the constants and initial states are not determined by the data")
+    cov = covariance_z[:n_param, :n_param] * np.outer(scales, scales)
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    correlation = cov / np.outer(np.where(std > 0, std, 1.0), np.where(std > 0, std, 1.0))
+    values = z_opt * scales
+    stderr = {n: float(std[i]) for i, n in enumerate(names)}
+    condition = np.linalg.cond(information[:n_param, :n_param]) if n_param else 1.0
+    for i, n in enumerate(names):
+        if not np.isfinite(std[i]) or std[i] > 0.25 * abs(values[i]):
+            warnings.append(f"'{n}' is poorly determined by these data: stderr {std[i]:.3g} against value {values[i]:.4g}")
+        if abs(z_opt[i] - lower[i]) < 1e-6 * max(1, abs(lower[i])) or abs(z_opt[i] - upper[i]) < 1e-6 * max(1, abs(upper[i])):
+            warnings.append(f"'{n}' ended at a bound ({values[i]:.4g}); its standard error is not meaningful")
+        for j in range(i + 1, n_param):
+            if abs(correlation[i, j]) > 0.99:
+                warnings.append(f"'{n}' and '{names[j]}' are strongly correlated ({correlation[i, j]:+.3f})")
+    if condition > 1e12:
+        warnings.append(f"the information matrix is ill-conditioned (condition number {condition:.2e})")
+    return stderr, correlation, warnings
+
+
+def _fitted_set(start: ParameterSet, values: dict, stderr: dict, logs: list[LoggedTest], rms: dict) -> ParameterSet:
+    entries = dict(start.entries)
+    for name, value in values.items():
+        spec = SPECS[name]
+        entries[name] = Parameter(spec.check(value), spec.unit, f"fitted (stderr {stderr[name]:.3g} {spec.unit})",
+                                  f"start {start[name]:g} from {start.name}")
+    provenance = {"fitted_from": start.name, "logs": [log.path for log in logs],
+                  "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "rms": rms,
+                  "fitted": sorted(values)}
+    return ParameterSet(f"{start.name}_fitted", f"sma-opt fit of {', '.join(sorted(values))} to {len(logs)} log(s)",
+                        entries, start.description, provenance)
+
+
+class _ProgressCallback(ca.Callback):
+    """Ipopt iteration callback that advances a tqdm bar and shows the objective."""
+
+    def __init__(self, name, nx, ng, np_, bar):
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.np_, self.bar = nx, ng, np_, bar
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name in ("f",):
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.bar.update(1)
+        self.bar.set_postfix(cost=f"{float(arg[1]):.4g}")
+        return [0]
+
+
+def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSettings | None = None) -> dict:
+    """Run ``params`` on the log's inputs (from its initial-state guess); RMS residual per channel."""
+    settings = settings or FitSettings()
+    model = model_class(system)(params, settings.smoothing, dict(log.metadata))
+    theta = ca.SX.sym("theta", 0)
+    states = forward(model, log, np.zeros(0), theta, model.initial_guess(log), settings.degree)
+    problem = _LogProblem(model, theta, settings.degree, settings.noise)
+    inputs = _inputs(model, log)
+    outputs = np.array(problem.output.map(log.time.size)(states, inputs, np.zeros((0, log.time.size))))
+    channels = [c for c in problem.channels if log.has(c)]
+    rms, signals = {}, {"time_s": log.time}
+    for c in channels:
+        model_values = outputs[problem.channels.index(c)]
+        rms[c] = float(np.sqrt(np.mean((model_values - log[c]) ** 2)))
+        signals[f"measured_{c}"] = log[c]
+        signals[f"predicted_{c}"] = model_values
+    return {"rms": {log.name: rms}, "signals": signals, "states": states}

@@ -1,0 +1,234 @@
+"""Logged tests: read and validate the CSV log format (docs/log_format.md), with a JSON sidecar.
+
+A log ``run.csv`` may have a sidecar ``run.json`` with its metadata::
+
+    {"system": "single_spring", "wire_diameter_m": 5e-5, "wire_length_m": 0.05,
+     "stress_Pa": 1e8, "notes": "rig 2, still air"}
+
+Every problem raises :class:`LogError` naming the file, and where it applies the column and
+the line (1-based, the header being line 1). Nothing is guessed: a column in the wrong unit is
+an error, not a conversion.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sma_opt.errors import SmaOptError
+
+#: Quantities of the log format and their SI units (the column is ``quantity_unit[_i]``).
+QUANTITY_UNITS = {
+    "time": "s", "power": "W", "resistance": "ohm", "force": "N", "displacement": "m", "stress": "Pa",
+    "temperature": "K", "tip_x": "m", "tip_y": "m", "bending": "rad",
+}
+#: Dimensionless columns (no unit part).
+PLAIN = ("strain", "x_plus", "x_minus", "segment")
+#: Metadata fields a sidecar may carry, with their checks.
+METADATA_FIELDS = {"system": str, "wire_diameter_m": float, "wire_length_m": float, "stress_Pa": float,
+                   "parameters": str, "notes": str, "source": str, "initial_state": list}
+MIN_SAMPLES = 3
+
+_COLUMN = re.compile(r"^(?P<quantity>[a-z_]+?)(?:_(?P<unit>[A-Za-z]+))?(?:_(?P<wire>\d+))?$")
+
+
+class LogError(SmaOptError, ValueError):
+    """A malformed log or sidecar."""
+
+
+@dataclass(frozen=True)
+class LoggedTest:
+    """A validated log: SI columns by name, and its metadata.
+
+    Attributes
+    ----------
+    path : str
+        Where it came from (for messages and provenance).
+    columns : dict of str -> ndarray
+        Every column, SI, float.
+    metadata : dict
+        Sidecar fields (``system``, ``wire_diameter_m``, ``wire_length_m``, ``stress_Pa``, ...).
+    """
+
+    path: str
+    columns: dict[str, np.ndarray]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.columns["time_s"]
+
+    @property
+    def name(self) -> str:
+        return Path(self.path).stem
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        try:
+            return self.columns[column]
+        except KeyError:
+            raise LogError(f"{self.path}: no column '{column}'; columns: {', '.join(self.columns)}") from None
+
+    def has(self, column: str) -> bool:
+        return column in self.columns
+
+
+def check_column_name(name: str, origin: str) -> None:
+    """Raise LogError unless ``name`` is a column of the log format in SI units."""
+    if name in PLAIN or re.fullmatch(r"(strain|x_plus|x_minus)_\d+", name):
+        return
+    match = _COLUMN.match(name)
+    known = sorted([f"{q}_{u}" for q, u in QUANTITY_UNITS.items()] + list(PLAIN))
+    if match:
+        quantity, unit = match.group("quantity"), match.group("unit")
+        if quantity in QUANTITY_UNITS:
+            if unit == QUANTITY_UNITS[quantity]:
+                return
+            raise LogError(f"{origin}: column '{name}' has unit '{unit}', but sma-opt logs are SI: "
+                           f"use '{quantity}_{QUANTITY_UNITS[quantity]}' (convert the values, do not just rename)")
+    close = difflib.get_close_matches(re.sub(r"_\d+$", "", name), known, n=3, cutoff=0.5)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise LogError(f"{origin}: unknown column '{name}'{hint} (see docs/log_format.md)")
+
+
+def validate_columns(columns: dict[str, np.ndarray], origin: str) -> dict[str, np.ndarray]:
+    """Check names, finiteness, sample count and time; return float arrays."""
+    if "time_s" not in columns:
+        raise LogError(f"{origin}: missing column 'time_s'")
+    out = {}
+    length = None
+    for name, values in columns.items():
+        check_column_name(name, origin)
+        try:
+            array = np.asarray(values, dtype=float)
+        except (TypeError, ValueError):
+            raise LogError(f"{origin}: column '{name}' is not numeric") from None
+        if length is None:
+            length = array.size
+        if array.size != length:
+            raise LogError(f"{origin}: column '{name}' has {array.size} values, 'time_s' has {length}")
+        bad = np.nonzero(~np.isfinite(array))[0]
+        if bad.size:
+            raise LogError(f"{origin}: column '{name}', line {bad[0] + 2}: value {array[bad[0]]} is not a finite number")
+        out[name] = array
+    if length < MIN_SAMPLES:
+        raise LogError(f"{origin}: {length} samples; a log needs at least {MIN_SAMPLES}")
+    steps = np.diff(out["time_s"])
+    if np.any(steps <= 0):
+        row = int(np.nonzero(steps <= 0)[0][0]) + 1
+        raise LogError(f"{origin}: column 'time_s', line {row + 2}: time {out['time_s'][row]} does not increase "
+                       f"(previous {out['time_s'][row - 1]})")
+    return out
+
+
+def validate_metadata(metadata: dict[str, Any], origin: str) -> dict[str, Any]:
+    out = {}
+    for key, value in metadata.items():
+        if key not in METADATA_FIELDS:
+            close = difflib.get_close_matches(key, METADATA_FIELDS, n=2)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise LogError(f"{origin}: unknown metadata field '{key}'{hint}")
+        kind = METADATA_FIELDS[key]
+        if kind is float:
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise LogError(f"{origin}: metadata field '{key}' must be a number, got {value!r}")
+            if key in ("wire_diameter_m", "wire_length_m") and not value > 0:
+                raise LogError(f"{origin}: metadata field '{key}' must be positive (m), got {value}")
+            value = float(value)
+        elif not isinstance(value, kind):
+            raise LogError(f"{origin}: metadata field '{key}' must be a {kind.__name__}, got {value!r}")
+        out[key] = value
+    return out
+
+
+def read_log(path: str | os.PathLike[str]) -> LoggedTest:
+    """Read ``path`` (CSV, log format) and its sidecar ``path.with_suffix('.json')`` if present."""
+    import pandas as pd
+
+    path = Path(path)
+    if not path.is_file():
+        raise LogError(f"log '{path}' does not exist")
+    try:
+        frame = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise LogError(f"{path}: not a CSV log ({exc})") from None
+    columns = {}
+    for name in frame.columns:
+        values = pd.to_numeric(frame[name], errors="coerce").to_numpy(dtype=float)
+        bad = np.nonzero(np.isnan(values) & frame[name].notna().to_numpy())[0]
+        if bad.size:
+            raise LogError(f"{path}: column '{name}', line {bad[0] + 2}: '{frame[name].iloc[bad[0]]}' is not a number")
+        columns[str(name).strip()] = values
+    metadata = {}
+    sidecar = path.with_suffix(".json")
+    if sidecar.is_file():
+        try:
+            metadata = json.loads(sidecar.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise LogError(f"{sidecar}: not valid JSON ({exc})") from None
+        if not isinstance(metadata, dict):
+            raise LogError(f"{sidecar}: the sidecar must be a JSON object")
+        metadata = validate_metadata(metadata, str(sidecar))
+    return LoggedTest(str(path), validate_columns(columns, str(path)), metadata)
+
+
+def write_log(test: LoggedTest, path: str | os.PathLike[str]) -> Path:
+    """Write a log and its sidecar (atomically)."""
+    import pandas as pd
+
+    from sma_opt.atomic import write_json_atomic, write_text_atomic
+
+    path = Path(path)
+    write_text_atomic(pd.DataFrame(test.columns).to_csv(index=False, float_format="%.12g"), path)
+    if test.metadata:
+        write_json_atomic(test.metadata, path.with_suffix(".json"))
+    return path
+
+
+def read_flexinol_constant_stress(path: str | os.PathLike[str], heating_rate_K_per_s: float = 0.1) -> LoggedTest:
+    """Convert a ``filtered_data_*MPa.txt`` file of shared/data/flexinol_constant_stress to a log.
+
+    The file has ``Temperature Strain Stress`` (degrees C, strain referenced to the hot austenite
+    length, MPa) and no time. A quasi-static ramp is assumed: time advances with the temperature
+    path, ``dt = |dT| / heating_rate`` (0.1 K/s by default; the model is rate-insensitive at such
+    rates, see the report), with a floor of 0.1 s per sample where the temperature stalls. The
+    nominal stress (from the file name, else the median of the stress column) goes to the
+    metadata; the measured stress stays a column.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LogError(f"Flexinol data file '{path}' does not exist")
+    if not heating_rate_K_per_s > 0:
+        raise LogError(f"heating_rate_K_per_s must be positive, got {heating_rate_K_per_s}")
+    lines = path.read_text(encoding="utf-8").splitlines()
+    header = lines[0].split()
+    if header != ["Temperature", "Strain", "Stress"]:
+        raise LogError(f"{path}: expected the header 'Temperature Strain Stress', got {' '.join(header)!r}")
+    rows = []
+    for number, line in enumerate(lines[1:], start=2):
+        parts = line.split()
+        if len(parts) != 3:
+            raise LogError(f"{path}: line {number}: expected 3 values, got {len(parts)}")
+        try:
+            rows.append([float(p) for p in parts])
+        except ValueError:
+            raise LogError(f"{path}: line {number}: values {parts} are not numbers") from None
+    data = np.array(rows)
+    temperature = data[:, 0] + 273.15
+    steps = np.maximum(np.abs(np.diff(temperature)) / heating_rate_K_per_s, 0.1)
+    time = np.concatenate([[0.0], np.cumsum(steps)])
+    match = re.search(r"(\d+(?:\.\d+)?)MPa", path.name)
+    nominal = float(match.group(1)) * 1e6 if match else float(np.median(data[:, 2])) * 1e6
+    columns = {"time_s": time, "temperature_K": temperature, "strain": data[:, 1], "stress_Pa": data[:, 2] * 1e6}
+    metadata = {"system": "constant_stress", "stress_Pa": nominal, "wire_diameter_m": None,
+                "source": f"{path.name} (maestrolab/calibrating, data/NiTi_flexinol; see the folder's README)",
+                "notes": f"pseudo-time: quasi-static ramp at {heating_rate_K_per_s:g} K/s"}
+    metadata = {k: v for k, v in metadata.items() if v is not None}
+    return LoggedTest(str(path), validate_columns(columns, str(path)), validate_metadata(metadata, str(path)))

@@ -1,0 +1,156 @@
+"""State-space views of the wire systems for fitting: states, inputs from a log's columns, outputs.
+
+Each model evaluates the wire physics of :mod:`sma_opt.model` with a
+:class:`~sma_opt.parameters.ParameterView`, so the constants being fitted are CasADi symbols.
+
+``constant_stress``
+    A wire in an oven or on a heated stage under a constant stress (the sidecar's
+    ``stress_Pa``), its temperature the input (column ``temperature_K``): states ``x+, x-``,
+    output ``strain`` referred to the hot austenite at the same stress,
+    ``eps_T (x+ - x-) + sigma (B - 1/E_A)`` (0 when hot, as the Flexinol data are).
+``single_spring``
+    The locked single SMA-spring of :class:`sma_opt.systems.SingleSpring`: input ``power_W``,
+    states ``x+, x-, T``, outputs ``resistance_ohm``, ``force_N``, ``displacement_m``. The
+    lock (pre-strain, pre-stress) comes from the sidecar (``initial_state`` and ``stress_Pa``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+
+from sma_opt.errors import SmaOptError
+from sma_opt.model.rates import RateSmoothing
+from sma_opt.model.wire import WireModel
+
+
+class ModelError(SmaOptError, ValueError):
+    """A log that does not fit the chosen model (missing input, metadata)."""
+
+
+@dataclass
+class FitModel:
+    """Base: names, scaling and the symbolic right-hand side and outputs."""
+
+    params: object  # ParameterSet or ParameterView
+    smoothing: RateSmoothing | None
+    metadata: dict
+
+    name: ClassVar[str] = "model"
+    state_names: ClassVar[tuple[str, ...]] = ()
+    input_columns: ClassVar[tuple[str, ...]] = ()
+    output_columns: ClassVar[tuple[str, ...]] = ()
+
+    def wire(self) -> WireModel:
+        return WireModel(self.params, self.smoothing)
+
+    def state_scale(self) -> np.ndarray:
+        return np.ones(len(self.state_names))
+
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def rhs(self, x, u):
+        raise NotImplementedError
+
+    def outputs(self, x, u) -> dict:
+        raise NotImplementedError
+
+    def initial_guess(self, log) -> np.ndarray:
+        raise NotImplementedError
+
+
+class ConstantStressModel(FitModel):
+    name = "constant_stress"
+    state_names = ("x_plus", "x_minus")
+    input_columns = ("temperature_K",)
+    output_columns = ("strain",)
+
+    def _stress(self):
+        if "stress_Pa" not in self.metadata:
+            raise ModelError("the constant_stress model needs 'stress_Pa' in the log's metadata (sidecar)")
+        return float(self.metadata["stress_Pa"])
+
+    def state_bounds(self):
+        # Loose: the dynamics keep the fractions in [0, 1]; bounds at 0 and 1 would sit on the
+        # solution (x- = 0 under tension) and Ipopt's bound push would start it infeasible.
+        return np.full(2, -0.05), np.full(2, 1.05)
+
+    def rhs(self, x, u):
+        wire = self.wire()
+        return ca.vertcat(*wire.phase_rates(x[0], x[1], self._stress(), u[0]))
+
+    def outputs(self, x, u):
+        wire, sigma = self.wire(), self._stress()
+        strain = wire.strain(sigma, x[0], x[1]) - sigma / self.params["modulus_austenite"]
+        return {"strain": strain}
+
+    def initial_guess(self, log) -> np.ndarray:
+        if "initial_state" in self.metadata:
+            return np.asarray(self.metadata["initial_state"], dtype=float)
+        p = getattr(self.params, "base", self.params)  # numeric start values, also when fitting
+        eps0 = float(log["strain"][0])
+        sigma = self._stress()
+        x_plus = (eps0 - sigma * (1 / float(p["modulus_martensite"]) - 1 / float(p["modulus_austenite"]))) / float(p["transformation_strain"])
+        return np.array([min(max(x_plus, 0.0), 1.0), 0.0])
+
+
+class SingleSpringModel(FitModel):
+    name = "single_spring"
+    state_names = ("x_plus", "x_minus", "temperature")
+    input_columns = ("power_W",)
+    output_columns = ("resistance_ohm", "force_N", "displacement_m")
+
+    def state_scale(self):
+        return np.array([1.0, 1.0, 100.0])
+
+    def state_bounds(self):
+        return np.array([-0.05, -0.05, 150.0]), np.array([1.05, 1.05, 1500.0])
+
+    def _lock(self) -> tuple[float, list[float]]:
+        """Pre-stress (Pa) and the state at locking, from the sidecar."""
+        if "stress_Pa" not in self.metadata or "initial_state" not in self.metadata:
+            raise ModelError("the single_spring model needs the lock in the metadata: 'stress_Pa' (pre-stress) and "
+                             "'initial_state' [x+, x-, T] at locking")
+        return float(self.metadata["stress_Pa"]), [float(v) for v in self.metadata["initial_state"]]
+
+    def _system(self):
+        from sma_opt.systems import SingleSpring
+
+        return SingleSpring(self.params, self.smoothing)
+
+    def _stress(self, x):
+        """Wire stress and strain of the locked spring system (the closed form of SingleSpring)."""
+        system = self._system()
+        sigma_p, x0 = self._lock()
+        lock = [system.wire.strain(sigma_p, x0[0], x0[1]), sigma_p]
+        (sigma,) = system.stresses(x, "coupled", 0.0, lock)
+        (eps,) = system.strains(x, [sigma])
+        return sigma, eps
+
+    def rhs(self, x, u):
+        sigma, _ = self._stress(x)
+        return self.wire().rhs_at_stress(x, sigma, u[0])
+
+    def outputs(self, x, u):
+        sigma, eps = self._stress(x)
+        system = self._system()
+        return {"resistance_ohm": system.wire.resistance(x[2], x[0], x[1], sigma),
+                "force_N": sigma * system.cross_section,
+                "displacement_m": system.displacement([eps], [sigma])}
+
+    def initial_guess(self, log) -> np.ndarray:
+        return np.asarray(self._lock()[1], dtype=float)
+
+
+MODELS: dict[str, type[FitModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel)}
+
+
+def model_class(name: str) -> type[FitModel]:
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise ModelError(f"unknown fit system '{name}'; available: {', '.join(MODELS)}") from None
