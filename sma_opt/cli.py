@@ -127,6 +127,89 @@ def design(problem: str, json_path: str | None, report_dir: str, starts: int) ->
         click.echo(f"wrote {json_path}")
 
 
+def _read_logs(paths: tuple[str, ...], every: int):
+    from sma_opt.identify.logs import read_flexinol_constant_stress, read_log
+
+    logs = []
+    for path in paths:
+        reader = read_flexinol_constant_stress if path.endswith(".txt") else read_log
+        log = _or_exit(reader, path)
+        logs.append(_or_exit(log.every, every) if every > 1 else log)
+    return logs
+
+
+@main.command("fit")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--system", required=True, help="Fit model: constant_stress or single_spring.")
+@click.option("--params", "params_name", required=True, help="Start parameter set (built-in name or .json).")
+@click.option("--fit", "fit_names", required=True, help="Comma-separated constants to fit, e.g. hysteresis_width,transformation_strain.")
+@click.option("--bounds", "bounds_text", default="", help="name=lo:hi,... in SI (default: start/4 to start*4).")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Fitted parameter set (.json).")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False), help="Folder for the fit report and figures.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="JSON summary: parameters (value, stderr), rms.")
+@click.option("--every", type=click.IntRange(1, 1000), default=1, show_default=True, help="Use every N-th sample of each log.")
+@click.option("--broadening", default="", help="Continuation factors on the front width, e.g. 16,4 (default none).")
+def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening) -> None:
+    """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files)."""
+    from sma_opt.atomic import write_json_atomic
+    from sma_opt.identify.fit import FitSettings, fit
+    from sma_opt.parameters import load_parameters
+
+    start = _or_exit(load_parameters, params_name)
+    names = [n.strip() for n in fit_names.split(",") if n.strip()]
+    bounds = {}
+    for item in filter(None, (b.strip() for b in bounds_text.split(","))):
+        try:
+            name, span = item.split("=")
+            lo, hi = (float(v) for v in span.split(":"))
+        except ValueError:
+            raise click.BadParameter(f"'{item}' is not name=lo:hi", param_hint="--bounds") from None
+        bounds[name] = (lo, hi)
+    factors = tuple(float(f) for f in broadening.split(",") if f.strip())
+    settings = FitSettings(progress=True, broadening=factors)
+    result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)
+    result.parameters.save(out_path)
+    for name in names:
+        click.echo(f"  {name:28s} {result.values[name]:.6g} +/- {result.stderr[name]:.3g}")
+    for name, channels in result.rms.items():
+        click.echo(f"  rms {name}: " + ", ".join(f"{c} {v:.4g}" for c, v in channels.items()))
+    for warning in result.warnings:
+        click.echo(f"  warning: {warning}")
+    click.echo(f"wrote {out_path}")
+    if json_path:
+        write_json_atomic(result.summary(), json_path)
+    if report_dir:
+        from sma_opt.identify.report import fit_report
+
+        click.echo(f"report: {fit_report(result, report_dir)}")
+
+
+@main.command("predict")
+@click.argument("log", type=click.Path(exists=True, dir_okay=False))
+@click.option("--system", required=True, help="Model: constant_stress or single_spring.")
+@click.option("--params", "params_name", required=True, help="Parameter set (built-in name or .json).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="JSON with rms per channel.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Figure of measured against predicted.")
+@click.option("--every", type=click.IntRange(1, 1000), default=1, show_default=True, help="Use every N-th sample.")
+def predict_command(log, system, params_name, json_path, plot_path, every) -> None:
+    """Run a parameter set on a log's inputs and report the residuals per channel."""
+    from sma_opt.atomic import write_json_atomic
+    from sma_opt.identify.fit import predict
+    from sma_opt.parameters import load_parameters
+
+    params = _or_exit(load_parameters, params_name)
+    (test,) = _read_logs((log,), every)
+    result = _or_exit(predict, test, system, params)
+    for name, channels in result["rms"].items():
+        click.echo(f"rms {name}: " + ", ".join(f"{c} {v:.4g}" for c, v in channels.items()))
+    if json_path:
+        write_json_atomic({"rms": result["rms"], "parameters": params.name, "log": log}, json_path)
+    if plot_path:
+        from sma_opt.identify.report import plot_signals
+
+        plot_signals({test.name: result["signals"]}, plot_path, "predicted")
+
+
 @main.command("bench")
 @click.argument("name")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")

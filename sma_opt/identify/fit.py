@@ -61,6 +61,8 @@ class FitSettings:
     max_iter, tol : Ipopt settings.
     progress : bool
         Show a progress bar of Ipopt's iterations.
+    broadening : tuple of float
+        Continuation factors on the front width (see :func:`fit`); empty: none.
     """
 
     degree: int = 3
@@ -70,6 +72,7 @@ class FitSettings:
     max_iter: int = 300
     tol: float = 1e-9
     progress: bool = False
+    broadening: tuple[float, ...] = ()
 
 
 def _collocation(degree: int):
@@ -189,8 +192,29 @@ def _default_bounds(name: str, start: float) -> tuple[float, float]:
 
 def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
         bounds: dict[str, tuple[float, float]] | None = None, settings: FitSettings | None = None) -> FitResult:
-    """Fit the constants ``names`` (keys of ``start``) to ``logs`` with the ``system`` model."""
+    """Fit the constants ``names`` (keys of ``start``) to ``logs`` with the ``system`` model.
+
+    With ``settings.broadening`` (e.g. ``(16, 4)``) the fit first runs on models whose transformation
+    fronts are broadened (the activation volume divided by each factor, widening the fronts by its
+    square root), each stage starting from the previous result: a continuation that keeps the
+    gradients informative when the model's sharp fronts fall between samples. The last stage
+    always uses the model as given.
+    """
     settings = settings or FitSettings()
+    current = start
+    for factor in settings.broadening:
+        if "activation_volume" in names:
+            break  # the fit moves the front width itself
+        broadened = current.with_values(source="broadened for continuation",
+                                        activation_volume=current["activation_volume"] / factor)
+        staged = _fit_once(logs, system, broadened, names, bounds, settings)
+        current = start.with_values(source="continuation", **staged.values)
+    return _fit_once(logs, system, current, names, bounds, settings, original_start=start)
+
+
+def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
+              bounds: dict[str, tuple[float, float]] | None, settings: FitSettings,
+              original_start: ParameterSet | None = None) -> FitResult:
     if not logs:
         raise FitError("fit needs at least one log")
     if not names:
@@ -309,7 +333,7 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
                          **{f"fitted_{c}": block["measured"][i] + errors[i] for i, c in enumerate(block["channels"])}}
         for c in block["missing"]:
             warnings.append(f"{name}: channel '{c}' is not in the log and was not fitted")
-    fitted = _fitted_set(start, values, stderr, logs, rms)
+    fitted = _fitted_set(original_start or start, values, stderr, logs, rms)
     return FitResult(fitted, list(names), values, stderr, correlation, rms, warnings, stats["return_status"],
                      int(stats["iter_count"]), float(solution["f"]), elapsed, signals)
 
@@ -337,16 +361,15 @@ def _uncertainty(w, residual, g, z_param, per_log, w_opt, names, scales, setting
 
     n_param = len(names)
     # Free "parameters" of the uncertainty: the constants and, if fitted, the initial states.
-    q_index = list(range(n_param))
+    q_index, fixed_index = list(range(n_param)), []
     offset = n_param
     for block in per_log:
         ns, n, d = block["problem"].ns, block["n"], block["problem"].degree
-        if settings.fit_initial_state:
-            q_index += list(range(offset, offset + ns))
+        (q_index if settings.fit_initial_state else fixed_index).extend(range(offset, offset + ns))
         offset += ns * n + ns * (d - 1) * (n - 1)
     q_index = np.array(q_index)
     all_index = np.arange(w.numel())
-    s_index = np.setdiff1d(all_index, q_index)
+    s_index = np.setdiff1d(all_index, np.concatenate([q_index, np.array(fixed_index, dtype=int)]))
     jac_g = ca.Function("jac_g", [w], [ca.jacobian(g, w)])
     jac_r = ca.Function("jac_r", [w], [ca.jacobian(residual, w)])
     G = sp.csc_matrix(jac_g(w_opt).sparse())

@@ -79,6 +79,17 @@ class LoggedTest:
     def has(self, column: str) -> bool:
         return column in self.columns
 
+    def every(self, step: int) -> LoggedTest:
+        """Every ``step``-th sample (the last one kept), for fitting long quasi-static logs faster."""
+        if step < 1:
+            raise LogError(f"{self.path}: step must be a positive integer, got {step}")
+        index = np.arange(0, self.time.size, step)
+        if index[-1] != self.time.size - 1:
+            index = np.append(index, self.time.size - 1)
+        if index.size < MIN_SAMPLES:
+            raise LogError(f"{self.path}: every {step}th sample leaves {index.size}; a log needs {MIN_SAMPLES}")
+        return LoggedTest(self.path, {k: v[index] for k, v in self.columns.items()}, dict(self.metadata))
+
 
 def check_column_name(name: str, origin: str) -> None:
     """Raise LogError unless ``name`` is a column of the log format in SI units."""
