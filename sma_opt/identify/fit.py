@@ -266,8 +266,10 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
         ubw += list(sample_hi.ravel(order="F"))
         guess += list((trajectory / scale[:, None]).ravel(order="F"))
         inner_guess = interior / np.tile(scale, d - 1)[:, None]
-        lbw += list(np.tile(np.tile(lo_x / scale, d - 1)[:, None], n - 1).ravel(order="F"))
-        ubw += list(np.tile(np.tile(hi_x / scale, d - 1)[:, None], n - 1).ravel(order="F"))
+        # Interior Radau stages of a stiff step may overshoot [0, 1] (only the step's end value is
+        # L-stable), so they are left unbounded.
+        lbw += [-ca.inf] * (ns * (d - 1) * (n - 1))
+        ubw += [ca.inf] * (ns * (d - 1) * (n - 1))
         guess += list(inner_guess.ravel(order="F"))
         xs = x_samples * np.tile(scale[:, None], (1, n))
         xi = x_inner * np.tile(np.tile(scale, d - 1)[:, None], (1, n - 1))

@@ -1,0 +1,80 @@
+"""The fitting machinery on synthetic constant-stress logs made by the fit's own discretisation.
+
+Scope (see the notes on issue 5): these tests check the pipeline (collocation, Ipopt, uncertainty,
+fitted set) on constants that shape the signal smoothly. Constants that move the model's sharp
+transformation fronts (sigma_AL, the slope, the hysteresis width) need densely sampled logs and
+continuation; their recovery is not yet tested here.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from sma_opt.identify.fit import FitError, FitSettings, _LogProblem, fit, forward, predict
+from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.models import ConstantStressModel
+from sma_opt.parameters import load_parameters
+
+TRUTH = load_parameters("furst2012_tensile_100um")
+
+
+def synthetic(stress: float, samples: int = 41, noise: float = 0.0, seed: int = 0) -> LoggedTest:
+    """A heating-cooling ramp 300 -> 420 -> 300 K at constant stress, strain from the fit's own model."""
+    temperature = np.concatenate([np.linspace(300, 420, samples // 2 + 1), np.linspace(420, 300, samples // 2 + 1)[1:]])
+    time = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(temperature)) / 0.1)])
+    metadata = {"system": "constant_stress", "stress_Pa": stress, "initial_state": [1.0, 0.0]}
+    log = LoggedTest(f"synthetic_{stress / 1e6:.0f}MPa.csv", {"time_s": time, "temperature_K": temperature,
+                                                              "strain": np.zeros_like(time)}, metadata)
+    settings = FitSettings()
+    model = ConstantStressModel(TRUTH, settings.smoothing, metadata)
+    theta = ca.SX.sym("theta", 0)
+    states = forward(model, log, np.zeros(0), theta, np.array([1.0, 0.0]))
+    problem = _LogProblem(model, theta, settings.degree, {})
+    strain = np.array(problem.output.map(time.size)(states, temperature[None, :], np.zeros((0, time.size)))).ravel()
+    strain += np.random.default_rng(seed).normal(0.0, noise, strain.size)
+    return LoggedTest(log.path, dict(log.columns, strain=strain), metadata)
+
+
+def test_predict_reproduces_its_own_synthetic_log():
+    log = synthetic(150e6)
+    result = predict(log, "constant_stress", TRUTH)
+    assert result["rms"][log.name]["strain"] < 1e-12
+    assert log["strain"].max() > 0.03  # the ramp transforms the wire
+
+
+def test_noise_free_recovery_of_transformation_strain():
+    logs = [synthetic(100e6), synthetic(150e6)]
+    start = TRUTH.with_values(transformation_strain=TRUTH["transformation_strain"] * 0.7)
+    result = fit(logs, "constant_stress", start, ["transformation_strain"], settings=FitSettings(fit_initial_state=False))
+    assert result.values["transformation_strain"] == pytest.approx(TRUTH["transformation_strain"], rel=1e-4)
+    assert max(r["strain"] for r in result.rms.values()) < 1e-7
+    fitted = result.parameters
+    assert fitted["transformation_strain"] == result.values["transformation_strain"]
+    assert fitted.provenance["fitted"] == ["transformation_strain"] and len(fitted.provenance["logs"]) == 2
+
+
+def test_noisy_recovery_lies_within_three_standard_errors():
+    noise = 1e-4
+    logs = [synthetic(100e6, noise=noise, seed=1), synthetic(150e6, noise=noise, seed=2)]
+    start = TRUTH.with_values(transformation_strain=TRUTH["transformation_strain"] * 1.3)
+    result = fit(logs, "constant_stress", start, ["transformation_strain"],
+                 settings=FitSettings(fit_initial_state=False, noise={"strain": noise}))
+    error = abs(result.values["transformation_strain"] - TRUTH["transformation_strain"])
+    assert 0 < result.stderr["transformation_strain"] < 0.01 * TRUTH["transformation_strain"]
+    assert error < 3 * result.stderr["transformation_strain"]
+    assert 0.5 * noise < result.rms[logs[0].name]["strain"] < 2 * noise  # residuals at the noise level
+
+
+def test_fit_input_errors():
+    log = synthetic(150e6, samples=11)
+    with pytest.raises(KeyError, match="transformation_strian"):
+        fit([log], "constant_stress", TRUTH, ["transformation_strian"])
+    with pytest.raises(FitError, match="outside its bounds"):
+        fit([log], "constant_stress", TRUTH, ["transformation_strain"], bounds={"transformation_strain": (0.05, 0.06)})
+    with pytest.raises(FitError, match="at least one log"):
+        fit([], "constant_stress", TRUTH, ["transformation_strain"])
+    bad = LoggedTest("no_stress.csv", dict(log.columns), {"system": "constant_stress"})
+    with pytest.raises(Exception, match="stress_Pa"):
+        predict(bad, "constant_stress", TRUTH)
