@@ -1,0 +1,107 @@
+"""Fit the constant-stress Flexinol data (shared/data/flexinol_constant_stress): regenerates reports/identify/flexinol/.
+
+The three thermal cycles at 50, 100 and 150 MPa are fitted together with the ``constant_stress``
+model, starting from ``furst2012_tensile_100um``. A coarse grid over the two transformation
+temperatures (sigma_AL and the hysteresis width) picks the start, then Ipopt fits the
+transformation-stress line, its slope, the hysteresis width, the transformation strain and the
+activation volume (the front width: the polycrystal transforms over tens of kelvin, the single
+crystal over one). Every 4th sample is used (quasi-static data, 0.9 K apart).
+
+How to check the fitted set on a stress level it has not seen: ``sma-opt predict`` on a fourth
+test (e.g. 200 MPa, same rig and ramp) and compare the RMS strain residual with the fit's; the
+report does the leave-one-out version of that with the three levels available.
+
+Run: ``python problems/flexinol_fit.py`` (a few minutes).
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from sma_opt.atomic import write_json_atomic, write_text_atomic
+from sma_opt.identify.fit import FitError, FitSettings, fit, predict
+from sma_opt.identify.logs import read_flexinol_constant_stress
+from sma_opt.identify.report import plot_signals
+from sma_opt.parameters import load_parameters
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "flexinol_constant_stress"
+REPORT_DIR = Path(__file__).resolve().parents[1] / "reports" / "identify" / "flexinol"
+STRESSES = (50, 100, 150)
+NAMES = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",
+         "activation_volume"]
+EVERY = 4
+
+
+def logs_for(stresses):
+    return [read_flexinol_constant_stress(DATA / f"filtered_data_{s}MPa.txt").every(EVERY) for s in stresses]
+
+
+def grid_start(logs, start):
+    """The (sigma_AL, Delta sigma) pair of a coarse grid with the smallest summed RMS strain."""
+    best, best_rms = start, np.inf
+    for sigma_low, width in itertools.product(np.linspace(20e6, 200e6, 7), np.linspace(60e6, 300e6, 7)):
+        trial = start.with_values(transformation_stress_low=sigma_low, hysteresis_width=width)
+        try:
+            rms = sum(predict(log, "constant_stress", trial)["rms"][log.name]["strain"] for log in logs)
+        except FitError:
+            continue
+        if rms < best_rms:
+            best, best_rms = trial, rms
+    return best, best_rms
+
+
+def main() -> int:
+    REPORT_DIR.mkdir(parents=True, exist_ok=True)
+    base = load_parameters("furst2012_tensile_100um")
+    logs = logs_for(STRESSES)
+    start, start_rms = grid_start(logs, base)
+    result = fit(logs, "constant_stress", start, NAMES, settings=FitSettings(max_iter=400))
+    result.parameters.save(REPORT_DIR / "flexinol_fitted.json")
+    write_json_atomic({**result.summary(), "grid_start": {n: start[n] for n in ("transformation_stress_low", "hysteresis_width")},
+                       "grid_start_rms_sum": start_rms}, REPORT_DIR / "fit.json")
+    plot_signals(result.signals, REPORT_DIR / "fit.png")
+
+    # Leave one stress level out: fit on two, predict the third.
+    held_out = {}
+    for left in STRESSES:
+        train = logs_for([s for s in STRESSES if s != left])
+        try:
+            partial = fit(train, "constant_stress", start, NAMES, settings=FitSettings(max_iter=400))
+            test = logs_for([left])[0]
+            held_out[left] = {"fit_rms": partial.rms, "predicted_rms": predict(test, "constant_stress", partial.parameters)["rms"]}
+        except FitError as exc:
+            held_out[left] = {"error": str(exc)}
+    write_json_atomic(held_out, REPORT_DIR / "leave_one_out.json")
+
+    rows = ["| constant | fitted | standard error | furst2012_tensile_100um | furst2012_opposing | furst2012_single_spring |",
+            "|---|---|---|---|---|---|"]
+    sets = [load_parameters(n) for n in ("furst2012_tensile_100um", "furst2012_opposing", "furst2012_single_spring")]
+    for name in NAMES:
+        rows.append(f"| {name} | {result.values[name]:.5g} | {result.stderr[name]:.3g} | " + " | ".join(f"{s[name]:.4g}" for s in sets) + " |")
+    lines = ["# Flexinol constant-stress data: fitted constants", "",
+             "Data: shared/data/flexinol_constant_stress (50, 100, 150 MPa thermal cycles, every 4th sample). Model: "
+             "`constant_stress` (single crystal, smoothed rates). Start: grid over sigma_AL and the hysteresis width, then "
+             f"Ipopt ({result.status}, {result.iterations} iterations, {result.solve_time_s:.0f} s). Regenerate with "
+             "`python problems/flexinol_fit.py`.", "", *rows, "",
+             "RMS strain residual per test: " + ", ".join(f"{k}: {v['strain']:.3g}" for k, v in result.rms.items()), "",
+             "Leave-one-out (fit two stress levels, predict the third):", ""]
+    for left, info in held_out.items():
+        if "error" in info:
+            lines.append(f"- {left} MPa held out: fit failed ({info['error']})")
+        else:
+            predicted = next(iter(info["predicted_rms"].values()))["strain"]
+            lines.append(f"- {left} MPa held out: predicted RMS strain {predicted:.3g}")
+    if result.warnings:
+        lines += ["", "Warnings:", ""] + [f"- {w}" for w in result.warnings]
+    lines += ["", "![measured and fitted strain](fit.png)", ""]
+    write_text_atomic("\n".join(lines), REPORT_DIR / "README.md")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
