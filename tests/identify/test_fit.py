@@ -78,3 +78,32 @@ def test_fit_input_errors():
     bad = LoggedTest("no_stress.csv", dict(log.columns), {"system": "constant_stress"})
     with pytest.raises(Exception, match="stress_Pa"):
         predict(bad, "constant_stress", TRUTH)
+
+
+def test_cli_fit_and_predict(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from sma_opt.cli import main
+    from sma_opt.identify.logs import write_log
+
+    paths = []
+    for stress in (100e6, 150e6):
+        log = synthetic(stress)
+        paths.append(str(write_log(log, tmp_path / f"syn_{stress / 1e6:.0f}.csv")))
+    start = TRUTH.with_values(transformation_strain=0.03)
+    start_path = start.save(tmp_path / "start.json")
+    out, summary = tmp_path / "fitted.json", tmp_path / "fit.json"
+    result = CliRunner().invoke(main, ["fit", *paths, "--system", "constant_stress", "--params", str(start_path),
+                                       "--fit", "transformation_strain", "--out", str(out), "--json", str(summary),
+                                       "--report", str(tmp_path / "report")])
+    assert result.exit_code == 0, result.output
+    data = json.loads(summary.read_text())
+    assert abs(data["parameters"]["transformation_strain"]["value"] - 0.042) < 1e-6
+    assert set(data["rms"]) == {"syn_100", "syn_150"}
+    assert (tmp_path / "report" / "fit.png").exists()
+    result = CliRunner().invoke(main, ["predict", paths[0], "--system", "constant_stress", "--params", str(out),
+                                       "--json", str(tmp_path / "p.json"), "--plot", str(tmp_path / "p.png")])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "p.json").read_text())["rms"]["syn_100"]["strain"] < 1e-7
