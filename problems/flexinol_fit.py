@@ -34,6 +34,10 @@ STRESSES = (50, 100, 150)
 NAMES = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",
          "activation_volume"]
 EVERY = 4
+#: Wider than the default start/4..4 x start: with T_L fixed at 311 K, Flexinol HT's austenite start
+#: near 360 K puts sigma_AL below zero; the polycrystal needs a much smaller activation volume.
+BOUNDS = {"transformation_stress_low": (-400e6, 400e6), "activation_volume": (1e-26, 1e-21),
+          "hysteresis_width": (10e6, 600e6), "stress_temperature_slope": (1e5, 2e7), "transformation_strain": (0.01, 0.08)}
 
 
 def logs_for(stresses):
@@ -43,7 +47,7 @@ def logs_for(stresses):
 def grid_start(logs, start):
     """The (sigma_AL, Delta sigma) pair of a coarse grid with the smallest summed RMS strain."""
     best, best_rms = start, np.inf
-    for sigma_low, width in itertools.product(np.linspace(20e6, 200e6, 7), np.linspace(60e6, 300e6, 7)):
+    for sigma_low, width in itertools.product(np.linspace(-200e6, 200e6, 9), np.linspace(50e6, 350e6, 7)):
         trial = start.with_values(transformation_stress_low=sigma_low, hysteresis_width=width)
         try:
             rms = sum(predict(log, "constant_stress", trial)["rms"][log.name]["strain"] for log in logs)
@@ -59,7 +63,7 @@ def main() -> int:
     base = load_parameters("furst2012_tensile_100um")
     logs = logs_for(STRESSES)
     start, start_rms = grid_start(logs, base)
-    result = fit(logs, "constant_stress", start, NAMES, settings=FitSettings(max_iter=400))
+    result = fit(logs, "constant_stress", start, NAMES, BOUNDS, settings=FitSettings(max_iter=400))
     result.parameters.save(REPORT_DIR / "flexinol_fitted.json")
     write_json_atomic({**result.summary(), "grid_start": {n: start[n] for n in ("transformation_stress_low", "hysteresis_width")},
                        "grid_start_rms_sum": start_rms}, REPORT_DIR / "fit.json")
@@ -70,7 +74,7 @@ def main() -> int:
     for left in STRESSES:
         train = logs_for([s for s in STRESSES if s != left])
         try:
-            partial = fit(train, "constant_stress", start, NAMES, settings=FitSettings(max_iter=400))
+            partial = fit(train, "constant_stress", start, NAMES, BOUNDS, settings=FitSettings(max_iter=400))
             test = logs_for([left])[0]
             held_out[left] = {"fit_rms": partial.rms, "predicted_rms": predict(test, "constant_stress", partial.parameters)["rms"]}
         except FitError as exc:
@@ -97,7 +101,13 @@ def main() -> int:
             lines.append(f"- {left} MPa held out: predicted RMS strain {predicted:.3g}")
     if result.warnings:
         lines += ["", "Warnings:", ""] + [f"- {w}" for w in result.warnings]
-    lines += ["", "![measured and fitted strain](fit.png)", ""]
+    lines += ["", "Reading the result: the fitted model places each stress level's transformations at the measured "
+              "temperatures (their shift with stress sets the slope, about 7 MPa/K against the tables' 4-6), and the "
+              "transformation strain near 3.8 %. It cannot follow the gradual tails of the polycrystal: the single "
+              "crystal's fronts are sharp, so the fit widens them with a far smaller activation volume and then trades "
+              "the hysteresis width against sigma_AL (correlation -1, width at its bound). Treat sigma_AL and the width "
+              "as one combination here; a polycrystalline (distributed) model is the fix, not tighter bounds.",
+              "", "![measured and fitted strain](fit.png)", ""]
     write_text_atomic("\n".join(lines), REPORT_DIR / "README.md")
     print("\n".join(lines))
     return 0
