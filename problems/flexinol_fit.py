@@ -28,7 +28,8 @@ from sma_opt.identify.logs import read_flexinol_constant_stress
 from sma_opt.identify.report import plot_signals
 from sma_opt.parameters import load_parameters
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "flexinol_constant_stress"
+DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in Path(__file__).resolve().parents
+             if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), Path("shared/data/flexinol_constant_stress"))
 REPORT_DIR = Path(__file__).resolve().parents[1] / "reports" / "identify" / "flexinol"
 STRESSES = (50, 100, 150)
 NAMES = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",

@@ -10,7 +10,17 @@ import pytest
 
 from sma_opt.identify.logs import LoggedTest, LogError, read_flexinol_constant_stress, read_log, write_log
 
-DATA = Path(__file__).resolve().parents[3] / "shared" / "data" / "flexinol_constant_stress"
+
+def _find_data() -> Path | None:
+    """shared/ sits beside the repository (also in CI); look upwards for it."""
+    for parent in Path(__file__).resolve().parents:
+        candidate = parent / "shared" / "data" / "flexinol_constant_stress"
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
+DATA = _find_data()
 
 
 def _write(tmp_path, text: str, sidecar: dict | None = None, name: str = "run.csv") -> Path:
@@ -68,6 +78,7 @@ def test_missing_file(tmp_path):
         read_log(tmp_path / "absent.csv")
 
 
+@pytest.mark.skipif(DATA is None, reason="shared/data/flexinol_constant_stress is not beside the repository")
 def test_flexinol_files_convert():
     for stress in (50, 100, 150):
         log = read_flexinol_constant_stress(DATA / f"filtered_data_{stress}MPa.txt")
