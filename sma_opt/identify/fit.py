@@ -63,6 +63,11 @@ class FitSettings:
         Show a progress bar of Ipopt's iterations.
     broadening : tuple of float
         Continuation factors on the front width (see :func:`fit`); empty: none.
+    global_samples, global_starts, seed : int
+        With ``global_samples > 0``: evaluate the cost at that many Sobol points inside the
+        bounds (forward simulations only) and run the local fit from the ``global_starts`` best;
+        the best converged fit wins. The sharp transformation fronts of the single-crystal model
+        make the cost landscape rough far from the optimum; this finds its basin.
     """
 
     degree: int = 3
@@ -73,6 +78,9 @@ class FitSettings:
     tol: float = 1e-9
     progress: bool = False
     broadening: tuple[float, ...] = ()
+    global_samples: int = 0
+    global_starts: int = 3
+    seed: int = 0
 
 
 def _collocation(degree: int):
@@ -201,6 +209,8 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
     always uses the model as given.
     """
     settings = settings or FitSettings()
+    if settings.global_samples > 0:
+        return _fit_global(logs, system, start, names, bounds, settings)
     current = start
     for factor in settings.broadening:
         if "activation_volume" in names:
@@ -210,6 +220,46 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
         staged = _fit_once(logs, system, broadened, names, bounds, settings)
         current = start.with_values(source="continuation", **staged.values)
     return _fit_once(logs, system, current, names, bounds, settings, original_start=start)
+
+
+def _fit_global(logs, system, start, names, bounds, settings) -> FitResult:
+    """Sobol screening of the bounds by forward simulation, then local fits from the best points."""
+    from dataclasses import replace
+
+    from scipy.stats import qmc
+
+    bounds = dict(bounds or {})
+    spans = [bounds.get(n, _default_bounds(n, start[n])) for n in names]
+    sampler = qmc.Sobol(len(names), seed=settings.seed)
+    points = qmc.scale(sampler.random(settings.global_samples), [lo for lo, _ in spans], [hi for _, hi in spans])
+    scored = []
+    for point in points:
+        trial = start.with_values(source="global screening", **dict(zip(names, map(float, point))))
+        try:
+            cost = 0.0
+            for log in logs:
+                result = predict(log, system, trial, settings)
+                for channel, rms in result["rms"][log.name].items():
+                    cost += log.time.size * (rms / settings.noise.get(channel, 1.0)) ** 2
+            scored.append((cost, trial))
+        except FitError:
+            continue
+    if not scored:
+        raise FitError("no screening point could be simulated; check the bounds")
+    scored.sort(key=lambda item: item[0])
+    local = replace(settings, global_samples=0)
+    best, failures = None, []
+    for _, trial in scored[: settings.global_starts]:
+        try:
+            result = _fit_once(logs, system, trial, names, bounds, local, original_start=start)
+        except FitError as exc:
+            failures.append(str(exc))
+            continue
+        if best is None or result.cost < best.cost:
+            best = result
+    if best is None:
+        raise FitError("no local fit from the screened starts converged: " + "; ".join(failures))
+    return best
 
 
 def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],

@@ -107,3 +107,13 @@ def test_cli_fit_and_predict(tmp_path):
                                        "--json", str(tmp_path / "p.json"), "--plot", str(tmp_path / "p.png")])
     assert result.exit_code == 0, result.output
     assert json.loads((tmp_path / "p.json").read_text())["rms"]["syn_100"]["strain"] < 1e-7
+
+
+def test_global_screening_then_local_fit():
+    logs = [synthetic(150e6, samples=31)]
+    start = TRUTH.with_values(transformation_strain=0.02)
+    result = fit(logs, "constant_stress", start, ["transformation_strain"],
+                 bounds={"transformation_strain": (0.01, 0.08)},
+                 settings=FitSettings(fit_initial_state=False, global_samples=8, global_starts=2))
+    assert result.values["transformation_strain"] == pytest.approx(TRUTH["transformation_strain"], rel=1e-6)
+    assert result.parameters.entry("transformation_strain").note.startswith("start 0.02")  # provenance: the user's start
