@@ -117,3 +117,38 @@ def test_global_screening_then_local_fit():
                  settings=FitSettings(fit_initial_state=False, global_samples=8, global_starts=2))
     assert result.values["transformation_strain"] == pytest.approx(TRUTH["transformation_strain"], rel=1e-6)
     assert result.parameters.entry("transformation_strain").note.startswith("start 0.02")  # provenance: the user's start
+
+
+def test_single_spring_fit_model_agrees_with_the_simulator():
+    """The fit's single_spring model (Radau IIA per sample) against simulate() (CVODES) on the same locked run.
+
+    Both discretisations of the same equations must agree to well under 1 % of the stroke at
+    the sample rates of a real log (measured: 0.15 % RMS at 10 and at 40 Hz).
+    """
+    from sma_opt.identify.models import SingleSpringModel
+    from sma_opt.protocols import PreStress, Protocol, TrianglePower
+    from sma_opt.simulate import SimulationSettings, simulate
+    from sma_opt.systems import SingleSpring
+
+    params = load_parameters("furst2012_single_spring")
+    settings = FitSettings()
+    system = SingleSpring(params, settings.smoothing)
+    run = simulate(system, None, Protocol((PreStress(150e6, 0.01), TrianglePower(0.43, 0.1, 2))),
+                   initial_state=[1.0, 0.0, 295.0], settings=SimulationSettings(sample_rate_hz=200.0, rtol=1e-9)).to_dataframe()
+    locked = run[run.segment == 1]
+    metadata = {"system": "single_spring", "stress_Pa": 150e6, "initial_state": [1.0, 0.0, 295.0]}
+    errors = []
+    for rate in (10.0, 40.0):
+        time = np.arange(0.0, 20.0 + 1e-9, 1.0 / rate)
+        phase = (0.1 * time) % 1.0
+        power = 0.43 * np.where(phase < 0.5, 2 * phase, 2 - 2 * phase)
+        log = LoggedTest("spring.csv", {"time_s": time, "power_W": power}, metadata)
+        model = SingleSpringModel(params, settings.smoothing, metadata)
+        theta = ca.SX.sym("theta", 0)
+        states = forward(model, log, np.zeros(0), theta, np.array([1.0, 0.0, 295.0]))
+        problem = _LogProblem(model, theta, settings.degree, {})
+        outputs = np.array(problem.output.map(time.size)(states, power[None, :], np.zeros((0, time.size))))
+        displacement = outputs[problem.channels.index("displacement_m")]
+        reference = np.interp(time, locked.time_s - locked.time_s.iloc[0], locked.displacement_m)
+        errors.append(np.sqrt(np.mean((displacement - reference) ** 2)) / np.ptp(reference))
+    assert max(errors) < 0.005  # RMS under 0.5 % of the stroke
