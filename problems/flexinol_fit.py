@@ -1,8 +1,9 @@
 """Fit the constant-stress Flexinol data (shared/data/flexinol_constant_stress): regenerates reports/identify/flexinol/.
 
 The three thermal cycles at 50, 100 and 150 MPa are fitted together with the ``constant_stress``
-model, starting from ``furst2012_tensile_100um``. A coarse grid over the two transformation
-temperatures (sigma_AL and the hysteresis width) picks the start, then Ipopt fits the
+model, starting from ``furst2012_tensile_100um`` with the transformation line, its slope, the
+hysteresis width and eps_T estimated from the logs' mid-stroke temperatures
+(:mod:`sma_opt.identify.initial`); then Ipopt fits the
 transformation-stress line, its slope, the hysteresis width, the transformation strain and the
 activation volume (the front width: the polycrystal transforms over tens of kelvin, the single
 crystal over one). Every 4th sample is used (quasi-static data, 0.9 K apart).
@@ -16,7 +17,6 @@ Run: ``python problems/flexinol_fit.py`` (a few minutes).
 
 from __future__ import annotations
 
-import itertools
 import sys
 from pathlib import Path
 
@@ -45,37 +45,27 @@ def logs_for(stresses):
     return [read_flexinol_constant_stress(DATA / f"filtered_data_{s}MPa.txt").every(EVERY) for s in stresses]
 
 
-def grid_start(logs, start):
-    """The (sigma_AL, Delta sigma) pair of a coarse grid with the smallest summed RMS strain."""
-    best, best_rms = start, np.inf
-    for sigma_low, width in itertools.product(np.linspace(-200e6, 200e6, 9), np.linspace(50e6, 350e6, 7)):
-        trial = start.with_values(transformation_stress_low=sigma_low, hysteresis_width=width)
-        try:
-            rms = sum(predict(log, "constant_stress", trial)["rms"][log.name]["strain"] for log in logs)
-        except FitError:
-            continue
-        if rms < best_rms:
-            best, best_rms = trial, rms
-    return best, best_rms
-
-
 def main() -> int:
     REPORT_DIR.mkdir(parents=True, exist_ok=True)
     base = load_parameters("furst2012_tensile_100um")
     logs = logs_for(STRESSES)
-    start, start_rms = grid_start(logs, base)
+    from sma_opt.identify.initial import estimate_constant_stress
+
+    start = estimate_constant_stress(logs, base)  # from the mid-stroke temperatures at the three stresses
+    start_rms = sum(predict(log, "constant_stress", start)["rms"][log.name]["strain"] for log in logs)
     result = fit(logs, "constant_stress", start, NAMES, BOUNDS, settings=FitSettings(max_iter=400))
     result.parameters.save(REPORT_DIR / "flexinol_fitted.json")
-    write_json_atomic({**result.summary(), "grid_start": {n: start[n] for n in ("transformation_stress_low", "hysteresis_width")},
-                       "grid_start_rms_sum": start_rms}, REPORT_DIR / "fit.json")
+    write_json_atomic({**result.summary(), "estimated_start": {n: start[n] for n in NAMES[:4]},
+                       "estimated_start_rms_sum": start_rms}, REPORT_DIR / "fit.json")
     plot_signals(result.signals, REPORT_DIR / "fit.png")
 
-    # Leave one stress level out: fit on two, predict the third.
+    # Leave one stress level out: estimate and fit on two, predict the third.
     held_out = {}
     for left in STRESSES:
         train = logs_for([s for s in STRESSES if s != left])
         try:
-            partial = fit(train, "constant_stress", start, NAMES, BOUNDS, settings=FitSettings(max_iter=400))
+            partial = fit(train, "constant_stress", estimate_constant_stress(train, base), NAMES, BOUNDS,
+                          settings=FitSettings(max_iter=800))
             test = logs_for([left])[0]
             held_out[left] = {"fit_rms": partial.rms, "predicted_rms": predict(test, "constant_stress", partial.parameters)["rms"]}
         except FitError as exc:
@@ -89,7 +79,7 @@ def main() -> int:
         rows.append(f"| {name} | {result.values[name]:.5g} | {result.stderr[name]:.3g} | " + " | ".join(f"{s[name]:.4g}" for s in sets) + " |")
     lines = ["# Flexinol constant-stress data: fitted constants", "",
              "Data: shared/data/flexinol_constant_stress (50, 100, 150 MPa thermal cycles, every 4th sample). Model: "
-             "`constant_stress` (single crystal, smoothed rates). Start: grid over sigma_AL and the hysteresis width, then "
+             "`constant_stress` (single crystal, smoothed rates). Start: estimated from the mid-stroke temperatures, then "
              f"Ipopt ({result.status}, {result.iterations} iterations, {result.solve_time_s:.0f} s). Regenerate with "
              "`python problems/flexinol_fit.py`.", "", *rows, "",
              "RMS strain residual per test: " + ", ".join(f"{k}: {v['strain']:.3g}" for k, v in result.rms.items()), "",

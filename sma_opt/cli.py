@@ -149,7 +149,10 @@ def _read_logs(paths: tuple[str, ...], every: int):
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="JSON summary: parameters (value, stderr), rms.")
 @click.option("--every", type=click.IntRange(1, 1000), default=1, show_default=True, help="Use every N-th sample of each log.")
 @click.option("--broadening", default="", help="Continuation factors on the front width, e.g. 16,4 (default none).")
-def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening) -> None:
+@click.option("--estimate-start", is_flag=True, help="constant_stress: start the transformation line, slope, width and "
+              "eps_T from the logs' mid-stroke temperatures (needs two or more stress levels).")
+def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening,
+                estimate_start) -> None:
     """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files)."""
     from sma_opt.atomic import write_json_atomic
     from sma_opt.identify.fit import FitSettings, fit
@@ -166,7 +169,7 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
             raise click.BadParameter(f"'{item}' is not name=lo:hi", param_hint="--bounds") from None
         bounds[name] = (lo, hi)
     factors = tuple(float(f) for f in broadening.split(",") if f.strip())
-    settings = FitSettings(progress=True, broadening=factors)
+    settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start)
     result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)
     result.parameters.save(out_path)
     for name in names:

@@ -63,6 +63,10 @@ class FitSettings:
         Show a progress bar of Ipopt's iterations.
     broadening : tuple of float
         Continuation factors on the front width (see :func:`fit`); empty: none.
+    estimate_start : bool
+        Constant-stress logs at two or more stresses: start the transformation-stress line, its
+        slope, the hysteresis width and eps_T from the logs' mid-stroke temperatures
+        (:mod:`sma_opt.identify.initial`) instead of the given start values.
     global_samples, global_starts, seed : int
         With ``global_samples > 0``: evaluate the cost at that many Sobol points inside the
         bounds (forward simulations only) and run the local fit from the ``global_starts`` best;
@@ -81,6 +85,7 @@ class FitSettings:
     global_samples: int = 0
     global_starts: int = 3
     seed: int = 0
+    estimate_start: bool = False
 
 
 def _collocation(degree: int):
@@ -209,6 +214,15 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
     always uses the model as given.
     """
     settings = settings or FitSettings()
+    if settings.estimate_start:
+        if system != "constant_stress":
+            raise FitError("estimate_start works for constant_stress logs only")
+        from sma_opt.identify.initial import estimate_constant_stress
+
+        estimate = estimate_constant_stress(logs, start)
+        chosen = {n: estimate[n] for n in names if estimate.entry(n).source.startswith("estimated")}
+        if chosen:
+            start = start.with_values(source="estimated from the logs", **chosen)
     if settings.global_samples > 0:
         return _fit_global(logs, system, start, names, bounds, settings)
     current = start

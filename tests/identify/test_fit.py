@@ -152,3 +152,38 @@ def test_single_spring_fit_model_agrees_with_the_simulator():
         reference = np.interp(time, locked.time_s - locked.time_s.iloc[0], locked.displacement_m)
         errors.append(np.sqrt(np.mean((displacement - reference) ** 2)) / np.ptp(reference))
     assert max(errors) < 0.005  # RMS under 0.5 % of the stroke
+
+
+FRONT_CONSTANTS = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain"]
+
+
+@pytest.fixture(scope="module")
+def three_stress_logs():
+    return [synthetic(s, samples=81) for s in (100e6, 150e6, 200e6)]
+
+
+def test_estimate_from_transformation_temperatures(three_stress_logs):
+    from sma_opt.identify.initial import estimate_constant_stress
+
+    start = TRUTH.with_values(**{n: TRUTH[n] * f for n, f in zip(FRONT_CONSTANTS, (1.3, 0.7, 1.3, 0.7))})
+    estimate = estimate_constant_stress(three_stress_logs, start)
+    for name in FRONT_CONSTANTS:  # within the basin of the local fit (a sample is 3 K apart here)
+        assert estimate[name] == pytest.approx(TRUTH[name], rel=0.15)
+
+
+def test_noise_free_recovery_from_30_percent_off(three_stress_logs):
+    start = TRUTH.with_values(**{n: TRUTH[n] * f for n, f in zip(FRONT_CONSTANTS, (1.3, 0.7, 1.3, 0.7))})
+    result = fit(three_stress_logs, "constant_stress", start, FRONT_CONSTANTS,
+                 settings=FitSettings(fit_initial_state=False, estimate_start=True))
+    for name in FRONT_CONSTANTS:
+        assert result.values[name] == pytest.approx(TRUTH[name], rel=1e-4)
+
+
+def test_noisy_recovery_of_all_front_constants_within_three_standard_errors():
+    noise = 1e-4
+    logs = [synthetic(s, samples=81, noise=noise, seed=i) for i, s in enumerate((100e6, 150e6, 200e6))]
+    start = TRUTH.with_values(**{n: TRUTH[n] * f for n, f in zip(FRONT_CONSTANTS, (0.7, 1.3, 0.7, 1.3))})
+    result = fit(logs, "constant_stress", start, FRONT_CONSTANTS,
+                 settings=FitSettings(fit_initial_state=False, estimate_start=True, noise={"strain": noise}))
+    for name in FRONT_CONSTANTS:
+        assert abs(result.values[name] - TRUTH[name]) < 3 * result.stderr[name], name
