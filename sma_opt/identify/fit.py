@@ -78,7 +78,7 @@ class FitSettings:
     smoothing: RateSmoothing | None = field(default_factory=RateSmoothing)
     noise: dict = field(default_factory=lambda: dict(DEFAULT_NOISE))
     fit_initial_state: bool = True
-    max_iter: int = 300
+    max_iter: int = 1000
     tol: float = 1e-9
     progress: bool = False
     broadening: tuple[float, ...] = ()
