@@ -146,7 +146,52 @@ class SingleSpringModel(FitModel):
         return np.asarray(self._lock()[1], dtype=float)
 
 
-MODELS: dict[str, type[FitModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel)}
+class OpposingModel(FitModel):
+    """The locked opposing pair of :class:`sma_opt.systems.OpposingPair` (both wires pre-stressed to ``stress_Pa``
+    with the junction free, then locked; ``initial_state`` holds both wires' states at locking)."""
+
+    name = "opposing"
+    state_names = ("x_plus_1", "x_minus_1", "temperature_1", "x_plus_2", "x_minus_2", "temperature_2")
+    input_columns = ("power_W_1", "power_W_2")
+    output_columns = ("resistance_ohm_1", "resistance_ohm_2", "force_N_2", "displacement_m")
+
+    def state_scale(self):
+        return np.array([1.0, 1.0, 100.0] * 2)
+
+    def state_bounds(self):
+        return np.array([-0.05, -0.05, 150.0] * 2), np.array([1.05, 1.05, 1500.0] * 2)
+
+    def _system(self):
+        from sma_opt.systems import OpposingPair
+
+        return OpposingPair(self.params, self.smoothing)
+
+    def _lock(self):
+        if "stress_Pa" not in self.metadata or len(self.metadata.get("initial_state", [])) != 6:
+            raise ModelError("the opposing model needs the lock in the metadata: 'stress_Pa' (the common pre-stress) "
+                             "and 'initial_state' [x+, x-, T] of both wires at locking")
+        system = self._system()
+        sigma_p, x0 = float(self.metadata["stress_Pa"]), [float(v) for v in self.metadata["initial_state"]]
+        strains = [system.wire.strain(sigma_p, x0[3 * i], x0[3 * i + 1]) for i in range(2)]
+        return system, [strains[0], strains[1], 0.0]
+
+    def rhs(self, x, u):
+        system, lock = self._lock()
+        stresses = system.stresses(x, "coupled", 0.0, lock)
+        return system.rhs(x, stresses, [u[0], u[1]])
+
+    def outputs(self, x, u):
+        system, lock = self._lock()
+        stresses = system.stresses(x, "coupled", 0.0, lock)
+        out = system.outputs(x, stresses, "coupled", lock)
+        return {name: out[name] for name in self.output_columns}
+
+    def initial_guess(self, log) -> np.ndarray:
+        self._lock()
+        return np.asarray(self.metadata["initial_state"], dtype=float)
+
+
+MODELS: dict[str, type[FitModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel, OpposingModel)}
 
 
 def model_class(name: str) -> type[FitModel]:

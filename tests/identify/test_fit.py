@@ -232,3 +232,37 @@ def test_single_spring_noisy_recovery_within_three_standard_errors():
                  settings=FitSettings(fit_initial_state=False, noise=noise))
     for name in SPRING_CONSTANTS:
         assert abs(result.values[name] - SPRING[name]) < 3 * result.stderr[name], name
+
+
+OPPOSING = load_parameters("furst2012_opposing")
+OPPOSING_CONSTANTS = ["convection_coefficient", "transformation_strain", "resistivity_austenite", "resistivity_martensite"]
+
+
+def opposing_log() -> LoggedTest:
+    """2.1.3.4-like: both wires pre-stressed to 150 MPa (fully M+), locked, alternating 0.25 W triangles at 0.2 Hz."""
+    from sma_opt.identify.models import OpposingModel
+
+    time = np.arange(0.0, 20.0 + 1e-9, 0.1)
+    period = np.floor(0.2 * time)
+    phase = 0.2 * time - period
+    wave = 0.25 * (1 - np.abs(2 * phase - 1))
+    powers = [np.where(period % 2 == 0, wave, 0.0), np.where(period % 2 == 1, wave, 0.0)]
+    metadata = {"system": "opposing", "stress_Pa": 150e6, "initial_state": [1.0, 0.0, 295.0] * 2}
+    log = LoggedTest("opposing.csv", {"time_s": time, "power_W_1": powers[0], "power_W_2": powers[1]}, metadata)
+    settings = FitSettings()
+    model = OpposingModel(OPPOSING, settings.smoothing, metadata)
+    theta = ca.SX.sym("theta", 0)
+    states = forward(model, log, np.zeros(0), theta, np.array([1.0, 0.0, 295.0] * 2))
+    problem = _LogProblem(model, theta, settings.degree, {})
+    inputs = np.vstack(powers)
+    outputs = np.array(problem.output.map(time.size)(states, inputs, np.zeros((0, time.size))))
+    columns = dict(log.columns, **{c: outputs[i] for i, c in enumerate(problem.channels)})
+    return LoggedTest(log.path, columns, metadata)
+
+
+def test_opposing_model_predicts_its_own_log_and_moves_both_wires():
+    """Forward model of the locked opposing pair (the fit of all its constants is not yet fast enough to test)."""
+    log = opposing_log()
+    assert np.ptp(log["displacement_m"]) > 5e-4  # both wires actuate in turn
+    result = predict(log, "opposing", OPPOSING)
+    assert max(result["rms"][log.name].values()) < 1e-12
