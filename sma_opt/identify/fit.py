@@ -67,6 +67,9 @@ class FitSettings:
         Constant-stress logs at two or more stresses: start the transformation-stress line, its
         slope, the hysteresis width and eps_T from the logs' mid-stroke temperatures
         (:mod:`sma_opt.identify.initial`) instead of the given start values.
+    expand : bool
+        Expand the NLP to CasADi's scalar graph (faster per iteration for small models; large
+        models may build faster without).
     global_samples, global_starts, seed : int
         With ``global_samples > 0``: evaluate the cost at that many Sobol points inside the
         bounds (forward simulations only) and run the local fit from the ``global_starts`` best;
@@ -86,6 +89,7 @@ class FitSettings:
     global_starts: int = 3
     seed: int = 0
     estimate_start: bool = False
+    expand: bool = True
 
 
 def _collocation(degree: int):
@@ -363,7 +367,7 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
     # The start is a consistent trajectory: keep Ipopt from pushing it off (bound_push).
     options = {"ipopt": {"print_level": 0, "sb": "yes", "tol": settings.tol, "max_iter": settings.max_iter,
                          "constr_viol_tol": 1e-10, "bound_push": 1e-8, "bound_frac": 1e-8}, "print_time": False,
-               "expand": True}
+               "expand": settings.expand}
     bar = None
     if settings.progress:
         from tqdm import tqdm
