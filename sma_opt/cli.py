@@ -68,7 +68,7 @@ def params_show(name: str, as_json: bool) -> None:
 @click.option("--smooth/--exact", default=False, show_default=True, help="Smoothed (rate ceiling) or exact transition rates.")
 def simulate_command(system: str, params_name: str, protocol_name: str, out_path: str, sample_rate_hz: float,
                      plot_path: str | None, smooth: bool) -> None:
-    """Run a protocol on SYSTEM (single_wire, single_spring, opposing) and write a CSV."""
+    """Run a protocol on SYSTEM (single_wire, single_spring, opposing, nozzle) and write a CSV."""
     from pathlib import Path
 
     from sma_opt.model.rates import RateSmoothing
@@ -140,7 +140,7 @@ def _read_logs(paths: tuple[str, ...], every: int):
 
 @main.command("fit")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
-@click.option("--system", required=True, help="Fit model: constant_stress or single_spring.")
+@click.option("--system", required=True, help="Fit model: constant_stress, single_spring or opposing.")
 @click.option("--params", "params_name", required=True, help="Start parameter set (built-in name or .json).")
 @click.option("--fit", "fit_names", required=True, help="Comma-separated constants to fit, e.g. hysteresis_width,transformation_strain.")
 @click.option("--bounds", "bounds_text", default="", help="name=lo:hi,... in SI (default: start/4 to start*4).")
@@ -189,7 +189,7 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
 
 @main.command("predict")
 @click.argument("log", type=click.Path(exists=True, dir_okay=False))
-@click.option("--system", required=True, help="Model: constant_stress or single_spring.")
+@click.option("--system", required=True, help="Model: constant_stress, single_spring or opposing.")
 @click.option("--params", "params_name", required=True, help="Parameter set (built-in name or .json).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="JSON with rms per channel.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Figure of measured against predicted.")
