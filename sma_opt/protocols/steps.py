@@ -20,6 +20,12 @@ import numpy as np
 CURRENT = None
 
 
+def _check_count(name: str, value: int) -> int:
+    if not (isinstance(value, int) and value >= 1):
+        raise ValueError(f"{name} must be a whole number of at least 1, got {value!r}")
+    return value
+
+
 def per_length(watts_per_mm: float, wire_length_m: float) -> float:
     """Power in W for a power density in W/mm of wire."""
     return watts_per_mm * wire_length_m * 1e3
@@ -259,8 +265,7 @@ class TrianglePower(Step):
     def __post_init__(self) -> None:
         _check_positive("TrianglePower.amplitude_W", self.amplitude_W, allow_zero=True)
         _check_positive("TrianglePower.frequency_hz", self.frequency_hz)
-        if self.cycles < 1:
-            raise ValueError(f"TrianglePower.cycles must be at least 1, got {self.cycles}")
+        _check_count("TrianglePower.cycles", self.cycles)
 
     def segments(self, n_wires: int) -> list[Segment]:
         if not 1 <= self.wire <= n_wires:
@@ -313,8 +318,7 @@ class AlternatingActuation(Step):
     def __post_init__(self) -> None:
         _check_positive("AlternatingActuation.amplitude_W", self.amplitude_W, allow_zero=True)
         _check_positive("AlternatingActuation.frequency_hz", self.frequency_hz)
-        if self.cycles < 1:
-            raise ValueError(f"AlternatingActuation.cycles must be at least 1, got {self.cycles}")
+        _check_count("AlternatingActuation.cycles", self.cycles)
 
     def segments(self, n_wires: int) -> list[Segment]:
         power = PowerProfile("alternating", (0.0,) * n_wires, (self.amplitude_W,) * n_wires, self.frequency_hz)
@@ -339,8 +343,7 @@ class TensileCycles(Step):
             raise ValueError(f"TensileCycles.max_strain must lie in (0, 0.1], got {self.max_strain}")
         _check_positive("TensileCycles.strain_rate", self.strain_rate)
         _check_positive("TensileCycles.power_W", self.power_W, allow_zero=True)
-        if self.cycles < 1:
-            raise ValueError(f"TensileCycles.cycles must be at least 1, got {self.cycles}")
+        _check_count("TensileCycles.cycles", self.cycles)
 
     def segments(self, n_wires: int) -> list[Segment]:
         frequency = self.strain_rate / (2.0 * self.max_strain)
