@@ -61,7 +61,11 @@ def erfcx_nonneg(x):
     """
     x_low = ca.fmax(ca.fmin(x, 1.0), -1.0)
     low = ca.exp(x_low**2) * (1.0 - ca.erf(x_low))
+    return ca.if_else(x < _CODY_SWITCH_LOW, low, _erfcx_rational(ca.fmax(x, 0.25)))
 
+
+def _erfcx_rational(x):
+    """Cody's two rational branches of ``erfcx`` for ``x >= 0.46875`` (x is clamped below at 0.25)."""
     x_mid = ca.fmax(ca.fmin(x, 5.0), 0.25)
     numerator, denominator = _CODY_C[8] * x_mid, x_mid
     for c, d in zip(_CODY_C[:7], _CODY_D[:7]):
@@ -77,7 +81,7 @@ def erfcx_nonneg(x):
         denominator = (denominator + q) * z
     high = (_INV_SQRT_PI - z * (numerator + _CODY_P[4]) / (denominator + _CODY_Q[4])) / x_high
 
-    return ca.if_else(x < _CODY_SWITCH_LOW, low, ca.if_else(x <= _CODY_SWITCH_HIGH, mid, high))
+    return ca.if_else(x <= _CODY_SWITCH_HIGH, mid, high)
 
 
 def log_erfc_ratio(a):
@@ -85,15 +89,15 @@ def log_erfc_ratio(a):
 
     This is the log of the (dimensionless) escape rate from a one-sided
     parabolic well whose barrier sits ``a`` thermal widths from the minimum
-    (eq. 2.3). For ``a >= 0`` it equals ``-log(erfcx(a))`` (grows like
-    ``log(a sqrt(pi))``); for ``a < 0``, ``erfc(a) = 1 + erf(-a)`` lies in
-    (1, 2] and the result is ``-a^2 - log1p(erf(-a))``: nothing cancels.
+    (eq. 2.3). Three branches: below 0.46875 (every negative ``a`` included)
+    ``erfc(a) = 1 - erf(a)`` is at least 0.5, so ``-a^2 - log1p(-erf(a))`` loses
+    nothing; above, ``-log(erfcx(a))`` from Cody's rational forms (grows like
+    ``log(a sqrt(pi))``).
     """
-    a_pos = ca.fmax(a, -0.5)  # margins: no clamp is active where its branch is chosen
-    a_neg = ca.fmax(-a, -0.5)
-    positive = -ca.log(erfcx_nonneg(a_pos))
-    negative = -(a_neg**2) - ca.log1p(ca.erf(a_neg))
-    return ca.if_else(a >= 0, positive, negative)
+    a_low = ca.fmin(a, 1.0)  # margins: no clamp is active where its branch is chosen
+    low = -(a_low**2) - ca.log1p(-ca.erf(a_low))
+    high = -ca.log(_erfcx_rational(ca.fmax(a, 0.25)))
+    return ca.if_else(a < _CODY_SWITCH_LOW, low, high)
 
 
 def log_gaussian_interval_mass(u, s):
