@@ -14,7 +14,6 @@ segment.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -352,12 +351,8 @@ def level_end(level: LevelProfile, segment: Segment) -> float:
     """Boundary value at the end of a segment (for the state carried into the next one)."""
     if level.series is not None:
         return level.series[1][-1]
-    t = segment.duration_s
-    value = level.start + (level.end - level.start) * min(t / level.ramp_s, 1.0)
-    if level.amplitude:
-        x = level.frequency_hz * t
-        value += level.amplitude * (1.0 - abs(2.0 * (x - math.floor(x)) - 1.0))
-    return value
+    values = [level.start, level.end, level.ramp_s, level.amplitude, level.frequency_hz]
+    return float(_level_expression(segment.duration_s, values))  # the integrator's own expression, numerically
 
 
 def _equilibrium(system: WireSystem, state: np.ndarray, mode: str, level: float, lock: list[float]):

@@ -21,7 +21,7 @@ from sma_opt.bench import BenchResult, machine_info, median_time
 from sma_opt.codegen import BufferedFunction, compile_function
 from sma_opt.parameters import load_parameters
 from sma_opt.protocols import AlternatingActuation, PreStrain, PreTreatment, Protocol
-from sma_opt.simulate import SimulationSettings, simulate
+from sma_opt.simulate import SimulationSettings, _power_expressions, simulate
 from sma_opt.systems import OpposingPair
 
 PARAMETER_SET = "furst2012_opposing"
@@ -46,11 +46,11 @@ def _scipy_problem(system: OpposingPair, start: np.ndarray):
     strains0 = system.strains(ca.DM(start), stresses0)
     lock = system.lock_values([float(e) for e in strains0], [float(s) for s in stresses0])
     stresses = system.stresses(x, "coupled", 0.0, lock)
-    period = ca.floor(FREQUENCY_HZ * t)
-    phase = FREQUENCY_HZ * t - period
-    wave = AMPLITUDE_W * (1 - ca.fabs(2 * phase - 1))
-    slot = period - 2 * ca.floor(period / 2)
-    powers = [ca.if_else(slot == 0, wave, 0.0), ca.if_else(slot == 1, wave, 0.0)]
+    # the same waveform expression simulate() integrates
+    (segment,) = AlternatingActuation(AMPLITUDE_W, FREQUENCY_HZ).segments(2)
+    profile = segment.power
+    powers = _power_expressions(t, [*profile.constant_W, *profile.amplitude_W, profile.frequency_hz, profile.delay_s],
+                                profile, 2)
     ode = system.rhs(x, stresses, powers)
     rhs = BufferedFunction(compile_function(ca.Function("bench_rhs", [t, x], [ode])))
     jac = BufferedFunction(compile_function(ca.Function("bench_rhs_jacobian", [t, x], [ca.densify(ca.jacobian(ode, x))])))

@@ -109,8 +109,8 @@ def _collocation(degree: int):
 class _LogProblem:
     """Symbolic pieces of one log: interval residual and output Functions."""
 
-    def __init__(self, model: FitModel, theta: ca.SX, degree: int, noise: dict):
-        self.model = model
+    def __init__(self, model: FitModel, theta: ca.SX, degree: int):
+        self.model, self.theta = model, theta
         ns, nu = len(model.state_names), len(model.input_columns)
         self.ns, self.nu = ns, nu
         tau, c = _collocation(degree)
@@ -139,8 +139,8 @@ def _inputs(model: FitModel, log: LoggedTest) -> np.ndarray:
     return np.vstack([log[c] for c in model.input_columns])
 
 
-def forward(model: FitModel, log: LoggedTest, theta_values: np.ndarray, theta: ca.SX, x0: np.ndarray,
-            degree: int = 3, with_interior: bool = False):
+def forward(problem: _LogProblem, log: LoggedTest, theta_values: np.ndarray, x0: np.ndarray,
+            with_interior: bool = False):
     """States at the log's samples from the Radau IIA discretisation, interval by interval.
 
     With ``with_interior=True`` also returns the states at the interior collocation points,
@@ -149,8 +149,8 @@ def forward(model: FitModel, log: LoggedTest, theta_values: np.ndarray, theta: c
     Each interval's collocation equations are solved by Newton's method (CasADi ``newton``
     rootfinder) from the previous state; a failure raises FitError naming the interval.
     """
-    problem = _LogProblem(model, theta, degree, {})
-    ns, d = problem.ns, degree
+    model, theta = problem.model, problem.theta
+    ns, d = problem.ns, problem.degree
     z = ca.SX.sym("z", ns * d)
     x_start, u0, u1, h = ca.SX.sym("xs", ns), ca.SX.sym("u0", problem.nu), ca.SX.sym("u1", problem.nu), ca.SX.sym("h")
     inner = ca.reshape(z[: ns * (d - 1)], ns, d - 1)
@@ -308,7 +308,7 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
     residual_blocks, per_log = [], []
     for log in logs:
         model = cls(view, settings.smoothing, dict(log.metadata))
-        problem = _LogProblem(model, theta, settings.degree, settings.noise)
+        problem = _LogProblem(model, theta, settings.degree)
         ns, d, n = problem.ns, settings.degree, log.time.size
         inputs = _inputs(model, log)
         missing = [c for c in problem.channels if not log.has(c)]
@@ -318,7 +318,7 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
         x0 = model.initial_guess(log)
         start_values = np.array([start[nm] for nm in names])
         try:
-            trajectory, interior = forward(model, log, start_values, theta, x0, d, with_interior=True)
+            trajectory, interior = forward(problem, log, start_values, x0, with_interior=True)
         except FitError as exc:
             raise FitError(f"simulating with the start values failed: {exc}") from None
         scale = model.state_scale()
@@ -373,7 +373,7 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
         from tqdm import tqdm
 
         bar = tqdm(total=settings.max_iter, desc="fit (Ipopt iterations)", unit="it")
-        options["iteration_callback"] = _ProgressCallback("fit_progress", w.numel(), g.numel(), len(names) * 0, bar)
+        options["iteration_callback"] = _ProgressCallback("fit_progress", w.numel(), g.numel(), bar)
     _check_finite(w, objective, g, np.array(guess))
     solver = ca.nlpsol("fit", "ipopt", {"x": w, "f": objective, "g": g}, options)
     begin = time.perf_counter()
@@ -503,9 +503,9 @@ def _fitted_set(start: ParameterSet, values: dict, stderr: dict, logs: list[Logg
 class _ProgressCallback(ca.Callback):
     """Ipopt iteration callback that advances a tqdm bar and shows the objective."""
 
-    def __init__(self, name, nx, ng, np_, bar):
+    def __init__(self, name, nx, ng, bar):
         ca.Callback.__init__(self)
-        self.nx, self.ng, self.np_, self.bar = nx, ng, np_, bar
+        self.nx, self.ng, self.bar = nx, ng, bar
         self.construct(name, {})
 
     def get_n_in(self):
@@ -541,8 +541,8 @@ def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSet
     settings = settings or FitSettings()
     model = model_class(system)(params, settings.smoothing, dict(log.metadata))
     theta = ca.SX.sym("theta", 0)
-    states = forward(model, log, np.zeros(0), theta, model.initial_guess(log), settings.degree)
-    problem = _LogProblem(model, theta, settings.degree, settings.noise)
+    problem = _LogProblem(model, theta, settings.degree)
+    states = forward(problem, log, np.zeros(0), model.initial_guess(log))
     inputs = _inputs(model, log)
     outputs = np.array(problem.output.map(log.time.size)(states, inputs, np.zeros((0, log.time.size))))
     channels = [c for c in problem.channels if log.has(c)]
