@@ -42,26 +42,34 @@ def compile_function(function: ca.Function, flags: tuple[str, ...] = DEFAULT_FLA
     casadi.Function
         The compiled Function, with the same inputs and outputs.
     """
+    return compile_functions([function], flags, cache_dir)[0]
+
+
+def compile_functions(functions: list[ca.Function], flags: tuple[str, ...] = DEFAULT_FLAGS,
+                      cache_dir: str | os.PathLike[str] | None = None) -> list[ca.Function]:
+    """Like :func:`compile_function` for several Functions in one library (one compiler run)."""
     compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
     if compiler is None:
         raise CodegenError("no C compiler found (set CC or install gcc) to compile CasADi code")
     folder = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "sma_opt_codegen"
     folder.mkdir(parents=True, exist_ok=True)
+    stem = functions[0].name()
     with tempfile.TemporaryDirectory() as scratch:
-        generator = ca.CodeGenerator(f"{function.name()}.c", {"with_header": False})
-        generator.add(function)
+        generator = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
+        for function in functions:
+            generator.add(function)
         c_path = Path(generator.generate(scratch + os.sep))
         source = c_path.read_bytes()
         digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:16]
-        library = folder / f"{function.name()}_{digest}.so"
+        library = folder / f"{stem}_{digest}.so"
         if not library.exists():
             tmp_library = library.with_suffix(f".{os.getpid()}.tmp")
             command = [compiler, *flags, "-shared", "-fPIC", str(c_path), "-o", str(tmp_library), "-lm"]
             done = subprocess.run(command, capture_output=True, text=True)
             if done.returncode != 0:
-                raise CodegenError(f"compiling {function.name()} failed:\n{done.stderr[-2000:]}")
+                raise CodegenError(f"compiling {stem} failed:\n{done.stderr[-2000:]}")
             os.replace(tmp_library, library)
-    return ca.external(function.name(), str(library))
+    return [ca.external(function.name(), str(library)) for function in functions]
 
 
 class BufferedFunction:

@@ -42,6 +42,10 @@ class FitError(SmaOptError, RuntimeError):
     """The fit or a forward simulation failed."""
 
 
+#: Fit methods of :class:`FitSettings`.
+FIT_METHODS = ("collocation", "shooting")
+
+
 @dataclass(frozen=True)
 class FitSettings:
     """Settings of the fit.
@@ -67,6 +71,15 @@ class FitSettings:
         Constant-stress logs at two or more stresses: start the transformation-stress line, its
         slope, the hysteresis width and eps_T from the logs' mid-stroke temperatures
         (:mod:`sma_opt.identify.initial`) instead of the given start values.
+    method : str
+        ``"collocation"`` (default): states at every sample and collocation point are variables,
+        Ipopt with exact second derivatives. ``"shooting"``: the same discretisation stepped by a
+        Newton solve per interval, exact sensitivities, scipy's trust-region least squares
+        (:mod:`sma_opt.identify.shooting`); much faster for a few constants on a stable system.
+        Both minimise the same cost.
+    compile : bool
+        Shooting only: compile the residual and its Jacobian to C (gcc, cached on disk by code
+        hash; the first fit of a model structure pays the compile, seconds).
     expand : bool
         Expand the NLP to CasADi's scalar graph (faster per iteration for small models; large
         models may build faster without).
@@ -90,6 +103,16 @@ class FitSettings:
     seed: int = 0
     estimate_start: bool = False
     expand: bool = True
+    method: str = "collocation"
+    compile: bool = True
+
+    def __post_init__(self) -> None:
+        if self.method not in FIT_METHODS:
+            raise FitError(f"FitSettings.method must be one of {', '.join(FIT_METHODS)}, got '{self.method}'")
+        if self.degree < 1 or self.degree > 9:
+            raise FitError(f"FitSettings.degree must lie in [1, 9], got {self.degree}")
+        if self.max_iter < 1:
+            raise FitError(f"FitSettings.max_iter must be at least 1, got {self.max_iter}")
 
 
 def _collocation(degree: int):
@@ -131,6 +154,20 @@ class _LogProblem:
         self.output = ca.Function("outputs", [x, u, theta], [ca.vertcat(*[outputs[n] for n in self.channels])])
         self.degree = degree
 
+    def step_equations(self) -> ca.Function:
+        """The collocation equations of one interval as ``g(z, p) = 0`` for a rootfinder.
+
+        ``z`` stacks the interior stages and the end state (``ns * degree``); ``p`` stacks the start
+        state, the inputs at both ends, the step (s) and the constants.
+        """
+        ns, d = self.ns, self.degree
+        z = ca.SX.sym("z", ns * d)
+        x_start, u0, u1, h = ca.SX.sym("xs", ns), ca.SX.sym("u0", self.nu), ca.SX.sym("u1", self.nu), ca.SX.sym("h")
+        inner = ca.reshape(z[: ns * (d - 1)], ns, d - 1)
+        end = z[ns * (d - 1):]
+        residual = self.interval(x_start, inner, end, u0, u1, h, self.theta)
+        return ca.Function("radau_equations", [z, ca.vertcat(x_start, u0, u1, h, self.theta)], [residual])
+
 
 def _inputs(model: FitModel, log: LoggedTest) -> np.ndarray:
     missing = [c for c in model.input_columns if not log.has(c)]
@@ -149,14 +186,9 @@ def forward(problem: _LogProblem, log: LoggedTest, theta_values: np.ndarray, x0:
     Each interval's collocation equations are solved by Newton's method (CasADi ``newton``
     rootfinder) from the previous state; a failure raises FitError naming the interval.
     """
-    model, theta = problem.model, problem.theta
+    model = problem.model
     ns, d = problem.ns, problem.degree
-    z = ca.SX.sym("z", ns * d)
-    x_start, u0, u1, h = ca.SX.sym("xs", ns), ca.SX.sym("u0", problem.nu), ca.SX.sym("u1", problem.nu), ca.SX.sym("h")
-    inner = ca.reshape(z[: ns * (d - 1)], ns, d - 1)
-    end = z[ns * (d - 1):]
-    residual = problem.interval(x_start, inner, end, u0, u1, h, theta)
-    solver = ca.rootfinder("radau_step", "newton", ca.Function("g", [z, ca.vertcat(x_start, u0, u1, h, theta)], [residual]),
+    solver = ca.rootfinder("radau_step", "newton", problem.step_equations(),
                            {"abstol": 1e-13, "max_iter": 60, "error_on_fail": True})
     inputs, times = _inputs(model, log), log.time
     states = np.empty((ns, times.size))
@@ -205,6 +237,28 @@ def _default_bounds(name: str, start: float) -> tuple[float, float]:
     if start > 0:
         return max(spec.minimum, start / 4.0), min(spec.maximum, start * 4.0)
     return spec.minimum, spec.maximum
+
+
+def scaled_bounds(start: ParameterSet, names: list[str], bounds: dict[str, tuple[float, float]] | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Scales (|start value|, or 1 for 0) and the scaled lower and upper bounds of the constants.
+
+    Unknown names raise UnknownParameterError; a start value outside its bounds raises FitError.
+    """
+    if not names:
+        raise FitError("name at least one constant to fit")
+    bounds = dict(bounds or {})
+    for name in list(bounds) + list(names):
+        start.entry(name)
+    scales = np.array([abs(start[n]) if start[n] != 0 else 1.0 for n in names])
+    lower, upper = [], []
+    for name, scale in zip(names, scales):
+        lo, hi = bounds.get(name, _default_bounds(name, start[name]))
+        if not lo <= start[name] <= hi:
+            raise FitError(f"start value {name} = {start[name]:g} lies outside its bounds [{lo:g}, {hi:g}] {SPECS[name].unit}")
+        lower.append(lo / scale)
+        upper.append(hi / scale)
+    return scales, np.array(lower), np.array(upper)
 
 
 def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
@@ -283,21 +337,16 @@ def _fit_global(logs, system, start, names, bounds, settings) -> FitResult:
 def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
               bounds: dict[str, tuple[float, float]] | None, settings: FitSettings,
               original_start: ParameterSet | None = None) -> FitResult:
+    if settings.method == "shooting":
+        from sma_opt.identify.shooting import fit_shooting
+
+        return fit_shooting(logs, system, start, names, bounds, settings, original_start)
     if not logs:
         raise FitError("fit needs at least one log")
     if not names:
         raise FitError("name at least one constant to fit")
-    bounds = dict(bounds or {})
-    for name in list(bounds) + list(names):
-        start.entry(name)
-    scales = np.array([abs(start[n]) if start[n] != 0 else 1.0 for n in names])
-    lower, upper = [], []
-    for name, scale in zip(names, scales):
-        lo, hi = bounds.get(name, _default_bounds(name, start[name]))
-        if not lo <= start[name] <= hi:
-            raise FitError(f"start value {name} = {start[name]:g} lies outside its bounds [{lo:g}, {hi:g}] {SPECS[name].unit}")
-        lower.append(lo / scale)
-        upper.append(hi / scale)
+    scales, lower, upper = scaled_bounds(start, names, bounds)
+    lower, upper = list(lower), list(upper)
     theta = ca.SX.sym("theta", len(names))
     view = ParameterView(start, {n: theta[i] for i, n in enumerate(names)})
     cls = model_class(system)
@@ -391,8 +440,23 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
     stderr, correlation, warnings = _uncertainty(w, residual, g, z_param, per_log, w_opt, names, scales, settings,
                                                  np.array(lower), np.array(upper), z_opt)
     residual_value = np.array(ca.Function("residual", [w], [residual])(w_opt)).ravel()
+    return assemble_result(per_log, residual_value, logs, names, values, stderr, correlation, warnings,
+                           original_start or start, stats["return_status"], int(stats["iter_count"]),
+                           float(solution["f"]), elapsed)
+
+
+def assemble_result(blocks: list[dict], residual_value: np.ndarray, logs: list[LoggedTest], names: list[str],
+                    values: dict[str, float], stderr: dict[str, float], correlation: np.ndarray, warnings: list[str],
+                    start: ParameterSet, status: str, iterations: int, cost: float, elapsed: float) -> FitResult:
+    """RMS per log and channel, measured and fitted signals and the fitted set, from the weighted residuals.
+
+    ``residual_value`` stacks, log by log, ``(model - measured) / noise`` sample by sample (channels
+    fastest); each block gives the log, its ``channels``, ``missing`` channels, ``n``, ``measured``
+    and ``sigma``.
+    """
     rms, signals, offset = {}, {}, 0
-    for block in per_log:
+    warnings = list(warnings)
+    for block in blocks:
         count = len(block["channels"]) * block["n"]
         weighted = residual_value[offset: offset + count].reshape(block["n"], len(block["channels"])).T
         offset += count
@@ -403,9 +467,9 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
                          **{f"fitted_{c}": block["measured"][i] + errors[i] for i, c in enumerate(block["channels"])}}
         for c in block["missing"]:
             warnings.append(f"{name}: channel '{c}' is not in the log and was not fitted")
-    fitted = _fitted_set(original_start or start, values, stderr, logs, rms)
-    return FitResult(fitted, list(names), values, stderr, correlation, rms, warnings, stats["return_status"],
-                     int(stats["iter_count"]), float(solution["f"]), elapsed, signals)
+    fitted = _fitted_set(start, values, stderr, logs, rms)
+    return FitResult(fitted, list(names), values, stderr, correlation, rms, warnings, status, iterations, cost, elapsed,
+                     signals)
 
 
 def _check_finite(w, objective, g, guess: np.ndarray) -> None:
@@ -459,6 +523,18 @@ def _uncertainty(w, residual, g, z_param, per_log, w_opt, names, scales, setting
         raise FitError(f"the collocation Jacobian is singular at the optimum ({exc})") from None
     ds_dq = np.atleast_2d(ds_dq).reshape(len(s_index), len(q_index))
     J = R[:, q_index].toarray() + R[:, s_index] @ ds_dq
+    return standard_errors(J, names, scales, z_opt, lower, upper)
+
+
+def standard_errors(J: np.ndarray, names: list[str], scales: np.ndarray, z_opt: np.ndarray, lower: np.ndarray,
+                    upper: np.ndarray) -> tuple[dict[str, float], np.ndarray, list[str]]:
+    """Gauss-Newton standard errors, correlation and warnings from the weighted-residual sensitivity ``J``.
+
+    ``J`` is d(residual / noise)/dq for q = the scaled constants ``z = theta / scales`` first (their
+    ``len(names)`` columns), then any other free quantities (initial states); ``lower``/``upper`` are
+    the scaled bounds of the constants.
+    """
+    n_param = len(names)
     warnings = []
     information = J.T @ J
     # Covariance from the SVD of J: directions the data do not see (an unexcited initial state,
