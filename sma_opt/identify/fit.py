@@ -19,7 +19,6 @@ weighted residuals to the constants (and initial states); the covariance is ``(J
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone

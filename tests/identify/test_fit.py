@@ -1,20 +1,16 @@
 """The fitting machinery on synthetic constant-stress logs made by the fit's own discretisation.
 
-Scope (see the notes on issue 5): these tests check the pipeline (collocation, Ipopt, uncertainty,
-fitted set) on constants that shape the signal smoothly. Constants that move the model's sharp
-transformation fronts (sigma_AL, the slope, the hysteresis width) need densely sampled logs and
-continuation; their recovery is not yet tested here.
+Collocation (Ipopt) fits here; the shooting method and the opposing pair: test_shooting.py.
 """
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
-from sma_opt.identify.fit import FitError, FitSettings, _LogProblem, fit, forward, predict
+from sma_opt.identify.fit import FitError, FitSettings, fit, predict
 from sma_opt.identify.logs import LoggedTest
-from sma_opt.identify.models import ConstantStressModel
+from sma_opt.identify.synthetic import opposing_log, single_spring_log, synthetic_log
 from sma_opt.parameters import load_parameters
 
 TRUTH = load_parameters("furst2012_tensile_100um")
@@ -25,16 +21,8 @@ def synthetic(stress: float, samples: int = 41, noise: float = 0.0, seed: int = 
     temperature = np.concatenate([np.linspace(300, 420, samples // 2 + 1), np.linspace(420, 300, samples // 2 + 1)[1:]])
     time = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(temperature)) / 0.1)])
     metadata = {"system": "constant_stress", "stress_Pa": stress, "initial_state": [1.0, 0.0]}
-    log = LoggedTest(f"synthetic_{stress / 1e6:.0f}MPa.csv", {"time_s": time, "temperature_K": temperature,
-                                                              "strain": np.zeros_like(time)}, metadata)
-    settings = FitSettings()
-    model = ConstantStressModel(TRUTH, settings.smoothing, metadata)
-    theta = ca.SX.sym("theta", 0)
-    problem = _LogProblem(model, theta, settings.degree)
-    states = forward(problem, log, np.zeros(0), np.array([1.0, 0.0]))
-    strain = np.array(problem.output.map(time.size)(states, temperature[None, :], np.zeros((0, time.size)))).ravel()
-    strain += np.random.default_rng(seed).normal(0.0, noise, strain.size)
-    return LoggedTest(log.path, dict(log.columns, strain=strain), metadata)
+    return synthetic_log("constant_stress", TRUTH, {"time_s": time, "temperature_K": temperature}, metadata,
+                         {"strain": noise}, seed, f"synthetic_{stress / 1e6:.0f}MPa.csv")
 
 
 def test_predict_reproduces_its_own_synthetic_log():
@@ -125,7 +113,6 @@ def test_single_spring_fit_model_agrees_with_the_simulator():
     Both discretisations of the same equations must agree to well under 1 % of the stroke at
     the sample rates of a real log (measured: 0.15 % RMS at 10 and at 40 Hz).
     """
-    from sma_opt.identify.models import SingleSpringModel
     from sma_opt.protocols import PreStress, Protocol, TrianglePower
     from sma_opt.simulate import SimulationSettings, simulate
     from sma_opt.systems import SingleSpring
@@ -142,13 +129,8 @@ def test_single_spring_fit_model_agrees_with_the_simulator():
         time = np.arange(0.0, 20.0 + 1e-9, 1.0 / rate)
         phase = (0.1 * time) % 1.0
         power = 0.43 * np.where(phase < 0.5, 2 * phase, 2 - 2 * phase)
-        log = LoggedTest("spring.csv", {"time_s": time, "power_W": power}, metadata)
-        model = SingleSpringModel(params, settings.smoothing, metadata)
-        theta = ca.SX.sym("theta", 0)
-        problem = _LogProblem(model, theta, settings.degree)
-        states = forward(problem, log, np.zeros(0), np.array([1.0, 0.0, 295.0]))
-        outputs = np.array(problem.output.map(time.size)(states, power[None, :], np.zeros((0, time.size))))
-        displacement = outputs[problem.channels.index("displacement_m")]
+        log = synthetic_log("single_spring", params, {"time_s": time, "power_W": power}, metadata)
+        displacement = log["displacement_m"]
         reference = np.interp(time, locked.time_s - locked.time_s.iloc[0], locked.displacement_m)
         errors.append(np.sqrt(np.mean((displacement - reference) ** 2)) / np.ptp(reference))
     assert max(errors) < 0.005  # RMS under 0.5 % of the stroke
@@ -196,24 +178,7 @@ SPRING_CONSTANTS = ["convection_coefficient", "transformation_strain", "resistiv
 
 def spring_log(noise: dict | None = None, seed: int = 0) -> LoggedTest:
     """2.1.2.6: a 150 MPa pre-stressed single SMA-spring, two 0.1 Hz triangles of 0-0.43 W, logged at 10 Hz."""
-    time = np.arange(0.0, 20.0 + 1e-9, 0.1)
-    phase = (0.1 * time) % 1.0
-    power = 0.43 * np.where(phase < 0.5, 2 * phase, 2 - 2 * phase)
-    metadata = {"system": "single_spring", "stress_Pa": 150e6, "initial_state": [1.0, 0.0, 295.0]}
-    log = LoggedTest("spring.csv", {"time_s": time, "power_W": power}, metadata)
-    from sma_opt.identify.models import SingleSpringModel
-
-    settings = FitSettings()
-    model = SingleSpringModel(SPRING, settings.smoothing, metadata)
-    theta = ca.SX.sym("theta", 0)
-    problem = _LogProblem(model, theta, settings.degree)
-    states = forward(problem, log, np.zeros(0), np.array([1.0, 0.0, 295.0]))
-    outputs = np.array(problem.output.map(time.size)(states, power[None, :], np.zeros((0, time.size))))
-    rng = np.random.default_rng(seed)
-    columns = dict(log.columns)
-    for i, channel in enumerate(problem.channels):
-        columns[channel] = outputs[i] + (rng.normal(0.0, noise[channel], time.size) if noise else 0.0)
-    return LoggedTest(log.path, columns, metadata)
+    return single_spring_log(SPRING, noise, seed)
 
 
 def test_single_spring_noise_free_recovery_from_30_percent_off():
@@ -235,34 +200,9 @@ def test_single_spring_noisy_recovery_within_three_standard_errors():
 
 
 OPPOSING = load_parameters("furst2012_opposing")
-OPPOSING_CONSTANTS = ["convection_coefficient", "transformation_strain", "resistivity_austenite", "resistivity_martensite"]
-
-
-def opposing_log() -> LoggedTest:
-    """2.1.3.4-like: both wires pre-stressed to 150 MPa (fully M+), locked, alternating 0.25 W triangles at 0.2 Hz."""
-    from sma_opt.identify.models import OpposingModel
-
-    time = np.arange(0.0, 20.0 + 1e-9, 0.1)
-    period = np.floor(0.2 * time)
-    phase = 0.2 * time - period
-    wave = 0.25 * (1 - np.abs(2 * phase - 1))
-    powers = [np.where(period % 2 == 0, wave, 0.0), np.where(period % 2 == 1, wave, 0.0)]
-    metadata = {"system": "opposing", "stress_Pa": 150e6, "initial_state": [1.0, 0.0, 295.0] * 2}
-    log = LoggedTest("opposing.csv", {"time_s": time, "power_W_1": powers[0], "power_W_2": powers[1]}, metadata)
-    settings = FitSettings()
-    model = OpposingModel(OPPOSING, settings.smoothing, metadata)
-    theta = ca.SX.sym("theta", 0)
-    problem = _LogProblem(model, theta, settings.degree)
-    states = forward(problem, log, np.zeros(0), np.array([1.0, 0.0, 295.0] * 2))
-    inputs = np.vstack(powers)
-    outputs = np.array(problem.output.map(time.size)(states, inputs, np.zeros((0, time.size))))
-    columns = dict(log.columns, **{c: outputs[i] for i, c in enumerate(problem.channels)})
-    return LoggedTest(log.path, columns, metadata)
-
-
 def test_opposing_model_predicts_its_own_log_and_moves_both_wires():
-    """Forward model of the locked opposing pair (the fit of all its constants is not yet fast enough to test)."""
-    log = opposing_log()
+    """Forward model of the locked opposing pair (its fit: tests/identify/test_shooting.py)."""
+    log = opposing_log(OPPOSING)
     assert np.ptp(log["displacement_m"]) > 5e-4  # both wires actuate in turn
     result = predict(log, "opposing", OPPOSING)
     assert max(result["rms"][log.name].values()) < 1e-12
