@@ -151,8 +151,11 @@ def _read_logs(paths: tuple[str, ...], every: int):
 @click.option("--broadening", default="", help="Continuation factors on the front width, e.g. 16,4 (default none).")
 @click.option("--estimate-start", is_flag=True, help="constant_stress: start the transformation line, slope, width and "
               "eps_T from the logs' mid-stroke temperatures (needs two or more stress levels).")
+@click.option("--method", type=click.Choice(["collocation", "shooting"]), default="collocation", show_default=True,
+              help="collocation: Ipopt on states and constants (robust). shooting: compiled Radau steps with exact "
+              "sensitivities and scipy least squares (much faster for a few constants).")
 def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening,
-                estimate_start) -> None:
+                estimate_start, method) -> None:
     """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files)."""
     from sma_opt.atomic import write_json_atomic
     from sma_opt.identify.fit import FitSettings, fit
@@ -169,7 +172,7 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
             raise click.BadParameter(f"'{item}' is not name=lo:hi", param_hint="--bounds") from None
         bounds[name] = (lo, hi)
     factors = tuple(float(f) for f in broadening.split(",") if f.strip())
-    settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start)
+    settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start, method=method)
     result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)
     result.parameters.save(out_path)
     for name in names:

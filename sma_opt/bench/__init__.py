@@ -25,6 +25,7 @@ BENCHMARKS: dict[str, str] = {
     "model": "sma_opt.bench.model_bench:run",
     "simulate": "sma_opt.bench.simulate_bench:run",
     "design": "sma_opt.bench.design_bench:run",
+    "fit": "sma_opt.bench.fit_bench:run",
 }
 
 

@@ -12,6 +12,9 @@ The same discretisation, stepped interval by interval (a Radau IIA integrator wh
 solve is checked, see :func:`forward`), initialises the fit, predicts logs and makes synthetic
 data, so a noise-free synthetic log is reproduced exactly at the true constants.
 
+``FitSettings(method="shooting")`` minimises the same cost by single shooting instead
+(:mod:`sma_opt.identify.shooting`).
+
 Uncertainty: at the optimum the states are eliminated through the constraints (implicit
 function theorem on the sparse collocation Jacobian), giving the sensitivity ``J`` of the
 weighted residuals to the constants (and initial states); the covariance is ``(J^T J)^-1``.

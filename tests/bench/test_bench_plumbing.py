@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from sma_opt.bench import run_benchmark
 from sma_opt.bench.model_bench import random_batch
@@ -49,3 +50,14 @@ def test_design_benchmark_same_optimum(tmp_path):
     data = json.loads(path.read_text())
     assert data["agreement"]["best_theta_diff_deg"] < 1e-3
     assert data["details"]["slsqp_feasible_starts"] >= 1
+
+
+def test_fit_benchmark_reaches_the_baseline_optimum(tmp_path):
+    path = tmp_path / "fit.json"
+    run_benchmark("fit", repeats=1, json_path=path, baseline_repeats=1, collocation=False)
+    data = json.loads(path.read_text())
+    for key in ("name", "ours_s", "baseline", "baseline_s", "speedup"):
+        assert key in data
+    assert data["agreement"]["max_diff_in_stderr"] < 0.5  # the two discretisations, well inside the noise
+    assert data["agreement"]["cost_ours"] == pytest.approx(data["agreement"]["cost_baseline"], rel=1e-2)
+    assert data["details"]["truth_within_3_stderr"]

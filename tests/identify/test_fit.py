@@ -68,7 +68,8 @@ def test_fit_input_errors():
         predict(bad, "constant_stress", TRUTH)
 
 
-def test_cli_fit_and_predict(tmp_path):
+@pytest.mark.parametrize("method", ["collocation", "shooting"])
+def test_cli_fit_and_predict(tmp_path, method):
     import json
 
     from click.testing import CliRunner
@@ -85,7 +86,7 @@ def test_cli_fit_and_predict(tmp_path):
     out, summary = tmp_path / "fitted.json", tmp_path / "fit.json"
     result = CliRunner().invoke(main, ["fit", *paths, "--system", "constant_stress", "--params", str(start_path),
                                        "--fit", "transformation_strain", "--out", str(out), "--json", str(summary),
-                                       "--report", str(tmp_path / "report")])
+                                       "--report", str(tmp_path / "report"), "--method", method])
     assert result.exit_code == 0, result.output
     data = json.loads(summary.read_text())
     assert abs(data["parameters"]["transformation_strain"]["value"] - 0.042) < 1e-6
