@@ -53,6 +53,17 @@ class FitModel:
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def physical_state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of a physical state (a fitted initial state): phase fractions in [0, 1], else as state_bounds."""
+        lo, hi = self.state_bounds()
+        fractions = np.array([n.startswith("x_") for n in self.state_names])
+        return np.where(fractions, 0.0, lo), np.where(fractions, 1.0, hi)
+
+    def austenite_fractions(self, x: np.ndarray) -> list[float]:
+        """``1 - x+ - x-`` of each wire in the state ``x`` (states come in x+, x-, ... order per wire)."""
+        names = list(self.state_names)
+        return [1.0 - x[i] - x[i + 1] for i, n in enumerate(names) if n.startswith("x_plus")]
+
     def rhs(self, x, u):
         raise NotImplementedError
 

@@ -227,6 +227,7 @@ class ShootingProblem:
         view = ParameterView(start, {n: theta[i] for i, n in enumerate(names)})
         cls = model_class(system)
         self.blocks: list[_ShootingLog] = []
+        self.models = []
         for log in logs:
             model = cls(view, settings.smoothing, dict(log.metadata))
             problem = _LogProblem(model, theta, settings.degree)
@@ -235,7 +236,8 @@ class ShootingProblem:
                 raise FitError(f"{log.path}: none of the {model.name} outputs ({', '.join(problem.channels)}) is in the log")
             if log.time.size < 2:
                 raise FitError(f"{log.path}: a log needs at least two samples to fit")
-            lo_x, hi_x = model.state_bounds()
+            lo_x, hi_x = model.physical_state_bounds()
+            self.models.append(model)
             self.blocks.append(_ShootingLog(
                 log, StepKernel(problem, settings.compile), [problem.channels.index(c) for c in channels], channels,
                 [c for c in problem.channels if not log.has(c)], _inputs(model, log),
@@ -337,6 +339,14 @@ def fit_shooting(logs: list[LoggedTest], system: str, start: ParameterSet, names
     values = {nm: float(z_opt[i] * problem.scales[i]) for i, nm in enumerate(names)}
     stderr, correlation, warnings = standard_errors(problem.jacobian(solution.x), names, problem.scales, z_opt,
                                                     problem.lower_constants, problem.upper_constants)
+    if settings.fit_initial_state:
+        # box bounds keep each fraction in [0, 1] but not their sum
+        for i, (block, model) in enumerate(zip(problem.blocks, problem.models)):
+            austenite = model.austenite_fractions(problem.unpack(solution.x, i)[1])
+            if min(austenite, default=0.0) < -1e-6:
+                warnings.append(f"{block.log.name}: the fitted initial state has x+ + x- = {1 - min(austenite):.4f} > 1 "
+                                "(not physical): hold the initial state (fit_initial_state=False) or use the "
+                                "collocation method, which constrains it")
     result_blocks = [{"log": b.log, "channels": b.channels, "missing": b.missing, "n": b.n, "measured": b.measured,
                       "sigma": b.sigma} for b in problem.blocks]
     return assemble_result(result_blocks, solution.fun, logs, names, values, stderr, correlation, warnings,

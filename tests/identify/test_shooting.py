@@ -112,3 +112,12 @@ def test_step_kernel_rejects_non_finite_guesses():
 def test_unknown_method_is_rejected():
     with pytest.raises(FitError, match="method must be one of collocation, shooting"):
         FitSettings(method="simplex")
+
+
+def test_fitted_initial_state_stays_physical_and_recovers():
+    """With the initial state free (default) the fractions are bounded to [0, 1]; the truth is found."""
+    start = off_by_30_percent(SPRING, CONSTANTS)
+    result = fit([single_spring_log(SPRING)], "single_spring", start, CONSTANTS, settings=FitSettings(method="shooting"))
+    for name in CONSTANTS:
+        assert result.values[name] == pytest.approx(SPRING[name], rel=1e-4), name
+    assert not any("not physical" in w for w in result.warnings)
