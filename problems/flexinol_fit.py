@@ -20,7 +20,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.identify.fit import FitError, FitSettings, fit, predict

@@ -16,7 +16,6 @@ Run: ``python problems/model_smoothing_study.py`` (about a minute).
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 

@@ -81,7 +81,6 @@ def main() -> int:
     tip_max = {a: float(along(df, a).max()) for a, df in single.items()}
     bend_max = math.degrees(float(one.bending_rad.max()))
     d_fast = along(fast, 1)
-    period_samples = int(round(200.0 / 0.5))
     late_min = float(np.min(d_fast[len(d_fast) // 2:]))
     # Mercedes star: where is the tip when the next actuator starts?
     t0 = star.time_s.iloc[0]

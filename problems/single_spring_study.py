@@ -19,7 +19,6 @@ import numpy as np
 from sma_opt.atomic import write_json_atomic
 from sma_opt.plotting.save import save_figure
 from sma_opt.parameters import load_parameters
-from sma_opt.protocols import preset
 from sma_opt.protocols.presets import single_spring_triangle
 from sma_opt.reporting import Comparison, write_report
 from sma_opt.simulate import SimulationSettings, simulate

@@ -169,7 +169,6 @@ def _grid(duration: float, rate: float) -> np.ndarray:
 
 
 def _segment_parameters(system: WireSystem, segment: Segment, lock: list[float], level: LevelProfile) -> list[float]:
-    n = system.n_wires
     power = segment.power
     values = list(lock) + [0.0] * (system.n_lock - len(lock))
     values += [level.start, level.start if level.end is None else level.end, level.ramp_s, level.amplitude, level.frequency_hz]

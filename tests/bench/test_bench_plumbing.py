@@ -11,7 +11,6 @@ from sma_opt.bench import run_benchmark
 from sma_opt.bench.model_bench import random_batch
 from sma_opt.bench.numpy_reference import rhs_numpy
 from sma_opt.model.wire import WireModel
-from sma_opt.parameters import load_parameters
 
 
 def test_model_benchmark_writes_required_fields(tmp_path):

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from sma_opt.parameters import load_parameters
 from sma_opt.protocols import (AlternatingActuation, ConstantOpposingPower, PowerSeries, PreStrain, PreStress, PreTreatment,
-                               Protocol, Rest, TensileCycles, TrianglePower, preset)
+                               Protocol, Rest, TrianglePower, preset)
 from sma_opt.simulate import SimulationError, SimulationSettings, simulate
 from sma_opt.systems import OpposingPair
 
