@@ -91,7 +91,7 @@ def main() -> int:
         Comparison("adiabatic ends: whole wire transforms (20 mm, 0.006 W/mm)", "B.4.1, Fig. 9", "100 % austenite",
                    f"{float(wire.austenite_fraction(adiabatic)):.2%}", "agrees", "no conduction, the lumped limit"),
     ]
-    write_report(REPORT_DIR / "profiles.md", "Appendix B: steady temperature and phase profiles (work in progress, issue 8)",
+    write_report(REPORT_DIR / "profiles.md", "Appendix B: steady temperature and phase profiles",
                  __doc__.split("Run:")[0], rows, ["profiles.png"])
     print((REPORT_DIR / "profiles.md").read_text())
     return 0

@@ -68,7 +68,7 @@ def params_show(name: str, as_json: bool) -> None:
 @click.option("--smooth/--exact", default=False, show_default=True, help="Smoothed (rate ceiling) or exact transition rates.")
 def simulate_command(system: str, params_name: str, protocol_name: str, out_path: str, sample_rate_hz: float,
                      plot_path: str | None, smooth: bool) -> None:
-    """Run a protocol on SYSTEM (single_wire, single_spring, opposing, nozzle) and write a CSV."""
+    """Run a protocol on SYSTEM (single_wire, single_spring, opposing, nozzle, clamped_wire) and write a CSV."""
     from pathlib import Path
 
     from sma_opt.model.rates import RateSmoothing

@@ -26,6 +26,7 @@ BENCHMARKS: dict[str, str] = {
     "simulate": "sma_opt.bench.simulate_bench:run",
     "design": "sma_opt.bench.design_bench:run",
     "fit": "sma_opt.bench.fit_bench:run",
+    "thermal": "sma_opt.bench.thermal_bench:run",
 }
 
 

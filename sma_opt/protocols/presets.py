@@ -51,11 +51,15 @@ def opposing_constant_power(params: ParameterSet, opposing_W: float = 0.15, pre_
                     f"opposing pair, constant opposing power {opposing_W:g} W")
 
 
-def tensile_test(params: ParameterSet, power_W_per_mm: float = 0.0045, cycles: int = 2) -> Protocol:
-    """B.3.3 steps 1c-1i: pull to 300 MPa, heat 0.006 W/mm stress-free, cool, heat at P_set 10 s, 0-6 % cycles at 0.6 %/s."""
+def tensile_test(params: ParameterSet, power_W_per_mm: float = 0.0045, cycles: int = 2, twin: bool = False) -> Protocol:
+    """B.3.3 steps 1c-1i: pull to 300 MPa, heat 0.006 W/mm stress-free, cool, heat at P_set 10 s, 0-6 % cycles at 0.6 %/s.
+
+    ``twin=True`` turns the austenite left after stress-free cooling into twinned martensite, as
+    Table 19 and B.4.2 describe it (the model itself keeps it metastable; see the open doubts).
+    """
     length = params["wire_length"]
     return Protocol((PreStress(300e6, 5.0), PreStress(0.0, 2.0),
-                     PreTreatment(per_length(0.006, length), 10.0, 10.0, twin=False),
+                     PreTreatment(per_length(0.006, length), 10.0, 10.0, twin=twin),
                      Rest(10.0, per_length(power_W_per_mm, length)),
                      TensileCycles(0.06, 0.006, cycles, per_length(power_W_per_mm, length))),
                     f"tensile test at {power_W_per_mm:g} W/mm")

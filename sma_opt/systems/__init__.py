@@ -16,12 +16,25 @@ class UnknownSystemError(SmaOptError, KeyError):
         return str(self.args[0])
 
 
+#: Systems defined outside this package (imported on first use: they build on this package).
+LAZY_SYSTEMS: dict[str, str] = {"clamped_wire": "sma_opt.thermal.system:ClampedSingleWire"}
+
+
+def system_names() -> list[str]:
+    """Every system name, built-in and lazily registered."""
+    return [*SYSTEMS, *LAZY_SYSTEMS]
+
+
 def system_class(name: str) -> type[WireSystem]:
     """The system class registered under ``name``."""
-    try:
+    if name in SYSTEMS:
         return SYSTEMS[name]
-    except KeyError:
-        raise UnknownSystemError(f"unknown system '{name}'; available: {', '.join(SYSTEMS)}") from None
+    if name in LAZY_SYSTEMS:
+        import importlib
+
+        module, attribute = LAZY_SYSTEMS[name].split(":")
+        return getattr(importlib.import_module(module), attribute)
+    raise UnknownSystemError(f"unknown system '{name}'; available: {', '.join(system_names())}")
 
 
-__all__ = ["MODES", "SYSTEMS", "NozzleJoint", "OpposingPair", "SingleSpring", "SingleWire", "WireSystem", "system_class"]
+__all__ = ["MODES", "SYSTEMS", "NozzleJoint", "OpposingPair", "SingleSpring", "SingleWire", "WireSystem", "system_class", "system_names"]

@@ -22,6 +22,14 @@ Three boundary-condition modes cover every protocol step:
     The system's own structure (spring, locked junction, joint) with its ends
     fixed, referred to the configuration at the moment of locking (``lock``,
     see :meth:`WireSystem.lock_values`).
+
+A wire cannot push: where the ends are held by a displacement (strain mode, and
+the single wire's coupled mode) a closed-form stress below zero means the wire
+has gone slack, and the stress is the smooth :func:`slack` of it (zero, to within
+``SLACK_WIDTH_PA`` e^(-sigma/width), instead of a compression the wire could not
+carry). Its strain is then its own free strain, not the gap's. The spring, the
+opposing pair and the nozzle keep their wires in tension by construction and use
+the linear closed forms as they are.
 """
 
 from __future__ import annotations
@@ -34,10 +42,20 @@ from functools import cached_property
 import casadi as ca
 
 from sma_opt.model.rates import RateSmoothing
+from sma_opt.model.special import soft_floor
 from sma_opt.model.wire import STATE_NAMES, WireModel
 from sma_opt.parameters import ParameterSet
 
 MODES = ("stress", "strain", "coupled")
+
+#: Width (Pa) of the smooth floor at zero stress for a wire held by a displacement: a tension of
+#: 0.5 MPa or more is unchanged to 1e-20 relative.
+SLACK_WIDTH_PA = 1e4
+
+
+def slack(stress):
+    """Smooth ``max(stress, 0)`` for a wire that goes slack instead of carrying compression (Pa)."""
+    return soft_floor(stress, 0.0, 1.0 / SLACK_WIDTH_PA)
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +82,8 @@ class WireSystem(ABC):
     #: Whether the wires are in series (strain mode: equal stress, mean strain prescribed);
     #: otherwise each wire is held at the prescribed strain.
     series_wires = True
+    #: Whether the coupled mode holds the wires by a displacement alone (then they go slack, see slack()).
+    slack_in_coupled = False
 
     @cached_property
     def wire(self) -> WireModel:
@@ -114,12 +134,13 @@ class WireSystem(ABC):
             return [level] * self.n_wires
         if mode == "strain":
             if not self.series_wires:
-                return [(level - a) / b for a, b in zip(offsets, compliances)]
-            common = (self.n_wires * level - sum(offsets)) / sum(compliances)
+                return [slack((level - a) / b) for a, b in zip(offsets, compliances)]
+            common = slack((self.n_wires * level - sum(offsets)) / sum(compliances))
             return [common] * self.n_wires
         if mode == "coupled":
             strains = self.coupled_strains(offsets, compliances, lock)
-            return [(e - a) / b for e, a, b in zip(strains, offsets, compliances)]
+            stresses = [(e - a) / b for e, a, b in zip(strains, offsets, compliances)]
+            return [slack(s) for s in stresses] if self.slack_in_coupled else stresses
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
 
     def strains(self, state, stresses) -> list:

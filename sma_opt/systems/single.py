@@ -8,13 +8,15 @@ from sma_opt.systems.base import WireSystem
 class SingleWire(WireSystem):
     """One wire between a fixed clamp and a load or displacement actuator (Appendix B tensile tests).
 
-    Coupled mode: both ends held, the wire at the strain it had when locked.
+    Coupled mode: both ends held, the wire at the strain it had when locked. Held by a
+    displacement, the wire goes slack rather than carry compression (see ``slack``).
     Displacement: wire elongation from the austenitic reference length, ``L0 eps`` (m).
     """
 
     name = "single_wire"
     n_wires = 1
     n_lock = 1
+    slack_in_coupled = True
 
     def coupled_strains(self, offsets, compliances, lock) -> list:
         return [lock[0]]

@@ -32,9 +32,9 @@ class HalfWireGrid:
     widths: np.ndarray
 
     @classmethod
-    def stretched(cls, length_m: float, first_cell_m: float = 5e-5, growth: float = 1.15,
-                  max_cell_m: float = 1e-3) -> "HalfWireGrid":
-        """A geometrically stretched grid (sizes in m)."""
+    def stretched(cls, length_m: float, first_cell_m: float = 5e-5, growth: float = 1.2,
+                  max_cell_m: float = 4e-3) -> "HalfWireGrid":
+        """A geometrically stretched grid (sizes in m); the defaults are the grid the convergence study chose."""
         if not length_m > 0:
             raise GridError(f"wire length must be positive (m), got {length_m}")
         if not 0 < first_cell_m <= max_cell_m:

@@ -60,3 +60,12 @@ def test_fit_benchmark_reaches_the_baseline_optimum(tmp_path):
     assert data["agreement"]["max_diff_in_stderr"] < 0.5  # the two discretisations, well inside the noise
     assert data["agreement"]["cost_ours"] == pytest.approx(data["agreement"]["cost_baseline"], rel=1e-2)
     assert data["details"]["truth_within_3_stderr"]
+
+
+def test_thermal_benchmark_adiabatic_limit_agrees(tmp_path):
+    path = tmp_path / "thermal.json"
+    run_benchmark("thermal", repeats=1, json_path=path, baseline_repeats=1, chart=False)
+    data = json.loads(path.read_text())
+    assert data["name"] == "thermal" and data["ours_s"] > 0 and data["baseline_s"] > 0
+    assert data["agreement"]["adiabatic_vs_lumped_max_stress_diff_Pa"] < 1e5  # of a ~600 MPa peak
+    assert data["agreement"]["isothermal_peak_stress_shift_MPa"] != 0.0

@@ -49,12 +49,30 @@ def test_opposing_pair_force_balance_and_kinematics(rng):
 
 
 def test_series_strain_mode_equal_stress_and_mean_strain(rng):
+    """Held wires in tension meet the prescribed mean strain; wires longer than the gap go slack instead of pushing."""
     system = OpposingPair(load_parameters("furst2012_opposing"))
+    taut = 0
     for state in _random_states(system, rng):
         stresses = system.stresses(ca.DM(state), "strain", 0.02, [])
         strains = system.strains(ca.DM(state), stresses)
         assert float(stresses[0]) == float(stresses[1])
-        assert 0.5 * (float(strains[0]) + float(strains[1])) == pytest.approx(0.02, rel=1e-12)
+        mean = 0.5 * (float(strains[0]) + float(strains[1]))
+        if float(stresses[0]) > 1e6:
+            taut += 1
+            assert mean == pytest.approx(0.02, rel=1e-12)
+        else:
+            assert 0.0 <= float(stresses[0]) < 1e6 and mean >= 0.02 - 1e-6
+    assert taut > 0
+
+
+def test_a_held_wire_goes_slack_instead_of_carrying_compression():
+    system = SingleWire(load_parameters("furst2012_tensile_100um"))
+    state = ca.DM([1.0, 0.0, 295.0])  # fully M+: free strain about eps_T
+    (sigma,) = system.stresses(state, "strain", 0.0, [])
+    assert 0.0 <= float(sigma) < 1e-9
+    assert float(system.strains(state, [sigma])[0]) == pytest.approx(0.042, rel=1e-6)  # its own length
+    (held,) = system.stresses(state, "coupled", 0.0, [0.0])
+    assert 0.0 <= float(held) < 1e-9
 
 
 def test_single_wire_modes():
