@@ -92,3 +92,24 @@ def test_bad_end_conditions_are_rejected():
         ClampedWire(PARAMS, grid, end=-1.0)
     with pytest.raises(GridError, match="growth must lie in"):
         HalfWireGrid.stretched(0.02, growth=3.0)
+
+
+def test_contact_conductance_lies_between_adiabatic_and_isothermal():
+    """A finite clamp conductance G: colder ends than adiabatic, warmer than isothermal; G -> infinity is isothermal."""
+    grid = HalfWireGrid.stretched(0.02, first_cell_m=2e-5, growth=1.1, max_cell_m=2.5e-4)
+    params = PARAMS.with_values(latent_heat=0.0)
+    ends = {}
+    for end in ("isothermal", 1e-4, 1e-3, 1.0, "adiabatic"):
+        ends[end] = steady_austenite_temperatures(ClampedWire(params, grid, end), 3.0)[0]
+    assert ends["isothermal"] < ends[1.0] < ends[1e-3] < ends[1e-4] < ends["adiabatic"]
+    assert ends[1.0] - ends["isothermal"] < 0.01  # 1 W/K is far above the wire's own conductance kappa A / cell
+    # steady energy balance of the half wire: Joule input = convection + flow into the clamp
+    wire = ClampedWire(params, grid, 1e-4)
+    temperatures = steady_austenite_temperatures(wire, 3.0)
+    kappa, area, radius = params["thermal_conductivity"], math.pi * params["wire_radius"] ** 2, params["wire_radius"]
+    ambient = params["ambient_temperature"]
+    convection = np.sum(2 * math.pi * radius * params["convection_coefficient"] * (temperatures - ambient) * grid.widths)
+    clamp = (temperatures[0] - ambient) / (0.5 * grid.widths[0] / (kappa * area) + 1 / 1e-4)
+    assert convection + clamp == pytest.approx(3.0 * 0.01, rel=1e-9)
+    assert ends["adiabatic"] == pytest.approx(PARAMS["ambient_temperature"] + 3.0 / (2 * math.pi * PARAMS["wire_radius"]
+                                                                               * PARAMS["convection_coefficient"]), rel=1e-9)
