@@ -145,6 +145,36 @@ def main() -> int:
     at6_doubled = {L: stress_at(doubled[(L, 0.004)], 0.059) for L in LENGTHS_MM}
     r_per_mm_doubled = {L: float(np.mean(doubled[(L, 0.0045)]["ohm_per_mm"])) for L in LENGTHS_MM}
 
+    def plateau_slope(r: dict) -> float:
+        """Mean slope (MPa per % strain) of the loading branch between 2 % and 4 %: 0 for a flat plateau."""
+        return (stress_at(r, 0.04) - stress_at(r, 0.02)) / 2.0
+
+    def resistance_slopes(r: dict) -> tuple[float, float, float]:
+        """Loading-branch slopes of resistance per length (ohm/mm per %) below 1 %, 1.5-4 % and above 4.5 %."""
+        eps, ohm = r["strain"], r["ohm_per_mm"]
+        top = int(np.argmax(eps))
+        e, o = eps[: top + 1], ohm[: top + 1]
+
+        def slope(a, b):
+            inside = (e >= a) & (e <= b)
+            return float(np.polyfit(100 * e[inside], o[inside], 1)[0])
+
+        return slope(0.002, 0.01), slope(0.015, 0.04), slope(0.045, 0.06)
+
+    def resistance_hysteresis(r: dict) -> float:
+        """Largest loading-unloading gap of resistance per length at equal strain, as a share of its range."""
+        eps, ohm = r["strain"], r["ohm_per_mm"]
+        top = int(np.argmax(eps))
+        grid = np.linspace(0.01, 0.055, 46)
+        load = np.interp(grid, eps[: top + 1], ohm[: top + 1])
+        back = eps[top:][::-1], ohm[top:][::-1]
+        unload = np.interp(grid, *back)
+        return float(np.max(np.abs(load - unload)) / np.ptp(ohm))
+
+    slopes = {L: plateau_slope(results[(L, 0.0045, "isothermal")]) for L in LENGTHS_MM}
+    r_slopes = resistance_slopes(results[(100.5, 0.0045, "isothermal")])
+    r_gap = resistance_hysteresis(results[(100.5, 0.0045, "isothermal")])
+
     def verdict(ok: bool) -> str:
         return "agrees" if ok else "differs"
 
@@ -174,6 +204,18 @@ def main() -> int:
                    verdict(max(np.ptp(v) for v in at55_by_power.values()) < 50),
                    "at 0 and 0.003 W/mm our wires are on the M+ line by 5.5 %, at 0.004 and 0.0045 W/mm still on the "
                    "hotter plateau"),
+        Comparison("longer wires: boxier loops, flatter plateau (loading slope 2-4 %, MPa per %, 0.0045 W/mm)",
+                   "B.4.4", "yes", " / ".join(f"{slopes[L]:.0f}" for L in LENGTHS_MM),
+                   verdict(slopes[18.7] > slopes[148.8]),
+                   "18.7 ... 148.8 mm; the short wires' cold ends are soft M+ in series with the transforming centre"),
+        Comparison("resistance: narrow hysteresis (largest loading-unloading gap / range, 100.5 mm, 0.0045 W/mm)",
+                   "B.4.4, Fig. 20-24", "narrow", f"{r_gap:.2f}", verdict(r_gap < 0.3),
+                   "elastic strain and temperature counteract the phase fractions"),
+        Comparison("resistance slope lower below 1 % and above 4.5 % than in the transition (ohm/mm per %)",
+                   "B.4.4, Fig. 20-24", "yes", " / ".join(f"{v:.2e}" for v in r_slopes),
+                   verdict(abs(r_slopes[0]) < abs(r_slopes[1]) and abs(r_slopes[2]) < abs(r_slopes[1])),
+                   "below 1 %, 1.5-4 %, above 4.5 % on loading, 100.5 mm; our hot wire's plateau reaches past 5 %, "
+                   "so the last window still holds transformation, and the single crystal's elastic regimes are short"),
         Comparison("resistance per nominal length higher in shorter wires (0.0045 W/mm, mean, ohm/mm)", "B.4.4, Fig. 25",
                    "yes", " / ".join(f"{r_per_mm[L]:.4f}" for L in LENGTHS_MM) + "; h doubled: "
                    + " / ".join(f"{r_per_mm_doubled[L]:.4f}" for L in LENGTHS_MM),

@@ -1,0 +1,128 @@
+"""The simulated rig of a closed-loop benchmark: a wire system stepped at the control rate, and its sensor.
+
+The plant integrates the system's coupled (locked) dynamics over one control interval with
+CVODES, holding the powers constant (the power controller updates every millisecond, 2.2.1.2).
+Its sensor reads the wires' resistances with optional Gaussian noise, quantisation, a slow
+drift of the contact and lead resistance (eq. 1.31's parasitic term) and a delay of whole
+control steps; the displacement a laser would see is the true one (for the measurement error,
+eq. 2.46).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from sma_opt.codegen import BufferedFunction
+from sma_opt.parameters import ParameterSet, load_parameters
+from sma_opt.protocols import PreStress, PreTreatment, Protocol, Rest, per_length
+from sma_opt.simulate import _equilibrium, simulate
+from sma_opt.systems import WireSystem, system_class
+
+
+@dataclass(frozen=True)
+class SensorOptions:
+    """Non-idealities of the resistance measurement (SI)."""
+
+    noise_ohm: float = 0.0
+    quantisation_ohm: float = 0.0
+    drift_ohm_per_s: float = 0.0
+    delay_steps: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("noise_ohm", "quantisation_ohm"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"SensorOptions.{name} must be >= 0, got {getattr(self, name)}")
+        if self.delay_steps < 0:
+            raise ValueError(f"SensorOptions.delay_steps must be >= 0, got {self.delay_steps}")
+
+
+@dataclass
+class Plant:
+    """A locked wire system advanced one control interval at a time.
+
+    Use :func:`single_spring_plant` (and friends) to build one in the dissertation's state.
+    """
+
+    system: WireSystem
+    state: np.ndarray
+    lock: list[float]
+    rate_hz: float
+    sensor: SensorOptions = field(default_factory=SensorOptions)
+    time_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.rate_hz > 0:
+            raise ValueError(f"Plant.rate_hz must be positive, got {self.rate_hz}")
+        n, nl = self.system.n_wires, len(self.lock)
+        x, p = ca.SX.sym("x", self.system.n_states), ca.SX.sym("p", n + nl)
+        stresses = self.system.stresses(x, "coupled", 0.0, [p[n + i] for i in range(nl)])
+        ode = self.system.rhs(x, stresses, [p[i] for i in range(n)])
+        options = {"abstol": 1e-9, "reltol": 1e-7, "linear_solver": "lapacklu", "max_num_steps": 100000}
+        self._step = BufferedFunction(ca.integrator("plant_step", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0,
+                                                    1.0 / self.rate_hz, options))
+        outputs = self.system.outputs(x, stresses, "coupled", [p[n + i] for i in range(nl)])
+        self.output_names = list(outputs)
+        self._outputs = BufferedFunction(ca.Function("plant_outputs", [x, p], [ca.vertcat(*outputs.values())]))
+        self._rng = np.random.default_rng(self.sensor.seed)
+        self._pending: deque = deque()
+        self._powers = np.zeros(n)
+        self._index_in = {name: i for i, name in enumerate(self._step.function.name_in())}
+
+    def _parameters(self, powers: np.ndarray) -> np.ndarray:
+        return np.concatenate([powers, np.asarray(self.lock, dtype=float)])
+
+    def truth(self) -> dict[str, float]:
+        """Every output of the system at the current state (SI)."""
+        values = self._outputs(self.state, self._parameters(self._powers))[0].ravel()
+        return dict(zip(self.output_names, map(float, values)))
+
+    def measure(self) -> np.ndarray:
+        """Resistances (ohm) as the sensor reports them now (noisy, quantised, drifting, delayed)."""
+        truth = self.truth()
+        n = self.system.n_wires
+        names = [f"resistance_ohm{self.system.suffix(i)}" for i in range(n)]
+        reading = np.array([truth[k] for k in names]) + self.sensor.drift_ohm_per_s * self.time_s
+        if self.sensor.noise_ohm > 0:
+            reading = reading + self._rng.normal(0.0, self.sensor.noise_ohm, n)
+        if self.sensor.quantisation_ohm > 0:
+            reading = np.round(reading / self.sensor.quantisation_ohm) * self.sensor.quantisation_ohm
+        self._pending.append(reading)
+        while len(self._pending) > self.sensor.delay_steps + 1:
+            self._pending.popleft()
+        return self._pending[0].copy()
+
+    def step(self, powers) -> None:
+        """Apply ``powers`` (W per wire) for one control interval."""
+        powers = np.atleast_1d(np.asarray(powers, dtype=float))
+        if powers.shape != (self.system.n_wires,) or not np.all(np.isfinite(powers)) or np.any(powers < 0):
+            raise ValueError(f"powers must be {self.system.n_wires} finite values >= 0 W, got {powers}")
+        args = [np.zeros(self._step.function.nnz_in(i)) for i in range(self._step.function.n_in())]
+        args[self._index_in["x0"]] = self.state
+        args[self._index_in["p"]] = self._parameters(powers)
+        self.state = self._step(*args)[self._step.function.index_out("xf")].ravel().copy()
+        self._powers = powers
+        self.time_s += 1.0 / self.rate_hz
+
+
+def prepared_state(system: WireSystem, protocol: Protocol) -> tuple[np.ndarray, list[float]]:
+    """Run a preparation ``protocol`` (ending in stress mode) and lock the system where it ends."""
+    result = simulate(system, None, protocol)
+    state = np.array([result[name.replace("temperature", "temperature_K")][-1] for name in system.state_names()])
+    strains, stresses = _equilibrium(system, state, "stress", float(result["stress_Pa" + system.suffix(0)][-1]), [])
+    return state, system.lock_values(strains, stresses)
+
+
+def single_spring_plant(params: ParameterSet | str = "furst2012_single_spring", pre_stress_Pa: float = 150e6,
+                        rate_hz: float = 400.0, sensor: SensorOptions | None = None) -> Plant:
+    """The 2.2.1 rig: single SMA-spring pretreated (0.012 W/mm), pre-stressed (150 MPa) and locked."""
+    params = load_parameters(params) if isinstance(params, str) else params
+    system = system_class("single_spring")(params)
+    heat = per_length(0.012, params["wire_length"])
+    state, lock = prepared_state(system, Protocol((PreTreatment(heat, 10.0, 10.0), PreStress(pre_stress_Pa, 10.0),
+                                                   Rest(2.0))))
+    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())

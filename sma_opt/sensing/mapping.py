@@ -1,0 +1,79 @@
+"""The dissertation's resistance-to-displacement mappings (2.2.1.1), as objects that save and load.
+
+:class:`LinearMapping` is eq. 2.44, ``delta = k R + delta_0``, valid between the power limits
+found at calibration (outside them the resistance-strain curve hooks back and the map is not
+one-to-one).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sma_opt.atomic import write_json_atomic
+from sma_opt.errors import SmaOptError
+
+
+class MappingError(SmaOptError, ValueError):
+    """A mapping that cannot be built or read."""
+
+
+@dataclass(frozen=True)
+class LinearMapping:
+    """Eq. 2.44: displacement (m) from resistance (ohm), ``delta = slope R + offset``.
+
+    Attributes
+    ----------
+    slope_m_per_ohm, offset_m : float
+        The least-squares line.
+    power_min_W, power_max_W : float
+        The power range in which the map holds (the controller's limits, 2.2.1.1).
+    displacement_min_m, displacement_max_m : float
+        The displacement range seen at calibration (the sensor's full scale).
+    source : str
+        How the mapping was made.
+    """
+
+    slope_m_per_ohm: float
+    offset_m: float
+    power_min_W: float
+    power_max_W: float
+    displacement_min_m: float
+    displacement_max_m: float
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("slope_m_per_ohm", "offset_m", "power_min_W", "power_max_W", "displacement_min_m",
+                     "displacement_max_m"):
+            if not np.isfinite(getattr(self, name)):
+                raise MappingError(f"LinearMapping.{name} must be finite, got {getattr(self, name)}")
+        if not 0.0 <= self.power_min_W < self.power_max_W:
+            raise MappingError(f"need 0 <= power_min_W < power_max_W, got {self.power_min_W} and {self.power_max_W}")
+
+    def __call__(self, resistance_ohm):
+        """Displacement (m) for a resistance (ohm) or an array of them."""
+        return self.slope_m_per_ohm * np.asarray(resistance_ohm, dtype=float) + self.offset_m
+
+    @property
+    def full_scale_m(self) -> float:
+        return self.displacement_max_m - self.displacement_min_m
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        return write_json_atomic({"type": "linear", **asdict(self)}, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "LinearMapping":
+        try:
+            data = json.loads(Path(path).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise MappingError(f"cannot read mapping {path}: {exc}") from None
+        if data.pop("type", None) != "linear":
+            raise MappingError(f"{path}: not a linear mapping (field 'type' must be 'linear')")
+        try:
+            return cls(**data)
+        except TypeError as exc:
+            raise MappingError(f"{path}: {exc}") from None

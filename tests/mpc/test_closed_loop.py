@@ -1,0 +1,57 @@
+"""Closed-loop harness, PI baseline and the single SMA-spring scenarios (2.2.1, Table 11)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpc.controllers import PIController
+from mpc.harness import ClosedLoopResult
+from mpc.plant import SensorOptions, single_spring_plant
+from mpc.scenarios import single_spring_baseline
+
+
+def test_pi_output_stays_within_the_limits_and_does_not_wind_up():
+    pi = PIController(3000.0, 30000.0, 0.06, 0.43, 400.0)
+    powers = [pi(-1e-3, 0.0) for _ in range(4000)]  # 10 s asking for more contraction than possible
+    assert max(powers) == 0.43 and min(powers) >= 0.06
+    # the moment the error reverses, the output leaves the ceiling (no integral stored while saturated)
+    assert pi(0.0, -1e-3) < 0.43
+
+
+def test_metrics_use_the_last_three_quarters():
+    t = np.arange(400) / 100.0
+    reference = np.zeros(400)
+    measured = np.where(t < 1.0, 1.0, 0.001)  # a large error only in the first quarter
+    result = ClosedLoopResult(t, reference, measured, measured + 0.002, np.full(400, 0.2), np.zeros(400),
+                              np.full(400, 1e-5), (0.1, 0.3))
+    metrics = result.metrics()
+    assert metrics["tracking_rms_mm"] == pytest.approx(1.0)  # 1 mm: 0.001 m on the last 300 samples
+    assert metrics["measurement_rms_mm"] == pytest.approx(2.0)
+    assert metrics["time_beyond_power_limit_s"] == 0.0 and metrics["peak_power_W"] == 0.2
+
+
+def test_sensor_delay_noise_and_quantisation():
+    plant = single_spring_plant(sensor=SensorOptions(delay_steps=2, quantisation_ohm=0.1))
+    first = plant.measure()
+    truth = plant.truth()["resistance_ohm"]
+    assert first[0] == pytest.approx(round(truth / 0.1) * 0.1)
+    for _ in range(2):
+        plant.step([0.43])
+        assert plant.measure()[0] == first[0]  # two steps late
+    with pytest.raises(ValueError, match="powers must be 1 finite values >= 0 W"):
+        plant.step([-0.1])
+
+
+def test_single_spring_baseline_reproduces_table_11_trends_within_its_power_limits():
+    results = {s.name: s for s in single_spring_baseline(duration_s=5.0)}
+    rows = {name: s.row() for name, s in results.items()}
+    for name, s in results.items():  # the limits are never exceeded
+        assert rows[name]["time_beyond_power_limit_s"] == 0.0
+        assert np.max(s.result.power_W) <= s.mapping.power_max_W + 1e-12
+        assert np.min(s.result.power_W) >= s.mapping.power_min_W - 1e-12
+    tracking = [rows[f]["tracking_rms_mm"] for f in ("0.2 Hz", "1.0 Hz", "2.0 Hz")]
+    assert tracking == sorted(tracking)  # error grows with frequency (Table 11)
+    assert tracking[0] < 0.03 and tracking[2] > 0.1
+    for row in rows.values():  # the mapping's error: tens of um, nearly independent of the set point
+        assert 0.005 < row["measurement_rms_mm"] < 0.06
