@@ -83,7 +83,7 @@ def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], f
     steps = int(round(duration_s * plant.rate_hz))
     if steps < 4:
         raise ValueError(f"duration_s = {duration_s} gives fewer than 4 control steps at {plant.rate_hz} Hz")
-    origin = plant.truth()["displacement_m"]
+    origin = plant.origin_m
     n = plant.system.n_wires
     out = {k: np.empty(steps) for k in ("time", "reference", "measured", "true", "power", "compute")}
     resistances = np.empty((steps, n))

@@ -72,6 +72,8 @@ class Plant:
         self._pending: deque = deque()
         self._powers = np.zeros(n)
         self._index_in = {name: i for i, name in enumerate(self._step.function.name_in())}
+        #: Displacement (m) at the lock: the origin of the dissertation's delta (eq. 2.43).
+        self.origin_m = self.truth()["displacement_m"]
 
     def _parameters(self, powers: np.ndarray) -> np.ndarray:
         return np.concatenate([powers, np.asarray(self.lock, dtype=float)])

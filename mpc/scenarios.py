@@ -31,10 +31,10 @@ def calibrate_on_plant(plant: Plant, peak_W: float, frequency_hz: float = 0.1, c
                        rest_s: float = 5.0, **options) -> LinearMapping:
     """Cycle the power as a triangle wave, log (power, measured resistance, true displacement), calibrate.
 
-    The displacement is the laser's (true, eq. 2.43 frame from the plant's state at the start);
+    The displacement is the laser's (true, in the eq. 2.43 frame: zero at the lock);
     the resistance is the sensor's. Ends with ``rest_s`` at zero power, as 2.2.2.2 does.
     """
-    origin = plant.truth()["displacement_m"]
+    origin = plant.origin_m
     steps = int(round(cycles / frequency_hz * plant.rate_hz))
     time, power, resistance, displacement = (np.empty(steps) for _ in range(4))
     for k in range(steps):
@@ -74,10 +74,19 @@ class ScenarioResult:
                 "text_tracking_rms_mm": text[0] if text else None, "text_measurement_rms_mm": text[1] if text else None}
 
 
-def single_spring_baseline(duration_s: float = 10.0, sensor: SensorOptions | None = None,
-                           scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step")) -> list[ScenarioResult]:
-    """Table 11's scenarios with the dissertation's scheme: calibrated linear mapping and PI with power limits."""
+def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | None = None,
+                            scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
+                            estimator: str = "mapping") -> list[ScenarioResult]:
+    """Table 11's scenarios: PI with the calibrated power limits, fed by the linear mapping or the observer.
+
+    ``estimator="mapping"`` is the dissertation's scheme (eq. 2.44); ``"observer"`` is the EKF
+    (:class:`sma_opt.sensing.observer.ResistanceObserver`) on the plant's own constants, started
+    from the locked pretreatment state (it does not see the true state after calibration).
+    """
+    if estimator not in ("mapping", "observer"):
+        raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
     plant = single_spring_plant(sensor=sensor)
+    lock_state = plant.state.copy()
     peak = per_length(0.008, plant.system.params["wire_length"])
     mapping = calibrate_on_plant(plant, peak)
     start_state, start_time = plant.state.copy(), plant.time_s
@@ -92,7 +101,15 @@ def single_spring_baseline(duration_s: float = 10.0, sensor: SensorOptions | Non
         else:
             reference = sinusoid(centre, amplitude, float(name.split()[0]), start_time)
         controller = PIController(*SPRING_PI_GAINS, mapping.power_min_W, mapping.power_max_W, plant.rate_hz)
-        result = run_closed_loop(plant, lambda r, u: float(mapping(r[0])), controller, reference, duration_s,
+        if estimator == "mapping":
+            def estimate(readings, powers):
+                return float(mapping(readings[0]))
+        else:
+            from sma_opt.sensing.observer import ResistanceObserver
+
+            estimate = ResistanceObserver(plant.system.params, "single_spring",
+                                          {"stress_Pa": plant.lock[1], "initial_state": list(lock_state)}, plant.rate_hz)
+        result = run_closed_loop(plant, estimate, controller, reference, duration_s,
                                  (mapping.power_min_W, mapping.power_max_W))
         out.append(ScenarioResult(name, result, mapping))
     return out

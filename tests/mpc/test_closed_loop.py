@@ -8,7 +8,7 @@ import pytest
 from mpc.controllers import PIController
 from mpc.harness import ClosedLoopResult
 from mpc.plant import SensorOptions, single_spring_plant
-from mpc.scenarios import single_spring_baseline
+from mpc.scenarios import single_spring_scenarios
 
 
 def test_pi_output_stays_within_the_limits_and_does_not_wind_up():
@@ -44,7 +44,7 @@ def test_sensor_delay_noise_and_quantisation():
 
 
 def test_single_spring_baseline_reproduces_table_11_trends_within_its_power_limits():
-    results = {s.name: s for s in single_spring_baseline(duration_s=5.0)}
+    results = {s.name: s for s in single_spring_scenarios(duration_s=5.0)}
     rows = {name: s.row() for name, s in results.items()}
     for name, s in results.items():  # the limits are never exceeded
         assert rows[name]["time_beyond_power_limit_s"] == 0.0
@@ -55,3 +55,11 @@ def test_single_spring_baseline_reproduces_table_11_trends_within_its_power_limi
     assert tracking[0] < 0.03 and tracking[2] > 0.1
     for row in rows.values():  # the mapping's error: tens of um, nearly independent of the set point
         assert 0.005 < row["measurement_rms_mm"] < 0.06
+
+
+def test_observer_halves_the_measurement_error_of_the_mapping():
+    sensor = SensorOptions(noise_ohm=0.01, seed=2)
+    mapped = single_spring_scenarios(4.0, sensor, ("1.0 Hz",), "mapping")[0].result
+    observed = single_spring_scenarios(4.0, sensor, ("1.0 Hz",), "observer")[0].result
+    assert observed.measurement_rms_m < 0.5 * mapped.measurement_rms_m
+    assert np.max(observed.power_W) <= 0.5  # limits hold with the observer too

@@ -1,0 +1,153 @@
+"""A model-based observer: extended Kalman filter on the wire model, fed with powers and resistances.
+
+The state is the model's (``x+, x-, T`` per wire) plus one slowly drifting resistance offset per
+wire (the contact and lead resistance of eq. 1.31). Prediction is one Radau IIA step of the
+model over the control interval at the power just applied (the same compiled kernel and damped
+Newton as the shooting fit, :class:`sma_opt.identify.shooting.StepKernel`), its state Jacobian
+from the implicit-function theorem; the update uses the measured resistances. The observer
+reports its own uncertainty: the standard deviation of the displacement estimate from the
+covariance.
+
+Models: any fit model of :mod:`sma_opt.identify.models` with resistance outputs (``single_spring``,
+``opposing``), locked as its metadata says (``stress_Pa``, ``initial_state``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from sma_opt.parameters import ParameterSet
+
+
+@dataclass
+class ObserverNoise:
+    """Standard deviations (SI): process noise per control step and measurement noise."""
+
+    fraction_per_step: float = 2e-3
+    temperature_K_per_step: float = 0.2
+    offset_ohm_per_step: float = 2e-4
+    resistance_ohm: float = 0.02
+    initial_fraction: float = 0.3
+    initial_temperature_K: float = 20.0
+    initial_offset_ohm: float = 0.2
+
+
+@dataclass
+class ResistanceObserver:
+    """EKF on a locked fit model; call it with the measured resistances and the powers just applied.
+
+    Parameters
+    ----------
+    params : ParameterSet
+        The observer's model constants (may differ from the plant's).
+    system : str
+        Fit model name (``single_spring`` or ``opposing``).
+    metadata : dict
+        The lock (``stress_Pa``, ``initial_state``), as for fitting.
+    rate_hz : float
+        Control rate.
+    initial_state : array, optional
+        The guess to start from (default: the lock state); the offsets start at zero.
+    """
+
+    params: ParameterSet
+    system: str
+    metadata: dict
+    rate_hz: float
+    initial_state: np.ndarray | None = None
+    noise: ObserverNoise = field(default_factory=ObserverNoise)
+
+    def __post_init__(self) -> None:
+        from sma_opt.identify.fit import _LogProblem
+        from sma_opt.identify.models import model_class
+        from sma_opt.identify.shooting import StepKernel
+
+        if not self.rate_hz > 0:
+            raise ValueError(f"ResistanceObserver.rate_hz must be positive, got {self.rate_hz}")
+        model = model_class(self.system)(self.params, None, dict(self.metadata))
+        problem = _LogProblem(model, ca.SX.sym("theta", 0), 2)
+        self._kernel = StepKernel(problem)
+        self._ns, self._nu = problem.ns, problem.nu
+        self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
+        self._displacement_row = problem.channels.index("displacement_m")
+        self._wires = len(self._resistance_rows)
+        self._scale = np.tile(model.state_scale(), problem.degree)
+        x0 = np.asarray(self.initial_state if self.initial_state is not None else model.initial_guess(None), dtype=float)
+        self.x = np.concatenate([x0, np.zeros(self._wires)])
+        self._origin = self._outputs(model.initial_guess(None), np.zeros(self._nu))[0][self._displacement_row]
+        n = self._ns + self._wires
+        spread = []
+        for name in model.state_names:
+            spread.append(self.noise.initial_temperature_K if name.startswith("temperature") else self.noise.initial_fraction)
+        self.P = np.diag(np.concatenate([np.square(spread), np.full(self._wires, self.noise.initial_offset_ohm ** 2)]))
+        step_noise = [self.noise.temperature_K_per_step if name.startswith("temperature") else self.noise.fraction_per_step
+                      for name in model.state_names]
+        self.Q = np.diag(np.concatenate([np.square(step_noise), np.full(self._wires, self.noise.offset_ohm_per_step ** 2)]))
+        self.R = np.eye(self._wires) * self.noise.resistance_ohm ** 2
+        self._n = n
+        self._z = np.tile(x0, problem.degree)
+
+    def _outputs(self, state: np.ndarray, powers: np.ndarray):
+        y, dy_dx, _ = (np.array(a) for a in self._kernel.outputs(state, powers, np.zeros(0)))
+        return y.ravel(), dy_dx
+
+    def _predict(self, powers: np.ndarray) -> None:
+        from sma_opt.identify.shooting import StepFailure
+
+        ns = self._ns
+        state = self.x[:ns]
+        p = np.concatenate([state, powers, powers, [1.0 / self.rate_hz]])
+        shifted = self._z + np.tile(state - self._z[-ns:], self._kernel.degree)
+        try:
+            z, J = self._kernel.solve([shifted, np.tile(state, self._kernel.degree)], p)
+        except StepFailure:
+            self.P = self.P + self.Q  # keep the state, widen the uncertainty
+            return
+        dg_dp = self._kernel.sensitivity(z, p)
+        dz_dx = -np.linalg.solve(J, dg_dp[:, :ns])
+        F = np.eye(self._n)
+        F[:ns, :ns] = dz_dx[-ns:]
+        self._z = z
+        self.x = np.concatenate([z[-ns:], self.x[ns:]])
+        self.P = F @ self.P @ F.T + self.Q
+
+    def update(self, resistances, powers) -> None:
+        """One control step: predict over the interval at ``powers`` (W), correct with ``resistances`` (ohm)."""
+        powers = np.atleast_1d(np.asarray(powers, dtype=float))
+        self._predict(powers)
+        ns = self._ns
+        y, dy_dx = self._outputs(self.x[:ns], powers)
+        predicted = y[self._resistance_rows] + self.x[ns:]
+        H = np.zeros((self._wires, self._n))
+        H[:, :ns] = dy_dx[self._resistance_rows]
+        H[:, ns:] = np.eye(self._wires)
+        S = H @ self.P @ H.T + self.R
+        K = np.linalg.solve(S, H @ self.P).T
+        self.x = self.x + K @ (np.atleast_1d(resistances) - predicted)
+        # keep fractions in [0, 1] (the estimate, not the model, may overshoot) and temperature physical
+        for i, name in enumerate(["x_plus", "x_minus", "temperature"] * (ns // 3)):
+            lo, hi = (150.0, 1500.0) if name == "temperature" else (0.0, 1.0)
+            self.x[i] = min(max(self.x[i], lo), hi)
+        I_KH = np.eye(self._n) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T  # Joseph form: stays symmetric positive
+        self._last_powers = powers
+
+    def displacement(self) -> float:
+        """Estimated displacement (m) from the lock, the eq. 2.43 frame."""
+        y, _ = self._outputs(self.x[: self._ns], getattr(self, "_last_powers", np.zeros(self._nu)))
+        return float(y[self._displacement_row] - self._origin)
+
+    def displacement_std(self) -> float:
+        """Standard deviation (m) of the displacement estimate, from the covariance."""
+        _, dy_dx = self._outputs(self.x[: self._ns], getattr(self, "_last_powers", np.zeros(self._nu)))
+        h = np.zeros(self._n)
+        h[: self._ns] = dy_dx[self._displacement_row]
+        return float(np.sqrt(max(h @ self.P @ h, 0.0)))
+
+    def __call__(self, resistances, powers) -> float:
+        """The harness's estimator: update, then the displacement (m)."""
+        self.update(resistances, powers)
+        return self.displacement()

@@ -1,0 +1,45 @@
+"""The resistance-based EKF observer on the single SMA-spring plant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpc.plant import SensorOptions, single_spring_plant
+from sma_opt.sensing.observer import ResistanceObserver
+
+
+@pytest.fixture(scope="module")
+def plant_and_lock():
+    plant = single_spring_plant(sensor=SensorOptions(noise_ohm=0.01, seed=3))
+    return plant, plant.state.copy()
+
+
+def _run_open_loop(plant, observer, powers):
+    errors, stds = [], []
+    last = np.zeros(1)
+    for p in powers:
+        estimate = observer(plant.measure(), last)
+        errors.append(estimate - (plant.truth()["displacement_m"] - plant.origin_m))
+        stds.append(observer.displacement_std())
+        plant.step([p])
+        last = np.array([p])
+    return np.array(errors), np.array(stds)
+
+
+def test_observer_converges_from_a_wrong_initial_state(plant_and_lock):
+    plant, lock = plant_and_lock
+    plant.state, plant.time_s = lock.copy(), 0.0
+    metadata = {"stress_Pa": 150e6, "initial_state": list(lock)}
+    wrong = np.array([0.5, 0.0, 340.0])  # half austenite and 45 K too hot
+    observer = ResistanceObserver(plant.system.params, "single_spring", metadata, plant.rate_hz, initial_state=wrong)
+    t = np.arange(0, 6.0, 1.0 / plant.rate_hz)
+    powers = 0.25 + 0.15 * np.sin(2 * np.pi * 0.5 * t)  # keep the wire transforming
+    initial_error = observer.displacement() - (plant.truth()["displacement_m"] - plant.origin_m)
+    initial_std = observer.displacement_std()
+    errors, stds = _run_open_loop(plant, observer, powers)
+    assert abs(initial_error) > 2e-4  # it did start wrong (0.2 mm or more)
+    late = slice(int(3.0 * plant.rate_hz), None)
+    assert np.sqrt(np.mean(errors[late] ** 2)) < 1e-5  # 10 um after three seconds
+    assert stds[late].mean() < 0.2 * initial_std  # and it knows it: its own uncertainty shrank
+    assert np.mean(np.abs(errors[late]) < 3 * stds[late] + 2e-6) > 0.9  # reported uncertainty covers the error
