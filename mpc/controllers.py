@@ -44,3 +44,52 @@ class PIController:
             self.integral = candidate
         power = self.feedforward_W + self.kp * error + self.ki * self.integral
         return min(max(power, self.power_min_W), self.power_max_W)
+
+
+@dataclass
+class OpposingPID:
+    """The opposing pair's PID with the "choose" rule (2.2.2.1).
+
+    ``u = -(Kp e + Ki integral(e) + Kd de/dt)`` with ``e = reference - measured``: a negative
+    tracking error (the junction must move towards wire 1, which contracts when heated) gives
+    ``u > 0``, applied to wire 1; a positive one is negated and applied to wire 2. Each wire
+    always gets at least its minimum power; the powered one gets ``|u|`` up to the 0.32 W ceiling,
+    or the 0.35 W burst while ``|e|`` exceeds 0.2 mm. The integral stops while the output is
+    clipped and the error would push it further.
+
+    Attributes (SI): ``kp`` (W/m), ``ki`` (W/(m s)), ``kd`` (W s/m), ``power_min_W`` (per wire).
+    """
+
+    kp: float
+    ki: float
+    kd: float
+    power_min_W: tuple[float, float]
+    rate_hz: float
+    ceiling_W: float = 0.32
+    burst_W: float = 0.35
+    burst_error_m: float = 0.2e-3
+    integral: float = field(default=0.0, init=False)
+    _last_error: float | None = field(default=None, init=False)
+
+    def __post_init__(self) -> None:
+        if any(p < 0 or p >= self.ceiling_W for p in self.power_min_W):
+            raise ValueError(f"minimum powers must lie in [0, {self.ceiling_W}) W, got {self.power_min_W}")
+        if not self.ceiling_W <= self.burst_W:
+            raise ValueError(f"burst_W ({self.burst_W}) must be at least ceiling_W ({self.ceiling_W})")
+
+    def limit(self, error: float) -> float:
+        return self.burst_W if abs(error) > self.burst_error_m else self.ceiling_W
+
+    def __call__(self, reference_m: float, measured_m: float) -> list[float]:
+        error = reference_m - measured_m
+        derivative = 0.0 if self._last_error is None else (error - self._last_error) * self.rate_hz
+        self._last_error = error
+        candidate = self.integral + error / self.rate_hz
+        u = -(self.kp * error + self.ki * candidate + self.kd * derivative)
+        if abs(u) <= self.limit(error) or (u > 0) != (error < 0):
+            self.integral = candidate
+        u = -(self.kp * error + self.ki * self.integral + self.kd * derivative)
+        wire = 0 if u > 0 else 1
+        powers = list(self.power_min_W)
+        powers[wire] = min(max(abs(u), self.power_min_W[wire]), self.limit(error))
+        return powers

@@ -85,7 +85,8 @@ def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], f
         raise ValueError(f"duration_s = {duration_s} gives fewer than 4 control steps at {plant.rate_hz} Hz")
     origin = plant.origin_m
     n = plant.system.n_wires
-    out = {k: np.empty(steps) for k in ("time", "reference", "measured", "true", "power", "compute")}
+    out = {k: np.empty(steps) for k in ("time", "reference", "measured", "true", "compute")}
+    powers = np.empty((steps, n))
     resistances = np.empty((steps, n))
     last = np.zeros(n)
     for k in range(steps):
@@ -99,8 +100,9 @@ def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], f
         last = np.atleast_1d(np.asarray(power, dtype=float))
         out["time"][k], out["reference"][k], out["measured"][k] = t, target, measured
         out["true"][k] = plant.truth()["displacement_m"] - origin
-        out["power"][k] = float(last[0]) if n == 1 else np.nan
+        powers[k] = last
         resistances[k] = reading
         plant.step(last)
-    return ClosedLoopResult(out["time"], out["reference"], out["measured"], out["true"], out["power"],
+    return ClosedLoopResult(out["time"], out["reference"], out["measured"], out["true"],
+                            powers[:, 0] if n == 1 else powers,
                             resistances[:, 0] if n == 1 else resistances, out["compute"], power_limits_W)

@@ -128,3 +128,18 @@ def single_spring_plant(params: ParameterSet | str = "furst2012_single_spring", 
     state, lock = prepared_state(system, Protocol((PreTreatment(heat, 10.0, 10.0), PreStress(pre_stress_Pa, 10.0),
                                                    Rest(2.0))))
     return Plant(system, state, lock, rate_hz, sensor or SensorOptions())
+
+
+def opposing_plant(params: ParameterSet | str = "furst2012_opposing", pre_strain: float | None = 0.0347,
+                   pre_stress_Pa: float | None = None, rate_hz: float = 400.0,
+                   sensor: SensorOptions | None = None) -> Plant:
+    """The 2.2.2 rig: opposing pair pretreated (0.3 W stress-free), pre-strained (3.47 %) or pre-stressed, locked."""
+    from sma_opt.protocols import PreStrain
+
+    if (pre_strain is None) == (pre_stress_Pa is None):
+        raise ValueError("give exactly one of pre_strain and pre_stress_Pa")
+    params = load_parameters(params) if isinstance(params, str) else params
+    system = system_class("opposing")(params)
+    prepare = PreStrain(pre_strain) if pre_strain is not None else PreStress(pre_stress_Pa, 10.0)
+    state, lock = prepared_state(system, Protocol((PreTreatment(0.3, 10.0, 10.0), prepare, Rest(2.0))))
+    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpc.controllers import PIController
+from mpc.controllers import OpposingPID, PIController
 from mpc.harness import ClosedLoopResult, run_closed_loop
-from mpc.plant import Plant, SensorOptions, single_spring_plant
+from mpc.plant import Plant, SensorOptions, opposing_plant, single_spring_plant
 from sma_opt.protocols import per_length
-from sma_opt.sensing import LinearMapping, calibrate_linear
+from sma_opt.sensing import LinearMapping, OpposingMapping, calibrate_linear
 
 #: PI gains of the single SMA-spring baseline (W/m, W/(m s)): tuned by hand on the 0.2 Hz sinusoid
 #: and kept for every scenario, as 2.2.1.2 did.
@@ -28,26 +28,50 @@ TABLE_11 = {"0.2 Hz": (0.008, 0.021), "1.0 Hz": (0.057, 0.022), "2.0 Hz": (0.176
 
 
 def calibrate_on_plant(plant: Plant, peak_W: float, frequency_hz: float = 0.1, cycles: int = 5,
-                       rest_s: float = 5.0, **options) -> LinearMapping:
-    """Cycle the power as a triangle wave, log (power, measured resistance, true displacement), calibrate.
+                       rest_s: float = 5.0, wire: int = 0, observer=None, **options) -> LinearMapping:
+    """Cycle one wire's power as a triangle wave (the others off), log, and calibrate its mapping.
 
-    The displacement is the laser's (true, in the eq. 2.43 frame: zero at the lock);
-    the resistance is the sensor's. Ends with ``rest_s`` at zero power, as 2.2.2.2 does.
+    Logs the power, that wire's measured resistance and the true (laser) displacement in the
+    eq. 2.43 frame (zero at the lock), then ``calibrate_linear(..., **options)``; ends with
+    ``rest_s`` at zero power, as 2.2.2.2 does. An ``observer`` given here runs along (it is
+    updated with every reading and the powers applied), as it would on a rig where it runs from
+    the pretreatment on.
     """
     origin = plant.origin_m
     steps = int(round(cycles / frequency_hz * plant.rate_hz))
+    rest = int(round(rest_s * plant.rate_hz))
     time, power, resistance, displacement = (np.empty(steps) for _ in range(4))
-    for k in range(steps):
-        t = k / plant.rate_hz
-        phase = (frequency_hz * t) % 1.0
-        p = peak_W * (2 * phase if phase < 0.5 else 2 - 2 * phase)
-        time[k], power[k] = t, p
-        resistance[k] = plant.measure()[0]
-        displacement[k] = plant.truth()["displacement_m"] - origin
-        plant.step([p])
-    for _ in range(int(round(rest_s * plant.rate_hz))):
-        plant.step([0.0])
+    powers = np.zeros(plant.system.n_wires)
+    for k in range(steps + rest):
+        reading = plant.measure()
+        if observer is not None:
+            observer.update(reading, powers)
+        if k < steps:
+            t = k / plant.rate_hz
+            phase = (frequency_hz * t) % 1.0
+            p = peak_W * (2 * phase if phase < 0.5 else 2 - 2 * phase)
+            time[k], power[k] = t, p
+            resistance[k] = reading[wire]
+            displacement[k] = plant.truth()["displacement_m"] - origin
+            powers = np.zeros(plant.system.n_wires)
+            powers[wire] = p
+        else:
+            powers = np.zeros(plant.system.n_wires)
+        plant.step(powers)
     return calibrate_linear(time, power, resistance, displacement, 1.0 / frequency_hz, **options)
+
+
+def _observer_from_lock(plant: Plant, model: str):
+    """The EKF on the plant's own constants, started at the known locked state.
+
+    It then runs along through the calibration: at room temperature the resistance cannot tell
+    M+ from M- (one resistivity for both), so an observer started later could not find the split.
+    """
+    from sma_opt.sensing.observer import ResistanceObserver
+
+    stress = float(plant.truth()["stress_Pa" + plant.system.suffix(0)])
+    return ResistanceObserver(plant.system.params, model, {"stress_Pa": stress, "initial_state": list(plant.state)},
+                              plant.rate_hz)
 
 
 def sinusoid(centre_m: float, amplitude_m: float, frequency_hz: float, start_s: float) -> Callable[[float], float]:
@@ -69,7 +93,7 @@ class ScenarioResult:
 
     def row(self) -> dict:
         metrics = self.result.metrics()
-        text = TABLE_11.get(self.name)
+        text = TABLE_11.get(self.name) or TABLE_12.get(tuple(self.name.split(", ")))
         return {"scenario": self.name, **{k: round(v, 4) for k, v in metrics.items()},
                 "text_tracking_rms_mm": text[0] if text else None, "text_measurement_rms_mm": text[1] if text else None}
 
@@ -81,14 +105,14 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
 
     ``estimator="mapping"`` is the dissertation's scheme (eq. 2.44); ``"observer"`` is the EKF
     (:class:`sma_opt.sensing.observer.ResistanceObserver`) on the plant's own constants, started
-    from the locked pretreatment state (it does not see the true state after calibration).
+    at the locked pretreatment state and run through the calibration (see ``_observer_from_lock``).
     """
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
     plant = single_spring_plant(sensor=sensor)
-    lock_state = plant.state.copy()
+    observer = _observer_from_lock(plant, "single_spring") if estimator == "observer" else None
     peak = per_length(0.008, plant.system.params["wire_length"])
-    mapping = calibrate_on_plant(plant, peak)
+    mapping = calibrate_on_plant(plant, peak, observer=observer)
     start_state, start_time = plant.state.copy(), plant.time_s
     centre = 0.5 * (mapping.displacement_min_m + mapping.displacement_max_m)
     amplitude = 0.35 * mapping.full_scale_m
@@ -105,11 +129,64 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
             def estimate(readings, powers):
                 return float(mapping(readings[0]))
         else:
-            from sma_opt.sensing.observer import ResistanceObserver
-
-            estimate = ResistanceObserver(plant.system.params, "single_spring",
-                                          {"stress_Pa": plant.lock[1], "initial_state": list(lock_state)}, plant.rate_hz)
+            estimate = observer.clone()  # each run from the observer's state after calibration
         result = run_closed_loop(plant, estimate, controller, reference, duration_s,
                                  (mapping.power_min_W, mapping.power_max_W))
         out.append(ScenarioResult(name, result, mapping))
+    return out
+
+
+#: PID gains of the opposing-pair baseline (W/m, W/(m s), W s/m): chosen so the loop is stable, then kept.
+OPPOSING_PID_GAINS = (600.0, 6000.0, 0.0)
+#: Table 12 (mm RMS), resistance-based feedback: tracking and measurement error.
+TABLE_12 = {("pre-strain", "0.2 Hz"): (0.033, 0.070), ("pre-strain", "1.0 Hz"): (0.162, 0.093),
+            ("pre-strain", "2.0 Hz"): (0.252, 0.079), ("pre-strain", "Step"): (0.077, 0.078),
+            ("pre-stress", "0.2 Hz"): (0.042, 0.090), ("pre-stress", "1.0 Hz"): (0.148, 0.109),
+            ("pre-stress", "2.0 Hz"): (0.217, 0.102), ("pre-stress", "Step"): (0.075, 0.066)}
+
+
+def calibrate_opposing(plant: Plant, observer=None) -> OpposingMapping:
+    """2.2.2.2's calibration: each wire cycled five times with 0.25 W triangles at 0.1 Hz, the other off.
+
+    Lower power limit at the highest resistance after the first cycle; no upper limit from the data
+    (the opposing wire prevents complete transformation), the controller's 0.32 W ceiling instead;
+    the line fitted on the last four cycles.
+    """
+    wires = [calibrate_on_plant(plant, 0.25, wire=i, observer=observer, fit_within_limits=False, lower_from="all",
+                                power_ceiling_W=0.32, source=f"opposing calibration, wire {i + 1}") for i in range(2)]
+    return OpposingMapping(*wires)
+
+
+def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, sensor: SensorOptions | None = None,
+                       scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
+                       estimator: str = "mapping") -> list[ScenarioResult]:
+    """Table 12's scenarios: +-0.4 mm about the lock position, PID with the choose rule.
+
+    ``case``: ``"pre-strain"`` (3.47 %) or ``"pre-stress"`` (100 MPa). ``estimator``: the
+    opposing mapping (convert rule, 4-point average) or the EKF observer on both wires.
+    Steps: -0.4, +0.2, +0.4, -0.2 mm, 1.25 s each (the text's levels are not given).
+    """
+    if case not in ("pre-strain", "pre-stress"):
+        raise ValueError(f"case must be 'pre-strain' or 'pre-stress', got '{case}'")
+    if estimator not in ("mapping", "observer"):
+        raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
+    plant = opposing_plant(pre_strain=0.0347 if case == "pre-strain" else None,
+                           pre_stress_Pa=100e6 if case == "pre-stress" else None, sensor=sensor)
+    observer = _observer_from_lock(plant, "opposing") if estimator == "observer" else None
+    mapping = calibrate_opposing(plant, observer)
+    start_state, start_time = plant.state.copy(), plant.time_s
+    out = []
+    for name in scenarios:
+        plant.state, plant.time_s = start_state.copy(), start_time
+        if name == "Step":
+            reference = steps([-0.4e-3, 0.2e-3, 0.4e-3, -0.2e-3], 1.25, start_time)
+        else:
+            reference = sinusoid(0.0, 0.4e-3, float(name.split()[0]), start_time)
+        controller = OpposingPID(*OPPOSING_PID_GAINS, mapping.power_min_W, plant.rate_hz)
+        if estimator == "mapping":
+            estimate = OpposingMapping(*mapping.wires)  # a fresh running average per run
+        else:
+            estimate = observer.clone()  # each run from the observer's state after calibration
+        result = run_closed_loop(plant, estimate, controller, reference, duration_s, (min(mapping.power_min_W), 0.35))
+        out.append(ScenarioResult(f"{case}, {name}", result, mapping))
     return out

@@ -77,3 +77,51 @@ class LinearMapping:
             return cls(**data)
         except TypeError as exc:
             raise MappingError(f"{path}: {exc}") from None
+
+
+class OpposingMapping:
+    """The opposing pair's mapping (2.2.2.1, eq. 2.47 with the "convert" rule and the running average).
+
+    Each wire has its own :class:`LinearMapping` of its resistance to the junction displacement.
+    The estimate is the one of the wire powered in the previous control step (the wire whose power
+    stands furthest above its minimum), averaged over the last ``window`` steps (4 in the text) to
+    damp the chatter where the power switches sides. Call it with the measured resistances and the
+    powers just applied; it keeps the running-average state, so use one per run.
+    """
+
+    def __init__(self, wire_1: LinearMapping, wire_2: LinearMapping, window: int = 4) -> None:
+        if window < 1:
+            raise MappingError(f"OpposingMapping.window must be at least 1, got {window}")
+        self.wires = (wire_1, wire_2)
+        self.window = window
+        self._recent: list[float] = []
+
+    @property
+    def power_min_W(self) -> tuple[float, float]:
+        return self.wires[0].power_min_W, self.wires[1].power_min_W
+
+    def chosen_wire(self, powers) -> int:
+        """0 or 1: the wire powered above its minimum the most in ``powers`` (W)."""
+        excess = [float(p) - m.power_min_W for p, m in zip(np.atleast_1d(powers), self.wires)]
+        return 0 if excess[0] >= excess[1] else 1
+
+    def __call__(self, resistances, powers) -> float:
+        wire = self.chosen_wire(powers)
+        self._recent.append(float(self.wires[wire](np.atleast_1d(resistances)[wire])))
+        if len(self._recent) > self.window:
+            self._recent.pop(0)
+        return float(np.mean(self._recent))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        return write_json_atomic({"type": "opposing", "window": self.window,
+                                  "wires": [asdict(m) for m in self.wires]}, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "OpposingMapping":
+        try:
+            data = json.loads(Path(path).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise MappingError(f"cannot read mapping {path}: {exc}") from None
+        if data.get("type") != "opposing" or len(data.get("wires", [])) != 2:
+            raise MappingError(f"{path}: not an opposing-pair mapping (type 'opposing' with two wires)")
+        return cls(*(LinearMapping(**w) for w in data["wires"]), window=int(data.get("window", 4)))

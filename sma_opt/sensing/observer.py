@@ -24,15 +24,21 @@ from sma_opt.parameters import ParameterSet
 
 @dataclass
 class ObserverNoise:
-    """Standard deviations (SI): process noise per control step and measurement noise."""
+    """Standard deviations (SI): process noise per control step and measurement noise.
+
+    The resistance offsets are kept tight (0.02 ohm at the start, 2e-5 ohm per step, about 1 mohm
+    per second at 400 Hz): a change of phase and a change of offset look alike in one resistance,
+    and with loose offsets the filter explains transformation by drift (measured on the opposing
+    pair: 0.13 mm error with 0.2 ohm / 2e-4 ohm, 0.004 mm with these).
+    """
 
     fraction_per_step: float = 2e-3
     temperature_K_per_step: float = 0.2
-    offset_ohm_per_step: float = 2e-4
+    offset_ohm_per_step: float = 2e-5
     resistance_ohm: float = 0.02
     initial_fraction: float = 0.3
     initial_temperature_K: float = 20.0
-    initial_offset_ohm: float = 0.2
+    initial_offset_ohm: float = 0.02
 
 
 @dataclass
@@ -146,6 +152,14 @@ class ResistanceObserver:
         h = np.zeros(self._n)
         h[: self._ns] = dy_dx[self._displacement_row]
         return float(np.sqrt(max(h @ self.P @ h, 0.0)))
+
+    def clone(self) -> "ResistanceObserver":
+        """An independent copy of the filter's state (estimate, covariance) sharing the compiled model."""
+        import copy
+
+        twin = copy.copy(self)
+        twin.x, twin.P, twin._z = self.x.copy(), self.P.copy(), self._z.copy()
+        return twin
 
     def __call__(self, resistances, powers) -> float:
         """The harness's estimator: update, then the displacement (m)."""

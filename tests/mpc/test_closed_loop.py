@@ -63,3 +63,49 @@ def test_observer_halves_the_measurement_error_of_the_mapping():
     observed = single_spring_scenarios(4.0, sensor, ("1.0 Hz",), "observer")[0].result
     assert observed.measurement_rms_m < 0.5 * mapped.measurement_rms_m
     assert np.max(observed.power_W) <= 0.5  # limits hold with the observer too
+
+
+def test_opposing_pid_choose_rule_minimum_ceiling_and_burst():
+    from mpc.controllers import OpposingPID
+
+    pid = OpposingPID(600.0, 0.0, 0.0, (0.06, 0.07), 400.0)
+    # junction above the set point (negative tracking error): power to wire 1, wire 2 at its minimum
+    p1, p2 = pid(0.0, 0.1e-3)
+    assert p1 == pytest.approx(max(600.0 * 0.1e-3, 0.06)) and p2 == 0.07
+    # below the set point: wire 2
+    p1, p2 = pid(0.0, -0.15e-3)
+    assert p1 == 0.06 and p2 == pytest.approx(0.09)
+    # large errors: up to the 0.35 W burst; small ones: at most the 0.32 W ceiling
+    assert pid(0.0, 1e-3)[0] == 0.35
+    assert pid(0.0, 0.19e-3 * 1.0)[0] <= 0.32
+    with pytest.raises(ValueError, match="minimum powers"):
+        OpposingPID(1.0, 0.0, 0.0, (0.4, 0.0), 400.0)
+
+
+def test_opposing_mapping_uses_the_powered_wire_and_averages_four_samples():
+    from sma_opt.sensing import LinearMapping, OpposingMapping
+
+    m1 = LinearMapping(1e-3, 0.0, 0.05, 0.32, -1e-3, 0.0)
+    m2 = LinearMapping(-1e-3, 0.0, 0.05, 0.32, 0.0, 1e-3)
+    convert = OpposingMapping(m1, m2)
+    assert convert([0.5, 0.2], [0.2, 0.05]) == pytest.approx(0.5e-3)  # wire 1 powered: its reading
+    assert convert([0.5, 0.2], [0.05, 0.2]) == pytest.approx(0.5 * (0.5e-3 - 0.2e-3))  # average of the two so far
+    for _ in range(4):
+        value = convert([0.5, 0.2], [0.05, 0.2])
+    assert value == pytest.approx(-0.2e-3)  # the window holds only wire 2's readings now
+
+
+def test_opposing_pair_observer_beats_the_mapping_within_the_power_limits():
+    from mpc.scenarios import opposing_scenarios
+
+    sensor = SensorOptions(noise_ohm=0.01, seed=5)
+    mapped = opposing_scenarios("pre-strain", 4.0, sensor, ("1.0 Hz",), "mapping")[0]
+    observed = opposing_scenarios("pre-strain", 4.0, sensor, ("1.0 Hz",), "observer")[0]
+    assert observed.result.measurement_rms_m < 0.5 * mapped.result.measurement_rms_m
+    for run in (mapped, observed):
+        powers = run.result.power_W
+        assert powers.max() <= 0.35 + 1e-12
+        assert np.all(powers >= np.array(run.mapping.power_min_W) - 1e-12)
+    # the opposing pair's mapping is worse than the single wire's (2.2.2.4)
+    single = single_spring_scenarios(4.0, sensor, ("1.0 Hz",), "mapping")[0]
+    assert mapped.result.measurement_rms_m > single.result.measurement_rms_m
