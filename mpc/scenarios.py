@@ -61,8 +61,8 @@ def calibrate_on_plant(plant: Plant, peak_W: float, frequency_hz: float = 0.1, c
     return calibrate_linear(time, power, resistance, displacement, 1.0 / frequency_hz, **options)
 
 
-def _observer_from_lock(plant: Plant, model: str):
-    """The EKF on the plant's own constants, started at the known locked state.
+def _observer_from_lock(plant: Plant, model: str, params=None):
+    """The EKF (on ``params``, default the plant's own constants), started at the known locked state.
 
     It then runs along through the calibration: at room temperature the resistance cannot tell
     M+ from M- (one resistivity for both), so an observer started later could not find the split.
@@ -70,8 +70,10 @@ def _observer_from_lock(plant: Plant, model: str):
     from sma_opt.sensing.observer import ResistanceObserver
 
     stress = float(plant.truth()["stress_Pa" + plant.system.suffix(0)])
-    return ResistanceObserver(plant.system.params, model, {"stress_Pa": stress, "initial_state": list(plant.state)},
-                              plant.rate_hz)
+    observer = ResistanceObserver(params or plant.system.params, model,
+                                  {"stress_Pa": stress, "initial_state": list(plant.state)}, plant.rate_hz)
+    observer.zero(plant.measure())  # the state is known here: zero the offsets on it
+    return observer
 
 
 def sinusoid(centre_m: float, amplitude_m: float, frequency_hz: float, start_s: float) -> Callable[[float], float]:
@@ -100,17 +102,18 @@ class ScenarioResult:
 
 def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | None = None,
                             scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
-                            estimator: str = "mapping") -> list[ScenarioResult]:
+                            estimator: str = "mapping", observer_params=None) -> list[ScenarioResult]:
     """Table 11's scenarios: PI with the calibrated power limits, fed by the linear mapping or the observer.
 
     ``estimator="mapping"`` is the dissertation's scheme (eq. 2.44); ``"observer"`` is the EKF
     (:class:`sma_opt.sensing.observer.ResistanceObserver`) on the plant's own constants, started
-    at the locked pretreatment state and run through the calibration (see ``_observer_from_lock``).
+    at the locked pretreatment state and run through the calibration (see ``_observer_from_lock``);
+    ``observer_params`` gives the observer other constants than the plant's (a model error).
     """
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
     plant = single_spring_plant(sensor=sensor)
-    observer = _observer_from_lock(plant, "single_spring") if estimator == "observer" else None
+    observer = _observer_from_lock(plant, "single_spring", observer_params) if estimator == "observer" else None
     peak = per_length(0.008, plant.system.params["wire_length"])
     mapping = calibrate_on_plant(plant, peak, observer=observer)
     start_state, start_time = plant.state.copy(), plant.time_s
@@ -159,7 +162,7 @@ def calibrate_opposing(plant: Plant, observer=None) -> OpposingMapping:
 
 def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, sensor: SensorOptions | None = None,
                        scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
-                       estimator: str = "mapping") -> list[ScenarioResult]:
+                       estimator: str = "mapping", observer_params=None) -> list[ScenarioResult]:
     """Table 12's scenarios: +-0.4 mm about the lock position, PID with the choose rule.
 
     ``case``: ``"pre-strain"`` (3.47 %) or ``"pre-stress"`` (100 MPa). ``estimator``: the
@@ -172,7 +175,7 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
     plant = opposing_plant(pre_strain=0.0347 if case == "pre-strain" else None,
                            pre_stress_Pa=100e6 if case == "pre-stress" else None, sensor=sensor)
-    observer = _observer_from_lock(plant, "opposing") if estimator == "observer" else None
+    observer = _observer_from_lock(plant, "opposing", observer_params) if estimator == "observer" else None
     mapping = calibrate_opposing(plant, observer)
     start_state, start_time = plant.state.copy(), plant.time_s
     out = []

@@ -10,6 +10,13 @@ covariance.
 
 Models: any fit model of :mod:`sma_opt.identify.models` with resistance outputs (``single_spring``,
 ``opposing``), locked as its metadata says (``stress_Pa``, ``initial_state``).
+
+How good the model must be (single SMA-spring at 1 Hz, measurement error RMS; the linear mapping
+gives 27 um): with the plant's own constants 1.6 um; with h off by +-10 % or sigma_AL by +10 %,
+3-9 um; with eps_T off by 10 %, 51 um; with the martensite resistivity off by only 2 %, 100 um.
+The filter reads phase from the resistance level, so the resistivities must be identified
+(``sma-opt fit``), not taken from a table; a constant contact resistance is taken up by the
+offsets (and by :meth:`ResistanceObserver.zero` at a known state), a resistivity error is not.
 """
 
 from __future__ import annotations
@@ -152,6 +159,15 @@ class ResistanceObserver:
         h = np.zeros(self._n)
         h[: self._ns] = dy_dx[self._displacement_row]
         return float(np.sqrt(max(h @ self.P @ h, 0.0)))
+
+    def zero(self, resistances) -> None:
+        """Set the resistance offsets so the model reads ``resistances`` (ohm) at the current state.
+
+        For a known state (the locked pretreatment state): it takes up the contact and lead
+        resistance and, to first order, an error of the model's resistivities.
+        """
+        y, _ = self._outputs(self.x[: self._ns], np.zeros(self._nu))
+        self.x[self._ns:] = np.atleast_1d(np.asarray(resistances, dtype=float)) - y[self._resistance_rows]
 
     def clone(self) -> "ResistanceObserver":
         """An independent copy of the filter's state (estimate, covariance) sharing the compiled model."""
