@@ -220,13 +220,19 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 @click.argument("name")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
 @click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported).")
-def bench(name: str, json_path: str | None, repeats: int) -> None:
+@click.option("--scenario", default=None, help="closed-loop only: single_spring or opposing (default both).")
+def bench(name: str, json_path: str | None, repeats: int, scenario: str | None) -> None:
     """Run the benchmark NAME (ours and its baseline, same run) and print a table."""
     from sma_opt.bench import BENCHMARKS, run_benchmark
 
     if name not in BENCHMARKS:
         raise click.BadParameter(f"unknown benchmark '{name}'; available: {', '.join(sorted(BENCHMARKS))}", param_hint="NAME")
-    result = _or_exit(run_benchmark, name, repeats=repeats, json_path=json_path)
+    options = {}
+    if scenario is not None:
+        if name != "closed-loop":
+            raise click.BadParameter("--scenario applies to the closed-loop benchmark only", param_hint="--scenario")
+        options["scenario"] = scenario
+    result = _or_exit(run_benchmark, name, repeats=repeats, json_path=json_path, **options)
     click.echo(result.table())
     if json_path:
         click.echo(f"wrote {json_path}")

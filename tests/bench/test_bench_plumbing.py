@@ -69,3 +69,21 @@ def test_thermal_benchmark_adiabatic_limit_agrees(tmp_path):
     assert data["name"] == "thermal" and data["ours_s"] > 0 and data["baseline_s"] > 0
     assert data["agreement"]["adiabatic_vs_lumped_max_stress_diff_Pa"] < 1e5  # of a ~600 MPa peak
     assert data["agreement"]["isothermal_peak_stress_shift_MPa"] != 0.0
+
+
+def test_closed_loop_benchmark_single_spring(tmp_path):
+    path = tmp_path / "closed-loop.json"
+    run_benchmark("closed-loop", repeats=1, json_path=path, scenario="single_spring", duration_s=3.0,
+                  report_dir=tmp_path / "reports")
+    data = json.loads(path.read_text())
+    for key in ("name", "ours_s", "baseline", "baseline_s", "speedup"):
+        assert key in data
+    assert data["agreement"]["max_measurement_error_ratio_observer_over_mapping"] < 0.5
+    assert data["agreement"]["max_time_beyond_power_limit_s"] == 0.0
+    assert (tmp_path / "reports" / "single_spring.md").exists()
+    assert len(data["rows"]) == 4
+
+
+def test_closed_loop_benchmark_rejects_an_unknown_scenario():
+    with pytest.raises(ValueError, match="unknown closed-loop scenario 'nozzle'; available: single_spring, opposing"):
+        run_benchmark("closed-loop", repeats=1, scenario="nozzle")

@@ -45,7 +45,7 @@ def test_unknown_set_is_a_clear_error():
 def test_unknown_benchmark_is_a_clear_error():
     result = CliRunner().invoke(main, ["bench", "nope"])
     assert result.exit_code == 2
-    assert "available: design, fit, model, simulate, thermal" in result.output
+    assert "available: closed-loop, design, fit, model, simulate, thermal" in result.output
 
 
 def test_import_does_not_pull_in_matplotlib_or_casadi():
@@ -112,3 +112,9 @@ def test_design_nozzle_has_table1_angle(tmp_path):
     assert result.exit_code == 0, result.output
     data = json.loads(out.read_text())
     assert abs(data["table1_theta_deg"] - 22.16) < 0.01
+
+
+def test_scenario_option_only_for_the_closed_loop_benchmark():
+    result = CliRunner().invoke(main, ["bench", "model", "--scenario", "opposing"])
+    assert result.exit_code == 2
+    assert "--scenario applies to the closed-loop benchmark only" in result.output

@@ -1,0 +1,154 @@
+"""Closed-loop reports in the layout of Tables 11 and 12: mapping and observer beside the dissertation's numbers.
+
+:func:`single_spring_report` and :func:`opposing_report` run the scenarios of
+:mod:`mpc.scenarios` with both estimators, write a markdown table, JSON numbers and figures
+(tracking, measurement error, sensor diagram) into a report folder, and return the runs.
+Used by ``problems/closed_loop_study.py`` and ``sma-opt bench closed-loop``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mpc.plant import SensorOptions
+from mpc.scenarios import TABLE_11, TABLE_12, opposing_scenarios, single_spring_scenarios
+from sma_opt.atomic import write_json_atomic, write_text_atomic
+from sma_opt.plotting.save import save_figure
+
+#: The sensor of the reported runs: resistance noise 0.01 ohm, fixed seed.
+SENSOR = SensorOptions(noise_ohm=0.01, seed=0)
+INTRO_SINGLE = ("The simulated 2.2.1 rig (150 MPa pre-stress, 400 Hz loop, resistance noise 0.01 ohm), calibrated by "
+                "the automated procedure, PI with the calibrated power limits, fed (a) by the linear mapping of eq. "
+                "2.44, the dissertation's scheme, and (b) by the EKF observer (sma_opt.sensing.observer). Each cell: "
+                "the dissertation's hardware / ours with the mapping / ours with the observer.")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def single_spring_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOptions = SENSOR) -> dict:
+    """Table 11's scenarios with both estimators; writes single_spring.{md,json} and figures; returns the runs."""
+    plt = _pyplot()
+    report_dir = Path(report_dir)
+    runs = {kind: {s.name: s for s in single_spring_scenarios(duration_s, sensor, estimator=kind)}
+            for kind in ("mapping", "observer")}
+    lines = ["# Closed-loop control of the single SMA-spring (Table 11)", "", INTRO_SINGLE, "",
+             "| set point | tracking error (mm RMS): text / mapping / observer | measurement error (mm RMS): text / "
+             "mapping / observer | observer / mapping | compute per step, observer (us, median / p99) |",
+             "|---|---|---|---|---|"]
+    numbers = {}
+    for name, (text_track, text_meas) in TABLE_11.items():
+        m, o = runs["mapping"][name].result.metrics(), runs["observer"][name].result.metrics()
+        numbers[name] = {"mapping": m, "observer": o, "text": {"tracking_rms_mm": text_track, "measurement_rms_mm": text_meas}}
+        lines.append(f"| {name} | {text_track:.3f} / {m['tracking_rms_mm']:.3f} / {o['tracking_rms_mm']:.3f} "
+                     f"| {text_meas:.3f} / {m['measurement_rms_mm']:.3f} / {o['measurement_rms_mm']:.4f} "
+                     f"| {o['measurement_rms_mm'] / m['measurement_rms_mm']:.2f} "
+                     f"| {o['compute_median_us']:.0f} / {o['compute_p99_us']:.0f} |")
+    mapping = runs["mapping"]["0.2 Hz"].mapping
+    lines += ["", f"Calibrated mapping: slope {mapping.slope_m_per_ohm * 1e3:.4f} mm/ohm, offset {mapping.offset_m * 1e3:.3f} mm, "
+              f"power limits {mapping.power_min_W:.3f}-{mapping.power_max_W:.3f} W (text: 0.03-0.23 W), full scale "
+              f"{mapping.full_scale_m * 1e3:.2f} mm (text: about 0.6 mm).", "",
+              "Findings against the text: the tracking error grows with the set-point frequency and the mapping's "
+              "measurement error stays nearly constant (tens of um, from the hysteresis of the resistance-strain "
+              "curve), as in Table 11. The observer, on the plant's own constants, cuts the measurement error by an "
+              "order of magnitude; the tracking error it leaves is the PI's lag.", "",
+              "![tracking](single_spring_tracking.png)", "", "![sensor](single_spring_sensor.png)", ""]
+    write_text_atomic("\n".join(lines), report_dir / "single_spring.md")
+    write_json_atomic(numbers, report_dir / "single_spring.json")
+
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6), sharex="col")
+    for column, name in enumerate(TABLE_11):
+        m, o = runs["mapping"][name].result, runs["observer"][name].result
+        t = m.time_s - m.time_s[0]
+        axes[0, column].plot(t, 1e3 * m.reference_m, "k--", lw=1, label="set point")
+        axes[0, column].plot(t, 1e3 * m.true_m, label="true (mapping loop)")
+        axes[0, column].plot(t, 1e3 * o.true_m, label="true (observer loop)")
+        axes[0, column].set_title(name)
+        axes[1, column].plot(t, 1e3 * (m.true_m - m.measured_m), label="mapping")
+        axes[1, column].plot(t, 1e3 * (o.true_m - o.measured_m), label="observer")
+        axes[1, column].set_xlabel("time (s)")
+    axes[0, 0].set_ylabel("displacement (mm)")
+    axes[1, 0].set_ylabel("measurement error (mm)")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
+    save_figure(fig, report_dir / "single_spring_tracking.png")
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    m = runs["mapping"]["0.2 Hz"].result
+    ax.plot(m.resistance_ohm, 1e3 * m.true_m, ".", ms=2, label="true (laser)")
+    ax.plot(m.resistance_ohm, 1e3 * m.measured_m, "-", label="R-delta mapping")
+    ax.set_xlabel("measured resistance (ohm)")
+    ax.set_ylabel("displacement (mm)")
+    ax.set_title("sensor diagram, 0.2 Hz (Fig. 115, right)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    save_figure(fig, report_dir / "single_spring_sensor.png")
+    return runs
+
+
+def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOptions = SENSOR,
+                    cases: tuple[str, ...] = ("pre-strain", "pre-stress")) -> dict:
+    """Table 12's scenarios with both estimators; writes opposing.{md,json} and a figure; returns the runs."""
+    plt = _pyplot()
+    report_dir = Path(report_dir)
+    runs = {(case, kind): {s.name: s for s in opposing_scenarios(case, duration_s, sensor, estimator=kind)}
+            for case in cases for kind in ("mapping", "observer")}
+    lines = ["# Closed-loop control of the opposing pair (Table 12)", "",
+             "Resistance-based feedback. Each cell: the dissertation's hardware / ours with the linear mapping / "
+             "ours with the EKF observer (mm RMS, last three quarters).", "",
+             "| experiment | tracking error | measurement error | observer / mapping | compute per step, observer "
+             "(us, median / p99) |", "|---|---|---|---|---|"]
+    numbers = {}
+    for (case, name), (text_track, text_meas) in TABLE_12.items():
+        if case not in cases:
+            continue
+        m = runs[(case, "mapping")][f"{case}, {name}"].result.metrics()
+        o = runs[(case, "observer")][f"{case}, {name}"].result.metrics()
+        numbers[f"{case}, {name}"] = {"mapping": m, "observer": o,
+                                     "text": {"tracking_rms_mm": text_track, "measurement_rms_mm": text_meas}}
+        lines.append(f"| {case}, {name} | {text_track:.3f} / {m['tracking_rms_mm']:.3f} / {o['tracking_rms_mm']:.3f} "
+                     f"| {text_meas:.3f} / {m['measurement_rms_mm']:.3f} / {o['measurement_rms_mm']:.4f} "
+                     f"| {o['measurement_rms_mm'] / m['measurement_rms_mm']:.2f} "
+                     f"| {o['compute_median_us']:.0f} / {o['compute_p99_us']:.0f} |")
+    lines += ["", "Findings against the text: the tracking error grows with frequency; the mapping's measurement error "
+              "is larger than the single wire's (the opposing wire's varying force shifts each resistance-displacement "
+              "line, 2.2.2.4) and roughly constant across set points. The observer follows both wires' states from the "
+              "lock, through the calibration (at room temperature M+ and M- have one resistivity, so the split between "
+              "them is only known by following it).", "",
+              "Where ours differ: pre-stressed to 100 MPa, our model pair barely moves under the 0.25 W calibration "
+              "cycles (the calibrated displacement ranges are "
+              + ", ".join(f"{1e3 * (w.displacement_max_m - w.displacement_min_m):.3f} mm" for w in
+                          runs[("pre-stress", "mapping")]["pre-stress, 0.2 Hz"].mapping.wires)
+              if ("pre-stress", "mapping") in runs else "not run"
+              + " for wires 1 and 2), so neither loop can follow +-0.4 mm and the tracking error is about the set "
+              "point's RMS (0.28 mm) whatever the frequency; the observer's tiny error there only says it knows the "
+              "junction is not moving. The text's wires did move (its characterisation found the pre-stressed pair "
+              "weaker, not stuck): the model's opposing set is too stiff against itself at 100 MPa "
+              "(reports/opposing/ shows the same small strokes).", "",
+              "![tracking](opposing_tracking.png)", ""]
+    write_text_atomic("\n".join(lines), report_dir / "opposing.md")
+    write_json_atomic(numbers, report_dir / "opposing.json")
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6), sharex="col")
+    shown = cases[0]
+    for column, name in enumerate(("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step")):
+        m = runs[(shown, "mapping")][f"{shown}, {name}"].result
+        o = runs[(shown, "observer")][f"{shown}, {name}"].result
+        t = m.time_s - m.time_s[0]
+        axes[0, column].plot(t, 1e3 * m.reference_m, "k--", lw=1, label="set point")
+        axes[0, column].plot(t, 1e3 * m.true_m, label="true (mapping loop)")
+        axes[0, column].plot(t, 1e3 * o.true_m, label="true (observer loop)")
+        axes[0, column].set_title(f"{shown}, {name}")
+        axes[1, column].plot(t, 1e3 * (m.true_m - m.measured_m), label="mapping")
+        axes[1, column].plot(t, 1e3 * (o.true_m - o.measured_m), label="observer")
+        axes[1, column].set_xlabel("time (s)")
+    axes[0, 0].set_ylabel("junction displacement (mm)")
+    axes[1, 0].set_ylabel("measurement error (mm)")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
+    save_figure(fig, report_dir / "opposing_tracking.png")
+    return runs
