@@ -34,13 +34,16 @@ class ClosedLoopResult:
     resistance_ohm: np.ndarray
     compute_s: np.ndarray
     power_limits_W: tuple[float, float]
+    feedback_m: np.ndarray | None = None  # what the controller saw, if not measured_m (laser feedback)
 
     def _tail(self) -> slice:
         return slice(self.time_s.size // 4, None)  # the last three quarters
 
     @property
     def tracking_rms_m(self) -> float:
-        e = (self.reference_m - self.measured_m)[self._tail()]
+        """Eq. 2.45 (resistance feedback) or 2.48 (laser feedback): set point minus the fed-back measurement."""
+        fed_back = self.measured_m if self.feedback_m is None else self.feedback_m
+        e = (self.reference_m - fed_back)[self._tail()]
         return float(np.sqrt(np.mean(e ** 2)))
 
     @property
@@ -74,18 +77,22 @@ class ClosedLoopResult:
 
 def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], float],
                     controller: Callable[[float, float], float], reference: Callable[[float], float],
-                    duration_s: float, power_limits_W: tuple[float, float]) -> ClosedLoopResult:
+                    duration_s: float, power_limits_W: tuple[float, float], feedback: str = "resistance") -> ClosedLoopResult:
     """Run the loop for ``duration_s`` at the plant's rate.
 
     ``estimate(resistances, last_powers) -> displacement`` (m, the eq. 2.43 frame) is the mapping
     or the observer; ``controller(reference, measured) -> power`` (W); ``reference(t)`` in m.
+    ``feedback="laser"`` feeds the controller the true displacement instead (Table 12's laser
+    runs); the resistance-based estimate still runs and is what the measurement error judges.
     """
+    if feedback not in ("resistance", "laser"):
+        raise ValueError(f"feedback must be 'resistance' or 'laser', got '{feedback}'")
     steps = int(round(duration_s * plant.rate_hz))
     if steps < 4:
         raise ValueError(f"duration_s = {duration_s} gives fewer than 4 control steps at {plant.rate_hz} Hz")
     origin = plant.origin_m
     n = plant.system.n_wires
-    out = {k: np.empty(steps) for k in ("time", "reference", "measured", "true", "compute")}
+    out = {k: np.empty(steps) for k in ("time", "reference", "measured", "true", "compute", "fed_back")}
     powers = np.empty((steps, n))
     resistances = np.empty((steps, n))
     last = np.zeros(n)
@@ -95,14 +102,17 @@ def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], f
         begin = time.perf_counter()
         measured = float(estimate(reading, last))
         target = float(reference(t))
-        power = controller(target, measured)
+        true = plant.truth()["displacement_m"] - origin
+        fed_back = measured if feedback == "resistance" else true
+        power = controller(target, fed_back)
         out["compute"][k] = time.perf_counter() - begin
         last = np.atleast_1d(np.asarray(power, dtype=float))
         out["time"][k], out["reference"][k], out["measured"][k] = t, target, measured
-        out["true"][k] = plant.truth()["displacement_m"] - origin
+        out["true"][k], out["fed_back"][k] = true, fed_back
         powers[k] = last
         resistances[k] = reading
         plant.step(last)
     return ClosedLoopResult(out["time"], out["reference"], out["measured"], out["true"],
                             powers[:, 0] if n == 1 else powers,
-                            resistances[:, 0] if n == 1 else resistances, out["compute"], power_limits_W)
+                            resistances[:, 0] if n == 1 else resistances, out["compute"], power_limits_W,
+                            None if feedback == "resistance" else out["fed_back"])

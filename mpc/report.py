@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from mpc.plant import SensorOptions
-from mpc.scenarios import TABLE_11, TABLE_12, opposing_scenarios, single_spring_scenarios
+from mpc.scenarios import TABLE_11, TABLE_12, TABLE_12_LASER, opposing_scenarios, single_spring_scenarios
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.plotting.save import save_figure
 
@@ -98,11 +98,14 @@ def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOp
     report_dir = Path(report_dir)
     runs = {(case, kind): {s.name: s for s in opposing_scenarios(case, duration_s, sensor, estimator=kind)}
             for case in cases for kind in ("mapping", "observer")}
+    laser = {case: {s.name: s for s in opposing_scenarios(case, duration_s, sensor, feedback="laser")} for case in cases}
     lines = ["# Closed-loop control of the opposing pair (Table 12)", "",
-             "Resistance-based feedback. Each cell: the dissertation's hardware / ours with the linear mapping / "
-             "ours with the EKF observer (mm RMS, last three quarters).", "",
-             "| experiment | tracking error | measurement error | observer / mapping | compute per step, observer "
-             "(us, median / p99) |", "|---|---|---|---|---|"]
+             "Resistance-based feedback: each cell the dissertation's hardware / ours with the linear mapping / ours "
+             "with the EKF observer. Laser feedback (the true displacement closes the loop, the mapping is judged): "
+             "the hardware / ours. mm RMS over the last three quarters.", "",
+             "| experiment | tracking error | measurement error | laser feedback: tracking | laser feedback: "
+             "measurement | observer / mapping | compute per step, observer (us, median / p99) |",
+             "|---|---|---|---|---|---|---|"]
     numbers = {}
     for (case, name), (text_track, text_meas) in TABLE_12.items():
         if case not in cases:
@@ -111,11 +114,18 @@ def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOp
         o = runs[(case, "observer")][f"{case}, {name}"].result.metrics()
         numbers[f"{case}, {name}"] = {"mapping": m, "observer": o,
                                      "text": {"tracking_rms_mm": text_track, "measurement_rms_mm": text_meas}}
+        lz = laser[case][f"{case}, {name}"].result.metrics()
+        laser_track, laser_meas = TABLE_12_LASER[(case, name)]
+        numbers[f"{case}, {name}"]["laser"] = lz
         lines.append(f"| {case}, {name} | {text_track:.3f} / {m['tracking_rms_mm']:.3f} / {o['tracking_rms_mm']:.3f} "
                      f"| {text_meas:.3f} / {m['measurement_rms_mm']:.3f} / {o['measurement_rms_mm']:.4f} "
+                     f"| {laser_track:.3f} / {lz['tracking_rms_mm']:.3f} | {laser_meas:.3f} / {lz['measurement_rms_mm']:.3f} "
                      f"| {o['measurement_rms_mm'] / m['measurement_rms_mm']:.2f} "
                      f"| {o['compute_median_us']:.0f} / {o['compute_p99_us']:.0f} |")
-    lines += ["", "Findings against the text: the tracking error grows with frequency; the mapping's measurement error "
+    lines += ["", "Findings against the text: the tracking error grows with frequency; with the laser closing the loop the "
+              "sinusoids are tracked better than with the mapping (no switching bumps in the fed-back signal), as in "
+              "Table 12, but our steps are tracked worse (the PID, tuned on the mapping's loop, overshoots on the "
+              "clean signal), where the text's improve; the mapping's measurement error "
               "is larger than the single wire's (the opposing wire's varying force shifts each resistance-displacement "
               "line, 2.2.2.4) and roughly constant across set points. The observer follows both wires' states from the "
               "lock, through the calibration (at room temperature M+ and M- have one resistivity, so the split between "

@@ -146,6 +146,11 @@ TABLE_12 = {("pre-strain", "0.2 Hz"): (0.033, 0.070), ("pre-strain", "1.0 Hz"): 
             ("pre-strain", "2.0 Hz"): (0.252, 0.079), ("pre-strain", "Step"): (0.077, 0.078),
             ("pre-stress", "0.2 Hz"): (0.042, 0.090), ("pre-stress", "1.0 Hz"): (0.148, 0.109),
             ("pre-stress", "2.0 Hz"): (0.217, 0.102), ("pre-stress", "Step"): (0.075, 0.066)}
+#: Table 12 (mm RMS), laser feedback: tracking and measurement (of the resistance mapping) error.
+TABLE_12_LASER = {("pre-strain", "0.2 Hz"): (0.024, 0.059), ("pre-strain", "1.0 Hz"): (0.102, 0.084),
+                  ("pre-strain", "2.0 Hz"): (0.219, 0.076), ("pre-strain", "Step"): (0.064, 0.043),
+                  ("pre-stress", "0.2 Hz"): (0.026, 0.087), ("pre-stress", "1.0 Hz"): (0.121, 0.104),
+                  ("pre-stress", "2.0 Hz"): (0.218, 0.099), ("pre-stress", "Step"): (0.067, 0.094)}
 
 
 def calibrate_opposing(plant: Plant, observer=None) -> OpposingMapping:
@@ -162,11 +167,14 @@ def calibrate_opposing(plant: Plant, observer=None) -> OpposingMapping:
 
 def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, sensor: SensorOptions | None = None,
                        scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
-                       estimator: str = "mapping", observer_params=None) -> list[ScenarioResult]:
+                       estimator: str = "mapping", observer_params=None, feedback: str = "resistance"
+                       ) -> list[ScenarioResult]:
     """Table 12's scenarios: +-0.4 mm about the lock position, PID with the choose rule.
 
     ``case``: ``"pre-strain"`` (3.47 %) or ``"pre-stress"`` (100 MPa). ``estimator``: the
-    opposing mapping (convert rule, 4-point average) or the EKF observer on both wires.
+    opposing mapping (convert rule, 4-point average) or the EKF observer on both wires. ``feedback``:
+    ``"resistance"`` (the estimate closes the loop) or ``"laser"`` (the true displacement does; the
+    estimate is still judged).
     Steps: -0.4, +0.2, +0.4, -0.2 mm, 1.25 s each (the text's levels are not given).
     """
     if case not in ("pre-strain", "pre-stress"):
@@ -190,6 +198,7 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
             estimate = OpposingMapping(*mapping.wires)  # a fresh running average per run
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
-        result = run_closed_loop(plant, estimate, controller, reference, duration_s, (min(mapping.power_min_W), 0.35))
+        result = run_closed_loop(plant, estimate, controller, reference, duration_s, (min(mapping.power_min_W), 0.35),
+                                 feedback)
         out.append(ScenarioResult(f"{case}, {name}", result, mapping))
     return out

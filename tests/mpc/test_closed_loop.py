@@ -109,3 +109,26 @@ def test_opposing_pair_observer_beats_the_mapping_within_the_power_limits():
     # the opposing pair's mapping is worse than the single wire's (2.2.2.4)
     single = single_spring_scenarios(4.0, sensor, ("1.0 Hz",), "mapping")[0]
     assert mapped.result.measurement_rms_m > single.result.measurement_rms_m
+
+
+def test_observer_follows_a_drifting_contact_resistance():
+    """A contact resistance drifting by 1 mohm/s (eq. 1.31's parasitic term): the offset state takes it up."""
+    sensor = SensorOptions(noise_ohm=0.01, drift_ohm_per_s=1e-3, seed=2)
+    mapped = single_spring_scenarios(6.0, sensor, ("1.0 Hz",), "mapping")[0].result
+    observed = single_spring_scenarios(6.0, sensor, ("1.0 Hz",), "observer")[0].result
+    assert observed.measurement_rms_m < 0.5 * mapped.measurement_rms_m
+
+
+def test_laser_feedback_tracking_uses_the_fed_back_signal():
+    t = np.arange(400) / 100.0
+    reference = np.zeros(400)
+    true = np.full(400, 0.001)
+    estimate = np.full(400, 0.003)
+    laser = ClosedLoopResult(t, reference, estimate, true, np.full(400, 0.2), np.zeros(400), np.full(400, 1e-5),
+                             (0.1, 0.3), feedback_m=true)
+    assert laser.metrics()["tracking_rms_mm"] == pytest.approx(1.0)  # eq. 2.48: set point minus laser
+    assert laser.metrics()["measurement_rms_mm"] == pytest.approx(2.0)  # eq. 2.46: laser minus the resistance estimate
+    with pytest.raises(ValueError, match="feedback must be 'resistance' or 'laser'"):
+        from mpc.harness import run_closed_loop
+
+        run_closed_loop(None, None, None, None, 1.0, (0.0, 1.0), feedback="camera")
