@@ -152,25 +152,27 @@ class _ShootingLog:
         return self.log.time.size
 
 
-def shoot(block: _ShootingLog, theta: np.ndarray, x0: np.ndarray, sensitivities: bool
-          ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Weighted residuals of one log and, if asked, their derivatives by theta and by x0.
+def integrate(kernel: StepKernel, inputs: np.ndarray, times: np.ndarray, theta: np.ndarray, x0: np.ndarray,
+              sensitivities: bool = False):
+    """Step the Radau IIA discretisation through the sample intervals of a log.
 
-    Returns ``(r, dr/dtheta, dr/dx0)`` with ``r`` sample by sample, channels fastest. Raises
-    StepFailure (with the interval's start time) if an interval does not converge.
+    Returns ``(states, stages, dstates)``: the states at the samples ``(ns, n)``, every interval's
+    stages (interior then end, ``(ns * degree, n - 1)``) and, if asked, ``d state_k / d(theta, x0)``
+    as ``(n, ns, n_theta + ns)`` (else None). Inputs are linear between samples. Raises
+    StepFailure naming the interval if its Newton solve fails.
     """
-    kernel, ns, d = block.kernel, block.kernel.ns, block.kernel.degree
-    n, n_theta, nu = block.n, theta.size, block.inputs.shape[0]
-    times = block.log.time
+    ns, d = kernel.ns, kernel.degree
+    n, n_theta, nu = times.size, theta.size, inputs.shape[0]
     states = np.empty((ns, n))
+    stages = np.empty((ns * d, max(n - 1, 0)))
     states[:, 0] = x0
+    dstates = None
     if sensitivities:
-        # d(state_k)/d(theta, x0)
         dstates = np.zeros((n, ns, n_theta + ns))
         dstates[0, :, n_theta:] = np.eye(ns)
     z = np.tile(x0, d)
     for k in range(n - 1):
-        p = np.concatenate([states[:, k], block.inputs[:, k], block.inputs[:, k + 1], [times[k + 1] - times[k]], theta])
+        p = np.concatenate([states[:, k], inputs[:, k], inputs[:, k + 1], [times[k + 1] - times[k]], theta])
         # guesses: the last interval's stages shifted by its change of state, the state held
         held = np.tile(states[:, k], d)
         guesses = [z + np.tile(states[:, k] - states[:, k - 1], d), held] if k > 0 else [held]
@@ -179,6 +181,7 @@ def shoot(block: _ShootingLog, theta: np.ndarray, x0: np.ndarray, sensitivities:
         except StepFailure as exc:
             raise StepFailure(f"the Radau step from t = {times[k]:g} s to {times[k + 1]:g} s failed ({exc})") from None
         states[:, k + 1] = z[ns * (d - 1):]
+        stages[:, k] = z
         if sensitivities:
             dg_dp = kernel.sensitivity(z, p)
             # p = (x_start, u0, u1, h, theta): chain x_start and theta through
@@ -188,6 +191,19 @@ def shoot(block: _ShootingLog, theta: np.ndarray, x0: np.ndarray, sensitivities:
             if info != 0:
                 raise StepFailure(f"singular collocation Jacobian at t = {times[k + 1]:g} s")
             dstates[k + 1] = dz[ns * (d - 1):]
+    return states, stages, dstates
+
+
+def shoot(block: _ShootingLog, theta: np.ndarray, x0: np.ndarray, sensitivities: bool
+          ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Weighted residuals of one log and, if asked, their derivatives by theta and by x0.
+
+    Returns ``(r, dr/dtheta, dr/dx0)`` with ``r`` sample by sample, channels fastest. Raises
+    StepFailure (with the interval's start time) if an interval does not converge.
+    """
+    kernel, ns = block.kernel, block.kernel.ns
+    n, n_theta = block.n, theta.size
+    states, _, dstates = integrate(kernel, block.inputs, block.log.time, theta, x0, sensitivities)
     y, dy_dx, dy_dtheta = (np.array(a) for a in kernel.outputs.map(n)(states, block.inputs, np.tile(theta[:, None], n)))
     weight = 1.0 / block.sigma
     r = ((y[block.rows] - block.measured) * weight).T.ravel()
