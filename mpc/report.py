@@ -32,6 +32,25 @@ def _pyplot():
     return plt
 
 
+def _tracking_figure(plt, panels, ylabel: str):
+    """Set point and true displacement (top) and measurement error (bottom) of mapping and observer loops."""
+    fig, axes = plt.subplots(2, len(panels), figsize=(4 * len(panels), 6), sharex="col", squeeze=False)
+    for column, (title, m, o) in enumerate(panels):
+        t = m.time_s - m.time_s[0]
+        axes[0, column].plot(t, 1e3 * m.reference_m, "k--", lw=1, label="set point")
+        axes[0, column].plot(t, 1e3 * m.true_m, label="true (mapping loop)")
+        axes[0, column].plot(t, 1e3 * o.true_m, label="true (observer loop)")
+        axes[0, column].set_title(title)
+        axes[1, column].plot(t, 1e3 * (m.true_m - m.measured_m), label="mapping")
+        axes[1, column].plot(t, 1e3 * (o.true_m - o.measured_m), label="observer")
+        axes[1, column].set_xlabel("time (s)")
+    axes[0, 0].set_ylabel(ylabel)
+    axes[1, 0].set_ylabel("measurement error (mm)")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
+    return fig
+
+
 def single_spring_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOptions = SENSOR) -> dict:
     """Table 11's scenarios with both estimators; writes single_spring.{md,json} and figures; returns the runs."""
     plt = _pyplot()
@@ -62,21 +81,8 @@ def single_spring_report(report_dir: Path, duration_s: float = 10.0, sensor: Sen
     write_text_atomic("\n".join(lines), report_dir / "single_spring.md")
     write_json_atomic(numbers, report_dir / "single_spring.json")
 
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6), sharex="col")
-    for column, name in enumerate(TABLE_11):
-        m, o = runs["mapping"][name].result, runs["observer"][name].result
-        t = m.time_s - m.time_s[0]
-        axes[0, column].plot(t, 1e3 * m.reference_m, "k--", lw=1, label="set point")
-        axes[0, column].plot(t, 1e3 * m.true_m, label="true (mapping loop)")
-        axes[0, column].plot(t, 1e3 * o.true_m, label="true (observer loop)")
-        axes[0, column].set_title(name)
-        axes[1, column].plot(t, 1e3 * (m.true_m - m.measured_m), label="mapping")
-        axes[1, column].plot(t, 1e3 * (o.true_m - o.measured_m), label="observer")
-        axes[1, column].set_xlabel("time (s)")
-    axes[0, 0].set_ylabel("displacement (mm)")
-    axes[1, 0].set_ylabel("measurement error (mm)")
-    axes[0, 0].legend(fontsize=7)
-    axes[1, 0].legend(fontsize=7)
+    fig = _tracking_figure(plt, [(name, runs["mapping"][name].result, runs["observer"][name].result) for name in TABLE_11],
+                           "displacement (mm)")
     save_figure(fig, report_dir / "single_spring_tracking.png")
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     m = runs["mapping"]["0.2 Hz"].result
@@ -143,22 +149,9 @@ def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOp
               "![tracking](opposing_tracking.png)", ""]
     write_text_atomic("\n".join(lines), report_dir / "opposing.md")
     write_json_atomic(numbers, report_dir / "opposing.json")
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6), sharex="col")
     shown = cases[0]
-    for column, name in enumerate(("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step")):
-        m = runs[(shown, "mapping")][f"{shown}, {name}"].result
-        o = runs[(shown, "observer")][f"{shown}, {name}"].result
-        t = m.time_s - m.time_s[0]
-        axes[0, column].plot(t, 1e3 * m.reference_m, "k--", lw=1, label="set point")
-        axes[0, column].plot(t, 1e3 * m.true_m, label="true (mapping loop)")
-        axes[0, column].plot(t, 1e3 * o.true_m, label="true (observer loop)")
-        axes[0, column].set_title(f"{shown}, {name}")
-        axes[1, column].plot(t, 1e3 * (m.true_m - m.measured_m), label="mapping")
-        axes[1, column].plot(t, 1e3 * (o.true_m - o.measured_m), label="observer")
-        axes[1, column].set_xlabel("time (s)")
-    axes[0, 0].set_ylabel("junction displacement (mm)")
-    axes[1, 0].set_ylabel("measurement error (mm)")
-    axes[0, 0].legend(fontsize=7)
-    axes[1, 0].legend(fontsize=7)
+    fig = _tracking_figure(plt, [(f"{shown}, {name}", runs[(shown, "mapping")][f"{shown}, {name}"].result,
+                                  runs[(shown, "observer")][f"{shown}, {name}"].result)
+                                 for name in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step")], "junction displacement (mm)")
     save_figure(fig, report_dir / "opposing_tracking.png")
     return runs

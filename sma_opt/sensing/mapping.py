@@ -22,6 +22,16 @@ class MappingError(SmaOptError, ValueError):
     """A mapping that cannot be built or read."""
 
 
+def _read_mapping(path: str | os.PathLike[str]) -> dict:
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise MappingError(f"cannot read mapping {path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise MappingError(f"{path}: a mapping file holds a JSON object")
+    return data
+
+
 @dataclass(frozen=True)
 class LinearMapping:
     """Eq. 2.44: displacement (m) from resistance (ohm), ``delta = slope R + offset``.
@@ -67,10 +77,7 @@ class LinearMapping:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> "LinearMapping":
-        try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise MappingError(f"cannot read mapping {path}: {exc}") from None
+        data = _read_mapping(path)
         if data.pop("type", None) != "linear":
             raise MappingError(f"{path}: not a linear mapping (field 'type' must be 'linear')")
         try:
@@ -118,10 +125,7 @@ class OpposingMapping:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> "OpposingMapping":
-        try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise MappingError(f"cannot read mapping {path}: {exc}") from None
+        data = _read_mapping(path)
         if data.get("type") != "opposing" or len(data.get("wires", [])) != 2:
             raise MappingError(f"{path}: not an opposing-pair mapping (type 'opposing' with two wires)")
         return cls(*(LinearMapping(**w) for w in data["wires"]), window=int(data.get("window", 4)))

@@ -6,13 +6,14 @@ from dataclasses import dataclass
 from functools import cached_property
 
 from sma_opt.model.wire import STATE_NAMES
-from sma_opt.systems.base import WireSystem, slack
+from sma_opt.systems.base import slack
+from sma_opt.systems.single import SingleWire
 from sma_opt.thermal.clamped import ClampedWire
 from sma_opt.thermal.grid import HalfWireGrid
 
 
 @dataclass(frozen=True, eq=False)
-class ClampedSingleWire(WireSystem):
+class ClampedSingleWire(SingleWire):
     """One wire between heat-sinking clamps (Appendix B), by cells along its half length.
 
     Mechanically the lumped :class:`~sma_opt.systems.SingleWire`: stress control, strain
@@ -37,8 +38,6 @@ class ClampedSingleWire(WireSystem):
     grid: HalfWireGrid | None = None
 
     name = "clamped_wire"
-    n_wires = 1
-    n_lock = 1
 
     @cached_property
     def model(self) -> ClampedWire:
@@ -67,15 +66,6 @@ class ClampedSingleWire(WireSystem):
 
     def strains(self, state, stresses) -> list:
         return [self.model.mean_strain(state, stresses[0])]
-
-    def coupled_strains(self, offsets, compliances, lock) -> list:
-        return [lock[0]]
-
-    def lock_values(self, strains, stresses) -> list[float]:
-        return [strains[0]]
-
-    def displacement(self, strains, stresses):
-        return self.params["wire_length"] * strains[0]
 
     def rhs(self, state, stresses, powers):
         return self.model.rhs(state, stresses[0], powers[0] / self.params["wire_length"])
