@@ -143,3 +143,17 @@ def opposing_plant(params: ParameterSet | str = "furst2012_opposing", pre_strain
     prepare = PreStrain(pre_strain) if pre_strain is not None else PreStress(pre_stress_Pa, 10.0)
     state, lock = prepared_state(system, Protocol((PreTreatment(0.3, 10.0, 10.0), prepare, Rest(2.0))))
     return Plant(system, state, lock, rate_hz, sensor or SensorOptions())
+
+
+def nozzle_plant(params: ParameterSet | str = "furst2012_nozzle", pre_stress_Pa: float = 160e6, rate_hz: float = 400.0,
+                 sensor: SensorOptions | None = None) -> Plant:
+    """The 2.2.3 rig: nozzle joint wires prepared (0.0015 W/mm stress-free, twinned), pre-stressed, locked.
+
+    The same preparation as the nozzle characterisation preset (160 MPa: see docs/corrections.md).
+    """
+    params = load_parameters(params) if isinstance(params, str) else params
+    system = system_class("nozzle")(params)
+    heat = per_length(0.0015, params["wire_length"])
+    state, lock = prepared_state(system, Protocol((PreTreatment(heat, 10.0, 10.0), PreStress(pre_stress_Pa, 10.0),
+                                                   Rest(2.0))))
+    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())

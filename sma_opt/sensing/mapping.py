@@ -129,3 +129,30 @@ class OpposingMapping:
         if data.get("type") != "opposing" or len(data.get("wires", [])) != 2:
             raise MappingError(f"{path}: not an opposing-pair mapping (type 'opposing' with two wires)")
         return cls(*(LinearMapping(**w) for w in data["wires"]), window=int(data.get("window", 4)))
+
+
+class NozzleMapping:
+    """The nozzle's uncoupled mapping (2.2.3.1, eq. 2.56) and the tip position from it.
+
+    Each actuator's :class:`LinearMapping` turns its resistance into its deflection ``delta_i``
+    along its own axis; the tip is the superposition over the two most deflected actuators (the
+    third, on the far side of the point, is taken as zero, as eqs. 2.49-2.51 do).
+    """
+
+    def __init__(self, channels: tuple[LinearMapping, LinearMapping, LinearMapping]) -> None:
+        if len(channels) != 3:
+            raise MappingError(f"NozzleMapping needs three channel mappings, got {len(channels)}")
+        self.channels = tuple(channels)
+
+    def deltas(self, resistances) -> np.ndarray:
+        """Deflections (m) along the three actuator axes (eq. 2.56)."""
+        r = np.atleast_1d(np.asarray(resistances, dtype=float))
+        return np.array([float(m(ri)) for m, ri in zip(self.channels, r)])
+
+    def __call__(self, resistances, powers=None) -> np.ndarray:
+        """Tip position [x, y] (m) in the nozzle frame."""
+        from sma_opt.sensing.nozzle_frame import deltas_to_xy
+
+        deltas = self.deltas(resistances)
+        deltas[int(np.argmin(deltas))] = 0.0
+        return deltas_to_xy(deltas)

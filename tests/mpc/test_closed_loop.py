@@ -132,3 +132,29 @@ def test_laser_feedback_tracking_uses_the_fed_back_signal():
         from mpc.harness import run_closed_loop
 
         run_closed_loop(None, None, None, None, 1.0, (0.0, 1.0), feedback="camera")
+
+
+def test_nozzle_calibration_and_uncoupled_mapping():
+    """2.2.3.1's procedure on the simulated joint: three lines of negative slope (Table 13's sign) and a tip estimate."""
+    from mpc.plant import nozzle_plant
+    from mpc.scenarios import calibrate_nozzle
+
+    plant = nozzle_plant(sensor=SensorOptions(noise_ohm=0.01, seed=1))
+    mapping = calibrate_nozzle(plant, cycles=3)
+    for channel in mapping.channels:
+        assert channel.slope_m_per_ohm < 0  # contraction lowers the resistance and deflects the tip (Table 13)
+        assert 0.0 <= channel.power_min_W < channel.power_max_W <= 0.27
+        assert channel.full_scale_m > 6e-3  # the channel reaches the 6 mm the text asks for
+    # drive channel 2 within its limits: the mapped tip follows the true one along actuator 2's axis
+    lo, hi = mapping.channels[1].power_min_W, mapping.channels[1].power_max_W
+    errors, tips = [], []
+    for k in range(int(6 * plant.rate_hz)):
+        t = k / plant.rate_hz
+        estimate = mapping(plant.measure())
+        truth = plant.truth()
+        errors.append(np.hypot(estimate[0] - truth["tip_x_m"], estimate[1] - truth["tip_y_m"]))
+        tips.append((truth["tip_x_m"], truth["tip_y_m"]))
+        plant.step([0.0, lo + (hi - lo) * 0.5 * (1 + np.sin(2 * np.pi * 0.25 * t)), 0.0])
+    tips = np.array(tips)
+    assert np.ptp(tips[:, 0]) > 3e-3  # it moved, along +x and -y (actuator 2's axis)
+    assert np.sqrt(np.mean(np.square(errors[400:]))) < 2e-3  # the text's uncoupled mapping: errors up to 4 mm
