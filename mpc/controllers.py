@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 
 @dataclass
 class PIController:
@@ -93,3 +95,31 @@ class OpposingPID:
         powers = list(self.power_min_W)
         powers[wire] = min(max(abs(u), self.power_min_W[wire]), self.limit(error))
         return powers
+
+
+@dataclass
+class NozzlePI:
+    """The nozzle's three-channel PI (2.2.3.2): the single SMA-spring's PI on each actuator's deflection.
+
+    The commanded and measured tip positions [x, y] are turned into deflections along the two
+    actuators whose axes bound each point (eq. 2.53-2.55, corrected); each channel's PI drives its
+    deflection, within its own power limits, from a feedforward at its lower limit (a channel not
+    needed stays cool).
+    """
+
+    kp: float
+    ki: float
+    power_limits_W: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+    rate_hz: float
+    channels: list = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.channels = [PIController(self.kp, self.ki, lo, hi, self.rate_hz, sign=1.0, feedforward_W=lo)
+                         for lo, hi in self.power_limits_W]
+
+    def __call__(self, reference_xy, measured_xy) -> list[float]:
+        from sma_opt.sensing.nozzle_frame import xy_to_deltas
+
+        wanted = xy_to_deltas(*np.asarray(reference_xy, dtype=float))
+        seen = xy_to_deltas(*np.asarray(measured_xy, dtype=float))
+        return [pi(float(w), float(m)) for pi, w, m in zip(self.channels, wanted, seen)]

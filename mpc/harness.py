@@ -39,23 +39,26 @@ class ClosedLoopResult:
     def _tail(self) -> slice:
         return slice(self.time_s.size // 4, None)  # the last three quarters
 
+    def _rms(self, a: np.ndarray, b: np.ndarray) -> float:
+        """RMS over the last three quarters of ``a - b`` (its Euclidean norm for vector positions)."""
+        e = (a - b)[self._tail()]
+        squared = e ** 2 if e.ndim == 1 else np.sum(e ** 2, axis=1)
+        return float(np.sqrt(np.mean(squared)))
+
     @property
     def tracking_rms_m(self) -> float:
         """Eq. 2.45 (resistance feedback) or 2.48 (laser feedback): set point minus the fed-back measurement."""
-        fed_back = self.measured_m if self.feedback_m is None else self.feedback_m
-        e = (self.reference_m - fed_back)[self._tail()]
-        return float(np.sqrt(np.mean(e ** 2)))
+        return self._rms(self.reference_m, self.measured_m if self.feedback_m is None else self.feedback_m)
 
     @property
     def measurement_rms_m(self) -> float:
-        e = (self.true_m - self.measured_m)[self._tail()]
-        return float(np.sqrt(np.mean(e ** 2)))
+        """Eq. 2.46: true minus resistance-based position."""
+        return self._rms(self.true_m, self.measured_m)
 
     @property
     def true_tracking_rms_m(self) -> float:
-        """Against the true displacement (what a laser would call the tracking error)."""
-        e = (self.reference_m - self.true_m)[self._tail()]
-        return float(np.sqrt(np.mean(e ** 2)))
+        """Against the true position (what a laser would call the tracking error)."""
+        return self._rms(self.reference_m, self.true_m)
 
     def metrics(self) -> dict[str, float]:
         powers = np.atleast_2d(self.power_W.T).T if self.power_W.ndim == 1 else self.power_W
@@ -75,15 +78,17 @@ class ClosedLoopResult:
         }
 
 
-def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], float],
-                    controller: Callable[[float, float], float], reference: Callable[[float], float],
-                    duration_s: float, power_limits_W: tuple[float, float], feedback: str = "resistance") -> ClosedLoopResult:
+def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, reference: Callable,
+                    duration_s: float, power_limits_W: tuple[float, float], feedback: str = "resistance",
+                    position: Callable[[Plant], object] | None = None) -> ClosedLoopResult:
     """Run the loop for ``duration_s`` at the plant's rate.
 
-    ``estimate(resistances, last_powers) -> displacement`` (m, the eq. 2.43 frame) is the mapping
-    or the observer; ``controller(reference, measured) -> power`` (W); ``reference(t)`` in m.
-    ``feedback="laser"`` feeds the controller the true displacement instead (Table 12's laser
-    runs); the resistance-based estimate still runs and is what the measurement error judges.
+    ``estimate(resistances, last_powers) -> position`` is the mapping or the observer;
+    ``controller(reference, measured) -> powers`` (W); ``reference(t)``. Positions are the eq.
+    2.43 displacement (m, a number) by default, or whatever ``position(plant)`` returns as the true
+    one (the nozzle's tip [x, y] in m); errors of vector positions are their Euclidean norms.
+    ``feedback="laser"`` feeds the controller the true position instead (Table 12's laser runs);
+    the resistance-based estimate still runs and is what the measurement error judges.
     """
     if feedback not in ("resistance", "laser"):
         raise ValueError(f"feedback must be 'resistance' or 'laser', got '{feedback}'")
@@ -91,8 +96,12 @@ def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], f
     if steps < 4:
         raise ValueError(f"duration_s = {duration_s} gives fewer than 4 control steps at {plant.rate_hz} Hz")
     origin = plant.origin_m
+    if position is None:
+        def position(p: Plant) -> float:
+            return p.truth()["displacement_m"] - origin
     n = plant.system.n_wires
-    out = {k: np.empty(steps) for k in ("time", "reference", "measured", "true", "compute", "fed_back")}
+    times, compute = np.empty(steps), np.empty(steps)
+    signals: dict[str, list] = {"reference": [], "measured": [], "true": [], "fed_back": []}
     powers = np.empty((steps, n))
     resistances = np.empty((steps, n))
     last = np.zeros(n)
@@ -100,19 +109,21 @@ def run_closed_loop(plant: Plant, estimate: Callable[[np.ndarray, np.ndarray], f
         t = plant.time_s
         reading = plant.measure()
         begin = time.perf_counter()
-        measured = float(estimate(reading, last))
-        target = float(reference(t))
-        true = plant.truth()["displacement_m"] - origin
+        measured = np.asarray(estimate(reading, last), dtype=float)
+        target = np.asarray(reference(t), dtype=float)
+        true = np.asarray(position(plant), dtype=float)
         fed_back = measured if feedback == "resistance" else true
-        power = controller(target, fed_back)
-        out["compute"][k] = time.perf_counter() - begin
+        power = controller(target if target.ndim else float(target), fed_back if fed_back.ndim else float(fed_back))
+        compute[k] = time.perf_counter() - begin
         last = np.atleast_1d(np.asarray(power, dtype=float))
-        out["time"][k], out["reference"][k], out["measured"][k] = t, target, measured
-        out["true"][k], out["fed_back"][k] = true, fed_back
+        times[k] = t
+        for name, value in (("reference", target), ("measured", measured), ("true", true), ("fed_back", fed_back)):
+            signals[name].append(value)
         powers[k] = last
         resistances[k] = reading
         plant.step(last)
-    return ClosedLoopResult(out["time"], out["reference"], out["measured"], out["true"],
+    arrays = {name: np.array(values) for name, values in signals.items()}
+    return ClosedLoopResult(times, arrays["reference"], arrays["measured"], arrays["true"],
                             powers[:, 0] if n == 1 else powers,
-                            resistances[:, 0] if n == 1 else resistances, out["compute"], power_limits_W,
-                            None if feedback == "resistance" else out["fed_back"])
+                            resistances[:, 0] if n == 1 else resistances, compute, power_limits_W,
+                            None if feedback == "resistance" else arrays["fed_back"])

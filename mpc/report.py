@@ -1,6 +1,6 @@
 """Closed-loop reports in the layout of Tables 11 and 12: mapping and observer beside the dissertation's numbers.
 
-:func:`single_spring_report` and :func:`opposing_report` run the scenarios of
+:func:`single_spring_report`, :func:`opposing_report` and :func:`nozzle_report` run the scenarios of
 :mod:`mpc.scenarios` with both estimators, write a markdown table, JSON numbers and figures
 (tracking, measurement error, sensor diagram) into a report folder, and return the runs.
 Used by ``problems/closed_loop_study.py`` and ``sma-opt bench closed-loop``.
@@ -11,7 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from mpc.plant import SensorOptions
-from mpc.scenarios import TABLE_11, TABLE_12, TABLE_12_LASER, opposing_scenarios, single_spring_scenarios
+import numpy as np
+
+from mpc.scenarios import (TABLE_11, TABLE_12, TABLE_12_LASER, nozzle_scenarios, opposing_scenarios,
+                           single_spring_scenarios)
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.plotting.save import save_figure
 
@@ -154,4 +157,47 @@ def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOp
                                   runs[(shown, "observer")][f"{shown}, {name}"].result)
                                  for name in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step")], "junction displacement (mm)")
     save_figure(fig, report_dir / "opposing_tracking.png")
+    return runs
+
+
+def nozzle_report(report_dir: Path, duration_s: float = 30.0, sensor: SensorOptions = SENSOR) -> dict:
+    """Fig. 148's runs (uncoupled mapping, three-channel PI): writes nozzle.{md,json} and the x-y traces; returns the runs."""
+    plt = _pyplot()
+    report_dir = Path(report_dir)
+    runs = {s.name: s for s in nozzle_scenarios(duration_s, sensor)}
+    mapping = next(iter(runs.values())).mapping
+    lines = ["# Closed-loop control of the nozzle joint (Fig. 148, uncoupled mapping)", "",
+             "The simulated 2.2.3 rig (pre-stressed 160 MPa, 400 Hz loop, resistance noise 0.01 ohm), calibrated by "
+             "2.2.3.1's sensor mapping procedure (the camera is the true tip position), the uncoupled mapping (eq. "
+             "2.56) with the corrected frames of eqs. 2.49-2.55, and the three-channel PI (2.2.3.2). Errors are "
+             "Euclidean distances of the tip, RMS over the last three quarters.", "",
+             "| trajectory | tracking error (mm RMS) | measurement error (mm RMS) | largest measurement error (mm) | text |",
+             "|---|---|---|---|---|"]
+    numbers = {}
+    for name, run in runs.items():
+        r, m = run.result, run.result.metrics()
+        worst = float(np.max(np.linalg.norm(r.true_m - r.measured_m, axis=1))) * 1e3
+        numbers[name] = {**m, "largest_measurement_error_mm": worst}
+        lines.append(f"| {name} | {m['tracking_rms_mm']:.2f} | {m['measurement_rms_mm']:.2f} | {worst:.2f} | "
+                     "measurement error up to 4 mm, small tracking error |")
+    lines += ["", "Calibrated channels (slope mm/ohm, offset mm, power limits W; Table 13: slopes -2.0 to -2.3 mm/ohm): "
+              + "; ".join(f"{c.slope_m_per_ohm * 1e3:.2f}, {c.offset_m * 1e3:.1f}, {c.power_min_W:.3f}-{c.power_max_W:.3f}"
+                          for c in mapping.channels) + ".", "",
+              "Not yet here: the power-coupled mapping of eqs. 2.57-2.58 (Fig. 149) and an observer for the nozzle.", "",
+              "![traces](nozzle_traces.png)", ""]
+    write_text_atomic("\n".join(lines), report_dir / "nozzle.md")
+    write_json_atomic(numbers, report_dir / "nozzle.json")
+    fig, axes = plt.subplots(1, len(runs), figsize=(5.5 * len(runs), 5), squeeze=False)
+    for ax, (name, run) in zip(axes[0], runs.items()):
+        r = run.result
+        ax.plot(1e3 * r.reference_m[:, 0], 1e3 * r.reference_m[:, 1], "k--", lw=1, label="command")
+        ax.plot(1e3 * r.true_m[:, 0], 1e3 * r.true_m[:, 1], label="true (camera)")
+        ax.plot(1e3 * r.measured_m[:, 0], 1e3 * r.measured_m[:, 1], lw=0.8, label="resistance mapping")
+        ax.set_aspect("equal")
+        ax.set_title(name)
+        ax.set_xlabel("x (mm)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("y (mm)")
+    axes[0, 0].legend(fontsize=8)
+    save_figure(fig, report_dir / "nozzle_traces.png")
     return runs

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpc.controllers import OpposingPID, PIController
+from mpc.controllers import NozzlePI, OpposingPID, PIController
 from mpc.harness import ClosedLoopResult, run_closed_loop
-from mpc.plant import Plant, SensorOptions, opposing_plant, single_spring_plant
+from mpc.plant import Plant, SensorOptions, nozzle_plant, opposing_plant, single_spring_plant
 from sma_opt.protocols import per_length
 from sma_opt.sensing import LinearMapping, NozzleMapping, OpposingMapping, calibrate_linear
 
@@ -276,3 +276,44 @@ def calibrate_nozzle(plant: Plant, erase_W: float = 0.25, amplitude_W: float = 0
         channels.append(LinearMapping(fitted.slope_m_per_ohm, fitted.offset_m, lower, upper, fitted.displacement_min_m,
                                       fitted.displacement_max_m, fitted.source))
     return NozzleMapping(tuple(channels))
+
+
+#: PI gains of the nozzle channels (W/m, W/(m s)): set once, kept (2.2.3.2 did not optimise them either).
+NOZZLE_PI_GAINS = (30.0, 300.0)
+
+
+def mercedes_star(radius_m: float, hold_s: float, start_s: float) -> Callable[[float], np.ndarray]:
+    """Out to each actuator's axis in turn and back to the centre (Fig. 148, top), ``hold_s`` per point."""
+    from sma_opt.sensing.nozzle_frame import AXES
+
+    points = [radius_m * AXES[0], np.zeros(2), radius_m * AXES[1], np.zeros(2), radius_m * AXES[2], np.zeros(2)]
+    return lambda t: points[int((t - start_s) // hold_s) % len(points)]
+
+
+def circle(radius_m: float, period_s: float, start_s: float) -> Callable[[float], np.ndarray]:
+    """A circle about the centre (Fig. 148, bottom), clockwise from actuator 1's axis."""
+    return lambda t: radius_m * np.array([np.sin(2 * np.pi * (t - start_s) / period_s),
+                                          np.cos(2 * np.pi * (t - start_s) / period_s)])
+
+
+def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = None,
+                     shapes: tuple[str, ...] = ("Mercedes star", "circle"), radius_m: float = 4e-3,
+                     calibration_cycles: int = 5) -> list[ScenarioResult]:
+    """Fig. 148: the uncoupled mapping and the three-channel PI on the Mercedes star (2.5 s per point) and a
+    circle (10 s period), radius 4 mm (the text's figures span about +-5 mm). The tip is the true position."""
+    plant = nozzle_plant(sensor=sensor)
+    mapping = calibrate_nozzle(plant, cycles=calibration_cycles)
+    start_state, start_time = plant.state.copy(), plant.time_s
+    limits = tuple((c.power_min_W, c.power_max_W) for c in mapping.channels)
+    out = []
+    for shape in shapes:
+        if shape not in ("Mercedes star", "circle"):
+            raise ValueError(f"nozzle shape must be 'Mercedes star' or 'circle', got '{shape}'")
+        plant.state, plant.time_s = start_state.copy(), start_time
+        reference = mercedes_star(radius_m, 2.5, start_time) if shape == "Mercedes star" else circle(radius_m, 10.0, start_time)
+        controller = NozzlePI(*NOZZLE_PI_GAINS, limits, plant.rate_hz)
+        result = run_closed_loop(plant, mapping, controller, reference, duration_s,
+                                 (min(lo for lo, _ in limits), max(hi for _, hi in limits)),
+                                 position=lambda p: np.array([p.truth()["tip_x_m"], p.truth()["tip_y_m"]]))
+        out.append(ScenarioResult(f"nozzle, {shape}", result, mapping))
+    return out

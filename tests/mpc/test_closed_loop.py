@@ -158,3 +158,20 @@ def test_nozzle_calibration_and_uncoupled_mapping():
     tips = np.array(tips)
     assert np.ptp(tips[:, 0]) > 3e-3  # it moved, along +x and -y (actuator 2's axis)
     assert np.sqrt(np.mean(np.square(errors[400:]))) < 2e-3  # the text's uncoupled mapping: errors up to 4 mm
+
+
+def test_nozzle_three_channel_pi_follows_the_mercedes_star_within_its_limits():
+    from mpc.scenarios import nozzle_scenarios
+
+    (star,) = nozzle_scenarios(8.0, SensorOptions(noise_ohm=0.01, seed=3), ("Mercedes star",), calibration_cycles=3)
+    result = star.result
+    limits = [(c.power_min_W, c.power_max_W) for c in star.mapping.channels]
+    for channel, (lo, hi) in enumerate(limits):  # every channel within its own limits
+        assert result.power_W[:, channel].min() >= lo - 1e-12 and result.power_W[:, channel].max() <= hi + 1e-12
+    # the tip goes out along actuator 1's axis (first 2.5 s), then back, then along actuator 2's
+    t = result.time_s - result.time_s[0]
+    first = result.true_m[(t > 1.5) & (t < 2.5)].mean(axis=0)
+    third = result.true_m[(t > 6.5) & (t < 7.5)].mean(axis=0)
+    assert first[1] > 2e-3 and abs(first[0]) < 1e-3
+    assert third[0] > 1.5e-3 and third[1] < 0
+    assert result.metrics()["measurement_rms_mm"] < 4.0  # the text's uncoupled mapping: errors up to 4 mm
