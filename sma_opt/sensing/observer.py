@@ -87,7 +87,6 @@ class ResistanceObserver:
         self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
         self._displacement_row = problem.channels.index("displacement_m")
         self._wires = len(self._resistance_rows)
-        self._scale = np.tile(model.state_scale(), problem.degree)
         x0 = np.asarray(self.initial_state if self.initial_state is not None else model.initial_guess(None), dtype=float)
         self.x = np.concatenate([x0, np.zeros(self._wires)])
         self._origin = self._outputs(model.initial_guess(None), np.zeros(self._nu))[0][self._displacement_row]
