@@ -119,15 +119,23 @@ def prepared_state(system: WireSystem, protocol: Protocol) -> tuple[np.ndarray, 
     return state, system.lock_values(strains, stresses)
 
 
+def _locked_plant(system_name: str, params: ParameterSet | str, preparation, rate_hz: float,
+                  sensor: SensorOptions | None) -> Plant:
+    """The ``system_name`` rig on ``params`` (a set or its name), prepared by ``preparation(params)`` (protocol
+    steps) and locked."""
+    params = load_parameters(params) if isinstance(params, str) else params
+    system = system_class(system_name)(params)
+    state, lock = prepared_state(system, Protocol(tuple(preparation(params))))
+    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())
+
+
 def single_spring_plant(params: ParameterSet | str = "furst2012_single_spring", pre_stress_Pa: float = 150e6,
                         rate_hz: float = 400.0, sensor: SensorOptions | None = None) -> Plant:
     """The 2.2.1 rig: single SMA-spring pretreated (0.012 W/mm), pre-stressed (150 MPa) and locked."""
-    params = load_parameters(params) if isinstance(params, str) else params
-    system = system_class("single_spring")(params)
-    heat = per_length(0.012, params["wire_length"])
-    state, lock = prepared_state(system, Protocol((PreTreatment(heat, 10.0, 10.0), PreStress(pre_stress_Pa, 10.0),
-                                                   Rest(2.0))))
-    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())
+    def preparation(p):
+        return PreTreatment(per_length(0.012, p["wire_length"]), 10.0, 10.0), PreStress(pre_stress_Pa, 10.0), Rest(2.0)
+
+    return _locked_plant("single_spring", params, preparation, rate_hz, sensor)
 
 
 def opposing_plant(params: ParameterSet | str = "furst2012_opposing", pre_strain: float | None = 0.0347,
@@ -138,11 +146,9 @@ def opposing_plant(params: ParameterSet | str = "furst2012_opposing", pre_strain
 
     if (pre_strain is None) == (pre_stress_Pa is None):
         raise ValueError("give exactly one of pre_strain and pre_stress_Pa")
-    params = load_parameters(params) if isinstance(params, str) else params
-    system = system_class("opposing")(params)
     prepare = PreStrain(pre_strain) if pre_strain is not None else PreStress(pre_stress_Pa, 10.0)
-    state, lock = prepared_state(system, Protocol((PreTreatment(0.3, 10.0, 10.0), prepare, Rest(2.0))))
-    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())
+    return _locked_plant("opposing", params, lambda p: (PreTreatment(0.3, 10.0, 10.0), prepare, Rest(2.0)), rate_hz,
+                         sensor)
 
 
 def nozzle_plant(params: ParameterSet | str = "furst2012_nozzle", pre_stress_Pa: float = 160e6, rate_hz: float = 400.0,
@@ -151,9 +157,7 @@ def nozzle_plant(params: ParameterSet | str = "furst2012_nozzle", pre_stress_Pa:
 
     The same preparation as the nozzle characterisation preset (160 MPa: see docs/corrections.md).
     """
-    params = load_parameters(params) if isinstance(params, str) else params
-    system = system_class("nozzle")(params)
-    heat = per_length(0.0015, params["wire_length"])
-    state, lock = prepared_state(system, Protocol((PreTreatment(heat, 10.0, 10.0), PreStress(pre_stress_Pa, 10.0),
-                                                   Rest(2.0))))
-    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())
+    def preparation(p):
+        return PreTreatment(per_length(0.0015, p["wire_length"]), 10.0, 10.0), PreStress(pre_stress_Pa, 10.0), Rest(2.0)
+
+    return _locked_plant("nozzle", params, preparation, rate_hz, sensor)
