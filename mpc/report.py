@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mpc.plant import SensorOptions
 import numpy as np
 
-from mpc.scenarios import (TABLE_11, TABLE_12, TABLE_12_LASER, nozzle_scenarios, opposing_scenarios,
-                           single_spring_scenarios)
+from mpc.plant import SensorOptions
+
+from mpc.nozzle_scenarios import nozzle_scenarios
+from mpc.scenarios import TABLE_11, TABLE_12, TABLE_12_LASER, opposing_scenarios, single_spring_scenarios
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.plotting.save import save_figure
 
@@ -160,44 +161,113 @@ def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOp
     return runs
 
 
-def nozzle_report(report_dir: Path, duration_s: float = 30.0, sensor: SensorOptions = SENSOR) -> dict:
-    """Fig. 148's runs (uncoupled mapping, three-channel PI): writes nozzle.{md,json} and the x-y traces; returns the runs."""
+def nozzle_report(report_dir: Path, duration_s: float = 30.0, sensor: SensorOptions = SENSOR,
+                  estimators: tuple[str, ...] = ("mapping", "coupled", "observer")) -> dict:
+    """Fig. 148-149's runs (three-channel PI on the uncoupled mapping, the power-coupled mapping and the observer):
+    writes nozzle.{md,json} and the x-y traces; returns the runs ``{estimator: {name: run}}``."""
     plt = _pyplot()
     report_dir = Path(report_dir)
-    runs = {s.name: s for s in nozzle_scenarios(duration_s, sensor)}
-    mapping = next(iter(runs.values())).mapping
-    lines = ["# Closed-loop control of the nozzle joint (Fig. 148, uncoupled mapping)", "",
+    runs = nozzle_scenarios(duration_s, sensor, estimators=estimators)
+    labels = {"mapping": "uncoupled mapping (Fig. 148)", "coupled": "power-coupled mapping (Fig. 149)",
+              "observer": "EKF observer"}
+    text = {"mapping": "measurement error up to 4 mm, small tracking error",
+            "coupled": "measurement error below 2 mm, slightly larger tracking error", "observer": "-"}
+    lines = ["# Closed-loop control of the nozzle joint (Fig. 148-149)", "",
              "The simulated 2.2.3 rig (pre-stressed 160 MPa, 400 Hz loop, resistance noise 0.01 ohm), calibrated by "
-             "2.2.3.1's sensor mapping procedure (the camera is the true tip position), the uncoupled mapping (eq. "
-             "2.56) with the corrected frames of eqs. 2.49-2.55, and the three-channel PI (2.2.3.2). Errors are "
-             "Euclidean distances of the tip, RMS over the last three quarters.", "",
-             "| trajectory | tracking error (mm RMS) | measurement error (mm RMS) | largest measurement error (mm) | text |",
-             "|---|---|---|---|---|"]
-    numbers = {}
-    for name, run in runs.items():
-        r, m = run.result, run.result.metrics()
-        worst = float(np.max(np.linalg.norm(r.true_m - r.measured_m, axis=1))) * 1e3
-        numbers[name] = {**m, "largest_measurement_error_mm": worst}
-        lines.append(f"| {name} | {m['tracking_rms_mm']:.2f} | {m['measurement_rms_mm']:.2f} | {worst:.2f} | "
-                     "measurement error up to 4 mm, small tracking error |")
+             "2.2.3.1's sensor mapping procedure (the camera is the true tip position) and its power-coupled procedure "
+             "(eqs. 2.57-2.58: each other channel held at 0.25 and 0.5 of its upper limit), the frames of eqs. "
+             "2.49-2.55 (corrected), and the three-channel PI (2.2.3.2), fed by the uncoupled mapping, the "
+             "power-coupled mapping or the EKF observer on the nozzle model (run from the lock through the "
+             "calibration). Errors are Euclidean distances of the tip, RMS over the last three quarters.", "",
+             "| trajectory | estimator | tracking error (mm RMS) | measurement error (mm RMS) | largest measurement "
+             "error (mm) | compute per step (us, median / p99) | text |",
+             "|---|---|---|---|---|---|---|"]
+    numbers: dict = {}
+    shapes = list(next(iter(runs.values())))
+    for shape in shapes:
+        for kind in runs:
+            r = runs[kind][shape].result
+            m = r.metrics()
+            worst = float(np.max(np.linalg.norm(r.true_m - r.measured_m, axis=1))) * 1e3
+            numbers.setdefault(shape, {})[kind] = {**m, "largest_measurement_error_mm": worst}
+            lines.append(f"| {shape} | {labels[kind]} | {m['tracking_rms_mm']:.2f} | {m['measurement_rms_mm']:.3f} | "
+                         f"{worst:.2f} | {m['compute_median_us']:.0f} / {m['compute_p99_us']:.0f} | {text[kind]} |")
+    mapping = next(iter(next(iter(runs.values())).values())).mapping
     lines += ["", "Calibrated channels (slope mm/ohm, offset mm, power limits W; Table 13: slopes -2.0 to -2.3 mm/ohm): "
               + "; ".join(f"{c.slope_m_per_ohm * 1e3:.2f}, {c.offset_m * 1e3:.1f}, {c.power_min_W:.3f}-{c.power_max_W:.3f}"
-                          for c in mapping.channels) + ".", "",
-              "Not yet here: the power-coupled mapping of eqs. 2.57-2.58 (Fig. 149) and an observer for the nozzle.", "",
+                          for c in mapping.channels) + "."]
+    if mapping.coupled:
+        fmt = lambda a: "[" + "; ".join(" ".join(f"{v:6.2f}" for v in row) for row in a) + "]"  # noqa: E731
+        lines += ["", f"Sensitivities (eq. 2.59-2.60 layout): S_k = {fmt(mapping.slope_sensitivity * 1e3)} mm/(ohm W) "
+                  "(text: 0.28 to 1.04), S_delta = " + fmt(mapping.offset_sensitivity * 1e3) + " mm/W (text: 6.6 to 11.2)."]
+    findings = ["Findings against the text: the uncoupled mapping's measurement error grows at the direction "
+                "reversals (the resistance-deflection hysteresis), as in Fig. 148, but stays within about 2 mm where "
+                "the text saw up to 4 mm."]
+    if mapping.coupled:
+        findings.append("The power-coupled mapping does not halve it here, unlike Fig. 149: our S_k comes out of the "
+                        "opposite sign to the text's and S_delta about three times larger; at the wires' resistance "
+                        "(about 27 ohm) the two terms nearly cancel, so the coupling moves each line little, and the "
+                        "error left is the hysteresis, which the powers of the other channels do not describe.")
+    if "observer" in runs:
+        ratios = [numbers[shape]["observer"]["measurement_rms_mm"] / numbers[shape][kind]["measurement_rms_mm"]
+                  for shape in shapes for kind in runs if kind != "observer"]
+        findings.append(f"The observer follows the wires' phases through the hysteresis: its measurement error is "
+                        f"{min(ratios):.3f}-{max(ratios):.3f} of the mappings' (target at most 0.5), at about "
+                        f"{np.median([numbers[s]['observer']['compute_median_us'] for s in shapes]) / 1e3:.1f} ms per "
+                        "step (the 400 Hz loop has 2.5 ms).")
+    lines += ["", " ".join(findings), "",
               "![traces](nozzle_traces.png)", ""]
     write_text_atomic("\n".join(lines), report_dir / "nozzle.md")
     write_json_atomic(numbers, report_dir / "nozzle.json")
-    fig, axes = plt.subplots(1, len(runs), figsize=(5.5 * len(runs), 5), squeeze=False)
-    for ax, (name, run) in zip(axes[0], runs.items()):
-        r = run.result
-        ax.plot(1e3 * r.reference_m[:, 0], 1e3 * r.reference_m[:, 1], "k--", lw=1, label="command")
-        ax.plot(1e3 * r.true_m[:, 0], 1e3 * r.true_m[:, 1], label="true (camera)")
-        ax.plot(1e3 * r.measured_m[:, 0], 1e3 * r.measured_m[:, 1], lw=0.8, label="resistance mapping")
-        ax.set_aspect("equal")
-        ax.set_title(name)
-        ax.set_xlabel("x (mm)")
-        ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("y (mm)")
+    fig, axes = plt.subplots(len(runs), len(shapes), figsize=(5.0 * len(shapes), 4.8 * len(runs)), squeeze=False)
+    for row, kind in enumerate(runs):
+        for column, shape in enumerate(shapes):
+            ax, r = axes[row, column], runs[kind][shape].result
+            ax.plot(1e3 * r.reference_m[:, 0], 1e3 * r.reference_m[:, 1], "k--", lw=1, label="command")
+            ax.plot(1e3 * r.true_m[:, 0], 1e3 * r.true_m[:, 1], label="true (camera)")
+            ax.plot(1e3 * r.measured_m[:, 0], 1e3 * r.measured_m[:, 1], lw=0.8, label="estimate")
+            ax.set_aspect("equal")
+            ax.set_title(f"{shape.split(', ')[-1]}: {labels[kind]}", fontsize=9)
+            ax.set_xlabel("x (mm)")
+            ax.set_ylabel("y (mm)")
+            ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     save_figure(fig, report_dir / "nozzle_traces.png")
+    return runs
+
+
+#: Sensor non-idealities of the robustness runs (single SMA-spring, 1.0 Hz), each on top of SENSOR's noise.
+SENSOR_CASES = {
+    "noise 0.01 ohm": SENSOR,
+    "quantised to 0.02 ohm": SensorOptions(noise_ohm=0.01, quantisation_ohm=0.02, seed=0),
+    "2-step loop delay (5 ms)": SensorOptions(noise_ohm=0.01, delay_steps=2, seed=0),
+    "contact resistance drifting 1 mohm/s": SensorOptions(noise_ohm=0.01, drift_ohm_per_s=1e-3, seed=0),
+    "all of these": SensorOptions(noise_ohm=0.01, quantisation_ohm=0.02, delay_steps=2, drift_ohm_per_s=1e-3, seed=0),
+}
+
+
+def sensor_report(report_dir: Path, duration_s: float = 10.0, set_point: str = "1.0 Hz") -> dict:
+    """The single SMA-spring at one set point with each of :data:`SENSOR_CASES`, mapping against observer.
+
+    Writes sensor.{md,json}; returns ``{case: {"mapping": run, "observer": run}}``. The observer's
+    noise model is left at its defaults (it is not told about the quantisation, the delay or the drift).
+    """
+    report_dir = Path(report_dir)
+    runs = {case: {kind: single_spring_scenarios(duration_s, sensor, (set_point,), estimator=kind)[0]
+                   for kind in ("mapping", "observer")} for case, sensor in SENSOR_CASES.items()}
+    lines = [f"# Sensor non-idealities: single SMA-spring, {set_point} sinusoid", "",
+             "The Table 11 rig and PI with the resistance reading degraded as named (the plant's sensor, "
+             "mpc.plant.SensorOptions); the calibration runs on the degraded sensor too. The observer keeps its "
+             "default noise model. mm RMS over the last three quarters.", "",
+             "| sensor | tracking: mapping / observer | measurement: mapping / observer | observer / mapping |",
+             "|---|---|---|---|"]
+    numbers = {}
+    for case, pair in runs.items():
+        m, o = pair["mapping"].result.metrics(), pair["observer"].result.metrics()
+        numbers[case] = {"mapping": m, "observer": o}
+        lines.append(f"| {case} | {m['tracking_rms_mm']:.3f} / {o['tracking_rms_mm']:.3f} | "
+                     f"{m['measurement_rms_mm']:.4f} / {o['measurement_rms_mm']:.4f} | "
+                     f"{o['measurement_rms_mm'] / m['measurement_rms_mm']:.2f} |")
+    write_text_atomic("\n".join(lines) + "\n", report_dir / "sensor.md")
+    write_json_atomic(numbers, report_dir / "sensor.json")
     return runs

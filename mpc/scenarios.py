@@ -5,6 +5,9 @@ triangles (the 2.1.2 characterisation, 0.008 W/mm peak), PI control on the linea
 set points: sinusoids at 0.2, 1.0 and 2.0 Hz and a sequence of steps. The text gives neither the
 set-point amplitude nor the step levels; we use the middle 70 % of the calibrated full scale
 (sinusoids: centre +- 35 %, steps: four levels across it, 1.25 s each).
+
+Opposing pair (2.2.2, Table 12): pre-strained or pre-stressed, 2.2.2.2's calibration, the PID with
+the choose rule. The nozzle's scenarios are in :mod:`mpc.nozzle_scenarios`.
 """
 
 from __future__ import annotations
@@ -14,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpc.controllers import NozzlePI, OpposingPID, PIController
+from mpc.controllers import OpposingPID, PIController
 from mpc.harness import ClosedLoopResult, run_closed_loop
-from mpc.plant import Plant, SensorOptions, nozzle_plant, opposing_plant, single_spring_plant
+from mpc.plant import Plant, SensorOptions, opposing_plant, single_spring_plant
 from sma_opt.protocols import per_length
-from sma_opt.sensing import LinearMapping, NozzleMapping, OpposingMapping, calibrate_linear
+from sma_opt.sensing import LinearMapping, OpposingMapping, calibrate_linear
 
 #: PI gains of the single SMA-spring baseline (W/m, W/(m s)): tuned by hand on the 0.2 Hz sinusoid
 #: and kept for every scenario, as 2.2.1.2 did.
@@ -201,119 +204,4 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
         result = run_closed_loop(plant, estimate, controller, reference, duration_s, (min(mapping.power_min_W), 0.35),
                                  feedback)
         out.append(ScenarioResult(f"{case}, {name}", result, mapping))
-    return out
-
-
-def _run_powers(plant: Plant, powers_of_t: Callable[[float], np.ndarray], duration_s: float, channel: int):
-    """Drive the plant with ``powers_of_t(t)`` and log time, channel power, channel resistance and tip (x, y)."""
-    steps = int(round(duration_s * plant.rate_hz))
-    log = np.empty((steps, 5))
-    for k in range(steps):
-        t = k / plant.rate_hz
-        powers = np.asarray(powers_of_t(t), dtype=float)
-        truth = plant.truth()
-        log[k] = (t, powers[channel], plant.measure()[channel], truth["tip_x_m"], truth["tip_y_m"])
-        plant.step(powers)
-    return log
-
-
-def calibrate_nozzle(plant: Plant, erase_W: float = 0.25, amplitude_W: float = 0.27, frequency_hz: float = 0.1,
-                     cycles: int = 5, deflection_needed_m: float = 6e-3, onset_fraction: float = 0.02) -> NozzleMapping:
-    """2.2.3.1's sensor mapping procedure, channel by channel, the camera being the true tip position.
-
-    1. all three actuators at ``erase_W`` for 5 s, then 5 s off (erase the wires' memory);
-    2. five 0.1 Hz triangles of ``amplitude_W`` on the channel; its deflection from the tip (x, y)
-       by eq. 2.53-2.55 (corrected); after the first cycle, the upper power limit is the power where
-       the deflection first reaches ``deflection_needed_m`` (6 mm in the text; the largest reached if
-       less) and the lower limit the power at which, cooling, it is back within ``onset_fraction`` of
-       its range of the cycle's start (the median over the kept cycles);
-    3. all three at the channel's upper limit for 5 s, 5 s off; five triangles between the limits;
-       the line through (R, delta) after the first cycle is the channel's mapping (eq. 2.56).
-    """
-    from sma_opt.sensing.nozzle_frame import xy_to_deltas
-
-    channels = []
-    period = 1.0 / frequency_hz
-    for channel in range(3):
-        _run_powers(plant, lambda t: np.full(3, erase_W if t < 5.0 else 0.0), 10.0, channel)
-
-        def triangle(t, low, high):
-            phase = (frequency_hz * t) % 1.0
-            return low + (high - low) * (2 * phase if phase < 0.5 else 2 - 2 * phase)
-
-        def on_channel(value):
-            powers = np.zeros(3)
-            powers[channel] = value
-            return powers
-
-        log = _run_powers(plant, lambda t: on_channel(triangle(t, 0.0, amplitude_W)), cycles * period, channel)
-        kept = log[log[:, 0] >= period]
-        delta = np.array([xy_to_deltas(x, y)[channel] for x, y in kept[:, 3:5]])
-        rising = np.gradient(kept[:, 1]) > 0
-        reach = min(deflection_needed_m, float(delta[rising].max()))
-        upper = float(kept[rising][np.argmax(delta[rising] >= reach - 1e-12), 1])
-        # where the deflection is back at its start on each cooling half-cycle (the reverse transformation
-        # done): with the wires' hysteresis the deflection starts on heating at a power from which the
-        # wire could not cool back, as for the single SMA-spring (docs/corrections.md, assumptions)
-        onsets = []
-        span = np.ptp(delta)
-        for c in range(1, cycles):
-            start = (kept[:, 0] >= c * period) & (kept[:, 0] < c * period + 0.5 / plant.rate_hz + 1e-12)
-            falling = ~rising & (kept[:, 0] >= (c + 0.5) * period) & (kept[:, 0] < (c + 1) * period)
-            if not start.any() or np.count_nonzero(falling) < 2:
-                continue
-            back = delta[falling] <= delta[start][0] + onset_fraction * span
-            if back.any():
-                onsets.append(float(kept[falling][np.argmax(back), 1]))
-        lower = float(np.median(onsets)) if onsets else 0.0
-        if not upper > lower:
-            raise ValueError(f"nozzle calibration, channel {channel + 1}: no deflection between 0 and {amplitude_W} W")
-        _run_powers(plant, lambda t: np.full(3, upper if t < 5.0 else 0.0), 10.0, channel)
-        log = _run_powers(plant, lambda t: on_channel(triangle(t, lower, upper)), cycles * period, channel)
-        delta = np.array([xy_to_deltas(x, y)[channel] for x, y in log[:, 3:5]])
-        fitted = calibrate_linear(log[:, 0], log[:, 1], log[:, 2], delta, period, power_ceiling_W=upper,
-                                  fit_within_limits=False, source=f"nozzle calibration, channel {channel + 1}")
-        channels.append(LinearMapping(fitted.slope_m_per_ohm, fitted.offset_m, lower, upper, fitted.displacement_min_m,
-                                      fitted.displacement_max_m, fitted.source))
-    return NozzleMapping(tuple(channels))
-
-
-#: PI gains of the nozzle channels (W/m, W/(m s)): set once, kept (2.2.3.2 did not optimise them either).
-NOZZLE_PI_GAINS = (30.0, 300.0)
-
-
-def mercedes_star(radius_m: float, hold_s: float, start_s: float) -> Callable[[float], np.ndarray]:
-    """Out to each actuator's axis in turn and back to the centre (Fig. 148, top), ``hold_s`` per point."""
-    from sma_opt.sensing.nozzle_frame import AXES
-
-    points = [radius_m * AXES[0], np.zeros(2), radius_m * AXES[1], np.zeros(2), radius_m * AXES[2], np.zeros(2)]
-    return lambda t: points[int((t - start_s) // hold_s) % len(points)]
-
-
-def circle(radius_m: float, period_s: float, start_s: float) -> Callable[[float], np.ndarray]:
-    """A circle about the centre (Fig. 148, bottom), clockwise from actuator 1's axis."""
-    return lambda t: radius_m * np.array([np.sin(2 * np.pi * (t - start_s) / period_s),
-                                          np.cos(2 * np.pi * (t - start_s) / period_s)])
-
-
-def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = None,
-                     shapes: tuple[str, ...] = ("Mercedes star", "circle"), radius_m: float = 4e-3,
-                     calibration_cycles: int = 5) -> list[ScenarioResult]:
-    """Fig. 148: the uncoupled mapping and the three-channel PI on the Mercedes star (2.5 s per point) and a
-    circle (10 s period), radius 4 mm (the text's figures span about +-5 mm). The tip is the true position."""
-    plant = nozzle_plant(sensor=sensor)
-    mapping = calibrate_nozzle(plant, cycles=calibration_cycles)
-    start_state, start_time = plant.state.copy(), plant.time_s
-    limits = tuple((c.power_min_W, c.power_max_W) for c in mapping.channels)
-    out = []
-    for shape in shapes:
-        if shape not in ("Mercedes star", "circle"):
-            raise ValueError(f"nozzle shape must be 'Mercedes star' or 'circle', got '{shape}'")
-        plant.state, plant.time_s = start_state.copy(), start_time
-        reference = mercedes_star(radius_m, 2.5, start_time) if shape == "Mercedes star" else circle(radius_m, 10.0, start_time)
-        controller = NozzlePI(*NOZZLE_PI_GAINS, limits, plant.rate_hz)
-        result = run_closed_loop(plant, mapping, controller, reference, duration_s,
-                                 (min(lo for lo, _ in limits), max(hi for _, hi in limits)),
-                                 position=lambda p: np.array([p.truth()["tip_x_m"], p.truth()["tip_y_m"]]))
-        out.append(ScenarioResult(f"nozzle, {shape}", result, mapping))
     return out

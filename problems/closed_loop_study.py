@@ -4,9 +4,10 @@ The simulated rigs, calibrated by the automated procedures, controlled by the di
 (single SMA-spring) and PID with the convert and choose rules (opposing pair, pre-strained 3.47 %
 and pre-stressed 100 MPa), fed by the linear mappings and by the EKF observer; tables in the layout
 of Tables 11 and 12 beside the hardware numbers, and figures (``mpc.report``); the nozzle joint with
-the uncoupled mapping and the three-channel PI on the Mercedes star and a circle (Fig. 148). Work in
-progress for issue 6: the nozzle's power-coupled mapping is not yet here. The same reports come from ``sma-opt bench closed-loop``.
-Run: ``python problems/closed_loop_study.py`` (a few minutes).
+the uncoupled and the power-coupled mappings and the observer, three-channel PI, on the Mercedes star
+and a circle (Fig. 148-149); the single SMA-spring with a quantised, delayed or drifting sensor. The
+same reports come from ``sma-opt bench closed-loop``. Run: ``python problems/closed_loop_study.py``
+(about 15 minutes).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mpc.report import nozzle_report, opposing_report, single_spring_report
+from mpc.report import nozzle_report, opposing_report, sensor_report, single_spring_report
 
 REPORT_DIR = Path(__file__).resolve().parents[1] / "reports" / "closed_loop"
 
@@ -23,7 +24,8 @@ def main() -> int:
     single_spring_report(REPORT_DIR)
     opposing_report(REPORT_DIR)
     nozzle_report(REPORT_DIR)
-    for name in ("single_spring.md", "opposing.md", "nozzle.md"):
+    sensor_report(REPORT_DIR)
+    for name in ("single_spring.md", "opposing.md", "nozzle.md", "sensor.md"):
         print((REPORT_DIR / name).read_text())
     return 0
 

@@ -220,7 +220,7 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 @click.argument("name")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
 @click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported).")
-@click.option("--scenario", default=None, help="closed-loop only: single_spring or opposing (default both).")
+@click.option("--scenario", default=None, help="closed-loop only: single_spring, opposing, nozzle or sensor (default all).")
 def bench(name: str, json_path: str | None, repeats: int, scenario: str | None) -> None:
     """Run the benchmark NAME (ours and its baseline, same run) and print a table."""
     from sma_opt.bench import BENCHMARKS, run_benchmark

@@ -43,6 +43,7 @@ class FitModel:
     state_names: ClassVar[tuple[str, ...]] = ()
     input_columns: ClassVar[tuple[str, ...]] = ()
     output_columns: ClassVar[tuple[str, ...]] = ()
+    position_columns: ClassVar[tuple[str, ...]] = ("displacement_m",)
 
     def wire(self) -> WireModel:
         return WireModel(self.params, self.smoothing)
@@ -202,7 +203,46 @@ class OpposingModel(FitModel):
         return np.asarray(self.metadata["initial_state"], dtype=float)
 
 
-MODELS: dict[str, type[FitModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel, OpposingModel)}
+class NozzleModel(FitModel):
+    """The locked nozzle joint (:class:`sma_opt.systems.NozzleJoint`), locked at the sidecar's ``lock`` values."""
+
+    name = "nozzle"
+    state_names = tuple(f"{n}_{i}" for i in (1, 2, 3) for n in ("x_plus", "x_minus", "temperature"))
+    input_columns = ("power_W_1", "power_W_2", "power_W_3")
+    output_columns = ("resistance_ohm_1", "resistance_ohm_2", "resistance_ohm_3", "tip_x_m", "tip_y_m")
+    position_columns = ("tip_x_m", "tip_y_m")
+
+    def state_scale(self):
+        return np.array([1.0, 1.0, 100.0] * 3)
+
+    def state_bounds(self):
+        return np.array([-0.05, -0.05, 150.0] * 3), np.array([1.05, 1.05, 1500.0] * 3)
+
+    def _lock(self):
+        from sma_opt.systems import NozzleJoint
+
+        lock, x0 = self.metadata.get("lock", []), self.metadata.get("initial_state", [])
+        if len(lock) != NozzleJoint.n_lock or len(x0) != 9:
+            raise ModelError("the nozzle model needs the lock in the metadata: 'lock' (the three wire strains and the "
+                             "total wire force (N) at locking) and 'initial_state' [x+, x-, T] of the three wires")
+        return NozzleJoint(self.params, self.smoothing), [float(v) for v in lock]
+
+    def rhs(self, x, u):
+        system, lock = self._lock()
+        return system.rhs(x, system.stresses(x, "coupled", 0.0, lock), [u[0], u[1], u[2]])
+
+    def outputs(self, x, u):
+        system, lock = self._lock()
+        out = system.outputs(x, system.stresses(x, "coupled", 0.0, lock), "coupled", lock)
+        return {name: out[name] for name in self.output_columns}
+
+    def initial_guess(self, log) -> np.ndarray:
+        self._lock()
+        return np.asarray(self.metadata["initial_state"], dtype=float)
+
+
+MODELS: dict[str, type[FitModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel, OpposingModel,
+                                                                NozzleModel)}
 
 
 def model_class(name: str) -> type[FitModel]:

@@ -132,27 +132,67 @@ class OpposingMapping:
 
 
 class NozzleMapping:
-    """The nozzle's uncoupled mapping (2.2.3.1, eq. 2.56) and the tip position from it.
+    """The nozzle's mapping (2.2.3.1): uncoupled (eq. 2.56) or power-coupled (eqs. 2.57-2.58), and the tip from it.
 
     Each actuator's :class:`LinearMapping` turns its resistance into its deflection ``delta_i``
-    along its own axis; the tip is the superposition over the two most deflected actuators (the
+    along its own axis, ``delta_i = k_i R_i + delta_0i``. Power-coupled, the slopes and offsets
+    move with the other channels' powers: ``k = k_0 + S_k P`` and ``delta_0 = delta_00 + S_delta P``
+    with zero diagonals (``slope_sensitivity`` in m/(ohm W), ``offset_sensitivity`` in m/W; the text
+    words the coupling as "scaled by the resistance of the other actuators", but its equations and
+    its calibration procedure use the powers, and so do we). Zero matrices (the default) are the
+    uncoupled mapping. The tip is the superposition over the two most deflected actuators (the
     third, on the far side of the point, is taken as zero, as eqs. 2.49-2.51 do).
     """
 
-    def __init__(self, channels: tuple[LinearMapping, LinearMapping, LinearMapping]) -> None:
+    def __init__(self, channels: tuple[LinearMapping, LinearMapping, LinearMapping],
+                 slope_sensitivity=None, offset_sensitivity=None) -> None:
         if len(channels) != 3:
             raise MappingError(f"NozzleMapping needs three channel mappings, got {len(channels)}")
         self.channels = tuple(channels)
+        self.slope_sensitivity = self._matrix("slope_sensitivity", slope_sensitivity)
+        self.offset_sensitivity = self._matrix("offset_sensitivity", offset_sensitivity)
 
-    def deltas(self, resistances) -> np.ndarray:
-        """Deflections (m) along the three actuator axes (eq. 2.56)."""
+    @staticmethod
+    def _matrix(name: str, value) -> np.ndarray:
+        matrix = np.zeros((3, 3)) if value is None else np.array(value, dtype=float)
+        if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
+            raise MappingError(f"NozzleMapping.{name} must be a finite 3x3 matrix, got {value!r}")
+        if np.any(np.diag(matrix) != 0.0):
+            raise MappingError(f"NozzleMapping.{name} must have a zero diagonal (a channel is not coupled to its own "
+                               f"power, eqs. 2.57-2.58), got diagonal {np.diag(matrix)}")
+        return matrix
+
+    @property
+    def coupled(self) -> bool:
+        return bool(np.any(self.slope_sensitivity) or np.any(self.offset_sensitivity))
+
+    def deltas(self, resistances, powers=None) -> np.ndarray:
+        """Deflections (m) along the three actuator axes (eq. 2.56 with eqs. 2.57-2.58 at ``powers``, W)."""
         r = np.atleast_1d(np.asarray(resistances, dtype=float))
-        return np.array([float(m(ri)) for m, ri in zip(self.channels, r)])
+        p = np.zeros(3) if powers is None else np.atleast_1d(np.asarray(powers, dtype=float))
+        if r.shape != (3,) or p.shape != (3,):
+            raise MappingError(f"NozzleMapping needs three resistances and three powers, got {r.shape} and {p.shape}")
+        slopes = np.array([m.slope_m_per_ohm for m in self.channels]) + self.slope_sensitivity @ p
+        offsets = np.array([m.offset_m for m in self.channels]) + self.offset_sensitivity @ p
+        return slopes * r + offsets
 
     def __call__(self, resistances, powers=None) -> np.ndarray:
-        """Tip position [x, y] (m) in the nozzle frame."""
+        """Tip position [x, y] (m) in the nozzle frame; ``powers`` (W) are the ones just applied."""
         from sma_opt.sensing.nozzle_frame import deltas_to_xy
 
-        deltas = self.deltas(resistances)
+        deltas = self.deltas(resistances, powers)
         deltas[int(np.argmin(deltas))] = 0.0
         return deltas_to_xy(deltas)
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        return write_json_atomic({"type": "nozzle", "channels": [asdict(m) for m in self.channels],
+                                  "slope_sensitivity_m_per_ohm_W": self.slope_sensitivity.tolist(),
+                                  "offset_sensitivity_m_per_W": self.offset_sensitivity.tolist()}, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "NozzleMapping":
+        data = _read_mapping(path)
+        if data.get("type") != "nozzle" or len(data.get("channels", [])) != 3:
+            raise MappingError(f"{path}: not a nozzle mapping (type 'nozzle' with three channels)")
+        return cls(tuple(LinearMapping(**c) for c in data["channels"]), data.get("slope_sensitivity_m_per_ohm_W"),
+                   data.get("offset_sensitivity_m_per_W"))

@@ -9,7 +9,9 @@ reports its own uncertainty: the standard deviation of the displacement estimate
 covariance.
 
 Models: any fit model of :mod:`sma_opt.identify.models` with resistance outputs (``single_spring``,
-``opposing``), locked as its metadata says (``stress_Pa``, ``initial_state``).
+``opposing``, ``nozzle``), locked as its metadata says (``stress_Pa`` or ``lock``, ``initial_state``).
+The position estimated is the model's ``position_columns``: the displacement from the lock (m),
+or for the nozzle the tip position ``[x, y]`` (m) in the nozzle frame.
 
 How good the model must be (single SMA-spring at 1 Hz, measurement error RMS; the linear mapping
 gives 27 um): with the plant's own constants 1.6 um; with h off by +-10 % or sigma_AL by +10 %,
@@ -57,9 +59,9 @@ class ResistanceObserver:
     params : ParameterSet
         The observer's model constants (may differ from the plant's).
     system : str
-        Fit model name (``single_spring`` or ``opposing``).
+        Fit model name (``single_spring``, ``opposing`` or ``nozzle``).
     metadata : dict
-        The lock (``stress_Pa``, ``initial_state``), as for fitting.
+        The lock (``stress_Pa`` or ``lock``, and ``initial_state``), as for fitting.
     rate_hz : float
         Control rate.
     initial_state : array, optional
@@ -85,11 +87,11 @@ class ResistanceObserver:
         self._kernel = StepKernel(problem)
         self._ns, self._nu = problem.ns, problem.nu
         self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
-        self._displacement_row = problem.channels.index("displacement_m")
+        self._position_rows = [problem.channels.index(c) for c in model.position_columns]
         self._wires = len(self._resistance_rows)
         x0 = np.asarray(self.initial_state if self.initial_state is not None else model.initial_guess(None), dtype=float)
         self.x = np.concatenate([x0, np.zeros(self._wires)])
-        self._origin = self._outputs(model.initial_guess(None), np.zeros(self._nu))[0][self._displacement_row]
+        self._origin = self._outputs(model.initial_guess(None), np.zeros(self._nu))[0][self._position_rows]
         n = self._ns + self._wires
         spread = []
         for name in model.state_names:
@@ -147,17 +149,20 @@ class ResistanceObserver:
         self.P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T  # Joseph form: stays symmetric positive
         self._last_powers = powers
 
-    def displacement(self) -> float:
-        """Estimated displacement (m) from the lock, the eq. 2.43 frame."""
-        y, _ = self._outputs(self.x[: self._ns], getattr(self, "_last_powers", np.zeros(self._nu)))
-        return float(y[self._displacement_row] - self._origin)
+    def _position(self, values: np.ndarray):
+        return float(values[0]) if values.size == 1 else values
 
-    def displacement_std(self) -> float:
-        """Standard deviation (m) of the displacement estimate, from the covariance."""
+    def displacement(self):
+        """Estimated position (m) from the lock: the displacement in the eq. 2.43 frame, or the nozzle's tip [x, y]."""
+        y, _ = self._outputs(self.x[: self._ns], getattr(self, "_last_powers", np.zeros(self._nu)))
+        return self._position(y[self._position_rows] - self._origin)
+
+    def displacement_std(self):
+        """Standard deviation (m) of each position estimate, from the covariance."""
         _, dy_dx = self._outputs(self.x[: self._ns], getattr(self, "_last_powers", np.zeros(self._nu)))
-        h = np.zeros(self._n)
-        h[: self._ns] = dy_dx[self._displacement_row]
-        return float(np.sqrt(max(h @ self.P @ h, 0.0)))
+        H = np.zeros((len(self._position_rows), self._n))
+        H[:, : self._ns] = dy_dx[self._position_rows]
+        return self._position(np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", H, self.P, H), 0.0)))
 
     def zero(self, resistances) -> None:
         """Set the resistance offsets so the model reads ``resistances`` (ohm) at the current state.
@@ -176,7 +181,7 @@ class ResistanceObserver:
         twin.x, twin.P, twin._z = self.x.copy(), self.P.copy(), self._z.copy()
         return twin
 
-    def __call__(self, resistances, powers) -> float:
-        """The harness's estimator: update, then the displacement (m)."""
+    def __call__(self, resistances, powers):
+        """The harness's estimator: update, then the position (m)."""
         self.update(resistances, powers)
         return self.displacement()

@@ -137,7 +137,7 @@ def test_laser_feedback_tracking_uses_the_fed_back_signal():
 def test_nozzle_calibration_and_uncoupled_mapping():
     """2.2.3.1's procedure on the simulated joint: three lines of negative slope (Table 13's sign) and a tip estimate."""
     from mpc.plant import nozzle_plant
-    from mpc.scenarios import calibrate_nozzle
+    from mpc.nozzle_scenarios import calibrate_nozzle
 
     plant = nozzle_plant(sensor=SensorOptions(noise_ohm=0.01, seed=1))
     mapping = calibrate_nozzle(plant, cycles=3)
@@ -161,9 +161,10 @@ def test_nozzle_calibration_and_uncoupled_mapping():
 
 
 def test_nozzle_three_channel_pi_follows_the_mercedes_star_within_its_limits():
-    from mpc.scenarios import nozzle_scenarios
+    from mpc.nozzle_scenarios import nozzle_scenarios
 
-    (star,) = nozzle_scenarios(8.0, SensorOptions(noise_ohm=0.01, seed=3), ("Mercedes star",), calibration_cycles=3)
+    runs = nozzle_scenarios(8.0, SensorOptions(noise_ohm=0.01, seed=3), ("Mercedes star",), calibration_cycles=3)
+    star = runs["mapping"]["nozzle, Mercedes star"]
     result = star.result
     limits = [(c.power_min_W, c.power_max_W) for c in star.mapping.channels]
     for channel, (lo, hi) in enumerate(limits):  # every channel within its own limits
