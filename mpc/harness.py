@@ -84,7 +84,8 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
     """Run the loop for ``duration_s`` at the plant's rate.
 
     ``estimate(resistances, last_powers) -> position`` is the mapping or the observer;
-    ``controller(reference, measured) -> powers`` (W); ``reference(t)``. Positions are the eq.
+    ``controller(reference, measured) -> powers`` (W); ``reference(t)``; a controller with a
+    ``set_preview`` method is given ``ahead -> reference(t + ahead)`` before each call (MPC preview). Positions are the eq.
     2.43 displacement (m, a number) by default, or whatever ``position(plant)`` returns as the true
     one (the nozzle's tip [x, y] in m); errors of vector positions are their Euclidean norms.
     ``feedback="laser"`` feeds the controller the true position instead (Table 12's laser runs);
@@ -111,6 +112,8 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
         begin = time.perf_counter()
         measured = np.asarray(estimate(reading, last), dtype=float)
         target = np.asarray(reference(t), dtype=float)
+        if hasattr(controller, "set_preview"):  # a predictive controller sees the set point ahead
+            controller.set_preview(lambda ahead, now=t: reference(now + ahead))
         true = np.asarray(position(plant), dtype=float)
         fed_back = measured if feedback == "resistance" else true
         power = controller(target if target.ndim else float(target), fed_back if fed_back.ndim else float(fed_back))

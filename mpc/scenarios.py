@@ -168,27 +168,42 @@ def calibrate_opposing(plant: Plant, observer=None) -> OpposingMapping:
     return OpposingMapping(*wires)
 
 
+CONTROLLERS = ("pid", "nmpc", "lmpc")
+
+
 def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, sensor: SensorOptions | None = None,
                        scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
-                       estimator: str = "mapping", observer_params=None, feedback: str = "resistance"
-                       ) -> list[ScenarioResult]:
-    """Table 12's scenarios: +-0.4 mm about the lock position, PID with the choose rule.
+                       estimator: str = "mapping", observer_params=None, feedback: str = "resistance",
+                       controller: str = "pid", mpc_settings=None) -> list[ScenarioResult]:
+    """Table 12's scenarios: +-0.4 mm about the lock position.
 
     ``case``: ``"pre-strain"`` (3.47 %) or ``"pre-stress"`` (100 MPa). ``estimator``: the
-    opposing mapping (convert rule, 4-point average) or the EKF observer on both wires. ``feedback``:
-    ``"resistance"`` (the estimate closes the loop) or ``"laser"`` (the true displacement does; the
-    estimate is still judged).
+    opposing mapping (convert rule, 4-point average) or the EKF observer on both wires (on
+    ``observer_params``, default the plant's constants). ``feedback``: ``"resistance"`` (the estimate
+    closes the loop) or ``"laser"`` (the true displacement does; the estimate is still judged).
+    ``controller``: ``"pid"`` (2.2.2.1's PID with the choose rule), ``"nmpc"`` (:class:`mpc.nmpc.NonlinearMPC`
+    on the observer's state, the same constants as the observer) or ``"lmpc"``
+    (:class:`mpc.linear_mpc.LinearMPC`); both MPCs need the observer and use the PID's power limits
+    (the calibrated minimum, 0.35 W).
     Steps: -0.4, +0.2, +0.4, -0.2 mm, 1.25 s each (the text's levels are not given).
     """
     if case not in ("pre-strain", "pre-stress"):
         raise ValueError(f"case must be 'pre-strain' or 'pre-stress', got '{case}'")
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got '{controller}'")
+    if controller != "pid" and estimator != "observer":
+        raise ValueError(f"the {controller} controller needs the full state: use estimator='observer'")
     plant = opposing_plant(pre_strain=0.0347 if case == "pre-strain" else None,
                            pre_stress_Pa=100e6 if case == "pre-stress" else None, sensor=sensor)
     observer = _observer_from_lock(plant, "opposing", observer_params) if estimator == "observer" else None
     mapping = calibrate_opposing(plant, observer)
     start_state, start_time = plant.state.copy(), plant.time_s
+    limits = [(lo, 0.35) for lo in mapping.power_min_W]
+    model_based = None
+    if controller != "pid":
+        model_based = _model_based_controller(controller, observer, limits, mpc_settings)
     out = []
     for name in scenarios:
         plant.state, plant.time_s = start_state.copy(), start_time
@@ -196,12 +211,27 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
             reference = steps([-0.4e-3, 0.2e-3, 0.4e-3, -0.2e-3], 1.25, start_time)
         else:
             reference = sinusoid(0.0, 0.4e-3, float(name.split()[0]), start_time)
-        controller = OpposingPID(*OPPOSING_PID_GAINS, mapping.power_min_W, plant.rate_hz)
         if estimator == "mapping":
             estimate = OpposingMapping(*mapping.wires)  # a fresh running average per run
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
-        result = run_closed_loop(plant, estimate, controller, reference, duration_s, (min(mapping.power_min_W), 0.35),
+        if model_based is None:
+            control = OpposingPID(*OPPOSING_PID_GAINS, mapping.power_min_W, plant.rate_hz)
+        else:
+            control = model_based
+            control.attach(estimate)
+        result = run_closed_loop(plant, estimate, control, reference, duration_s, (min(mapping.power_min_W), 0.35),
                                  feedback)
         out.append(ScenarioResult(f"{case}, {name}", result, mapping))
     return out
+
+
+def _model_based_controller(kind: str, observer, limits, settings):
+    """The NMPC or linear MPC on the observer's model (constants and lock), for the given power limits."""
+    if kind == "nmpc":
+        from mpc.nmpc import NonlinearMPC
+
+        return NonlinearMPC(observer.params, observer.system, observer.metadata, limits, settings=settings)
+    from mpc.linear_mpc import LinearMPC
+
+    return LinearMPC(observer.params, observer.system, observer.metadata, limits, settings=settings)

@@ -68,6 +68,10 @@ class FitModel:
     def rhs(self, x, u):
         raise NotImplementedError
 
+    def wire_stresses(self, x) -> list:
+        """Each wire's stress (Pa) at the state ``x`` (the locked system's equilibrium)."""
+        raise NotImplementedError
+
     def outputs(self, x, u) -> dict:
         raise NotImplementedError
 
@@ -147,6 +151,9 @@ class SingleSpringModel(FitModel):
         sigma, _ = self._stress(x)
         return self.wire().rhs_at_stress(x, sigma, u[0])
 
+    def wire_stresses(self, x) -> list:
+        return [self._stress(x)[0]]
+
     def outputs(self, x, u):
         sigma, eps = self._stress(x)
         system = self._system()
@@ -192,6 +199,10 @@ class OpposingModel(FitModel):
         stresses = system.stresses(x, "coupled", 0.0, lock)
         return system.rhs(x, stresses, [u[0], u[1]])
 
+    def wire_stresses(self, x) -> list:
+        system, lock = self._lock()
+        return list(system.stresses(x, "coupled", 0.0, lock))
+
     def outputs(self, x, u):
         system, lock = self._lock()
         stresses = system.stresses(x, "coupled", 0.0, lock)
@@ -230,6 +241,10 @@ class NozzleModel(FitModel):
     def rhs(self, x, u):
         system, lock = self._lock()
         return system.rhs(x, system.stresses(x, "coupled", 0.0, lock), [u[0], u[1], u[2]])
+
+    def wire_stresses(self, x) -> list:
+        system, lock = self._lock()
+        return list(system.stresses(x, "coupled", 0.0, lock))
 
     def outputs(self, x, u):
         system, lock = self._lock()

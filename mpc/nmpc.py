@@ -1,0 +1,424 @@
+"""Nonlinear MPC of the wire systems: real-time iteration on the lifted Radau IIA model, and Ipopt for reference.
+
+The optimal control problem (one per locked system, :mod:`sma_opt.identify.models`): over ``N``
+intervals of ``h`` seconds (defaults 20 x 20 ms, a 0.4 s preview), powers held per interval,
+
+    min  sum_k ||y(x_k) - r_k||^2_Wy + ||u_k - u_{k-1}||^2_Wdu + ||u_k||^2_Wu       (k = 1..N / 0..N-1)
+    s.t. x_0 = x_hat (the observer's estimate)
+         x_{k+1} = the end of Radau IIA collocation over interval k (degree 2, stiffly accurate, L-stable)
+         P_min <= u_k <= P_max,   sigma_i(x_k) <= sigma_max,   T_i(x_k) <= T_max
+
+``y`` is the position (the displacement from the lock, or the nozzle's tip [x, y]). Multiple
+shooting with the collocation stages lifted: each interval's stage states ``z_k`` are variables of
+the nonlinear problem, but not of the QP: the linearised collocation equations are solved for the
+stage steps interval by interval (``dz = a + P dx + Q du``; a small dense solve), which leaves the
+standard multiple-shooting QP in ``(dx, du)`` (lifted Newton; Quirynen's lifted collocation). There
+is no Newton loop inside the integrator, so nothing can fail silently there: an inexact stage is
+just the next iteration's residual.
+
+Real-time iteration (:class:`NonlinearMPC`, the default): one Gauss-Newton SQP step per control
+sample from the previous solution, the QP solved by CasADi's ``qrqp`` (sparse, active set); the
+whole step (linearisation, condensing of the stages, QP, update) is one CasADi Function compiled to
+C. A QP that fails (infeasible after a model-plant mismatch, not converged) is detected by the
+step's own constraint residual; the controller then holds the minimum powers and counts it. The
+fully converged variant (:meth:`NonlinearMPC.solve_converged`) solves the same problem with Ipopt
+and exact Hessians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from sma_opt.errors import SmaOptError
+
+
+class MpcError(SmaOptError, ValueError):
+    """Settings or inputs an MPC cannot work with."""
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """The optimal control problem's constants (SI).
+
+    Weights are per squared unit of the scales beside them, so the defaults read as: 0.1 mm of
+    position error costs as much as 40 mW of power change between intervals.
+    """
+
+    horizon: int = 20
+    interval_s: float = 0.02
+    degree: int = 2
+    position_scale_m: float = 1e-4
+    power_change_scale_W: float = 0.04
+    power_scale_W: float = 1.0
+    power_weight: float = 1e-3
+    stress_max_Pa: float = 600e6
+    temperature_max_K: float = 423.0
+    qp_tolerance: float = 1e-6
+    qp_max_iter: int = 100
+    qp_solver: str = "daqp"
+    compile: bool = True
+
+    def __post_init__(self) -> None:
+        checks = {"horizon": (self.horizon, 1, 500), "interval_s": (self.interval_s, 1e-4, 1.0),
+                  "degree": (self.degree, 1, 4), "position_scale_m": (self.position_scale_m, 1e-9, 1.0),
+                  "power_change_scale_W": (self.power_change_scale_W, 1e-6, 10.0),
+                  "power_scale_W": (self.power_scale_W, 1e-6, 1e3), "power_weight": (self.power_weight, 0.0, 1e6),
+                  "stress_max_Pa": (self.stress_max_Pa, 1e6, 5e9), "temperature_max_K": (self.temperature_max_K, 273.0, 1500.0),
+                  "qp_tolerance": (self.qp_tolerance, 1e-12, 1e-2), "qp_max_iter": (self.qp_max_iter, 1, 100000)}
+        for name, (value, lo, hi) in checks.items():
+            if not lo <= value <= hi:
+                raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
+        if self.qp_solver not in QP_SOLVERS:
+            raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
+
+
+def _interval_linearisation(model, degree: int) -> tuple[ca.Function, int, int]:
+    """``(z, x, u, h) -> (G, dG/dz, dG/dx, dG/du)``: one interval's Radau IIA equations and Jacobians."""
+    from sma_opt.identify.fit import _LogProblem
+
+    problem = _LogProblem(model, ca.SX.sym("theta", 0), degree)
+    equations = problem.step_equations()
+    ns, nu = problem.ns, problem.nu
+    z, x, u, h = ca.SX.sym("z", ns * degree), ca.SX.sym("x", ns), ca.SX.sym("u", nu), ca.SX.sym("h")
+    g = equations(z, ca.vertcat(x, u, u, h))
+    jacobians = [ca.densify(ca.jacobian(g, v)) for v in (z, x, u)]
+    return ca.Function("interval", [z, x, u, h], [g, *jacobians]), ns, nu
+
+
+def _state_functions(model) -> ca.Function:
+    """``x -> (y, dy/dx, sigma, dsigma/dx)``: positions from the lock (m, the observer's frame) and wire stresses."""
+    x = ca.SX.sym("x", len(model.state_names))
+    u = ca.SX.zeros(len(model.input_columns))
+    outputs = model.outputs(x, u)
+    y = ca.vertcat(*[outputs[c] for c in model.position_columns])
+    origin = ca.Function("position", [x], [y])(np.asarray(model.initial_guess(None), dtype=float))
+    y = y - origin
+    sigma = ca.vertcat(*model.wire_stresses(x))
+    return ca.Function("state_outputs", [x], [y, ca.jacobian(y, x), sigma, ca.jacobian(sigma, x)])
+
+
+class OcpData:
+    """The shapes and symbolic pieces of one system's optimal control problem."""
+
+    def __init__(self, model, settings: MpcSettings, power_limits_W) -> None:
+        self.model, self.settings = model, settings
+        self.interval, self.ns, self.nu = _interval_linearisation(model, settings.degree)
+        self.state_outputs = _state_functions(model)
+        self.ny = self.state_outputs.size1_out(0)
+        self.nw = self.state_outputs.size1_out(2)
+        limits = np.asarray(power_limits_W, dtype=float).reshape(-1, 2) if np.ndim(power_limits_W) > 1 else \
+            np.tile(np.asarray(power_limits_W, dtype=float), (self.nu, 1))
+        if limits.shape != (self.nu, 2) or not np.all(np.isfinite(limits)) or np.any(limits[:, 0] < 0) \
+                or np.any(limits[:, 1] <= limits[:, 0]):
+            raise MpcError(f"power_limits_W must give 0 <= P_min < P_max (W) for each of the {self.nu} wires, "
+                           f"got {power_limits_W!r}")
+        self.power_min, self.power_max = limits[:, 0], limits[:, 1]
+        self.temperature_rows = [i for i, n in enumerate(model.state_names) if n.startswith("temperature")]
+        self.scale = np.asarray(model.state_scale(), dtype=float)
+
+    def weights(self) -> tuple[float, float, float]:
+        s = self.settings
+        return 1.0 / s.position_scale_m ** 2, 1.0 / s.power_change_scale_W ** 2, s.power_weight / s.power_scale_W ** 2
+
+    def cost(self, X, U, refs, u_prev):
+        """The objective (symbolic or numeric) on the states ``X`` (ns x N+1) and powers ``U`` (nu x N)."""
+        wy, wdu, wu = self.weights()
+        total = 0
+        for k in range(self.settings.horizon):
+            y = self.state_outputs(X[:, k + 1])[0]
+            e = y - refs[:, k]
+            du = U[:, k] - (u_prev if k == 0 else U[:, k - 1])
+            total = total + wy * ca.sumsqr(e) + wdu * ca.sumsqr(du) + wu * ca.sumsqr(U[:, k])
+        return 0.5 * total
+
+
+def _qp_data_function(data: OcpData) -> ca.Function:
+    """The real-time iteration's QP and the pieces of its update, as one CasADi Function (compiled to C).
+
+    ``(x_hat, X, Z, U, refs, u_prev) -> (H, g, A, lba, uba, lbx, ubx, Phi, phi, a, P, Q)``.
+
+    The QP is condensed into the power steps ``du`` (``N nu`` variables) and two slacks. Each
+    interval's linearised collocation equations give ``dz_k = a_k + P_k dx_k + Q_k du_k``; with
+    ``dx_0 = x_hat - X_0`` fixed, the state steps follow forward, ``dx_{k+1} = A_k dx_k + B_k du_k +
+    c_k`` (``A, B``: the end rows of ``P, Q``; ``c``: the end rows of ``a`` plus the continuity gap),
+    so ``dx_k = Phi_k du + phi_k``. The cost is the Gauss-Newton one of the module docstring; the
+    stress and temperature limits are dense rows, softened by one slack each (in 100 MPa and 100 K,
+    penalised linearly and quadratically) so that an estimate already beyond a limit leaves the QP
+    feasible. ``Phi`` stacks the ``Phi_k`` (``(N + 1) ns x nv``), ``a, P, Q`` the intervals' stage
+    updates side by side.
+    """
+    s, ns, nu, N, d = data.settings, data.ns, data.nu, data.settings.horizon, data.settings.degree
+    sym = ca.MX
+    x_hat = sym.sym("x_hat", ns)
+    X, Z, U = sym.sym("X", ns, N + 1), sym.sym("Z", ns * d, N), sym.sym("U", nu, N)
+    refs, u_prev = sym.sym("refs", data.ny, N), sym.sym("u_prev", nu)
+    end = slice(ns * (d - 1), ns * d)
+    nv = nu * N
+    G, Gz, Gx, Gu = data.interval.map(N)(Z, X[:, :N], U, s.interval_s)
+    stages = []
+    for k in range(N):
+        rhs = ca.horzcat(G[:, k], Gx[:, k * ns:(k + 1) * ns], Gu[:, k * nu:(k + 1) * nu])
+        sol = -ca.solve(Gz[:, k * ns * d:(k + 1) * ns * d], rhs, "qr")
+        stages.append((sol[:, 0], sol[:, 1:1 + ns], sol[:, 1 + ns:]))
+    wy, wdu, wu = data.weights()
+    Phi, phi = sym(ns, nv), x_hat - X[:, 0]
+    H, g = sym(nv, nv), sym(nv, 1)
+    stress_rows, stress_upper, heat_rows, heat_upper = [], [], [], []
+    sensitivities = [(Phi, phi)]
+    t = data.temperature_rows
+    for k, (a, P, Q) in enumerate(stages):
+        select = sym(nu, nv)
+        select[:, k * nu:(k + 1) * nu] = sym.eye(nu)
+        Phi = P[end, :] @ Phi + Q[end, :] @ select
+        phi = P[end, :] @ phi + a[end] + Z[end, k] - X[:, k + 1]
+        sensitivities.append((Phi, phi))
+        y, dy, sigma, dsigma = data.state_outputs(X[:, k + 1])
+        M, m = dy @ Phi, y + dy @ phi - refs[:, k]
+        H = H + wy * (M.T @ M)
+        g = g + wy * (M.T @ m)
+        stress_rows.append(dsigma @ Phi / 1e8)
+        stress_upper.append((s.stress_max_Pa - sigma - dsigma @ phi) / 1e8)
+        heat_rows.append(Phi[t, :] / 100.0)
+        heat_upper.append((s.temperature_max_K - X[t, k + 1] - phi[t]) / 100.0)
+    # power changes: (U_k + du_k) - (U_{k-1} + du_{k-1}), with U_{-1} = u_prev fixed
+    D = ca.DM(np.eye(nv) - np.eye(nv, k=-nu))
+    previous = ca.horzcat(u_prev, U[:, :-1])
+    H = H + wdu * sym(D.T @ D) + wu * sym.eye(nv)
+    g = g + wdu * (D.T @ ca.vec(U - previous)) + wu * ca.vec(U)
+    n_stress, n_heat = data.nw * N, len(t) * N
+    slack_columns = ca.vertcat(ca.horzcat(-ca.DM.ones(n_stress, 1), ca.DM.zeros(n_stress, 1)),
+                               ca.horzcat(ca.DM.zeros(n_heat, 1), -ca.DM.ones(n_heat, 1)))
+    A = ca.horzcat(ca.vertcat(*stress_rows, *heat_rows), slack_columns)
+    penalty = SLACK_QUADRATIC * ca.DM.eye(2)
+    H = ca.diagcat(H, penalty)
+    g = ca.vertcat(g, SLACK_LINEAR * ca.DM.ones(2))
+    uba = ca.vertcat(*stress_upper, *heat_upper)
+    lba = -ca.inf * ca.DM.ones(uba.numel())
+    lbx = ca.vertcat(ca.vec(ca.repmat(ca.DM(data.power_min), 1, N) - U), ca.DM.zeros(2))
+    ubx = ca.vertcat(ca.vec(ca.repmat(ca.DM(data.power_max), 1, N) - U), ca.inf * ca.DM.ones(2))
+    Phi_all = ca.vertcat(*[p for p, _ in sensitivities])
+    phi_all = ca.vertcat(*[q for _, q in sensitivities])
+    a_all = ca.horzcat(*[st[0] for st in stages])
+    P_all = ca.horzcat(*[st[1] for st in stages])
+    Q_all = ca.horzcat(*[st[2] for st in stages])
+    outputs = [H, g, A, lba, uba, lbx, ubx, Phi_all, phi_all, a_all, P_all, Q_all]
+    return ca.Function("nmpc_qp_data", [x_hat, X, Z, U, refs, u_prev], [ca.densify(o) for o in outputs],
+                       ["x_hat", "X", "Z", "U", "refs", "u_prev"],
+                       ["H", "g", "A", "lba", "uba", "lbx", "ubx", "Phi", "phi", "a", "P", "Q"])
+
+
+#: Penalties of the constraint slacks (per unit of 100 MPa or 100 K): linear (exact for small
+#: violations) and quadratic (keeps the QP strictly convex).
+SLACK_LINEAR, SLACK_QUADRATIC = 1e4, 1e4
+
+
+class QpBackend:
+    """Solve the condensed QP ``min 1/2 v'Hv + g'v, lba <= Av <= uba, lbx <= v <= ubx`` with a named solver.
+
+    ``daqp`` (default): a dual active-set solver made for small dense QPs like this one (tens of
+    microseconds here, cold-started); ``osqp``: ADMM, warm-started from the previous solution;
+    ``qrqp``: CasADi's active-set solver.
+    ``solve`` returns the step or None when the solver reports failure (infeasible, not converged).
+    """
+
+    def __init__(self, name: str, n: int, m: int, tolerance: float, max_iter: int) -> None:
+        if name not in QP_SOLVERS:
+            raise MpcError(f"qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{name}'")
+        self.name, self.n, self.m = name, n, m
+        self.tolerance, self.max_iter = tolerance, max_iter
+        self._osqp = None
+        if name == "qrqp":
+            self._qrqp = ca.conic("nmpc_qp", "qrqp", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
+                                  {"print_iter": False, "print_header": False, "print_info": False,
+                                   "error_on_fail": False, "max_iter": max_iter})
+
+    def solve(self, H, g, A, lba, uba, lbx, ubx) -> np.ndarray | None:
+        if self.name == "daqp":
+            return self._daqp(H, g, A, lba, uba, lbx, ubx)
+        if self.name == "osqp":
+            return self._solve_osqp(H, g, A, lba, uba, lbx, ubx)
+        solution = self._qrqp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        return np.array(solution["x"]).ravel() if self._qrqp.stats()["success"] else None
+
+    def _daqp(self, H, g, A, lba, uba, lbx, ubx):
+        import daqp
+        from ctypes import c_int
+
+        upper = np.minimum(np.concatenate([ubx.ravel(), uba.ravel()]), 1e30)
+        lower = np.maximum(np.concatenate([lbx.ravel(), lba.ravel()]), -1e30)
+        sense = np.zeros(upper.size, dtype=c_int)
+        x, _, exitflag, _ = daqp.solve(np.ascontiguousarray(H), g.ravel().copy(), np.ascontiguousarray(A), upper, lower,
+                                       sense)
+        return np.asarray(x) if exitflag >= 1 else None
+
+    def _solve_osqp(self, H, g, A, lba, uba, lbx, ubx):
+        import osqp
+        import scipy.sparse as sp
+
+        full = np.vstack([A, np.eye(self.n)])
+        lower = np.maximum(np.concatenate([lba.ravel(), lbx.ravel()]), -1e30)
+        upper = np.minimum(np.concatenate([uba.ravel(), ubx.ravel()]), 1e30)
+        P = sp.csc_matrix(np.triu(H) + np.triu(np.full(H.shape, 1e-300)))  # keep the full upper pattern
+        Afull = sp.csc_matrix(full + np.where(full == 0, 1e-300, 0.0))
+        if self._osqp is None:
+            self._osqp = osqp.OSQP()
+            self._osqp.setup(P, g.ravel(), Afull, lower, upper, verbose=False, eps_abs=self.tolerance,
+                             eps_rel=self.tolerance, max_iter=20 * self.max_iter, polishing=True)
+        else:
+            self._osqp.update(Px=P.data, q=g.ravel(), Ax=Afull.data, l=lower, u=upper)
+        result = self._osqp.solve()
+        return result.x if result.info.status_val == 1 else None
+
+
+QP_SOLVERS = ("daqp", "osqp", "qrqp")
+
+
+class NonlinearMPC:
+    """NMPC by real-time iteration, fed by an observer's state estimate; a controller for :mod:`mpc.harness`.
+
+    Parameters
+    ----------
+    params : ParameterSet
+        The controller's model constants (may differ from the plant's).
+    system : str
+        Fit model name (``single_spring``, ``opposing``, ``nozzle``).
+    metadata : dict
+        The lock, as for the observer (``stress_Pa`` or ``lock``, ``initial_state``).
+    power_limits_W : (P_min, P_max) or one pair per wire
+        Power bounds (W).
+    observer : ResistanceObserver, optional
+        Whose ``x`` is the state estimate read at every call; without one, pass the state to
+        :meth:`control`.
+    settings : MpcSettings
+    """
+
+    def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
+                 settings: MpcSettings | None = None) -> None:
+        from sma_opt.identify.models import model_class
+
+        self.settings = settings or MpcSettings()
+        self.model = model_class(system)(params, None, dict(metadata))
+        self.data = OcpData(self.model, self.settings, power_limits_W)
+        self.observer = observer
+        qp_data = _qp_data_function(self.data)
+        if self.settings.compile:
+            from sma_opt.codegen import BufferedFunction, compile_function
+
+            self._qp_data = BufferedFunction(compile_function(qp_data, ("-O2",)))
+        else:
+            from sma_opt.codegen import BufferedFunction
+
+            self._qp_data = BufferedFunction(qp_data)
+        self._qp = QpBackend(self.settings.qp_solver, qp_data.size1_out(0), qp_data.size1_out(2),
+                             self.settings.qp_tolerance, self.settings.qp_max_iter)
+        self.failures = 0
+        self.steps = 0
+        self.last_slack = np.zeros(2)
+        self._preview = None
+        self.reset(np.asarray(self.model.initial_guess(None), dtype=float))
+
+    @property
+    def n_wires(self) -> int:
+        return self.data.nu
+
+    def reset(self, state: np.ndarray, powers=None) -> None:
+        """Start the iteration from a constant trajectory at ``state`` with ``powers`` (default the minimum)."""
+        N, d = self.settings.horizon, self.settings.degree
+        u = self.data.power_min if powers is None else np.asarray(powers, dtype=float)
+        self.X = np.tile(np.asarray(state, dtype=float)[:, None], (1, N + 1))
+        self.Z = np.tile(np.asarray(state, dtype=float)[:, None], (d, N))
+        self.U = np.tile(u[:, None], (1, N))
+        self.u_prev = u.copy()
+
+    def attach(self, observer) -> None:
+        """Read the state from ``observer`` from now on and restart the iteration at its estimate."""
+        self.observer = observer
+        self.reset(observer.x[: self.data.ns])
+
+    def set_preview(self, reference_ahead) -> None:
+        """``reference_ahead(s)``: the set point ``s`` seconds from now (the harness sets it every step)."""
+        self._preview = reference_ahead
+
+    def _references(self, target) -> np.ndarray:
+        h, N = self.settings.interval_s, self.settings.horizon
+        if self._preview is None:
+            return np.tile(np.atleast_1d(np.asarray(target, dtype=float))[:, None], (1, N))
+        return np.column_stack([np.atleast_1d(np.asarray(self._preview((k + 1) * h), dtype=float)) for k in range(N)])
+
+    def control(self, state: np.ndarray, target) -> np.ndarray:
+        """One real-time iteration from ``state``; the powers (W) to apply now."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
+            raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
+        refs = self._references(target)
+        H, g, A, lba, uba, lbx, ubx, Phi, phi, a, P, Q = self._qp_data(state, self.X, self.Z, self.U, refs,
+                                                                      self.u_prev)
+        step = self._qp.solve(H, g, A, lba, uba, lbx, ubx)
+        self.steps += 1
+        if step is None or not np.all(np.isfinite(step)):
+            # degrade gracefully: the minimum powers, and restart the iteration from the estimate
+            self.failures += 1
+            self.reset(state)
+            return self.data.power_min.copy()
+        ns, nu, N = self.data.ns, self.data.nu, self.settings.horizon
+        du = step[: nu * N]
+        self.last_slack = step[nu * N:].copy()
+        dX = (Phi @ du + phi.ravel()).reshape(N + 1, ns).T
+        dU = du.reshape(N, nu).T
+        # stage steps of every interval: a_k + P_k dx_k + Q_k du_k
+        dZ = a + np.einsum("ikj,jk->ik", P.reshape(-1, N, ns), dX[:, :N]) + np.einsum("ikj,jk->ik", Q.reshape(-1, N, nu), dU)
+        self.X, self.Z, self.U = self.X + dX, self.Z + dZ, self.U + dU
+        powers = np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
+        self.u_prev = powers.copy()
+        return powers
+
+    def __call__(self, target, measured) -> np.ndarray:
+        """The harness's controller: the observer's state, the set point (``measured`` is not used)."""
+        if self.observer is None:
+            raise MpcError("NonlinearMPC needs an observer to read the state from (or call control(state, target))")
+        return self.control(self.observer.x[: self.data.ns], target)
+
+    def predicted_positions(self) -> np.ndarray:
+        """Positions (m) along the current plan, one column per interval end."""
+        return np.column_stack([np.array(self.data.state_outputs(self.X[:, k + 1])[0]).ravel()
+                                for k in range(self.settings.horizon)])
+
+    def solve_converged(self, state: np.ndarray, target, **ipopt_options) -> dict:
+        """The same problem solved to convergence by Ipopt (exact Hessian), from the current plan.
+
+        Returns ``{"X", "Z", "U", "cost", "status", "iterations"}``.
+        """
+        data, s = self.data, self.settings
+        ns, nu, N, d = data.ns, data.nu, s.horizon, s.degree
+        X, Z, U = ca.SX.sym("X", ns, N + 1), ca.SX.sym("Z", ns * d, N), ca.SX.sym("U", nu, N)
+        refs = self._references(target)
+        g, lbg, ubg = [X[:, 0] - state], [np.zeros(ns)], [np.zeros(ns)]
+        for k in range(N):
+            residual = data.interval(Z[:, k], X[:, k], U[:, k], s.interval_s)[0]
+            g += [residual, Z[ns * (d - 1):, k] - X[:, k + 1]]
+            lbg += [np.zeros(ns * d), np.zeros(ns)]
+            ubg += [np.zeros(ns * d), np.zeros(ns)]
+            sigma = data.state_outputs(X[:, k + 1])[2]
+            g.append(sigma / 1e8)
+            lbg.append(np.full(data.nw, -np.inf))
+            ubg.append(np.full(data.nw, s.stress_max_Pa / 1e8))
+        w = ca.vertcat(ca.vec(X), ca.vec(Z), ca.vec(U))
+        lbX, ubX = np.full((ns, N + 1), -np.inf), np.full((ns, N + 1), np.inf)
+        ubX[data.temperature_rows, 1:] = s.temperature_max_K
+        lbw = np.concatenate([lbX.ravel("F"), np.full(ns * d * N, -np.inf), np.tile(data.power_min, N)])
+        ubw = np.concatenate([ubX.ravel("F"), np.full(ns * d * N, np.inf), np.tile(data.power_max, N)])
+        objective = data.cost(X, U, ca.DM(refs), ca.DM(self.u_prev))
+        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-10, "ipopt.max_iter": 500,
+                   **{f"ipopt.{k}": v for k, v in ipopt_options.items()}}
+        solver = ca.nlpsol("nmpc_converged", "ipopt", {"x": w, "f": objective, "g": ca.vertcat(*g)}, options)
+        x0 = np.concatenate([self.X.ravel("F"), self.Z.ravel("F"), self.U.ravel("F")])
+        sol = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+        values = np.array(sol["x"]).ravel()
+        n_x, n_z = ns * (N + 1), ns * d * N
+        stats = solver.stats()
+        return {"X": values[:n_x].reshape(N + 1, ns).T, "Z": values[n_x:n_x + n_z].reshape(N, ns * d).T,
+                "U": values[n_x + n_z:].reshape(N, nu).T, "cost": float(sol["f"]), "status": stats["return_status"],
+                "iterations": stats["iter_count"]}
