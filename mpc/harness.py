@@ -35,6 +35,7 @@ class ClosedLoopResult:
     compute_s: np.ndarray
     power_limits_W: tuple[float, float]
     feedback_m: np.ndarray | None = None  # what the controller saw, if not measured_m (laser feedback)
+    controller_s: np.ndarray | None = None  # the controller's share of compute_s
 
     def _tail(self) -> slice:
         return slice(self.time_s.size // 4, None)  # the last three quarters
@@ -75,6 +76,9 @@ class ClosedLoopResult:
             "time_beyond_power_limit_s": float(np.count_nonzero(beyond) * dt),
             "compute_median_us": 1e6 * float(np.median(self.compute_s)),
             "compute_p99_us": 1e6 * float(np.percentile(self.compute_s, 99)),
+            **({} if self.controller_s is None else {
+                "controller_median_us": 1e6 * float(np.median(self.controller_s)),
+                "controller_p99_us": 1e6 * float(np.percentile(self.controller_s, 99))}),
         }
 
 
@@ -101,7 +105,7 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
         def position(p: Plant) -> float:
             return p.truth()["displacement_m"] - origin
     n = plant.system.n_wires
-    times, compute = np.empty(steps), np.empty(steps)
+    times, compute, controller_time = np.empty(steps), np.empty(steps), np.empty(steps)
     signals: dict[str, list] = {"reference": [], "measured": [], "true": [], "fed_back": []}
     powers = np.empty((steps, n))
     resistances = np.empty((steps, n))
@@ -109,15 +113,17 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
     for k in range(steps):
         t = plant.time_s
         reading = plant.measure()
+        true = np.asarray(position(plant), dtype=float)  # the laser or camera: not the controller's time
+        target = np.asarray(reference(t), dtype=float)
         begin = time.perf_counter()
         measured = np.asarray(estimate(reading, last), dtype=float)
-        target = np.asarray(reference(t), dtype=float)
         if hasattr(controller, "set_preview"):  # a predictive controller sees the set point ahead
             controller.set_preview(lambda ahead, now=t: reference(now + ahead))
-        true = np.asarray(position(plant), dtype=float)
         fed_back = measured if feedback == "resistance" else true
+        control_begin = time.perf_counter()
         power = controller(target if target.ndim else float(target), fed_back if fed_back.ndim else float(fed_back))
-        compute[k] = time.perf_counter() - begin
+        done = time.perf_counter()
+        compute[k], controller_time[k] = done - begin, done - control_begin
         last = np.atleast_1d(np.asarray(power, dtype=float))
         times[k] = t
         for name, value in (("reference", target), ("measured", measured), ("true", true), ("fed_back", fed_back)):
@@ -129,4 +135,4 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
     return ClosedLoopResult(times, arrays["reference"], arrays["measured"], arrays["true"],
                             powers[:, 0] if n == 1 else powers,
                             resistances[:, 0] if n == 1 else resistances, compute, power_limits_W,
-                            None if feedback == "resistance" else arrays["fed_back"])
+                            None if feedback == "resistance" else arrays["fed_back"], controller_time)

@@ -48,10 +48,10 @@ class MpcSettings:
     """
 
     horizon: int = 20
-    interval_s: float = 0.02
+    interval_s: float = 0.05
     degree: int = 2
     position_scale_m: float = 1e-4
-    power_change_scale_W: float = 0.04
+    power_change_scale_W: float = 0.2
     power_scale_W: float = 1.0
     power_weight: float = 1e-3
     stress_max_Pa: float = 600e6
@@ -73,6 +73,19 @@ class MpcSettings:
                 raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
         if self.qp_solver not in QP_SOLVERS:
             raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
+
+
+#: Prediction intervals per system (s): the opposing pair's two wires drive the junction both ways and
+#: need the finer grid to follow 2 Hz; a single wire only cools passively and needs the longer preview,
+#: and the nozzle's slow x-y paths a still longer one (2 s).
+DEFAULT_INTERVALS_S = {"single_spring": 0.05, "opposing": 0.02, "nozzle": 0.1}
+
+
+def default_settings(system: str) -> MpcSettings:
+    """The settings used for ``system`` when none are given (:data:`DEFAULT_INTERVALS_S`)."""
+    from dataclasses import replace
+
+    return replace(MpcSettings(), interval_s=DEFAULT_INTERVALS_S.get(system, MpcSettings.interval_s))
 
 
 def _interval_linearisation(model, degree: int) -> tuple[ca.Function, int, int]:
@@ -276,6 +289,14 @@ class QpBackend:
 QP_SOLVERS = ("daqp", "osqp", "qrqp")
 
 
+def _preview_references(preview, target, settings: MpcSettings) -> np.ndarray:
+    """Set points at the ends of the horizon's intervals (``ny x N``): from ``preview(ahead)``, else ``target`` held."""
+    h, N = settings.interval_s, settings.horizon
+    if preview is None:
+        return np.tile(np.atleast_1d(np.asarray(target, dtype=float))[:, None], (1, N))
+    return np.column_stack([np.atleast_1d(np.asarray(preview((k + 1) * h), dtype=float)) for k in range(N)])
+
+
 class NonlinearMPC:
     """NMPC by real-time iteration, fed by an observer's state estimate; a controller for :mod:`mpc.harness`.
 
@@ -299,7 +320,7 @@ class NonlinearMPC:
                  settings: MpcSettings | None = None) -> None:
         from sma_opt.identify.models import model_class
 
-        self.settings = settings or MpcSettings()
+        self.settings = settings or default_settings(system)
         self.model = model_class(system)(params, None, dict(metadata))
         self.data = OcpData(self.model, self.settings, power_limits_W)
         self.observer = observer
@@ -325,9 +346,14 @@ class NonlinearMPC:
         return self.data.nu
 
     def reset(self, state: np.ndarray, powers=None) -> None:
-        """Start the iteration from a constant trajectory at ``state`` with ``powers`` (default the minimum)."""
+        """Start the iteration from a constant trajectory at ``state`` with ``powers`` (default: mid-range).
+
+        Not at the minimum: along a cold plan the wire does not transform, the position's
+        sensitivity to the powers vanishes (the transformation rates are exponentially small below
+        the transformation temperatures) and the Gauss-Newton step would never leave it.
+        """
         N, d = self.settings.horizon, self.settings.degree
-        u = self.data.power_min if powers is None else np.asarray(powers, dtype=float)
+        u = 0.5 * (self.data.power_min + self.data.power_max) if powers is None else np.asarray(powers, dtype=float)
         self.X = np.tile(np.asarray(state, dtype=float)[:, None], (1, N + 1))
         self.Z = np.tile(np.asarray(state, dtype=float)[:, None], (d, N))
         self.U = np.tile(u[:, None], (1, N))
@@ -343,13 +369,17 @@ class NonlinearMPC:
         self._preview = reference_ahead
 
     def _references(self, target) -> np.ndarray:
-        h, N = self.settings.interval_s, self.settings.horizon
-        if self._preview is None:
-            return np.tile(np.atleast_1d(np.asarray(target, dtype=float))[:, None], (1, N))
-        return np.column_stack([np.atleast_1d(np.asarray(self._preview((k + 1) * h), dtype=float)) for k in range(N)])
+        return _preview_references(self._preview, target, self.settings)
 
     def control(self, state: np.ndarray, target) -> np.ndarray:
-        """One real-time iteration from ``state``; the powers (W) to apply now."""
+        """One real-time iteration from ``state``; the powers (W) to apply now (remembered as the last applied)."""
+        powers = self.iterate(state, target)
+        self.u_prev = powers.copy()
+        return powers
+
+    def iterate(self, state: np.ndarray, target) -> np.ndarray:
+        """One Gauss-Newton SQP step on the problem at ``state`` (the plan is updated, the last applied powers
+        are not); returns the first powers of the plan, or the minimum powers if the QP failed."""
         state = np.asarray(state, dtype=float)
         if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
             raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
@@ -371,9 +401,7 @@ class NonlinearMPC:
         # stage steps of every interval: a_k + P_k dx_k + Q_k du_k
         dZ = a + np.einsum("ikj,jk->ik", P.reshape(-1, N, ns), dX[:, :N]) + np.einsum("ikj,jk->ik", Q.reshape(-1, N, nu), dU)
         self.X, self.Z, self.U = self.X + dX, self.Z + dZ, self.U + dU
-        powers = np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
-        self.u_prev = powers.copy()
-        return powers
+        return np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
 
     def __call__(self, target, measured) -> np.ndarray:
         """The harness's controller: the observer's state, the set point (``measured`` is not used)."""
@@ -394,31 +422,33 @@ class NonlinearMPC:
         data, s = self.data, self.settings
         ns, nu, N, d = data.ns, data.nu, s.horizon, s.degree
         X, Z, U = ca.SX.sym("X", ns, N + 1), ca.SX.sym("Z", ns * d, N), ca.SX.sym("U", nu, N)
+        slack = ca.SX.sym("slack", 2)  # the RTI's two constraint slacks, the same penalties
         refs = self._references(target)
         g, lbg, ubg = [X[:, 0] - state], [np.zeros(ns)], [np.zeros(ns)]
+        t = data.temperature_rows
         for k in range(N):
             residual = data.interval(Z[:, k], X[:, k], U[:, k], s.interval_s)[0]
             g += [residual, Z[ns * (d - 1):, k] - X[:, k + 1]]
             lbg += [np.zeros(ns * d), np.zeros(ns)]
             ubg += [np.zeros(ns * d), np.zeros(ns)]
             sigma = data.state_outputs(X[:, k + 1])[2]
-            g.append(sigma / 1e8)
-            lbg.append(np.full(data.nw, -np.inf))
-            ubg.append(np.full(data.nw, s.stress_max_Pa / 1e8))
-        w = ca.vertcat(ca.vec(X), ca.vec(Z), ca.vec(U))
-        lbX, ubX = np.full((ns, N + 1), -np.inf), np.full((ns, N + 1), np.inf)
-        ubX[data.temperature_rows, 1:] = s.temperature_max_K
-        lbw = np.concatenate([lbX.ravel("F"), np.full(ns * d * N, -np.inf), np.tile(data.power_min, N)])
-        ubw = np.concatenate([ubX.ravel("F"), np.full(ns * d * N, np.inf), np.tile(data.power_max, N)])
-        objective = data.cost(X, U, ca.DM(refs), ca.DM(self.u_prev))
-        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-10, "ipopt.max_iter": 500,
-                   **{f"ipopt.{k}": v for k, v in ipopt_options.items()}}
+            g += [sigma / 1e8 - slack[0], X[t, k + 1] / 100.0 - slack[1]]
+            lbg += [np.full(data.nw, -np.inf), np.full(len(t), -np.inf)]
+            ubg += [np.full(data.nw, s.stress_max_Pa / 1e8), np.full(len(t), s.temperature_max_K / 100.0)]
+        w = ca.vertcat(ca.vec(X), ca.vec(Z), ca.vec(U), slack)
+        n_x, n_z = ns * (N + 1), ns * d * N
+        lbw = np.concatenate([np.full(n_x + n_z, -np.inf), np.tile(data.power_min, N), np.zeros(2)])
+        ubw = np.concatenate([np.full(n_x + n_z, np.inf), np.tile(data.power_max, N), np.full(2, np.inf)])
+        objective = data.cost(X, U, ca.DM(refs), ca.DM(self.u_prev)) + SLACK_LINEAR * ca.sum1(slack) \
+            + 0.5 * SLACK_QUADRATIC * ca.sumsqr(slack)
+        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
+                   "ipopt.max_iter": 500, **{f"ipopt.{k}": v for k, v in ipopt_options.items()}}
         solver = ca.nlpsol("nmpc_converged", "ipopt", {"x": w, "f": objective, "g": ca.vertcat(*g)}, options)
-        x0 = np.concatenate([self.X.ravel("F"), self.Z.ravel("F"), self.U.ravel("F")])
+        x0 = np.concatenate([self.X.ravel("F"), self.Z.ravel("F"), self.U.ravel("F"), np.zeros(2)])
         sol = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
         values = np.array(sol["x"]).ravel()
-        n_x, n_z = ns * (N + 1), ns * d * N
         stats = solver.stats()
         return {"X": values[:n_x].reshape(N + 1, ns).T, "Z": values[n_x:n_x + n_z].reshape(N, ns * d).T,
-                "U": values[n_x + n_z:].reshape(N, nu).T, "cost": float(sol["f"]), "status": stats["return_status"],
+                "U": values[n_x + n_z:n_x + n_z + nu * N].reshape(N, nu).T, "slack": values[-2:],
+                "cost": float(sol["f"]), "status": stats["return_status"],
                 "iterations": stats["iter_count"]}

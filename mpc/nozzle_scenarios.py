@@ -197,15 +197,22 @@ def nozzle_observer(plant: Plant, params=None):
 def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = None,
                      shapes: tuple[str, ...] = ("Mercedes star", "circle"), radius_m: float = 4e-3,
                      calibration_cycles: int = 5, estimators: tuple[str, ...] = ("mapping",),
-                     observer_params=None) -> dict[str, dict[str, ScenarioResult]]:
+                     observer_params=None, controller: str = "pid", mpc_settings=None
+                     ) -> dict[str, dict[str, ScenarioResult]]:
     """Fig. 148-149: the three-channel PI on the Mercedes star (2.5 s per point) and a circle (10 s period).
 
     Radius 4 mm (the text's figures span about +-5 mm). ``estimators``: any of ``"mapping"`` (the
     uncoupled mapping, Fig. 148), ``"coupled"`` (the power-coupled mapping, Fig. 149) and
     ``"observer"`` (the EKF on the nozzle model, started at the lock and run through the
     calibration); all run on the same plant from the same state after one calibration. Returns
-    ``{estimator: {"nozzle, SHAPE": result}}``; the true position is the tip's.
+    ``{estimator: {"nozzle, SHAPE": result}}``; the true position is the tip's. ``controller``:
+    ``"pid"`` (the three-channel PI) or ``"nmpc"``/``"lmpc"`` on the observer's state (tip x-y
+    tracking within the calibrated channel limits; only with ``estimators=("observer",)``).
     """
+    from mpc.scenarios import _check_controller, _model_based_controller
+
+    for name in estimators:
+        _check_controller(controller, name)
     for shape in shapes:
         if shape not in ("Mercedes star", "circle"):
             raise ValueError(f"nozzle shape must be 'Mercedes star' or 'circle', got '{shape}'")
@@ -218,6 +225,7 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
     uncoupled = NozzleMapping(mapping.channels)
     start_state, start_time = plant.state.copy(), plant.time_s
     limits = tuple((c.power_min_W, c.power_max_W) for c in mapping.channels)
+    model_based = None if controller == "pid" else _model_based_controller(controller, observer, limits, mpc_settings)
     out: dict[str, dict[str, ScenarioResult]] = {}
     for name in estimators:
         out[name] = {}
@@ -229,8 +237,12 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
                 estimate = observer.clone()  # each run from the observer's state after calibration
             else:
                 estimate = uncoupled if name == "mapping" else mapping
-            controller = NozzlePI(*NOZZLE_PI_GAINS, limits, plant.rate_hz)
-            result = run_closed_loop(plant, estimate, controller, reference, duration_s,
+            if model_based is None:
+                control = NozzlePI(*NOZZLE_PI_GAINS, limits, plant.rate_hz)
+            else:
+                control = model_based
+                control.attach(estimate)
+            result = run_closed_loop(plant, estimate, control, reference, duration_s,
                                      (min(lo for lo, _ in limits), max(hi for _, hi in limits)),
                                      position=lambda p: np.array([p.truth()["tip_x_m"], p.truth()["tip_y_m"]]))
             out[name][f"nozzle, {shape}"] = ScenarioResult(f"nozzle, {shape}", result, mapping)

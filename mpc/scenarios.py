@@ -20,9 +20,13 @@ import numpy as np
 from mpc.controllers import OpposingPID, PIController
 from mpc.harness import ClosedLoopResult, run_closed_loop
 from mpc.plant import Plant, SensorOptions, opposing_plant, single_spring_plant
+from sma_opt.parameters import load_parameters
 from sma_opt.protocols import per_length
 from sma_opt.sensing import LinearMapping, OpposingMapping, calibrate_linear
 
+#: Controllers of the scenarios: the dissertation's PI/PID, the NMPC and the linear MPC (:mod:`mpc.nmpc`,
+#: :mod:`mpc.linear_mpc`).
+CONTROLLERS = ("pid", "nmpc", "lmpc")
 #: PI gains of the single SMA-spring baseline (W/m, W/(m s)): tuned by hand on the 0.2 Hz sinusoid
 #: and kept for every scenario, as 2.2.1.2 did.
 SPRING_PI_GAINS = (3000.0, 30000.0)
@@ -105,16 +109,20 @@ class ScenarioResult:
 
 def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | None = None,
                             scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
-                            estimator: str = "mapping", observer_params=None) -> list[ScenarioResult]:
+                            estimator: str = "mapping", observer_params=None, controller: str = "pid",
+                            mpc_settings=None) -> list[ScenarioResult]:
     """Table 11's scenarios: PI with the calibrated power limits, fed by the linear mapping or the observer.
 
     ``estimator="mapping"`` is the dissertation's scheme (eq. 2.44); ``"observer"`` is the EKF
     (:class:`sma_opt.sensing.observer.ResistanceObserver`) on the plant's own constants, started
     at the locked pretreatment state and run through the calibration (see ``_observer_from_lock``);
     ``observer_params`` gives the observer other constants than the plant's (a model error).
+    ``controller``: ``"pid"`` (the PI), ``"nmpc"`` or ``"lmpc"`` (on the observer's state and
+    constants, within the same calibrated power limits as the PI).
     """
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
+    _check_controller(controller, estimator)
     plant = single_spring_plant(sensor=sensor)
     observer = _observer_from_lock(plant, "single_spring", observer_params) if estimator == "observer" else None
     peak = per_length(0.008, plant.system.params["wire_length"])
@@ -122,6 +130,10 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
     start_state, start_time = plant.state.copy(), plant.time_s
     centre = 0.5 * (mapping.displacement_min_m + mapping.displacement_max_m)
     amplitude = 0.35 * mapping.full_scale_m
+    model_based = None
+    if controller != "pid":
+        model_based = _model_based_controller(controller, observer, [(mapping.power_min_W, mapping.power_max_W)],
+                                              mpc_settings)
     out = []
     for name in scenarios:
         plant.state, plant.time_s = start_state.copy(), start_time
@@ -130,13 +142,17 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
                               1.25, start_time)
         else:
             reference = sinusoid(centre, amplitude, float(name.split()[0]), start_time)
-        controller = PIController(*SPRING_PI_GAINS, mapping.power_min_W, mapping.power_max_W, plant.rate_hz)
         if estimator == "mapping":
             def estimate(readings, powers):
                 return float(mapping(readings[0]))
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
-        result = run_closed_loop(plant, estimate, controller, reference, duration_s,
+        if model_based is None:
+            control = PIController(*SPRING_PI_GAINS, mapping.power_min_W, mapping.power_max_W, plant.rate_hz)
+        else:
+            control = model_based
+            control.attach(estimate)
+        result = run_closed_loop(plant, estimate, control, reference, duration_s,
                                  (mapping.power_min_W, mapping.power_max_W))
         out.append(ScenarioResult(name, result, mapping))
     return out
@@ -168,13 +184,10 @@ def calibrate_opposing(plant: Plant, observer=None) -> OpposingMapping:
     return OpposingMapping(*wires)
 
 
-CONTROLLERS = ("pid", "nmpc", "lmpc")
-
-
 def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, sensor: SensorOptions | None = None,
                        scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
                        estimator: str = "mapping", observer_params=None, feedback: str = "resistance",
-                       controller: str = "pid", mpc_settings=None) -> list[ScenarioResult]:
+                       controller: str = "pid", mpc_settings=None, plant_params=None) -> list[ScenarioResult]:
     """Table 12's scenarios: +-0.4 mm about the lock position.
 
     ``case``: ``"pre-strain"`` (3.47 %) or ``"pre-stress"`` (100 MPa). ``estimator``: the
@@ -184,19 +197,19 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
     ``controller``: ``"pid"`` (2.2.2.1's PID with the choose rule), ``"nmpc"`` (:class:`mpc.nmpc.NonlinearMPC`
     on the observer's state, the same constants as the observer) or ``"lmpc"``
     (:class:`mpc.linear_mpc.LinearMPC`); both MPCs need the observer and use the PID's power limits
-    (the calibrated minimum, 0.35 W).
+    (the calibrated minimum, 0.35 W). ``plant_params``: the rig's constants (default the
+    shipped opposing set); the observer and the MPCs keep ``observer_params`` (a model error).
     Steps: -0.4, +0.2, +0.4, -0.2 mm, 1.25 s each (the text's levels are not given).
     """
     if case not in ("pre-strain", "pre-stress"):
         raise ValueError(f"case must be 'pre-strain' or 'pre-stress', got '{case}'")
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
-    if controller not in CONTROLLERS:
-        raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got '{controller}'")
-    if controller != "pid" and estimator != "observer":
-        raise ValueError(f"the {controller} controller needs the full state: use estimator='observer'")
-    plant = opposing_plant(pre_strain=0.0347 if case == "pre-strain" else None,
+    _check_controller(controller, estimator)
+    plant = opposing_plant(plant_params or "furst2012_opposing", pre_strain=0.0347 if case == "pre-strain" else None,
                            pre_stress_Pa=100e6 if case == "pre-stress" else None, sensor=sensor)
+    if plant_params is not None and observer_params is None:
+        observer_params = load_parameters("furst2012_opposing")
     observer = _observer_from_lock(plant, "opposing", observer_params) if estimator == "observer" else None
     mapping = calibrate_opposing(plant, observer)
     start_state, start_time = plant.state.copy(), plant.time_s
@@ -224,6 +237,13 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
                                  feedback)
         out.append(ScenarioResult(f"{case}, {name}", result, mapping))
     return out
+
+
+def _check_controller(controller: str, estimator: str) -> None:
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got '{controller}'")
+    if controller != "pid" and estimator != "observer":
+        raise ValueError(f"the {controller} controller needs the full state: use estimator='observer'")
 
 
 def _model_based_controller(kind: str, observer, limits, settings):

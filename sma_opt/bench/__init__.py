@@ -29,6 +29,7 @@ BENCHMARKS: dict[str, str] = {
     "thermal": "sma_opt.bench.thermal_bench:run",
     # the closed-loop harness lives in the mpc package (loaded by name, only when run)
     "closed-loop": "mpc.bench:run",
+    "mpc": "mpc.bench_mpc:run",
 }
 
 

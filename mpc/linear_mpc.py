@@ -1,0 +1,134 @@
+"""Linear MPC: the wire model linearised once at an operating point, a QP per step through cvxpy and OSQP.
+
+The middle baseline between the dissertation's PID and the NMPC (:mod:`mpc.nmpc`). The operating
+point is the model's steady state at constant powers ``operating_powers_W`` (default: the middle of
+each wire's power range), reached from the lock by the same Radau IIA discretisation the NMPC uses
+(20 s of simulated time). There the discrete model over one interval ``h`` is linearised exactly
+(implicit-function theorem on the collocation equations), ``dx+ = A dx + B du`` with
+``y = y_op + C dx``, ``sigma = sigma_op + S dx``; the problem is the NMPC's (same horizon, weights,
+power bounds; stress and temperature limits on the linear predictions, softened by one slack each),
+written once as a cvxpy problem with parameters (DPP) and solved each step by OSQP, warm-started.
+The hysteresis makes the linearisation good only near its operating point: that is the point of
+this baseline.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from mpc.nmpc import SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, default_settings
+
+
+class LinearMPC:
+    """Linear MPC on a locked fit model, fed by an observer's state; a controller for :mod:`mpc.harness`.
+
+    Same arguments as :class:`mpc.nmpc.NonlinearMPC`, plus ``operating_powers_W`` (one per wire, W).
+    """
+
+    def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
+                 settings: MpcSettings | None = None, operating_powers_W=None) -> None:
+        from sma_opt.identify.models import model_class
+
+        self.settings = settings or default_settings(system)
+        self.model = model_class(system)(params, None, dict(metadata))
+        self.data = OcpData(self.model, self.settings, power_limits_W)
+        self.observer = observer
+        data = self.data
+        u_op = 0.5 * (data.power_min + data.power_max) if operating_powers_W is None else \
+            np.asarray(operating_powers_W, dtype=float)
+        if u_op.shape != (data.nu,) or np.any(u_op < data.power_min) or np.any(u_op > data.power_max):
+            raise MpcError(f"operating_powers_W must be {data.nu} powers within the limits "
+                           f"{list(zip(data.power_min, data.power_max))}, got {operating_powers_W}")
+        self.u_op = u_op
+        self.x_op = self._steady_state(u_op)
+        self.A, self.B = self._linearisation(self.x_op, u_op)
+        y, C, sigma, S = (np.array(v) for v in data.state_outputs(self.x_op))
+        self.y_op, self.C, self.sigma_op, self.S = y.ravel(), C, sigma.ravel(), S
+        self._build_problem()
+        self.failures = 0
+        self.steps = 0
+        self._preview = None
+        self.u_prev = data.power_min.copy()
+
+    def _steady_state(self, u_op: np.ndarray) -> np.ndarray:
+        from sma_opt.identify.fit import _LogProblem
+        from sma_opt.identify.shooting import StepKernel, integrate
+
+        problem = _LogProblem(self.model, ca.SX.sym("theta", 0), self.settings.degree)
+        kernel = StepKernel(problem, compile=self.settings.compile)
+        times = np.arange(0.0, 20.0 + 1e-9, self.settings.interval_s)
+        inputs = np.tile(u_op[:, None], (1, times.size))
+        states, _, _ = integrate(kernel, inputs, times, np.zeros(0), np.asarray(self.model.initial_guess(None), float))
+        return states[:, -1]
+
+    def _linearisation(self, x_op: np.ndarray, u_op: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        data, d, ns = self.data, self.settings.degree, self.data.ns
+        z = np.tile(x_op, d)  # at a steady state every stage sits at x_op
+        _, Gz, Gx, Gu = (np.array(v) for v in data.interval(z, x_op, u_op, self.settings.interval_s))
+        sensitivity = -np.linalg.solve(Gz, np.hstack([Gx, Gu]))
+        end = sensitivity[ns * (d - 1):]
+        return end[:, :ns], end[:, ns:]
+
+    def _build_problem(self) -> None:
+        import cvxpy as cp
+
+        data, s = self.data, self.settings
+        ns, nu, ny, N = data.ns, data.nu, data.ny, s.horizon
+        wy, wdu, wu = data.weights()
+        self._x0 = cp.Parameter(ns)
+        self._refs = cp.Parameter((ny, N))
+        self._u_prev = cp.Parameter(nu)
+        dx = cp.Variable((ns, N + 1))
+        u = cp.Variable((nu, N))
+        slack = cp.Variable(2, nonneg=True)
+        constraints = [dx[:, 0] == self._x0 - self.x_op]
+        cost = SLACK_LINEAR * cp.sum(slack) + 0.5 * SLACK_QUADRATIC * cp.sum_squares(slack)
+        t = data.temperature_rows
+        for k in range(N):
+            constraints.append(dx[:, k + 1] == self.A @ dx[:, k] + self.B @ (u[:, k] - self.u_op))
+            constraints += [u[:, k] >= data.power_min, u[:, k] <= data.power_max]
+            constraints.append((self.sigma_op + self.S @ dx[:, k + 1]) / 1e8 <= s.stress_max_Pa / 1e8 + slack[0])
+            constraints.append((self.x_op[t] + dx[t, k + 1]) / 100.0 <= s.temperature_max_K / 100.0 + slack[1])
+            previous = self._u_prev if k == 0 else u[:, k - 1]
+            cost += 0.5 * (wy * cp.sum_squares(self.y_op + self.C @ dx[:, k + 1] - self._refs[:, k])
+                           + wdu * cp.sum_squares(u[:, k] - previous) + wu * cp.sum_squares(u[:, k]))
+        self._u = u
+        self._problem = cp.Problem(cp.Minimize(cost), constraints)
+
+    def attach(self, observer) -> None:
+        self.observer = observer
+        self.u_prev = self.data.power_min.copy()
+
+    def set_preview(self, reference_ahead) -> None:
+        self._preview = reference_ahead
+
+    def control(self, state: np.ndarray, target) -> np.ndarray:
+        """The powers (W) to apply now from the state estimate ``state``."""
+        from mpc.nmpc import _preview_references
+
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
+            raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
+        self._x0.value = state
+        self._refs.value = _preview_references(self._preview, target, self.settings)
+        self._u_prev.value = self.u_prev
+        import cvxpy as cp
+
+        self.steps += 1
+        try:
+            self._problem.solve(solver="OSQP", warm_start=True, eps_abs=1e-6, eps_rel=1e-6, max_iter=20000)
+            solved = self._problem.status in ("optimal", "optimal_inaccurate") and self._u.value is not None
+        except cp.error.SolverError:
+            solved = False
+        if not solved:  # degrade gracefully: the minimum powers
+            self.failures += 1
+            return self.data.power_min.copy()
+        powers = np.clip(self._u.value[:, 0], self.data.power_min, self.data.power_max)
+        self.u_prev = powers
+        return powers
+
+    def __call__(self, target, measured) -> np.ndarray:
+        if self.observer is None:
+            raise MpcError("LinearMPC needs an observer to read the state from (or call control(state, target))")
+        return self.control(self.observer.x[: self.data.ns], target)
