@@ -10,11 +10,12 @@ do-mpc at least 10 times slower. Agreement: the RMS difference of the two contro
 errors over the common steps.
 
 Closed loop (:mod:`mpc.scenarios`, resistance noise 0.01 ohm): the opposing pair's Table 12
-set points with the dissertation's PID on its mapping, the PID on the observer, the linear MPC and
-the NMPC on the observer, and the NMPC on a plant whose constants differ by 10 % (convection +10 %,
-specific heat -10 %, spring stiffness +10 %) from the observer's and controller's; the single
-SMA-spring's Table 11 set points with the PI and the NMPC; the nozzle's circle and Mercedes star
-with the three-channel PI and the NMPC on the observer. Target: NMPC tracking error at most a third
+set points and the single SMA-spring's Table 11 set points with the dissertation's PID (PI) on its
+mapping and on the observer, the linear MPC and the NMPC each on the mapping-fed EKF (the model
+corrected by the mapped displacement: the dissertation's sensor alone) and on the observer, and on
+the opposing pair the NMPC and the PID on a plant whose constants differ by 10 % (convection +10 %,
+specific heat -10 %, spring stiffness +10 %) from the observer's and controller's; the nozzle's
+circle and Mercedes star with the three-channel PI and the NMPC on the observer. Target: NMPC tracking error at most a third
 of the PID's at 1.0 and 2.0 Hz on the opposing pair, no power limit exceeded.
 """
 
@@ -126,9 +127,12 @@ def closed_loop_tables(duration_s: float = 10.0) -> dict:
     nominal = load_parameters("furst2012_opposing")
     perturbed = nominal.with_values(**{k: nominal[k] * f for k, f in PERTURBATION.items()})
     opposing = {}
+    fast = ("1.0 Hz", "2.0 Hz")  # the linear MPC's cvxpy step takes ~10 ms: two set points only
     runs = {"PID, mapping (the dissertation's scheme)": dict(estimator="mapping"),
             "PID, observer": dict(estimator="observer"),
-            "linear MPC, observer": dict(estimator="observer", controller="lmpc", scenarios=("1.0 Hz", "2.0 Hz")),
+            "linear MPC, mapping-fed EKF": dict(estimator="mapping", controller="lmpc", scenarios=fast),
+            "linear MPC, observer": dict(estimator="observer", controller="lmpc", scenarios=fast),
+            "NMPC, mapping-fed EKF": dict(estimator="mapping", controller="nmpc"),
             "NMPC, observer": dict(estimator="observer", controller="nmpc"),
             "NMPC, observer, plant constants 10 % off": dict(estimator="observer", controller="nmpc",
                                                             plant_params=perturbed, observer_params=nominal),
@@ -143,7 +147,11 @@ def closed_loop_tables(duration_s: float = 10.0) -> dict:
     single = {}
     for label, options in {"PI, mapping (the dissertation's scheme)": dict(estimator="mapping"),
                            "PI, observer": dict(estimator="observer"),
+                           "linear MPC, mapping-fed EKF": dict(estimator="mapping", controller="lmpc", scenarios=fast),
+                           "linear MPC, observer": dict(estimator="observer", controller="lmpc", scenarios=fast),
+                           "NMPC, mapping-fed EKF": dict(estimator="mapping", controller="nmpc"),
                            "NMPC, observer": dict(estimator="observer", controller="nmpc")}.items():
+        options = {"scenarios": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"), **options}
         for r in single_spring_scenarios(duration_s, sensor, **options):
             single.setdefault(r.name, {})[label] = r.result.metrics()
     for name in single:

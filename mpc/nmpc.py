@@ -282,7 +282,7 @@ class QpBackend:
                              eps_rel=self.tolerance, max_iter=20 * self.max_iter, polishing=True)
         else:
             self._osqp.update(Px=P.data, q=g.ravel(), Ax=Afull.data, l=lower, u=upper)
-        result = self._osqp.solve()
+        result = self._osqp.solve(raise_error=False)
         return result.x if result.info.status_val == 1 else None
 
 

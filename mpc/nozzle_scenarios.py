@@ -211,8 +211,9 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
     """
     from mpc.scenarios import _check_controller, _model_based_controller
 
-    for name in estimators:
-        _check_controller(controller, name)
+    _check_controller(controller, "observer")
+    if controller != "pid" and estimators != ("observer",):
+        raise ValueError(f"the nozzle's {controller} runs on the observer: use estimators=('observer',)")
     for shape in shapes:
         if shape not in ("Mercedes star", "circle"):
             raise ValueError(f"nozzle shape must be 'Mercedes star' or 'circle', got '{shape}'")

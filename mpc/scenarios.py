@@ -68,19 +68,29 @@ def calibrate_on_plant(plant: Plant, peak_W: float, frequency_hz: float = 0.1, c
     return calibrate_linear(time, power, resistance, displacement, 1.0 / frequency_hz, **options)
 
 
-def _observer_from_lock(plant: Plant, model: str, params=None):
+def _observer_from_lock(plant: Plant, model: str, params=None, mapped: bool = False):
     """The EKF (on ``params``, default the plant's own constants), started at the known locked state.
 
     It then runs along through the calibration: at room temperature the resistance cannot tell
     M+ from M- (one resistivity for both), so an observer started later could not find the split.
+    ``mapped=True``: the :class:`~sma_opt.sensing.observer.MappedPositionObserver`, which runs on the
+    model alone until it is given the calibrated mapping as its sensor.
     """
-    from sma_opt.sensing.observer import ResistanceObserver
+    from sma_opt.sensing.observer import MappedPositionObserver, ResistanceObserver
 
     stress = float(plant.truth()["stress_Pa" + plant.system.suffix(0)])
-    observer = ResistanceObserver(params or plant.system.params, model,
-                                  {"stress_Pa": stress, "initial_state": list(plant.state)}, plant.rate_hz)
+    kind = MappedPositionObserver if mapped else ResistanceObserver
+    observer = kind(params or plant.system.params, model, {"stress_Pa": stress, "initial_state": list(plant.state)},
+                    plant.rate_hz)
     observer.zero(plant.measure())  # the state is known here: zero the offsets on it
     return observer
+
+
+def _mapped_observer(observer, sensor):
+    """A copy of the mapping-fed EKF from its state after calibration, reading ``sensor(resistances, powers)``."""
+    twin = observer.clone()
+    twin.position_sensor = sensor
+    return twin
 
 
 def sinusoid(centre_m: float, amplitude_m: float, frequency_hz: float, start_s: float) -> Callable[[float], float]:
@@ -118,13 +128,17 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
     at the locked pretreatment state and run through the calibration (see ``_observer_from_lock``);
     ``observer_params`` gives the observer other constants than the plant's (a model error).
     ``controller``: ``"pid"`` (the PI), ``"nmpc"`` or ``"lmpc"`` (on the observer's state and
-    constants, within the same calibrated power limits as the PI).
+    constants, within the same calibrated power limits as the PI). An MPC needs the model state: with
+    ``estimator="mapping"`` it reads it from the mapping-fed EKF (``MappedPositionObserver``: the model
+    driven by the powers, corrected by the mapped displacement).
     """
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
     _check_controller(controller, estimator)
     plant = single_spring_plant(sensor=sensor)
-    observer = _observer_from_lock(plant, "single_spring", observer_params) if estimator == "observer" else None
+    observer = None
+    if estimator == "observer" or controller != "pid":
+        observer = _observer_from_lock(plant, "single_spring", observer_params, mapped=estimator == "mapping")
     peak = per_length(0.008, plant.system.params["wire_length"])
     mapping = calibrate_on_plant(plant, peak, observer=observer)
     start_state, start_time = plant.state.copy(), plant.time_s
@@ -142,9 +156,11 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
                               1.25, start_time)
         else:
             reference = sinusoid(centre, amplitude, float(name.split()[0]), start_time)
+        def mapped(readings, powers):
+            return float(mapping(readings[0]))
+
         if estimator == "mapping":
-            def estimate(readings, powers):
-                return float(mapping(readings[0]))
+            estimate = mapped if controller == "pid" else _mapped_observer(observer, mapped)
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
         if model_based is None:
@@ -196,7 +212,8 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
     closes the loop) or ``"laser"`` (the true displacement does; the estimate is still judged).
     ``controller``: ``"pid"`` (2.2.2.1's PID with the choose rule), ``"nmpc"`` (:class:`mpc.nmpc.NonlinearMPC`
     on the observer's state, the same constants as the observer) or ``"lmpc"``
-    (:class:`mpc.linear_mpc.LinearMPC`); both MPCs need the observer and use the PID's power limits
+    (:class:`mpc.linear_mpc.LinearMPC`), on the observer's state, or with ``estimator="mapping"`` on the
+    mapping-fed EKF's (the model corrected by the mapped displacement); both use the PID's power limits
     (the calibrated minimum, 0.35 W). ``plant_params``: the rig's constants (default the
     shipped opposing set); the observer and the MPCs keep ``observer_params`` (a model error).
     Steps: -0.4, +0.2, +0.4, -0.2 mm, 1.25 s each (the text's levels are not given).
@@ -210,7 +227,9 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
                            pre_stress_Pa=100e6 if case == "pre-stress" else None, sensor=sensor)
     if plant_params is not None and observer_params is None:
         observer_params = load_parameters("furst2012_opposing")
-    observer = _observer_from_lock(plant, "opposing", observer_params) if estimator == "observer" else None
+    observer = None
+    if estimator == "observer" or controller != "pid":
+        observer = _observer_from_lock(plant, "opposing", observer_params, mapped=estimator == "mapping")
     mapping = calibrate_opposing(plant, observer)
     start_state, start_time = plant.state.copy(), plant.time_s
     limits = [(lo, 0.35) for lo in mapping.power_min_W]
@@ -226,6 +245,8 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
             reference = sinusoid(0.0, 0.4e-3, float(name.split()[0]), start_time)
         if estimator == "mapping":
             estimate = OpposingMapping(*mapping.wires)  # a fresh running average per run
+            if controller != "pid":
+                estimate = _mapped_observer(observer, estimate)
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
         if model_based is None:
@@ -242,8 +263,6 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
 def _check_controller(controller: str, estimator: str) -> None:
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got '{controller}'")
-    if controller != "pid" and estimator != "observer":
-        raise ValueError(f"the {controller} controller needs the full state: use estimator='observer'")
 
 
 def _model_based_controller(kind: str, observer, limits, settings):

@@ -138,16 +138,27 @@ class ResistanceObserver:
         H = np.zeros((self._wires, self._n))
         H[:, :ns] = dy_dx[self._resistance_rows]
         H[:, ns:] = np.eye(self._wires)
-        S = H @ self.P @ H.T + self.R
+        self._correct(np.atleast_1d(resistances) - predicted, H, self.R)
+        self._last_powers = powers
+
+    def predict(self, powers) -> None:
+        """A step of the model alone at ``powers`` (W): no measurement (the uncertainty grows)."""
+        powers = np.atleast_1d(np.asarray(powers, dtype=float))
+        self._predict(powers)
+        self._last_powers = powers
+
+    def _correct(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
+        """The Kalman update with measurement Jacobian ``H`` and noise covariance ``R`` (Joseph form)."""
+        S = H @ self.P @ H.T + R
         K = np.linalg.solve(S, H @ self.P).T
-        self.x = self.x + K @ (np.atleast_1d(resistances) - predicted)
+        self.x = self.x + K @ innovation
         # keep fractions in [0, 1] (the estimate, not the model, may overshoot) and temperature physical
+        ns = self._ns
         for i, name in enumerate(["x_plus", "x_minus", "temperature"] * (ns // 3)):
             lo, hi = (150.0, 1500.0) if name == "temperature" else (0.0, 1.0)
             self.x[i] = min(max(self.x[i], lo), hi)
         I_KH = np.eye(self._n) - K @ H
-        self.P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T  # Joseph form: stays symmetric positive
-        self._last_powers = powers
+        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # stays symmetric positive
 
     def _position(self, values: np.ndarray):
         return float(values[0]) if values.size == 1 else values
@@ -185,3 +196,31 @@ class ResistanceObserver:
         """The harness's estimator: update, then the position (m)."""
         self.update(resistances, powers)
         return self.displacement()
+
+
+@dataclass
+class MappedPositionObserver(ResistanceObserver):
+    """The same EKF with a resistance mapping's position as its only measurement.
+
+    For model-based control on the dissertation's sensor alone: the model state the MPC needs is
+    predicted from the powers and corrected by the mapped position (``position_sensor(resistances,
+    powers) -> position``, e.g. a :class:`~sma_opt.sensing.mapping.LinearMapping` wrapped for the
+    harness), trusted to ``position_noise_m`` (its hysteresis error, tens of um). Until a sensor is
+    given (during the calibration that makes the mapping), it runs on the model alone.
+    """
+
+    position_sensor: object = None
+    position_noise_m: float = 3e-5
+
+    def update(self, resistances, powers) -> None:
+        powers = np.atleast_1d(np.asarray(powers, dtype=float))
+        self._predict(powers)
+        self._last_powers = powers
+        if self.position_sensor is None:
+            return
+        measured = np.atleast_1d(np.asarray(self.position_sensor(resistances, powers), dtype=float))
+        y, dy_dx = self._outputs(self.x[: self._ns], powers)
+        H = np.zeros((len(self._position_rows), self._n))
+        H[:, : self._ns] = dy_dx[self._position_rows]
+        R = np.eye(len(self._position_rows)) * self.position_noise_m ** 2
+        self._correct(measured - (y[self._position_rows] - self._origin), H, R)

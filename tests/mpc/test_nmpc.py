@@ -1,0 +1,142 @@
+"""NMPC (real-time iteration) and the linear MPC on the single SMA-spring."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from mpc.nmpc import MpcError, MpcSettings, NonlinearMPC
+from mpc.plant import SensorOptions, single_spring_plant
+
+LIMITS = [(0.06, 0.43)]
+
+
+@pytest.fixture(scope="module")
+def warm_spring():
+    """The 2.2.1 rig after 3 s at 0.3 W (mid-transformation), and an NMPC on its own constants."""
+    plant = single_spring_plant()
+    meta = {"stress_Pa": float(plant.truth()["stress_Pa"]), "initial_state": list(plant.state)}
+    for _ in range(1200):
+        plant.step([0.3])
+    controller = NonlinearMPC(plant.system.params, "single_spring", meta, LIMITS)
+    return plant, meta, controller
+
+
+def _reference(ahead: float) -> float:
+    return -0.45e-3 - 0.1e-3 * np.sin(2 * np.pi * 0.5 * ahead)
+
+
+def test_settings_and_inputs_are_checked():
+    with pytest.raises(MpcError, match=r"MpcSettings.horizon must lie in \[1, 500\]"):
+        MpcSettings(horizon=0)
+    with pytest.raises(MpcError, match="qp_solver must be one of daqp, osqp, qrqp"):
+        MpcSettings(qp_solver="quadprog")
+    plant = single_spring_plant()
+    meta = {"stress_Pa": 150e6, "initial_state": list(plant.state)}
+    with pytest.raises(MpcError, match="power_limits_W must give 0 <= P_min < P_max"):
+        NonlinearMPC(plant.system.params, "single_spring", meta, [(0.3, 0.1)], settings=MpcSettings(compile=False))
+
+
+def test_rti_converges_to_a_kkt_point_of_the_full_problem(warm_spring):
+    """Iterated on a fixed problem, the Gauss-Newton steps contract and stop where Ipopt (exact Hessian,
+    started there) finds nothing better: the same plan to 1e-6 W and the same cost."""
+    plant, _, controller = warm_spring
+    state = plant.state.copy()
+    controller.reset(state, [0.3])
+    controller.u_prev = np.array([0.3])
+    controller.set_preview(_reference)
+    changes = []
+    for _ in range(40):
+        before = controller.U.copy()
+        controller.iterate(state, _reference(0.0))
+        changes.append(np.abs(controller.U - before).max())
+    assert changes[-1] < 1e-9 < changes[0]  # converged
+    refs = controller._references(0.0)
+    rti_cost = float(controller.data.cost(ca.DM(controller.X), ca.DM(controller.U), ca.DM(refs),
+                                          ca.DM(controller.u_prev)))
+    # the plan is dynamically consistent: Radau residuals and continuity at rounding level
+    residual = max(np.abs(np.array(controller.data.interval(controller.Z[:, k], controller.X[:, k], controller.U[:, k],
+                                                            controller.settings.interval_s)[0])).max()
+                   for k in range(controller.settings.horizon))
+    assert residual < 1e-9
+    converged = controller.solve_converged(state, _reference(0.0))
+    assert converged["status"] == "Solve_Succeeded"
+    np.testing.assert_allclose(converged["U"], controller.U, atol=1e-6)
+    np.testing.assert_allclose(converged["slack"], 0.0, atol=1e-7)  # no limit was in the way
+    # Ipopt's own objective includes its slacks' (interior-point) values: compare the tracking cost itself
+    ipopt_cost = float(controller.data.cost(ca.DM(converged["X"]), ca.DM(converged["U"]), ca.DM(refs),
+                                            ca.DM(controller.u_prev)))
+    assert ipopt_cost == pytest.approx(rti_cost, rel=1e-8)
+    # and the plan moves the wire towards the set point (it contracts: the reference is below -0.35 mm)
+    assert controller.predicted_positions()[0, -1] < -0.4e-3
+
+
+def test_qp_backends_agree_and_a_failed_qp_holds_the_minimum_power(warm_spring):
+    plant, meta, controller = warm_spring
+    state = plant.state.copy()
+    steps = {}
+    for solver in ("daqp", "osqp", "qrqp"):
+        other = controller if solver == "daqp" else NonlinearMPC(plant.system.params, "single_spring", meta, LIMITS,
+                                                                   settings=MpcSettings(qp_solver=solver,
+                                                                                        qp_tolerance=1e-9))
+        other.reset(state, [0.3])
+        other.u_prev = np.array([0.3])
+        other.set_preview(_reference)
+        steps[solver] = other.iterate(state, 0.0)
+    assert steps["osqp"] == pytest.approx(steps["daqp"], abs=1e-4)
+    assert steps["qrqp"] == pytest.approx(steps["daqp"], abs=1e-6)
+    failures = controller.failures
+    controller._qp.solve = lambda *args: None  # the QP solver reports failure
+    try:
+        powers = controller.control(state, _reference(0.0))
+    finally:
+        del controller._qp.solve
+    np.testing.assert_array_equal(powers, [LIMITS[0][0]])  # degrades gracefully: the minimum power
+    assert controller.failures == failures + 1  # and reports it
+
+
+def test_nmpc_on_the_observer_tracks_the_spring_within_its_limits():
+    """Table 11's 1 Hz set point: the NMPC fed by the observer's state tracks better than the PI."""
+    from mpc.scenarios import single_spring_scenarios
+
+    sensor = SensorOptions(noise_ohm=0.01, seed=4)
+    (pi,) = single_spring_scenarios(4.0, sensor, ("1.0 Hz",), estimator="observer")
+    (nmpc,) = single_spring_scenarios(4.0, sensor, ("1.0 Hz",), estimator="observer", controller="nmpc")
+    m = nmpc.result.metrics()
+    limits = (nmpc.mapping.power_min_W, nmpc.mapping.power_max_W)
+    assert m["time_beyond_power_limit_s"] == 0.0
+    assert limits[0] - 1e-12 <= nmpc.result.power_W.min() and nmpc.result.power_W.max() <= limits[1] + 1e-12
+    assert m["tracking_rms_mm"] < 0.8 * pi.result.metrics()["tracking_rms_mm"]  # seen: 0.022 against 0.034 mm
+    with pytest.raises(ValueError, match="controller must be one of pid, nmpc, lmpc"):
+        single_spring_scenarios(1.0, sensor, ("1.0 Hz",), controller="mpc")
+
+
+def test_linear_mpc_linearisation_matches_finite_differences_of_the_radau_step(warm_spring):
+    from mpc.linear_mpc import LinearMPC
+    from sma_opt.identify.fit import _LogProblem
+    from sma_opt.identify.shooting import StepKernel, integrate
+
+    plant, meta, _ = warm_spring
+    lmpc = LinearMPC(plant.system.params, "single_spring", meta, LIMITS, operating_powers_W=[0.3])
+    problem = _LogProblem(lmpc.model, ca.SX.sym("theta", 0), 2)
+    kernel = StepKernel(problem)
+    h = lmpc.settings.interval_s
+
+    def step(x, u):
+        states, _, _ = integrate(kernel, np.full((1, 2), u), np.array([0.0, h]), np.zeros(0), x)
+        return states[:, -1]
+
+    x_op, u_op = lmpc.x_op, lmpc.u_op[0]
+    np.testing.assert_allclose(step(x_op, u_op), x_op, rtol=1e-5, atol=1e-7)  # steady (20 s settle: 4e-6 K per step left)
+    scale = np.array([1e-4, 1e-4, 1e-3])
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = scale[j]
+        column = (step(x_op + e, u_op) - step(x_op - e, u_op)) / (2 * scale[j])
+        np.testing.assert_allclose(lmpc.A[:, j], column, rtol=1e-3, atol=1e-6 * np.abs(lmpc.A).max())
+    column = (step(x_op, u_op + 1e-5) - step(x_op, u_op - 1e-5)) / 2e-5
+    np.testing.assert_allclose(lmpc.B[:, 0], column, rtol=5e-3, atol=1e-9)  # seen 0.17 %: stages taken at x_op
+    lmpc.set_preview(_reference)
+    powers = lmpc.control(plant.state.copy(), _reference(0.0))
+    assert LIMITS[0][0] - 1e-9 <= powers[0] <= LIMITS[0][1] + 1e-9
