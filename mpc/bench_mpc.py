@@ -116,8 +116,12 @@ def timing_rows(steps: int = 400, dompc_steps: int = 60) -> list[dict]:
     return rows
 
 
-def closed_loop_tables(duration_s: float = 10.0) -> dict:
-    """The closed-loop runs of the module docstring: ``{table: {row: metrics}}``."""
+def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> dict:
+    """The closed-loop runs of the module docstring: ``{table: {row: metrics}}``.
+
+    ``keep``, if given, receives the runs the figures need: ``{(table, set point, row): ClosedLoopResult}``.
+    """
+    keep = {} if keep is None else keep
     from mpc.nozzle_scenarios import nozzle_scenarios
     from mpc.plant import SensorOptions
     from mpc.scenarios import TABLE_11, TABLE_12, opposing_scenarios, single_spring_scenarios
@@ -141,6 +145,7 @@ def closed_loop_tables(duration_s: float = 10.0) -> dict:
         options = {"scenarios": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"), **options}
         for r in opposing_scenarios("pre-strain", duration_s, sensor, **options):
             opposing.setdefault(r.name, {})[label] = r.result.metrics()
+            keep[("opposing", r.name, label)] = r.result
     for name in opposing:
         text = TABLE_12.get(tuple(name.split(", ")))
         opposing[name]["text (hardware PID)"] = {"tracking_rms_mm": text[0], "measurement_rms_mm": text[1]}
@@ -162,11 +167,61 @@ def closed_loop_tables(duration_s: float = 10.0) -> dict:
                                   calibration_cycles=3)
         for name, r in result["observer"].items():
             nozzle.setdefault(name, {})[label] = r.result.metrics()
+            keep[("nozzle", name, label)] = r.result
     return {"opposing pair, pre-strained (Table 12)": opposing, "single SMA-spring (Table 11)": single,
             "nozzle (Fig. 148)": nozzle}
 
 
-def _write_report(report_dir: Path, timing: list[dict], tables: dict) -> None:
+def _figures(report_dir: Path, kept: dict) -> list[str]:
+    """Tracking of the opposing pair (PID on its mapping against the NMPC) and the nozzle's x-y paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sma_opt.plotting.save import save_figure
+
+    names = []
+    shown = ["PID, mapping (the dissertation's scheme)", "linear MPC, observer", "NMPC, observer"]
+    points = ["pre-strain, 1.0 Hz", "pre-strain, 2.0 Hz"]
+    if all(("opposing", p, label) in kept for p in points for label in shown):
+        fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex="col")
+        for column, point in enumerate(points):
+            first = kept[("opposing", point, shown[0])]
+            t = first.time_s - first.time_s[0]
+            axes[0, column].plot(t, 1e3 * first.reference_m, "k--", lw=1, label="set point")
+            for label in shown:
+                r = kept[("opposing", point, label)]
+                axes[0, column].plot(t, 1e3 * r.true_m, lw=1, label=label)
+                axes[1, column].plot(t, 1e3 * (r.reference_m - r.true_m), lw=0.8, label=label)
+            axes[0, column].set_title(point)
+            axes[1, column].set_xlabel("time (s)")
+        axes[0, 0].set_ylabel("junction displacement (mm)")
+        axes[1, 0].set_ylabel("set point - true (mm)")
+        axes[0, 0].legend(fontsize=7)
+        save_figure(fig, Path(report_dir) / "opposing_tracking.png")
+        names.append("opposing_tracking.png")
+    shapes = sorted({key[1] for key in kept if key[0] == "nozzle"})
+    if shapes:
+        fig, axes = plt.subplots(1, len(shapes), figsize=(5.5 * len(shapes), 5), squeeze=False)
+        for ax, shape in zip(axes[0], shapes):
+            for label in ("PI, observer", "NMPC, observer"):
+                r = kept.get(("nozzle", shape, label))
+                if r is not None:
+                    ax.plot(1e3 * r.true_m[:, 0], 1e3 * r.true_m[:, 1], lw=1, label=label)
+            ax.plot(1e3 * r.reference_m[:, 0], 1e3 * r.reference_m[:, 1], "k--", lw=1, label="command")
+            ax.set_aspect("equal")
+            ax.set_title(shape)
+            ax.set_xlabel("x (mm)")
+            ax.set_ylabel("y (mm)")
+            ax.grid(alpha=0.3)
+        axes[0, 0].legend(fontsize=8)
+        save_figure(fig, Path(report_dir) / "nozzle_paths.png")
+        names.append("nozzle_paths.png")
+    return names
+
+
+def _write_report(report_dir: Path, timing: list[dict], tables: dict, figures: list[str] = ()) -> None:
     from sma_opt.atomic import write_json_atomic, write_text_atomic
 
     lines = ["# Model predictive control of the wire systems", "",
@@ -198,6 +253,7 @@ def _write_report(report_dir: Path, timing: list[dict], tables: dict) -> None:
                     cells.append(f"{m['tracking_rms_mm']:.3f} / {m['peak_power_W']:.3f} / "
                                  f"{m['time_beyond_power_limit_s']:.2f}; {m.get('controller_median_us', 0):.0f} us")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [""] + [f"![{name}]({name})" for name in figures]
     write_text_atomic("\n".join(lines) + "\n", Path(report_dir) / "mpc.md")
     write_json_atomic({"timing": timing, "closed_loop": tables}, Path(report_dir) / "mpc.json")
 
@@ -205,8 +261,9 @@ def _write_report(report_dir: Path, timing: list[dict], tables: dict) -> None:
 def run(repeats: int = 1, steps: int = 400, dompc_steps: int = 60, duration_s: float = 10.0,
         report_dir: str | Path = REPORT_DIR, closed_loop: bool = True) -> BenchResult:
     timing = timing_rows(steps, dompc_steps)
-    tables = closed_loop_tables(duration_s) if closed_loop else {}
-    _write_report(Path(report_dir), timing, tables)
+    kept: dict = {}
+    tables = closed_loop_tables(duration_s, kept) if closed_loop else {}
+    _write_report(Path(report_dir), timing, tables, _figures(Path(report_dir), kept))
     opposing = next(r for r in timing if r["system"] == "opposing")
     ratios, beyond = {}, 0.0
     if tables:

@@ -43,3 +43,31 @@ def test_observer_converges_from_a_wrong_initial_state(plant_and_lock):
     assert np.sqrt(np.mean(errors[late] ** 2)) < 1e-5  # 10 um after three seconds
     assert stds[late].mean() < 0.2 * initial_std  # and it knows it: its own uncertainty shrank
     assert np.mean(np.abs(errors[late]) < 3 * stds[late] + 2e-6) > 0.9  # reported uncertainty covers the error
+
+
+def test_mapped_position_observer_runs_on_the_model_then_corrects_with_the_mapped_position(plant_and_lock):
+    """Model alone while it has no sensor, then the position measurement pulls a wrong estimate back: here the
+    sensor is the true displacement plus 20 um of noise."""
+    from sma_opt.sensing.observer import MappedPositionObserver
+
+    plant, lock = plant_and_lock
+    plant.state, plant.time_s = lock.copy(), 0.0
+    metadata = {"stress_Pa": 150e6, "initial_state": list(lock)}
+    observer = MappedPositionObserver(plant.system.params, "single_spring", metadata, plant.rate_hz)
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 6.0, 1.0 / plant.rate_hz)
+    powers = 0.25 + 0.15 * np.sin(2 * np.pi * 0.5 * t)
+    last = np.zeros(1)
+    errors = []
+    for k, p in enumerate(powers):
+        if k == 400:  # after 1 s on the model alone: spoil the estimate, then give it the sensor
+            observer.x[2] += 25.0
+            observer.position_sensor = lambda r, u: plant.truth()["displacement_m"] - plant.origin_m + rng.normal(0, 2e-5)
+        estimate = observer(plant.measure(), last)
+        errors.append(estimate - (plant.truth()["displacement_m"] - plant.origin_m))
+        plant.step([p])
+        last = np.array([p])
+    errors = np.array(errors)
+    assert np.sqrt(np.mean(errors[:400] ** 2)) < 5e-6  # the model alone, on the plant's constants, is right
+    assert abs(errors[400]) > 4e-5  # the spoiled estimate was wrong (seen 62 um after its first correction)
+    assert np.sqrt(np.mean(errors[int(3 * plant.rate_hz):] ** 2)) < 1.5e-5  # and is pulled back below the noise
