@@ -85,5 +85,6 @@ def test_closed_loop_benchmark_single_spring(tmp_path):
 
 
 def test_closed_loop_benchmark_rejects_an_unknown_scenario():
-    with pytest.raises(ValueError, match="unknown closed-loop scenario 'nozzle'; available: single_spring, opposing"):
-        run_benchmark("closed-loop", repeats=1, scenario="nozzle")
+    with pytest.raises(ValueError, match="unknown closed-loop scenario 'bat'; available: single_spring, opposing, "
+                                         "nozzle, sensor"):
+        run_benchmark("closed-loop", repeats=1, scenario="bat")
