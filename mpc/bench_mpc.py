@@ -15,7 +15,9 @@ mapping and on the observer, the linear MPC and the NMPC each on the mapping-fed
 corrected by the mapped displacement: the dissertation's sensor alone) and on the observer, and on
 the opposing pair the NMPC and the PID on a plant whose constants differ by 10 % (convection +10 %,
 specific heat -10 %, spring stiffness +10 %) from the observer's and controller's; the nozzle's
-circle and Mercedes star with the three-channel PI and the NMPC on the observer. Target: NMPC tracking error at most a third
+circle and Mercedes star with the three-channel PI and the NMPC, each on the uncoupled mapping (the
+NMPC through the mapping-fed EKF) and on the observer, and the linear MPC on the observer (circle
+only: its cvxpy step takes ~15 ms). Target: NMPC tracking error at most a third
 of the PID's at 1.0 and 2.0 Hz on the opposing pair, no power limit exceeded.
 """
 
@@ -162,12 +164,19 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
     for name in single:
         single[name]["text (hardware PI)"] = dict(zip(("tracking_rms_mm", "measurement_rms_mm"), TABLE_11[name]))
     nozzle = {}
-    for label, controller in (("PI, observer", "pid"), ("NMPC, observer", "nmpc")):
-        result = nozzle_scenarios(3 * duration_s, sensor, estimators=("observer",), controller=controller,
+    both, observer_only = ("mapping", "observer"), ("observer",)
+    for controller, kind, estimators, shapes in (("pid", "PI", both, ("Mercedes star", "circle")),
+                                                 ("lmpc", "linear MPC", observer_only, ("circle",)),
+                                                 ("nmpc", "NMPC", both, ("Mercedes star", "circle"))):
+        result = nozzle_scenarios(3 * duration_s, sensor, shapes, estimators=estimators, controller=controller,
                                   calibration_cycles=3)
-        for name, r in result["observer"].items():
-            nozzle.setdefault(name, {})[label] = r.result.metrics()
-            keep[("nozzle", name, label)] = r.result
+        for estimator, by_shape in result.items():
+            feed = {"observer": "observer", "mapping": "mapping-fed EKF" if controller != "pid" else
+                    "uncoupled mapping (the dissertation's scheme)"}[estimator]
+            label = f"{kind}, {feed}"
+            for name, r in by_shape.items():
+                nozzle.setdefault(name, {})[label] = r.result.metrics()
+                keep[("nozzle", name, label)] = r.result
     return {"opposing pair, pre-strained (Table 12)": opposing, "single SMA-spring (Table 11)": single,
             "nozzle (Fig. 148)": nozzle}
 

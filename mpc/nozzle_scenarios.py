@@ -26,22 +26,25 @@ NOZZLE_PI_GAINS = (30.0, 300.0)
 #: The power levels held on a coupling channel, as fractions of its upper limit (2.2.3.1, coupled procedure).
 COUPLING_LEVELS = (0.25, 0.5)
 NOZZLE_ESTIMATORS = ("mapping", "coupled", "observer")
+#: How far the mapping-fed EKF trusts the uncoupled mapping's tip position (m, its RMS error in Fig. 148's runs).
+MAPPED_TIP_NOISE_M = 1e-3
 
 
 def _run_powers(plant: Plant, powers_of_t: Callable[[float], np.ndarray], duration_s: float, channel: int,
                 observer=None) -> np.ndarray:
     """Drive the plant with ``powers_of_t(t)``; log time, channel power, channel resistance and tip (x, y).
 
-    An ``observer`` given here is updated with every reading and the powers applied.
+    An ``observer`` (or a list of them) given here is updated with every reading and the powers applied.
     """
+    observers = observer if isinstance(observer, list) else ([] if observer is None else [observer])
     steps = int(round(duration_s * plant.rate_hz))
     log = np.empty((steps, 5))
     last = np.zeros(3)
     for k in range(steps):
         t = k / plant.rate_hz
         reading = plant.measure()
-        if observer is not None:
-            observer.update(reading, last)
+        for o in observers:
+            o.update(reading, last)
         last = np.asarray(powers_of_t(t), dtype=float)
         truth = plant.truth()
         log[k] = (t, last[channel], reading[channel], truth["tip_x_m"], truth["tip_y_m"])
@@ -184,12 +187,14 @@ def circle(radius_m: float, period_s: float, start_s: float) -> Callable[[float]
                                           np.cos(2 * np.pi * (t - start_s) / period_s)])
 
 
-def nozzle_observer(plant: Plant, params=None):
-    """The EKF on the nozzle model (``params``, default the plant's constants), started at the known locked state."""
-    from sma_opt.sensing.observer import ResistanceObserver
+def nozzle_observer(plant: Plant, params=None, mapped: bool = False):
+    """The EKF on the nozzle model (``params``, default the plant's constants), started at the known locked state;
+    ``mapped=True``: the mapping-fed one (model alone until it is given a mapping as its sensor)."""
+    from sma_opt.sensing.observer import MappedPositionObserver, ResistanceObserver
 
-    observer = ResistanceObserver(params or plant.system.params, "nozzle",
-                                  {"lock": list(plant.lock), "initial_state": list(plant.state)}, plant.rate_hz)
+    kind = MappedPositionObserver if mapped else ResistanceObserver
+    observer = kind(params or plant.system.params, "nozzle",
+                    {"lock": list(plant.lock), "initial_state": list(plant.state)}, plant.rate_hz)
     observer.zero(plant.measure())
     return observer
 
@@ -206,14 +211,16 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
     ``"observer"`` (the EKF on the nozzle model, started at the lock and run through the
     calibration); all run on the same plant from the same state after one calibration. Returns
     ``{estimator: {"nozzle, SHAPE": result}}``; the true position is the tip's. ``controller``:
-    ``"pid"`` (the three-channel PI) or ``"nmpc"``/``"lmpc"`` on the observer's state (tip x-y
-    tracking within the calibrated channel limits; only with ``estimators=("observer",)``).
+    ``"pid"`` (the three-channel PI) or ``"nmpc"``/``"lmpc"`` (tip x-y tracking within the calibrated
+    channel limits) on the observer's state or, for ``"mapping"``, on the mapping-fed EKF's (the model
+    corrected by the uncoupled mapping's tip position).
     """
-    from mpc.scenarios import _check_controller, _model_based_controller
+    from mpc.scenarios import _check_controller, _mapped_observer, _model_based_controller
 
     _check_controller(controller, "observer")
-    if controller != "pid" and estimators != ("observer",):
-        raise ValueError(f"the nozzle's {controller} runs on the observer: use estimators=('observer',)")
+    if controller != "pid" and "coupled" in estimators:
+        raise ValueError(f"the nozzle's {controller} runs on the observer or the mapping-fed EKF: estimators "
+                         "'observer' and 'mapping'")
     for shape in shapes:
         if shape not in ("Mercedes star", "circle"):
             raise ValueError(f"nozzle shape must be 'Mercedes star' or 'circle', got '{shape}'")
@@ -222,11 +229,13 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
             raise ValueError(f"nozzle estimator must be one of {', '.join(NOZZLE_ESTIMATORS)}, got '{name}'")
     plant = nozzle_plant(sensor=sensor)
     observer = nozzle_observer(plant, observer_params) if "observer" in estimators else None
-    mapping = calibrate_nozzle(plant, cycles=calibration_cycles, coupled="coupled" in estimators, observer=observer)
+    mapped = nozzle_observer(plant, observer_params, True) if controller != "pid" and "mapping" in estimators else None
+    along = [o for o in (observer, mapped) if o is not None]
+    mapping = calibrate_nozzle(plant, cycles=calibration_cycles, coupled="coupled" in estimators, observer=along)
     uncoupled = NozzleMapping(mapping.channels)
     start_state, start_time = plant.state.copy(), plant.time_s
     limits = tuple((c.power_min_W, c.power_max_W) for c in mapping.channels)
-    model_based = None if controller == "pid" else _model_based_controller(controller, observer, limits, mpc_settings)
+    model_based = None if controller == "pid" else _model_based_controller(controller, along[0], limits, mpc_settings)
     out: dict[str, dict[str, ScenarioResult]] = {}
     for name in estimators:
         out[name] = {}
@@ -238,6 +247,8 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
                 estimate = observer.clone()  # each run from the observer's state after calibration
             else:
                 estimate = uncoupled if name == "mapping" else mapping
+                if mapped is not None:  # the tip mapping's errors are about a millimetre (Fig. 148): trusted so
+                    estimate = _mapped_observer(mapped, uncoupled, MAPPED_TIP_NOISE_M)
             if model_based is None:
                 control = NozzlePI(*NOZZLE_PI_GAINS, limits, plant.rate_hz)
             else:

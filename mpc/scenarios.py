@@ -86,10 +86,13 @@ def _observer_from_lock(plant: Plant, model: str, params=None, mapped: bool = Fa
     return observer
 
 
-def _mapped_observer(observer, sensor):
-    """A copy of the mapping-fed EKF from its state after calibration, reading ``sensor(resistances, powers)``."""
+def _mapped_observer(observer, sensor, noise_m: float | None = None):
+    """A copy of the mapping-fed EKF from its state after calibration, reading ``sensor(resistances, powers)``
+    trusted to ``noise_m`` (default the observer's)."""
     twin = observer.clone()
     twin.position_sensor = sensor
+    if noise_m is not None:
+        twin.position_noise_m = noise_m
     return twin
 
 
