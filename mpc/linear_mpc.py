@@ -1,9 +1,12 @@
 """Linear MPC: the wire model linearised once at an operating point, a QP per step through cvxpy and OSQP.
 
 The middle baseline between the dissertation's PID and the NMPC (:mod:`mpc.nmpc`). The operating
-point is the model's steady state at constant powers ``operating_powers_W`` (default: the middle of
-each wire's power range), reached from the lock by the same Radau IIA discretisation the NMPC uses
-(20 s of simulated time). There the discrete model over one interval ``h`` is linearised exactly
+point is the model's steady state at constant powers ``operating_powers_W``, reached from the lock
+by the same Radau IIA discretisation the NMPC uses (20 s of simulated time). By default the powers
+are the level (a fraction 0.2, 0.4, ..., 1 of each wire's range, the same on every wire) whose
+steady state has the largest gain from powers held over the horizon to the position: below the
+transformation temperatures a linearisation sees no gain at all (the nozzle's three equally heated
+wires at mid-range do not transform). There the discrete model over one interval ``h`` is linearised exactly
 (implicit-function theorem on the collocation equations), ``dx+ = A dx + B du`` with
 ``y = y_op + C dx``, ``sigma = sigma_op + S dx``; the problem is the NMPC's (same horizon, weights,
 power bounds; stress and temperature limits on the linear predictions, softened by one slack each),
@@ -18,6 +21,10 @@ import casadi as ca
 import numpy as np
 
 from mpc.nmpc import SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, default_settings
+
+
+#: Candidate operating levels, as fractions of each wire's power range.
+OPERATING_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)
 
 
 class LinearMPC:
@@ -35,14 +42,26 @@ class LinearMPC:
         self.data = OcpData(self.model, self.settings, power_limits_W)
         self.observer = observer
         data = self.data
-        u_op = 0.5 * (data.power_min + data.power_max) if operating_powers_W is None else \
-            np.asarray(operating_powers_W, dtype=float)
-        if u_op.shape != (data.nu,) or np.any(u_op < data.power_min) or np.any(u_op > data.power_max):
-            raise MpcError(f"operating_powers_W must be {data.nu} powers within the limits "
-                           f"{list(zip(data.power_min, data.power_max))}, got {operating_powers_W}")
-        self.u_op = u_op
-        self.x_op = self._steady_state(u_op)
-        self.A, self.B = self._linearisation(self.x_op, u_op)
+        if operating_powers_W is None:
+            candidates = [data.power_min + f * (data.power_max - data.power_min) for f in OPERATING_FRACTIONS]
+        else:
+            candidates = [np.asarray(operating_powers_W, dtype=float)]
+            if candidates[0].shape != (data.nu,) or np.any(candidates[0] < data.power_min) \
+                    or np.any(candidates[0] > data.power_max):
+                raise MpcError(f"operating_powers_W must be {data.nu} powers within the limits "
+                               f"{list(zip(data.power_min, data.power_max))}, got {operating_powers_W}")
+        best = None
+        for u in candidates:
+            x = self._steady_state(u)
+            A, B = self._linearisation(x, u)
+            C = np.array(data.state_outputs(x)[1])
+            response, power = np.zeros_like(B), np.eye(data.ns)
+            for _ in range(self.settings.horizon):  # position change at the horizon's end per W held
+                response, power = response + power @ B, A @ power
+            gain = np.linalg.norm(C @ response)
+            if best is None or gain > best[0]:
+                best = (gain, u, x, A, B)
+        self.gain_m_per_W, self.u_op, self.x_op, self.A, self.B = best
         y, C, sigma, S = (np.array(v) for v in data.state_outputs(self.x_op))
         self.y_op, self.C, self.sigma_op, self.S = y.ravel(), C, sigma.ravel(), S
         self._build_problem()
