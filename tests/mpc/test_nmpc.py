@@ -140,3 +140,19 @@ def test_linear_mpc_linearisation_matches_finite_differences_of_the_radau_step(w
     lmpc.set_preview(_reference)
     powers = lmpc.control(plant.state.copy(), _reference(0.0))
     assert LIMITS[0][0] - 1e-9 <= powers[0] <= LIMITS[0][1] + 1e-9
+
+
+def test_linear_mpc_operating_point_is_where_the_wires_transform():
+    """The nozzle's three wires equally heated at mid-range stay martensite: zero gain there, so the default
+    operating point is the level with the largest gain over the horizon."""
+    from mpc.linear_mpc import LinearMPC
+    from mpc.plant import nozzle_plant
+
+    plant = nozzle_plant()
+    meta = {"lock": list(plant.lock), "initial_state": list(plant.state)}
+    limits = [(0.001, 0.113)] * 3
+    mid = LinearMPC(plant.system.params, "nozzle", meta, limits, operating_powers_W=[0.057] * 3)
+    chosen = LinearMPC(plant.system.params, "nozzle", meta, limits)
+    assert mid.gain_m_per_W < 1e-6  # no transformation, no gain: the tip would never move
+    assert chosen.gain_m_per_W > 1e-2  # m/W over the 2 s horizon (seen 0.056)
+    assert np.all(chosen.x_op[0::3] + chosen.x_op[1::3] < 1.0 - 1e-3)  # some austenite in every wire
