@@ -50,9 +50,17 @@ class LinearMPC:
                     or np.any(candidates[0] > data.power_max):
                 raise MpcError(f"operating_powers_W must be {data.nu} powers within the limits "
                                f"{list(zip(data.power_min, data.power_max))}, got {operating_powers_W}")
+        from sma_opt.identify.shooting import StepFailure
+
         best = None
         for u in candidates:
-            x = self._steady_state(u)
+            try:
+                x = self._steady_state(u)
+            except StepFailure:  # a level whose heating transient the fixed-step model cannot follow: not a candidate
+                if operating_powers_W is not None:
+                    raise MpcError(f"no steady state at operating_powers_W = {operating_powers_W} W: the model's "
+                                   "Radau steps failed on the way") from None
+                continue
             A, B = self._linearisation(x, u)
             C = np.array(data.state_outputs(x)[1])
             response, power = np.zeros_like(B), np.eye(data.ns)
@@ -61,6 +69,9 @@ class LinearMPC:
             gain = np.linalg.norm(C @ response)
             if best is None or gain > best[0]:
                 best = (gain, u, x, A, B)
+        if best is None:
+            raise MpcError(f"no operating point: the model's Radau steps failed at every level {OPERATING_FRACTIONS} "
+                           "of the power range")
         self.gain_m_per_W, self.u_op, self.x_op, self.A, self.B = best
         y, C, sigma, S = (np.array(v) for v in data.state_outputs(self.x_op))
         self.y_op, self.C, self.sigma_op, self.S = y.ravel(), C, sigma.ravel(), S
