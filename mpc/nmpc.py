@@ -324,15 +324,10 @@ class NonlinearMPC:
         self.model = model_class(system)(params, None, dict(metadata))
         self.data = OcpData(self.model, self.settings, power_limits_W)
         self.observer = observer
+        from sma_opt.codegen import BufferedFunction, compile_function
+
         qp_data = _qp_data_function(self.data)
-        if self.settings.compile:
-            from sma_opt.codegen import BufferedFunction, compile_function
-
-            self._qp_data = BufferedFunction(compile_function(qp_data, ("-O2",)))
-        else:
-            from sma_opt.codegen import BufferedFunction
-
-            self._qp_data = BufferedFunction(qp_data)
+        self._qp_data = BufferedFunction(compile_function(qp_data, ("-O2",)) if self.settings.compile else qp_data)
         self._qp = QpBackend(self.settings.qp_solver, qp_data.size1_out(0), qp_data.size1_out(2),
                              self.settings.qp_tolerance, self.settings.qp_max_iter)
         self.failures = 0
