@@ -20,7 +20,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from mpc.nmpc import SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, default_settings
+from mpc.nmpc import (SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, _preview_references,
+                      default_settings)
 
 
 #: Candidate operating levels, as fractions of each wire's power range.
@@ -135,8 +136,6 @@ class LinearMPC:
 
     def control(self, state: np.ndarray, target) -> np.ndarray:
         """The powers (W) to apply now from the state estimate ``state``."""
-        from mpc.nmpc import _preview_references
-
         state = np.asarray(state, dtype=float)
         if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
             raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
