@@ -215,7 +215,8 @@ def _build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, se
     outputs = system.outputs(x, stresses, mode, lock)
     names = list(outputs) + [f"power_W{system.suffix(i)}" for i in range(n)]
     output_function = ca.Function("segment_outputs", [x, t, p], [ca.vertcat(*outputs.values(), *powers)])
-    mapped = output_function.map(grid.size)
+    # the parameters are shared by every sample (reduce_in), so they are not tiled per sample
+    mapped = output_function.map("segment_outputs_map", "serial", grid.size, [2], [])
     if settings.jit and not series:
         mapped = compile_function(mapped)
     return _SegmentRunner(BufferedFunction(integrator), BufferedFunction(mapped), names)
@@ -235,8 +236,7 @@ class _SegmentRunner:
         args[function.index_in("x0")] = x0
         args[function.index_in("p")] = np.asarray(parameters, dtype=float)
         states = self.integrator(*args)[function.index_out("xf")].copy()
-        tiled = np.repeat(np.asarray(parameters, dtype=float)[:, None], grid.size, axis=1)
-        values = self.outputs(states, grid, tiled)[0].copy()
+        values = self.outputs(states, grid, np.asarray(parameters, dtype=float))[0].copy()
         return states, values
 
 
