@@ -45,6 +45,10 @@ class MpcSettings:
 
     Weights are per squared unit of the scales beside them, so the defaults read as: 0.1 mm of
     position error costs as much as 40 mW of power change between intervals.
+
+    ``recover_stalls``: when the plan stops moving while it predicts an error above
+    ``stall_error_m`` at the end of the horizon, judge constant-power candidate plans by a rollout
+    and restart the iteration from a better one (see :meth:`NonlinearMPC.iterate`).
     """
 
     horizon: int = 20
@@ -60,6 +64,8 @@ class MpcSettings:
     qp_max_iter: int = 100
     qp_solver: str = "daqp"
     compile: bool = True
+    recover_stalls: bool = True
+    stall_error_m: float = 2e-4
 
     def __post_init__(self) -> None:
         checks = {"horizon": (self.horizon, 1, 500), "interval_s": (self.interval_s, 1e-4, 1.0),
@@ -67,7 +73,8 @@ class MpcSettings:
                   "power_change_scale_W": (self.power_change_scale_W, 1e-6, 10.0),
                   "power_scale_W": (self.power_scale_W, 1e-6, 1e3), "power_weight": (self.power_weight, 0.0, 1e6),
                   "stress_max_Pa": (self.stress_max_Pa, 1e6, 5e9), "temperature_max_K": (self.temperature_max_K, 273.0, 1500.0),
-                  "qp_tolerance": (self.qp_tolerance, 1e-12, 1e-2), "qp_max_iter": (self.qp_max_iter, 1, 100000)}
+                  "qp_tolerance": (self.qp_tolerance, 1e-12, 1e-2), "qp_max_iter": (self.qp_max_iter, 1, 100000),
+                  "stall_error_m": (self.stall_error_m, 1e-9, 1.0)}
         for name, (value, lo, hi) in checks.items():
             if not lo <= value <= hi:
                 raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
@@ -223,6 +230,31 @@ def _qp_data_function(data: OcpData) -> ca.Function:
                        ["H", "g", "A", "lba", "uba", "lbx", "ubx", "Phi", "phi", "a", "P", "Q"])
 
 
+def _rollout_function(data: OcpData, newton_iterations: int = 8) -> ca.Function:
+    """``(x_hat, U, refs, u_prev) -> (X, Z, cost)``: the plan that holds the powers ``U``, and its cost.
+
+    Each interval's collocation equations are solved by a fixed number of full Newton steps from the
+    interval's start state (no convergence test: the result only seeds the real-time iteration,
+    whose next steps remove what is left of the residual). Used to judge candidate plans when the
+    iteration stalls (:meth:`NonlinearMPC.iterate`).
+    """
+    s, ns, nu, N, d = data.settings, data.ns, data.nu, data.settings.horizon, data.settings.degree
+    x_hat, U = ca.MX.sym("x_hat", ns), ca.MX.sym("U", nu, N)
+    refs, u_prev = ca.MX.sym("refs", data.ny, N), ca.MX.sym("u_prev", nu)
+    x, states, stages = x_hat, [x_hat], []
+    for k in range(N):
+        z = ca.repmat(x, d, 1)
+        for _ in range(newton_iterations):
+            G, Gz, _, _ = data.interval(z, x, U[:, k], s.interval_s)
+            z = z - ca.solve(Gz, G, "qr")
+        x = z[ns * (d - 1):]
+        states.append(x)
+        stages.append(z)
+    X, Z = ca.horzcat(*states), ca.horzcat(*stages)
+    return ca.Function("nmpc_rollout", [x_hat, U, refs, u_prev], [X, Z, data.cost(X, U, refs, u_prev)],
+                       ["x_hat", "U", "refs", "u_prev"], ["X", "Z", "cost"])
+
+
 #: Penalties of the constraint slacks (per unit of 100 MPa or 100 K): linear (exact for small
 #: violations) and quadratic (keeps the QP strictly convex).
 SLACK_LINEAR, SLACK_QUADRATIC = 1e4, 1e4
@@ -287,6 +319,9 @@ class QpBackend:
 
 
 QP_SOLVERS = ("daqp", "osqp", "qrqp")
+#: Stall recovery: checked at most every this many samples, when no power of the plan moved by more
+#: than STALL_STEP_W (W) in the last step.
+STALL_CHECK_EVERY, STALL_STEP_W = 10, 1e-3
 
 
 def _preview_references(preview, target, settings: MpcSettings) -> np.ndarray:
@@ -330,8 +365,12 @@ class NonlinearMPC:
         self._qp_data = BufferedFunction(compile_function(qp_data, ("-O2",)) if self.settings.compile else qp_data)
         self._qp = QpBackend(self.settings.qp_solver, qp_data.size1_out(0), qp_data.size1_out(2),
                              self.settings.qp_tolerance, self.settings.qp_max_iter)
+        self._rollout = BufferedFunction(compile_function(_rollout_function(self.data), ("-O2",))
+                                         if self.settings.compile else _rollout_function(self.data))
         self.failures = 0
         self.steps = 0
+        self.reseeds = 0
+        self._since_stall_check = STALL_CHECK_EVERY
         self.last_slack = np.zeros(2)
         self._preview = None
         self.reset(np.asarray(self.model.initial_guess(None), dtype=float))
@@ -396,7 +435,51 @@ class NonlinearMPC:
         # stage steps of every interval: a_k + P_k dx_k + Q_k du_k
         dZ = a + np.einsum("ikj,jk->ik", P.reshape(-1, N, ns), dX[:, :N]) + np.einsum("ikj,jk->ik", Q.reshape(-1, N, nu), dU)
         self.X, self.Z, self.U = self.X + dX, self.Z + dZ, self.U + dU
+        self._since_stall_check += 1
+        if self.settings.recover_stalls and self._since_stall_check >= STALL_CHECK_EVERY \
+                and float(np.max(np.abs(dU))) < STALL_STEP_W:
+            self._recover_stall(state, refs)
         return np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
+
+    def _candidate_plans(self) -> list[np.ndarray]:
+        """Constant-power plans: every wire at 0, 25, 50, 75 and 100 % of its range; with several wires
+        also each wire alone at half and at full range, the others at their minimum."""
+        lo, hi, N = self.data.power_min, self.data.power_max, self.settings.horizon
+        levels = [lo + f * (hi - lo) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
+        for i in range(self.data.nu if self.data.nu > 1 else 0):
+            for f in (0.5, 1.0):
+                u = lo.copy()
+                u[i] = lo[i] + f * (hi[i] - lo[i])
+                levels.append(u)
+        return [np.tile(u[:, None], (1, N)) for u in levels]
+
+    def _recover_stall(self, state: np.ndarray, refs: np.ndarray) -> None:
+        """Restart from a better plan if the iteration is stuck far from the set point.
+
+        Gauss-Newton is local: along a cold plan the transformation rates, and with them the
+        position's sensitivity to the powers, are exponentially small, so the QP sees no gain and
+        the plan stays cold however far the set point moves. When the plan has stopped moving and
+        predicts an error above ``stall_error_m`` at the end of the horizon, the current plan and
+        the constant candidates are rolled out from the estimate and compared by the same cost; a
+        candidate at least 10 % cheaper becomes the new plan (``reseeds`` counts them). The powers
+        applied now are not changed; the next iterations refine the new plan.
+        """
+        self._since_stall_check = 0
+        end = np.array(self.data.state_outputs(self.X[:, -1])[0]).ravel()
+        if float(np.linalg.norm(end - refs[:, -1])) <= self.settings.stall_error_m:
+            return
+        def rollout(U):
+            X, Z, cost = self._rollout(state, U, refs, self.u_prev)
+            return X.copy(), Z.copy(), float(cost[0, 0]) if np.ndim(cost) else float(cost)
+        current = rollout(self.U)[2]
+        best, best_cost = None, current
+        for U in self._candidate_plans():
+            X, Z, cost = rollout(U)
+            if np.isfinite(cost) and np.all(np.isfinite(X)) and cost < best_cost:
+                best, best_cost = (X, Z, U), cost
+        if best is not None and best_cost < 0.9 * current:
+            self.X, self.Z, self.U = best
+            self.reseeds += 1
 
     def __call__(self, target, measured) -> np.ndarray:
         """The harness's controller: the observer's state, the set point (``measured`` is not used)."""
