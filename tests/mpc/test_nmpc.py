@@ -156,3 +156,32 @@ def test_linear_mpc_operating_point_is_where_the_wires_transform():
     assert mid.gain_m_per_W < 1e-6  # no transformation, no gain: the tip would never move
     assert chosen.gain_m_per_W > 1e-2  # m/W over the 2 s horizon (seen 0.056)
     assert np.all(chosen.x_op[0::3] + chosen.x_op[1::3] < 1.0 - 1e-3)  # some austenite in every wire
+
+
+def _cold_run(recover: bool, seconds: float = 1.5):
+    """State feedback on the cold locked rig (room temperature, untransformed), plan started at the
+    minimum power, set point 0.6 mm of contraction: positions (m) and the controller."""
+    plant = single_spring_plant()
+    meta = {"stress_Pa": float(plant.truth()["stress_Pa"]), "initial_state": list(plant.state)}
+    controller = NonlinearMPC(plant.system.params, "single_spring", meta, LIMITS,
+                              settings=MpcSettings(recover_stalls=recover))
+    controller.reset(plant.state, [LIMITS[0][0]])
+    controller.set_preview(lambda ahead: -0.6e-3)
+    positions = []
+    for _ in range(int(seconds * plant.rate_hz)):
+        plant.step(controller.control(plant.state.copy(), -0.6e-3))
+        positions.append(plant.truth()["displacement_m"] - plant.origin_m)
+    return np.array(positions), controller
+
+
+def test_a_stalled_iteration_restarts_from_a_better_plan():
+    """Along a cold plan the position does not respond to the power (no transformation), so plain
+    Gauss-Newton keeps the minimum power however far the set point is; the stall recovery rolls out
+    constant-power candidates and restarts from a better one, and the wire then tracks."""
+    stuck, plain = _cold_run(recover=False)
+    assert np.max(np.abs(stuck)) < 0.02e-3  # never moved
+    assert np.max(plain.U) < LIMITS[0][0] + 0.01
+    moved, recovering = _cold_run(recover=True)
+    assert recovering.reseeds >= 1
+    assert abs(moved[-1] + 0.6e-3) < 0.05e-3  # at the set point to 50 um after 1.5 s
+    assert recovering.failures == 0
