@@ -113,17 +113,19 @@ class LinearMPC:
         dx = cp.Variable((ns, N + 1))
         u = cp.Variable((nu, N))
         slack = cp.Variable(2, nonneg=True)
-        constraints = [dx[:, 0] == self._x0 - self.x_op]
-        cost = SLACK_LINEAR * cp.sum(slack) + 0.5 * SLACK_QUADRATIC * cp.sum_squares(slack)
         t = data.temperature_rows
-        for k in range(N):
-            constraints.append(dx[:, k + 1] == self.A @ dx[:, k] + self.B @ (u[:, k] - self.u_op))
-            constraints += [u[:, k] >= data.power_min, u[:, k] <= data.power_max]
-            constraints.append((self.sigma_op + self.S @ dx[:, k + 1]) / 1e8 <= s.stress_max_Pa / 1e8 + slack[0])
-            constraints.append((self.x_op[t] + dx[t, k + 1]) / 100.0 <= s.temperature_max_K / 100.0 + slack[1])
-            previous = self._u_prev if k == 0 else u[:, k - 1]
-            cost += 0.5 * (wy * cp.sum_squares(self.y_op + self.C @ dx[:, k + 1] - self._refs[:, k])
-                           + wdu * cp.sum_squares(u[:, k] - previous) + wu * cp.sum_squares(u[:, k]))
+        column = lambda v: np.asarray(v, dtype=float).reshape(-1, 1)  # noqa: E731 (broadcast over the horizon)
+        # whole-horizon expressions: a few cvxpy objects instead of a few per interval (cvxpy's per-solve
+        # overhead grows with their number)
+        previous = cp.hstack([cp.reshape(self._u_prev, (nu, 1), order="F"), u[:, :-1]])
+        constraints = [dx[:, 0] == self._x0 - self.x_op,
+                       dx[:, 1:] == self.A @ dx[:, :-1] + self.B @ (u - column(self.u_op)),
+                       u >= column(data.power_min), u <= column(data.power_max),
+                       (column(self.sigma_op) + self.S @ dx[:, 1:]) / 1e8 <= s.stress_max_Pa / 1e8 + slack[0],
+                       (column(self.x_op[t]) + dx[t, 1:]) / 100.0 <= s.temperature_max_K / 100.0 + slack[1]]
+        cost = (SLACK_LINEAR * cp.sum(slack) + 0.5 * SLACK_QUADRATIC * cp.sum_squares(slack)
+                + 0.5 * (wy * cp.sum_squares(column(self.y_op) + self.C @ dx[:, 1:] - self._refs)
+                         + wdu * cp.sum_squares(u - previous) + wu * cp.sum_squares(u)))
         self._u = u
         self._problem = cp.Problem(cp.Minimize(cost), constraints)
 
