@@ -10,14 +10,14 @@ do-mpc at least 10 times slower. Agreement: the RMS difference of the two contro
 errors over the common steps.
 
 Closed loop (:mod:`mpc.scenarios`, resistance noise 0.01 ohm): the opposing pair's Table 12
-set points and the single SMA-spring's Table 11 set points with the dissertation's PID (PI) on its
-mapping and on the observer, the linear MPC and the NMPC each on the mapping-fed EKF (the model
-corrected by the mapped displacement: the dissertation's sensor alone) and on the observer, and on
-the opposing pair the NMPC and the PID on a plant whose constants differ by 10 % (convection +10 %,
-specific heat -10 %, spring stiffness +10 %) from the observer's and controller's; the nozzle's
-circle and Mercedes star with the three-channel PI and the NMPC, each on the uncoupled mapping (the
-NMPC through the mapping-fed EKF) and on the observer, and the linear MPC on the observer (circle
-only: its cvxpy step takes ~15 ms). Target: NMPC tracking error at most a third
+set points (pre-strained, and pre-stressed to 100 MPa, where the model pair barely moves) and the
+single SMA-spring's Table 11 set points with the dissertation's PID (PI) on its mapping and on the
+observer, the linear MPC and the NMPC each on the mapping-fed EKF (the model corrected by the mapped
+displacement: the dissertation's sensor alone) and on the observer, and on the pre-strained pair the
+NMPC and the PID on a plant whose constants differ by 10 % (convection +10 %, specific heat -10 %,
+spring stiffness +10 %) from the observer's and controller's; the nozzle's circle and Mercedes star
+with the three-channel PI, the linear MPC and the NMPC, each on the uncoupled mapping (the MPCs
+through the mapping-fed EKF) and on the observer. Target: NMPC tracking error at most a third
 of the PID's at 1.0 and 2.0 Hz on the opposing pair, no power limit exceeded.
 """
 
@@ -124,6 +124,7 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
     ``keep``, if given, receives the runs the figures need: ``{(table, set point, row): ClosedLoopResult}``.
     """
     keep = {} if keep is None else keep
+    from mpc.nmpc import MpcError
     from mpc.nozzle_scenarios import nozzle_scenarios
     from mpc.plant import SensorOptions
     from mpc.scenarios import TABLE_11, TABLE_12, opposing_scenarios, single_spring_scenarios
@@ -133,11 +134,10 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
     nominal = load_parameters("furst2012_opposing")
     perturbed = nominal.with_values(**{k: nominal[k] * f for k, f in PERTURBATION.items()})
     opposing = {}
-    fast = ("1.0 Hz", "2.0 Hz")  # the linear MPC's cvxpy step takes ~10 ms: two set points only
     runs = {"PID, mapping (the dissertation's scheme)": dict(estimator="mapping"),
             "PID, observer": dict(estimator="observer"),
-            "linear MPC, mapping-fed EKF": dict(estimator="mapping", controller="lmpc", scenarios=fast),
-            "linear MPC, observer": dict(estimator="observer", controller="lmpc", scenarios=fast),
+            "linear MPC, mapping-fed EKF": dict(estimator="mapping", controller="lmpc"),
+            "linear MPC, observer": dict(estimator="observer", controller="lmpc"),
             "NMPC, mapping-fed EKF": dict(estimator="mapping", controller="nmpc"),
             "NMPC, observer": dict(estimator="observer", controller="nmpc"),
             "NMPC, observer, plant constants 10 % off": dict(estimator="observer", controller="nmpc",
@@ -151,11 +151,30 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
     for name in opposing:
         text = TABLE_12.get(tuple(name.split(", ")))
         opposing[name]["text (hardware PID)"] = {"tracking_rms_mm": text[0], "measurement_rms_mm": text[1]}
+    # Pre-stressed to 100 MPa the model pair stays twinned (below its 155 MPa detwinning stress) and
+    # barely moves (reports/opposing/README.md): the rows show what each controller makes of that.
+    pre_stressed = {}
+    for label, options in {"PID, mapping (the dissertation's scheme)": dict(estimator="mapping"),
+                           "PID, observer": dict(estimator="observer"),
+                           "linear MPC, observer": dict(estimator="observer", controller="lmpc"),
+                           "NMPC, mapping-fed EKF": dict(estimator="mapping", controller="nmpc"),
+                           "NMPC, observer": dict(estimator="observer", controller="nmpc")}.items():
+        try:
+            results = opposing_scenarios("pre-stress", duration_s, sensor, **options)
+        except MpcError as error:  # the linear MPC finds no operating point where the pair transforms
+            for point in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
+                pre_stressed.setdefault(f"pre-stress, {point}", {})[label] = {"error": str(error)}
+            continue
+        for r in results:
+            pre_stressed.setdefault(r.name, {})[label] = r.result.metrics()
+    for name in pre_stressed:
+        text = TABLE_12.get(tuple(name.split(", ")))
+        pre_stressed[name]["text (hardware PID)"] = {"tracking_rms_mm": text[0], "measurement_rms_mm": text[1]}
     single = {}
     for label, options in {"PI, mapping (the dissertation's scheme)": dict(estimator="mapping"),
                            "PI, observer": dict(estimator="observer"),
-                           "linear MPC, mapping-fed EKF": dict(estimator="mapping", controller="lmpc", scenarios=fast),
-                           "linear MPC, observer": dict(estimator="observer", controller="lmpc", scenarios=fast),
+                           "linear MPC, mapping-fed EKF": dict(estimator="mapping", controller="lmpc"),
+                           "linear MPC, observer": dict(estimator="observer", controller="lmpc"),
                            "NMPC, mapping-fed EKF": dict(estimator="mapping", controller="nmpc"),
                            "NMPC, observer": dict(estimator="observer", controller="nmpc")}.items():
         options = {"scenarios": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"), **options}
@@ -164,9 +183,9 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
     for name in single:
         single[name]["text (hardware PI)"] = dict(zip(("tracking_rms_mm", "measurement_rms_mm"), TABLE_11[name]))
     nozzle = {}
-    both, observer_only = ("mapping", "observer"), ("observer",)
+    both = ("mapping", "observer")
     for controller, kind, estimators, shapes in (("pid", "PI", both, ("Mercedes star", "circle")),
-                                                 ("lmpc", "linear MPC", observer_only, ("circle",)),
+                                                 ("lmpc", "linear MPC", both, ("Mercedes star", "circle")),
                                                  ("nmpc", "NMPC", both, ("Mercedes star", "circle"))):
         result = nozzle_scenarios(3 * duration_s, sensor, shapes, estimators=estimators, controller=controller,
                                   calibration_cycles=3)
@@ -177,8 +196,9 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
             for name, r in by_shape.items():
                 nozzle.setdefault(name, {})[label] = r.result.metrics()
                 keep[("nozzle", name, label)] = r.result
-    return {"opposing pair, pre-strained (Table 12)": opposing, "single SMA-spring (Table 11)": single,
-            "nozzle (Fig. 148)": nozzle}
+    return {"opposing pair, pre-strained (Table 12)": opposing,
+            "opposing pair, pre-stressed to 100 MPa (Table 12; the model pair barely moves)": pre_stressed,
+            "single SMA-spring (Table 11)": single, "nozzle (Fig. 148)": nozzle}
 
 
 def _figures(report_dir: Path, kept: dict) -> list[str]:
@@ -256,6 +276,8 @@ def _write_report(report_dir: Path, timing: list[dict], tables: dict, figures: l
                 m = row.get(label)
                 if m is None:
                     cells.append("-")
+                elif "error" in m:
+                    cells.append("no operating point")
                 elif "peak_power_W" not in m:
                     cells.append(f"{m['tracking_rms_mm']:.3f}")
                 else:

@@ -26,6 +26,8 @@ from mpc.nmpc import (SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpD
 
 #: Candidate operating levels, as fractions of each wire's power range.
 OPERATING_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)
+#: Step (s) of the simulation to each level's steady state.
+STEADY_STATE_STEP_S = 0.005
 
 
 class LinearMPC:
@@ -88,7 +90,9 @@ class LinearMPC:
 
         problem = _LogProblem(self.model, ca.SX.sym("theta", 0), self.settings.degree)
         kernel = StepKernel(problem, compile=self.settings.compile)
-        times = np.arange(0.0, 20.0 + 1e-9, self.settings.interval_s)
+        # A steady state of the discrete model is the ODE's (every stage at x_op), whatever the step: a step
+        # finer than the horizon's lets the Newton iterations follow the heating transient.
+        times = np.arange(0.0, 20.0 + 1e-9, min(self.settings.interval_s, STEADY_STATE_STEP_S))
         inputs = np.tile(u_op[:, None], (1, times.size))
         states, _, _ = integrate(kernel, inputs, times, np.zeros(0), np.asarray(self.model.initial_guess(None), float))
         return states[:, -1]
