@@ -17,10 +17,12 @@ is no Newton loop inside the integrator, so nothing can fail silently there: an 
 just the next iteration's residual.
 
 Real-time iteration (:class:`NonlinearMPC`, the default): one Gauss-Newton SQP step per control
-sample from the previous solution, the QP solved by CasADi's ``qrqp`` (sparse, active set); the
-whole step (linearisation, condensing of the stages, QP, update) is one CasADi Function compiled to
-C. A QP that fails (infeasible after a model-plant mismatch, not converged) is detected by the
-step's own constraint residual; the controller then holds the minimum powers and counts it. The
+sample from the previous solution; the QP data (linearisation, condensing of the stages) is one
+CasADi Function compiled to C, the condensed QP goes to daqp (dense dual active set; OSQP or
+CasADi's ``qrqp`` as options). A QP that fails (infeasible after a model-plant mismatch, not
+converged) makes the controller hold the minimum powers and count it. A plan that stalls far from
+the set point (a cold plan sees no gain) is replaced by a better constant-power candidate judged by
+a rollout (:meth:`NonlinearMPC._recover_stall`). The
 fully converged variant (:meth:`NonlinearMPC.solve_converged`) solves the same problem with Ipopt
 and exact Hessians.
 """

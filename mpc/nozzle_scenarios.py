@@ -26,8 +26,13 @@ NOZZLE_PI_GAINS = (30.0, 300.0)
 #: The power levels held on a coupling channel, as fractions of its upper limit (2.2.3.1, coupled procedure).
 COUPLING_LEVELS = (0.25, 0.5)
 NOZZLE_ESTIMATORS = ("mapping", "coupled", "observer")
-#: How far the mapping-fed EKF trusts the uncoupled mapping's tip position (m, its RMS error in Fig. 148's runs).
-MAPPED_TIP_NOISE_M = 1e-3
+#: How far the mapping-fed EKF trusts the uncoupled mapping's tip position (m, as white noise per 400 Hz sample).
+#: The mapping's error (about 1 mm RMS) is hysteresis, correlated over about a second, not white: read as
+#: white 1 mm at 400 Hz the EKF would average it down to 0.05 mm within a second and follow the mapping's
+#: bias (seen: 2.7 mm estimate error on the circle). The white-noise equivalent of sigma correlated over
+#: tau at rate f is about sigma sqrt(2 tau f) = 28 mm; 20 mm measured better than 1 mm on both shapes
+#: (star 1.12 -> 0.63 mm, circle 2.44 -> 1.83 mm true tracking error).
+MAPPED_TIP_NOISE_M = 2e-2
 
 
 def _run_powers(plant: Plant, powers_of_t: Callable[[float], np.ndarray], duration_s: float, channel: int,
