@@ -50,7 +50,7 @@ class MpcSettings:
 
     ``recover_stalls``: when the plan stops moving while it predicts an error above
     ``stall_error_m`` at the end of the horizon, judge constant-power candidate plans by a rollout
-    and restart the iteration from a better one (see :meth:`NonlinearMPC.iterate`).
+    and restart the iteration from a better one (see :meth:`NonlinearMPC._recover_stall`).
     """
 
     horizon: int = 20
@@ -464,7 +464,9 @@ class NonlinearMPC:
         predicts an error above ``stall_error_m`` at the end of the horizon, the current plan and
         the constant candidates are rolled out from the estimate and compared by the same cost; a
         candidate at least 10 % cheaper becomes the new plan (``reseeds`` counts them). The powers
-        applied now are not changed; the next iterations refine the new plan.
+        applied now are not changed; the next iterations refine the new plan. The comparison uses the
+        tracking cost alone: the stress and temperature limits stay with the QP, which linearises
+        them along the new plan (with the same slack penalties) before any of its powers is applied.
         """
         self._since_stall_check = 0
         end = np.array(self.data.state_outputs(self.X[:, -1])[0]).ravel()
