@@ -266,7 +266,7 @@ class QpBackend:
     """Solve the condensed QP ``min 1/2 v'Hv + g'v, lba <= Av <= uba, lbx <= v <= ubx`` with a named solver.
 
     ``daqp`` (default): a dual active-set solver made for small dense QPs like this one (tens of
-    microseconds here, cold-started); ``osqp``: ADMM, warm-started from the previous solution;
+    microseconds here), warm-started from the previous solve's active set; ``osqp``: ADMM, warm-started from the previous solution;
     ``qrqp``: CasADi's active-set solver.
     ``solve`` returns the step or None when the solver reports failure (infeasible, not converged).
     """
@@ -277,6 +277,8 @@ class QpBackend:
         self.name, self.n, self.m = name, n, m
         self.tolerance, self.max_iter = tolerance, max_iter
         self._osqp = None
+        self._sense = None  # daqp's active set from the last solve
+        self.iterations = 0
         if name == "qrqp":
             self._qrqp = ca.conic("nmpc_qp", "qrqp", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
                                   {"print_iter": False, "print_header": False, "print_info": False,
@@ -296,10 +298,18 @@ class QpBackend:
 
         upper = np.minimum(np.concatenate([ubx.ravel(), uba.ravel()]), 1e30)
         lower = np.maximum(np.concatenate([lbx.ravel(), lba.ravel()]), -1e30)
-        sense = np.zeros(upper.size, dtype=c_int)
-        x, _, exitflag, _ = daqp.solve(np.ascontiguousarray(H), g.ravel().copy(), np.ascontiguousarray(A), upper, lower,
-                                       sense)
-        return np.asarray(x) if exitflag >= 1 else None
+        # warm start: the previous solution's active set (daqp's sense flags: 1 upper, 3 lower bound active)
+        sense = self._sense if self._sense is not None and self._sense.size == upper.size \
+            else np.zeros(upper.size, dtype=c_int)
+        x, _, exitflag, info = daqp.solve(np.ascontiguousarray(H), g.ravel().copy(), np.ascontiguousarray(A), upper,
+                                          lower, sense.copy())
+        if exitflag < 1:
+            self._sense = None
+            return None
+        lam = np.asarray(info["lam"])
+        self._sense = np.where(lam > 0, 1, np.where(lam < 0, 3, 0)).astype(c_int)
+        self.iterations = int(info["iterations"])
+        return np.asarray(x)
 
     def _solve_osqp(self, H, g, A, lba, uba, lbx, ubx):
         import osqp
