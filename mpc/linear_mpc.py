@@ -17,6 +17,8 @@ this baseline.
 
 from __future__ import annotations
 
+import warnings
+
 import casadi as ca
 import numpy as np
 
@@ -80,6 +82,7 @@ class LinearMPC:
         self.y_op, self.C, self.sigma_op, self.S = y.ravel(), C, sigma.ravel(), S
         self._build_problem()
         self.failures = 0
+        self.inaccurate = 0  # solves OSQP ended as "optimal_inaccurate" (used)
         self.steps = 0
         self._preview = None
         self.u_prev = data.power_min.copy()
@@ -152,8 +155,11 @@ class LinearMPC:
 
         self.steps += 1
         try:
-            self._problem.solve(solver="OSQP", warm_start=True, eps_abs=1e-6, eps_rel=1e-6, max_iter=20000)
+            with warnings.catch_warnings():  # an inaccurate solve is used and counted, not warned about per step
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                self._problem.solve(solver="OSQP", warm_start=True, eps_abs=1e-6, eps_rel=1e-6, max_iter=20000)
             solved = self._problem.status in ("optimal", "optimal_inaccurate") and self._u.value is not None
+            self.inaccurate += int(solved and self._problem.status == "optimal_inaccurate")
         except cp.error.SolverError:
             solved = False
         if not solved:  # degrade gracefully: the minimum powers
