@@ -86,6 +86,16 @@ def test_qp_backends_agree_and_a_failed_qp_holds_the_minimum_power(warm_spring):
         steps[solver] = other.iterate(state, 0.0)
     assert steps["osqp"] == pytest.approx(steps["daqp"], abs=1e-4)
     assert steps["qrqp"] == pytest.approx(steps["daqp"], abs=1e-6)
+    # daqp warm-started from its own active set: the same step as a cold start, in fewer iterations
+    qp = controller._qp
+    data = controller._qp_data(state, controller.X, controller.Z, controller.U, controller._references(0.0),
+                               controller.u_prev)
+    qp._sense = None
+    cold = qp.solve(*data[:7])
+    cold_iterations = qp.iterations
+    warm = qp.solve(*data[:7])
+    np.testing.assert_allclose(warm, cold, atol=1e-10)
+    assert cold_iterations >= 1 and qp.iterations < cold_iterations, (cold_iterations, qp.iterations)
     failures = controller.failures
     controller._qp.solve = lambda *args: None  # the QP solver reports failure
     try:
