@@ -22,7 +22,7 @@ CasADi Function compiled to C, the condensed QP goes to daqp (dense dual active 
 CasADi's ``qrqp`` as options). A QP that fails (infeasible after a model-plant mismatch, not
 converged) makes the controller hold the minimum powers and count it. A plan that stalls far from
 the set point (a cold plan sees no gain) is replaced by a better constant-power candidate judged by
-a rollout (:meth:`NonlinearMPC._recover_stall`). The
+a rollout (:meth:`NonlinearMPC._stall_search_step`). The
 fully converged variant (:meth:`NonlinearMPC.solve_converged`) solves the same problem with Ipopt
 and exact Hessians.
 """
@@ -50,7 +50,7 @@ class MpcSettings:
 
     ``recover_stalls``: when the plan stops moving while it predicts an error above
     ``stall_error_m`` at the end of the horizon, judge constant-power candidate plans by a rollout
-    and restart the iteration from a better one (see :meth:`NonlinearMPC._recover_stall`).
+    and restart the iteration from a better one (see :meth:`NonlinearMPC._stall_search_step`).
     """
 
     horizon: int = 20
@@ -246,7 +246,7 @@ def _rollout_function(data: OcpData, newton_iterations: int = 8) -> ca.Function:
     x, states, stages = x_hat, [x_hat], []
     for k in range(N):
         z = ca.repmat(x, d, 1)
-        for _ in range(newton_iterations):
+        for _ in range(newton_iterations):  # full Newton: simplified Newton diverges on hot 100 ms intervals
             G, Gz, _, _ = data.interval(z, x, U[:, k], s.interval_s)
             z = z - ca.solve(Gz, G, "qr")
         x = z[ns * (d - 1):]
@@ -383,6 +383,7 @@ class NonlinearMPC:
         self.steps = 0
         self.reseeds = 0
         self._since_stall_check = STALL_CHECK_EVERY
+        self._search = None  # a stall search in progress (see _stall_search_step)
         self.last_slack = np.zeros(2)
         self._preview = None
         self.reset(np.asarray(self.model.initial_guess(None), dtype=float))
@@ -404,6 +405,7 @@ class NonlinearMPC:
         self.Z = np.tile(np.asarray(state, dtype=float)[:, None], (d, N))
         self.U = np.tile(u[:, None], (1, N))
         self.u_prev = u.copy()
+        self._search = None
 
     def attach(self, observer) -> None:
         """Read the state from ``observer`` from now on and restart the iteration at its estimate."""
@@ -447,53 +449,67 @@ class NonlinearMPC:
         # stage steps of every interval: a_k + P_k dx_k + Q_k du_k
         dZ = a + np.einsum("ikj,jk->ik", P.reshape(-1, N, ns), dX[:, :N]) + np.einsum("ikj,jk->ik", Q.reshape(-1, N, nu), dU)
         self.X, self.Z, self.U = self.X + dX, self.Z + dZ, self.U + dU
-        self._since_stall_check += 1
-        if self.settings.recover_stalls and self._since_stall_check >= STALL_CHECK_EVERY \
-                and float(np.max(np.abs(dU))) < STALL_STEP_W:
-            self._recover_stall(state, refs)
+        if self.settings.recover_stalls:
+            self._stall_search_step(state, refs, float(np.max(np.abs(dU))) < STALL_STEP_W)
         return np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
 
     def _candidate_plans(self) -> list[np.ndarray]:
-        """Constant-power plans: every wire at 0, 25, 50, 75 and 100 % of its range; with several wires
-        also each wire alone at half and at full range, the others at their minimum."""
-        lo, hi, N = self.data.power_min, self.data.power_max, self.settings.horizon
-        levels = [lo + f * (hi - lo) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
-        for i in range(self.data.nu if self.data.nu > 1 else 0):
-            for f in (0.5, 1.0):
-                u = lo.copy()
-                u[i] = lo[i] + f * (hi[i] - lo[i])
-                levels.append(u)
-        return [np.tile(u[:, None], (1, N)) for u in levels]
+        """Constant-power plans: every wire at 25, 50 or 75 % of its range, all at the minimum, and every
+        corner of the power box with its upper side at 50, 75 or 100 % of the range (with several
+        wires, any subset heated together: a tip between two wires needs both)."""
+        from itertools import product
 
-    def _recover_stall(self, state: np.ndarray, refs: np.ndarray) -> None:
+        lo, hi, N = self.data.power_min, self.data.power_max, self.settings.horizon
+        fractions = [np.full(self.data.nu, f) for f in (0.0, 0.25, 0.5, 0.75)]
+        fractions += [f * np.array(corner, dtype=float) for f in (0.5, 0.75, 1.0)
+                      for corner in product((0, 1), repeat=self.data.nu) if any(corner)]
+        unique = {tuple(np.round(f, 6)): f for f in fractions}
+        return [np.tile((lo + f * (hi - lo))[:, None], (1, N)) for f in unique.values()]
+
+    def _rollout_cost(self, state: np.ndarray, U: np.ndarray, refs: np.ndarray):
+        X, Z, cost = self._rollout(state, U, refs, self.u_prev)
+        cost = float(np.ravel(cost)[0])
+        return (X.copy(), Z.copy(), U.copy()), cost if np.isfinite(cost) and np.all(np.isfinite(X)) else np.inf
+
+    def _stall_search_step(self, state: np.ndarray, refs: np.ndarray, still: bool) -> None:
         """Restart from a better plan if the iteration is stuck far from the set point.
 
         Gauss-Newton is local: along a cold plan the transformation rates, and with them the
         position's sensitivity to the powers, are exponentially small, so the QP sees no gain and
-        the plan stays cold however far the set point moves. When the plan has stopped moving and
-        predicts an error above ``stall_error_m`` at the end of the horizon, the current plan and
-        the constant candidates are rolled out from the estimate and compared by the same cost; a
-        candidate at least 10 % cheaper becomes the new plan (``reseeds`` counts them). The powers
-        applied now are not changed; the next iterations refine the new plan. The comparison uses the
-        tracking cost alone: the stress and temperature limits stay with the QP, which linearises
-        them along the new plan (with the same slack penalties) before any of its powers is applied.
+        the plan stays cold however far the set point moves. When the plan has stopped moving
+        (``still``: no power moved by more than STALL_STEP_W) and predicts an error above
+        ``stall_error_m`` at the end of the horizon (checked at most every STALL_CHECK_EVERY
+        samples), a search starts: the current plan is rolled out from the estimate and priced by the
+        same cost, then one constant-power candidate per sample (so a sample pays for one rollout at
+        most). At the end a candidate at least 10 % cheaper becomes the plan (``reseeds`` counts
+        them); the search is dropped if the plan starts moving by itself. The powers applied are
+        always the QP's, and the comparison uses the tracking cost alone: the stress and
+        temperature limits stay with the QP, which linearises them along the new plan (with the
+        same slack penalties) before any of its powers is applied.
         """
-        self._since_stall_check = 0
-        end = np.array(self.data.state_outputs(self.X[:, -1])[0]).ravel()
-        if float(np.linalg.norm(end - refs[:, -1])) <= self.settings.stall_error_m:
+        search = self._search
+        if search is None:
+            self._since_stall_check += 1
+            if not still or self._since_stall_check < STALL_CHECK_EVERY:
+                return
+            self._since_stall_check = 0
+            end = np.array(self.data.state_outputs(self.X[:, -1])[0]).ravel()
+            if float(np.linalg.norm(end - refs[:, -1])) <= self.settings.stall_error_m:
+                return
+            _, current = self._rollout_cost(state, self.U, refs)
+            self._search = {"current": current, "pending": self._candidate_plans(), "best": None, "best_cost": current}
             return
-        def rollout(U):
-            X, Z, cost = self._rollout(state, U, refs, self.u_prev)
-            return X.copy(), Z.copy(), float(cost[0, 0]) if np.ndim(cost) else float(cost)
-        current = rollout(self.U)[2]
-        best, best_cost = None, current
-        for U in self._candidate_plans():
-            X, Z, cost = rollout(U)
-            if np.isfinite(cost) and np.all(np.isfinite(X)) and cost < best_cost:
-                best, best_cost = (X, Z, U), cost
-        if best is not None and best_cost < 0.9 * current:
-            self.X, self.Z, self.U = best
-            self.reseeds += 1
+        if not still:
+            self._search = None
+            return
+        plan, cost = self._rollout_cost(state, search["pending"].pop(), refs)
+        if cost < search["best_cost"]:
+            search["best"], search["best_cost"] = plan, cost
+        if not search["pending"]:
+            self._search = None
+            if search["best"] is not None and search["best_cost"] < 0.9 * search["current"]:
+                self.X, self.Z, self.U = search["best"]
+                self.reseeds += 1
 
     def __call__(self, target, measured) -> np.ndarray:
         """The harness's controller: the observer's state, the set point (``measured`` is not used)."""
