@@ -30,6 +30,7 @@ and exact Hessians.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import product
 
 import casadi as ca
 import numpy as np
@@ -384,6 +385,7 @@ class NonlinearMPC:
         self.reseeds = 0
         self._since_stall_check = STALL_CHECK_EVERY
         self._search = None  # a stall search in progress (see _stall_search_step)
+        self._candidates = self._candidate_plans()  # fixed by the power limits and the horizon
         self.last_slack = np.zeros(2)
         self._preview = None
         self.reset(np.asarray(self.model.initial_guess(None), dtype=float))
@@ -457,8 +459,6 @@ class NonlinearMPC:
         """Constant-power plans: every wire at 25, 50 or 75 % of its range, all at the minimum, and every
         corner of the power box with its upper side at 50, 75 or 100 % of the range (with several
         wires, any subset heated together: a tip between two wires needs both)."""
-        from itertools import product
-
         lo, hi, N = self.data.power_min, self.data.power_max, self.settings.horizon
         fractions = [np.full(self.data.nu, f) for f in (0.0, 0.25, 0.5, 0.75)]
         fractions += [f * np.array(corner, dtype=float) for f in (0.5, 0.75, 1.0)
@@ -497,7 +497,7 @@ class NonlinearMPC:
             if float(np.linalg.norm(end - refs[:, -1])) <= self.settings.stall_error_m:
                 return
             _, current = self._rollout_cost(state, self.U, refs)
-            self._search = {"current": current, "pending": self._candidate_plans(), "best": None, "best_cost": current}
+            self._search = {"current": current, "pending": list(self._candidates), "best": None, "best_cost": current}
             return
         if not still:
             self._search = None
