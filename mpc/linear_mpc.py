@@ -57,7 +57,7 @@ class LinearMPC:
                                f"{list(zip(data.power_min, data.power_max))}, got {operating_powers_W}")
         from sma_opt.identify.shooting import StepFailure
 
-        best = None
+        best, self._kernel = None, None
         for u in candidates:
             try:
                 x = self._steady_state(u)
@@ -88,17 +88,25 @@ class LinearMPC:
         self.u_prev = data.power_min.copy()
 
     def _steady_state(self, u_op: np.ndarray) -> np.ndarray:
-        from sma_opt.identify.fit import _LogProblem
-        from sma_opt.identify.shooting import StepKernel, integrate
+        from sma_opt.identify.shooting import integrate
 
-        problem = _LogProblem(self.model, ca.SX.sym("theta", 0), self.settings.degree)
-        kernel = StepKernel(problem, compile=self.settings.compile)
         # A steady state of the discrete model is the ODE's (every stage at x_op), whatever the step: a step
         # finer than the horizon's lets the Newton iterations follow the heating transient.
         times = np.arange(0.0, 20.0 + 1e-9, min(self.settings.interval_s, STEADY_STATE_STEP_S))
         inputs = np.tile(u_op[:, None], (1, times.size))
-        states, _, _ = integrate(kernel, inputs, times, np.zeros(0), np.asarray(self.model.initial_guess(None), float))
+        states, _, _ = integrate(self._step_kernel(), inputs, times, np.zeros(0),
+                                 np.asarray(self.model.initial_guess(None), float))
         return states[:, -1]
+
+    def _step_kernel(self):
+        """The Radau step kernel of the steady-state runs, built (and compiled) once for all levels."""
+        if self._kernel is None:
+            from sma_opt.identify.fit import _LogProblem
+            from sma_opt.identify.shooting import StepKernel
+
+            problem = _LogProblem(self.model, ca.SX.sym("theta", 0), self.settings.degree)
+            self._kernel = StepKernel(problem, compile=self.settings.compile)
+        return self._kernel
 
     def _linearisation(self, x_op: np.ndarray, u_op: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         data, d, ns = self.data, self.settings.degree, self.data.ns

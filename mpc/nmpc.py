@@ -239,7 +239,7 @@ def _rollout_function(data: OcpData, newton_iterations: int = 8) -> ca.Function:
     Each interval's collocation equations are solved by a fixed number of full Newton steps from the
     interval's start state (no convergence test: the result only seeds the real-time iteration,
     whose next steps remove what is left of the residual). Used to judge candidate plans when the
-    iteration stalls (:meth:`NonlinearMPC.iterate`).
+    iteration stalls (:meth:`NonlinearMPC._stall_search_step`).
     """
     s, ns, nu, N, d = data.settings, data.ns, data.nu, data.settings.horizon, data.settings.degree
     x_hat, U = ca.MX.sym("x_hat", ns), ca.MX.sym("U", nu, N)
