@@ -87,7 +87,9 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
     result = _or_exit(simulate, cls, params, protocol, settings=SimulationSettings(sample_rate_hz=sample_rate_hz),
                       smoothing=RateSmoothing() if smooth else None, progress=True)
     result.to_csv(out_path)
-    click.echo(f"wrote {out_path} ({len(result.time)} samples, {result.time[-1]:g} s)")
+    totals = result.solver_totals
+    click.echo(f"wrote {out_path} ({len(result.time)} samples, {result.time[-1]:g} s; CVODES: {totals['steps']} steps, "
+               f"{totals['rhs_evaluations']} rhs and {totals['jacobian_evaluations']} Jacobian evaluations)")
     if plot_path is not None:
         from sma_opt.plotting import plot_simulation
 

@@ -115,3 +115,7 @@ class BufferedFunction:
             target[:] = flat
         self._evaluate()
         return self._outputs
+
+    def stats(self) -> dict:
+        """Statistics of the last evaluation (e.g. an integrator's step counts), as ``Function.stats()`` gives."""
+        return self._buffer.stats()

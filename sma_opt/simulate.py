@@ -35,6 +35,11 @@ from sma_opt.systems import WireSystem, system_class
 LOG_COLUMNS = ("time_s", "power_W", "resistance_ohm", "force_N", "displacement_m")
 
 
+#: CVODES statistic behind each key of :attr:`SimulationResult.solver_stats`.
+_SOLVER_STAT_KEYS = {"steps": "nsteps", "rhs_evaluations": "nfevals", "jacobian_evaluations": "nlinsetups",
+                     "error_test_failures": "netfails", "newton_failures": "nncfails"}
+
+
 class SimulationError(SmaOptError, RuntimeError):
     """The integrator failed, or the inputs are unusable."""
 
@@ -87,6 +92,10 @@ class SimulationResult:
         segment), all SI; see docs/log_format.md.
     segment_labels : tuple of str
         Label of each segment.
+    solver_stats : tuple of dict
+        Per segment, CVODES' work: ``steps``, ``rhs_evaluations``, ``jacobian_evaluations``
+        (linear-solver setups, each one Jacobian), ``error_test_failures`` and
+        ``newton_failures``; :attr:`solver_totals` sums them.
     """
 
     system: str
@@ -94,6 +103,7 @@ class SimulationResult:
     protocol: Protocol
     columns: dict[str, np.ndarray]
     segment_labels: tuple[str, ...] = ()
+    solver_stats: tuple[dict[str, int], ...] = ()
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -104,6 +114,11 @@ class SimulationResult:
     @property
     def time(self) -> np.ndarray:
         return self.columns["time_s"]
+
+    @property
+    def solver_totals(self) -> dict[str, int]:
+        """:attr:`solver_stats` summed over the segments."""
+        return {key: sum(stats[key] for stats in self.solver_stats) for key in _SOLVER_STAT_KEYS}
 
     def to_dataframe(self):
         """The columns as a pandas DataFrame (pandas is imported on demand)."""
@@ -239,6 +254,11 @@ class _SegmentRunner:
         values = self.outputs(states, grid, np.asarray(parameters, dtype=float))[0].copy()
         return states, values
 
+    def solver_stats(self) -> dict[str, int]:
+        """CVODES' work in the last :meth:`run`."""
+        stats = self.integrator.stats()
+        return {key: int(stats[name]) for key, name in _SOLVER_STAT_KEYS.items()}
+
 
 def _cached_build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, settings: SimulationSettings):
     if segment.power.kind == "series" or segment.level.series is not None:
@@ -296,7 +316,7 @@ def simulate(
     strains_now, stresses_now = _equilibrium(system, state, mode, 0.0, lock)
     current["strain"] = float(np.mean(strains_now))
     chunks: list[dict[str, np.ndarray]] = []
-    labels = []
+    labels, solver_stats = [], []
     offset = 0.0
     iterator = segments
     if progress:
@@ -336,6 +356,7 @@ def simulate(
             chunk = {k: v[1:] for k, v in chunk.items()}
         chunks.append(chunk)
         labels.append(segment.label)
+        solver_stats.append(runner.solver_stats())
         state = states[:, -1]
         if segment.end_transform is not None:
             state = segment.end_transform(state)
@@ -343,7 +364,7 @@ def simulate(
         offset += segment.duration_s
     columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
     ordered = _ordered_columns(system, columns)
-    return SimulationResult(system.name, system.params.name, protocol, ordered, tuple(labels))
+    return SimulationResult(system.name, system.params.name, protocol, ordered, tuple(labels), tuple(solver_stats))
 
 
 def level_end(level: LevelProfile, segment: Segment) -> float:

@@ -7,6 +7,11 @@ exact Jacobian (compiled CasADi Functions called through buffers, the fastest
 way to feed scipy), same tolerances, ``t_eval`` on the same 1 kHz grid; both
 BDF (CVODES' own method) and Radau are timed, and the faster is the baseline.
 The agreement figure is the largest difference in wire-1 strain.
+
+The details also say where our time goes: CVODES' step and evaluation counts, and
+what those rhs and Jacobian evaluations alone cost (each compiled Function timed in
+a compiled loop); the rest is CVODES itself, CasADi's callbacks into it, and the
+1 kHz output map.
 """
 
 from __future__ import annotations
@@ -40,7 +45,8 @@ def _prepared_state(system: OpposingPair) -> np.ndarray:
 
 
 def _scipy_problem(system: OpposingPair, start: np.ndarray):
-    """The locked opposing pair under alternating power, as compiled (t, x) -> rhs, jacobian, strain."""
+    """The locked opposing pair under alternating power: (t, x) -> rhs and Jacobian (compiled, buffered),
+    x -> wire-1 strain, and the symbolic (t, x) -> [rhs, Jacobian] Functions."""
     x, t = ca.SX.sym("x", 6), ca.SX.sym("t")
     stresses0 = system.stresses(ca.DM(start), "stress", 0.0, [])
     strains0 = system.strains(ca.DM(start), stresses0)
@@ -52,10 +58,22 @@ def _scipy_problem(system: OpposingPair, start: np.ndarray):
     powers = _power_expressions(t, [*profile.constant_W, *profile.amplitude_W, profile.frequency_hz, profile.delay_s],
                                 profile, 2)
     ode = system.rhs(x, stresses, powers)
-    rhs = BufferedFunction(compile_function(ca.Function("bench_rhs", [t, x], [ode])))
-    jac = BufferedFunction(compile_function(ca.Function("bench_rhs_jacobian", [t, x], [ca.densify(ca.jacobian(ode, x))])))
+    symbolic = (ca.Function("bench_rhs", [t, x], [ode]),
+                ca.Function("bench_rhs_jacobian", [t, x], [ca.densify(ca.jacobian(ode, x))]))
+    rhs, jac = (BufferedFunction(compile_function(f)) for f in symbolic)
     strain = ca.Function("bench_strain_1", [x], [system.strains(x, stresses)[0]])
-    return rhs, jac, strain
+    return rhs, jac, strain, symbolic
+
+
+def _evaluation_floor(symbolic, times: np.ndarray, states: np.ndarray, counts: dict[str, int]) -> dict[str, float]:
+    """What CVODES' rhs and Jacobian evaluations alone cost: each compiled Function timed in a compiled
+    loop over ``states`` (no Python per call), times the counts the run made."""
+    per_call = {}
+    for name, function in zip(("rhs", "jacobian"), symbolic):
+        looped = BufferedFunction(compile_function(function.map(f"{function.name()}_loop", "serial", times.size, [], [])))
+        per_call[name] = median_time(lambda: looped(times, states), 7) / times.size
+    floor = counts["rhs_evaluations"] * per_call["rhs"] + counts["jacobian_evaluations"] * per_call["jacobian"]
+    return {"rhs_call_s": per_call["rhs"], "jacobian_call_s": per_call["jacobian"], "evaluations_s": floor}
 
 
 def run(repeats: int = 5, baseline_repeats: int = 3, duration_s: float = DURATION_S) -> BenchResult:
@@ -74,8 +92,12 @@ def run(repeats: int = 5, baseline_repeats: int = 3, duration_s: float = DURATIO
     first_call_s = time.perf_counter() - build_start
     ours_s = median_time(ours, repeats, warmup=0)
 
-    rhs, jac, strain = _scipy_problem(system, start)
+    rhs, jac, strain, symbolic = _scipy_problem(system, start)
     grid = result.time
+    work = result.solver_totals
+    names = ["x_plus_1", "x_minus_1", "temperature_K_1", "x_plus_2", "x_minus_2", "temperature_K_2"]
+    every = slice(None, None, 10)  # 10 001 states along the trajectory, so every branch of the model is visited
+    floor = _evaluation_floor(symbolic, grid[every], np.array([result[n][every] for n in names]), work)
 
     def scipy_run(method: str):
         return solve_ivp(lambda t, y: rhs(t, y)[0].ravel().copy(), (0.0, duration_s), start, method=method,
@@ -113,6 +135,11 @@ def run(repeats: int = 5, baseline_repeats: int = 3, duration_s: float = DURATIO
             "atol": ATOL,
             "first_call_with_build_s": first_call_s,
             "stroke_strain_1": stroke,
+            # where our time goes: CVODES' work, and what its rhs and Jacobian calls alone cost (the rest is
+            # CVODES, CasADi's callbacks into it, and the 1 kHz output map)
+            "cvodes": work,
+            "evaluation_floor": floor,
+            "ours_beyond_evaluations_s": ours_s - floor["evaluations_s"],
             "scipy_rhs_evaluations": steps,
             "targets": {"speedup_at_least": 20.0, "ours_s_at_most": 0.05},
             "machine": machine_info(),

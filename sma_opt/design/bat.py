@@ -207,7 +207,8 @@ class BatDesignNLP:
         violation = max(0.0, float(np.max(np.concatenate([self.lbg - g, g - self.ubg, self.lbx - z, z - self.ubx]))))
         return {"z": z, "g": g, "lam_g": np.array(solution["lam_g"]).ravel(), "lam_x": np.array(solution["lam_x"]).ravel(),
                 "status": stats["return_status"], "iterations": int(stats["iter_count"]), "success": bool(stats["success"]),
-                "violation": violation, "time": time.perf_counter() - begin}
+                "violation": violation, "time": time.perf_counter() - begin,
+                "evaluation_time": sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))}
 
 
 def solve_bat(problem: BatDesignProblem | None = None, starts: int = 16, seed: int = 1) -> DesignResult:

@@ -41,6 +41,10 @@ def test_simulate_benchmark_short_run_agrees_with_scipy(tmp_path):
     assert data["name"] == "simulate" and data["details"]["duration_s"] == 4.0
     assert data["agreement"]["max_strain_diff"] < 1e-4
     assert data["details"]["samples"] == 4001
+    work, floor = data["details"]["cvodes"], data["details"]["evaluation_floor"]
+    assert work["rhs_evaluations"] >= work["steps"] > 0
+    # the rhs and Jacobian calls alone cost something, and less than the whole run that made them
+    assert 0 < floor["evaluations_s"] < data["ours_s"]
 
 
 def test_design_benchmark_same_optimum(tmp_path):

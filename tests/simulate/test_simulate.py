@@ -48,6 +48,21 @@ def test_opposing_stroke_and_fractions(opposing_run):
     assert np.all(np.diff(df.time_s) > 0)
 
 
+def test_solver_statistics_per_segment(opposing_run, opposing_params):
+    stats = opposing_run.solver_stats
+    assert len(stats) == len(opposing_run.segment_labels) == 6  # pre-treatment and pre-strain are two segments each
+    for segment in stats:
+        # BDF: at least one Newton iteration (one rhs evaluation) per step, a Jacobian only now and then
+        assert segment["steps"] > 0 and segment["rhs_evaluations"] >= segment["steps"]
+        assert 0 < segment["jacobian_evaluations"] <= segment["steps"]
+    totals = opposing_run.solver_totals
+    assert totals["steps"] == sum(segment["steps"] for segment in stats)
+    # the same run at a 100x tighter tolerance must take more steps (the statistics are this run's, not cached)
+    tight = simulate("opposing", opposing_params, opposing_run.protocol,
+                     settings=SimulationSettings(rtol=1e-9, atol=1e-11))
+    assert tight.solver_totals["steps"] > 1.5 * totals["steps"]
+
+
 def test_single_spring_force_balance_at_every_sample():
     params = load_parameters("furst2012_single_spring")
     result = simulate("single_spring", params, preset("single_spring_triangle", params).__class__(
