@@ -35,13 +35,14 @@ FREQUENCY_HZ = 0.5
 AMPLITUDE_W = 0.35  # Table 10: 0.35 W at 0.5 Hz
 SAMPLE_RATE_HZ = 1000.0
 RTOL, ATOL = 1e-6, 1e-8
+#: The result columns holding the pair's state, in the system's state order.
+STATE_COLUMNS = ("x_plus_1", "x_minus_1", "temperature_K_1", "x_plus_2", "x_minus_2", "temperature_K_2")
 
 
 def _prepared_state(system: OpposingPair) -> np.ndarray:
     """Both wires pre-treated and pre-strained to 3.33 % (2.1.3.4), released to zero force."""
     prep = simulate(system, None, Protocol((PreTreatment(0.3), PreStrain(0.0333))))
-    names = ["x_plus_1", "x_minus_1", "temperature_K_1", "x_plus_2", "x_minus_2", "temperature_K_2"]
-    return np.array([prep[n][-1] for n in names])
+    return np.array([prep[n][-1] for n in STATE_COLUMNS])
 
 
 def _scipy_problem(system: OpposingPair, start: np.ndarray):
@@ -95,9 +96,8 @@ def run(repeats: int = 5, baseline_repeats: int = 3, duration_s: float = DURATIO
     rhs, jac, strain, symbolic = _scipy_problem(system, start)
     grid = result.time
     work = result.solver_totals
-    names = ["x_plus_1", "x_minus_1", "temperature_K_1", "x_plus_2", "x_minus_2", "temperature_K_2"]
     every = slice(None, None, 10)  # 10 001 states along the trajectory, so every branch of the model is visited
-    floor = _evaluation_floor(symbolic, grid[every], np.array([result[n][every] for n in names]), work)
+    floor = _evaluation_floor(symbolic, grid[every], np.array([result[n][every] for n in STATE_COLUMNS]), work)
 
     def scipy_run(method: str):
         return solve_ivp(lambda t, y: rhs(t, y)[0].ravel().copy(), (0.0, duration_s), start, method=method,
