@@ -292,7 +292,8 @@ def simulate(
     protocol : Protocol
         The steps to run.
     initial_state : sequence of float, optional
-        ``[x+, x-, T (K)]`` per wire; default: every wire austenite at ambient.
+        ``[x+, x-, T (K)]`` per wire (a polycrystal's sub-populations all alike), or the full state
+        (``system.n_states`` values); default: every wire austenite at ambient.
     settings : SimulationSettings, optional
         Sample rate and tolerances.
     smoothing : RateSmoothing, optional
@@ -306,9 +307,8 @@ def simulate(
     """
     system = _resolve_system(system, parameters, smoothing)
     settings = settings or SimulationSettings()
-    state = np.asarray(initial_state if initial_state is not None else system.initial_state(), dtype=float)
-    if state.shape != (system.n_states,):
-        raise ValueError(f"initial_state needs {system.n_states} values ([x+, x-, T] per wire), got {state.size}")
+    state = np.asarray(system.expand_state(initial_state) if initial_state is not None else system.initial_state(),
+                       dtype=float)
     segments = protocol.segments(system.n_wires)
 
     mode, lock = "stress", []
@@ -359,7 +359,7 @@ def simulate(
         solver_stats.append(runner.solver_stats())
         state = states[:, -1]
         if segment.end_transform is not None:
-            state = segment.end_transform(state)
+            state = segment.end_transform(state, system.state_names())
         strains_now, stresses_now = _equilibrium(system, state, mode, float(level_end(level, segment)), lock)
         offset += segment.duration_s
     columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}

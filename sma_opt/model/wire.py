@@ -168,6 +168,54 @@ class WireModel:
         stress = self.stress(strain, state[0], state[1])
         return self.rhs_at_stress(state, stress, power)
 
+    # State-vector interface (shared with the polycrystal, see sma_opt.model.law) ---------------
+    #: Names of the wire's state components.
+    state_names = STATE_NAMES
+    #: Number of state components.
+    n_states = len(STATE_NAMES)
+
+    def temperature_of(self, state):
+        """Temperature (K) in the wire state ``[x+, x-, T]``."""
+        return state[2]
+
+    def mean_fractions(self, state) -> tuple:
+        """``(x+, x-)`` of the wire state."""
+        return state[0], state[1]
+
+    def transformation_strain_of(self, state):
+        return self.transformation_strain(state[0], state[1])
+
+    def compliance_of(self, state):
+        return self.compliance(state[0], state[1])
+
+    def strain_of(self, state, stress):
+        """Wire strain at ``stress`` (Pa), eq. 2.8."""
+        return self.strain(stress, state[0], state[1])
+
+    def resistance_of(self, state, stress):
+        """Wire resistance (ohm) at ``stress`` (Pa), eqs. 2.36-2.38."""
+        return self.resistance(state[2], state[0], state[1], stress)
+
+    def rhs(self, state, stress, power):
+        """``d state / dt`` at ``stress`` (Pa) and ``power`` (W) (same as :meth:`rhs_at_stress`)."""
+        return self.rhs_at_stress(state, stress, power)
+
+    def phase_rates_of(self, state, stress, temperature) -> list:
+        """``[dx+/dt, dx-/dt]`` (1/s) at a prescribed ``temperature`` (K)."""
+        return list(self.phase_rates(state[0], state[1], stress, temperature))
+
+    def expand_state(self, x_plus: float, x_minus: float, temperature: float) -> list[float]:
+        """The wire state ``[x+, x-, T]``."""
+        return [x_plus, x_minus, temperature]
+
+    def state_scale(self) -> list[float]:
+        """Typical magnitude of each state component (fractions 1, kelvin 100)."""
+        return [1.0, 1.0, 100.0]
+
+    def fraction_mask(self) -> list[bool]:
+        """Which state components are phase fractions."""
+        return [True, True, False]
+
     # Compiled-once CasADi Functions --------------------------------------------------------
     @cached_property
     def rates_function(self) -> ca.Function:

@@ -77,6 +77,11 @@ _SPECS = [
     ParameterSpec("stress_temperature_slope", "dsigma/dT", "Pa/K", "rise of the transformation stresses with temperature", 1e4, 5e7, "MPa/K", 1e-6),
     ParameterSpec("low_temperature", "T_L", "K", "reference temperature of sigma_AL (eq. 2.6)", 150.0, 600.0),
     ParameterSpec("hysteresis_width", "Delta_sigma", "Pa", "width of the stress-strain hysteresis, sigma_A - sigma_M (eq. 2.5)", 1e6, 2e9, "MPa", 1e-6),
+    # Polycrystal (sma_opt.model.polycrystal): sub-populations with spread transformation stresses
+    ParameterSpec("grain_count", "n_g", "1", "sub-populations of the polycrystalline wire (whole number)", 1.0, 512.0),
+    ParameterSpec("transformation_stress_spread", "eta", "Pa", "scale of the sub-populations' transformation-stress offsets", 0.0, 1e9, "MPa", 1e-6),
+    ParameterSpec("transformation_stress_skew", "eps_g", "1", "skew of the offsets' sinh-arcsinh distribution (0: symmetric)", -5.0, 5.0),
+    ParameterSpec("transformation_stress_tail", "tau_g", "1", "tail weight of the offsets' distribution (1: normal; < 1 heavier tails)", 0.1, 10.0),
     ParameterSpec("austenite_start_temperature", "T_As", "K", "austenite start temperature (informational, Table 18)", 150.0, 600.0),
     # Thermal
     ParameterSpec("density", "rho", "kg/m^3", "density of the alloy", 1e3, 2e4),

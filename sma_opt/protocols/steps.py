@@ -92,11 +92,15 @@ class Segment:
     level: LevelProfile
     power: PowerProfile
     label: str
-    end_transform: Callable[[np.ndarray], np.ndarray] | None = field(default=None, compare=False)
+    #: Applied to the state at the segment's end: ``end_transform(state, state_names) -> state``.
+    end_transform: Callable[[np.ndarray, Sequence[str]], np.ndarray] | None = field(default=None, compare=False)
 
 
-def twin_austenite(state: np.ndarray) -> np.ndarray:
+def twin_austenite(state: np.ndarray, state_names: Sequence[str]) -> np.ndarray:
     """Turn each wire's austenite into equal parts M+ and M- (twinned martensite).
+
+    ``state_names`` are the system's (:meth:`~sma_opt.systems.WireSystem.state_names`): each
+    ``x_plus*`` is followed by its ``x_minus*``.
 
     The state the dissertation reports after stress-free cooling (2.1.2.5 step 4,
     2.1.3.4, B.4.1). The single-crystal model with the shipped parameters leaves
@@ -104,7 +108,9 @@ def twin_austenite(state: np.ndarray) -> np.ndarray:
     docs/corrections.md, open doubts), so pre-treatment applies this by default.
     """
     out = np.array(state, dtype=float)
-    for i in range(0, out.size, 3):
+    for i, name in enumerate(state_names):  # every (x+, x-) pair: each wire's, or each sub-population's
+        if not name.startswith("x_plus"):
+            continue
         x_a = 1.0 - out[i] - out[i + 1]
         out[i] += 0.5 * x_a
         out[i + 1] += 0.5 * x_a

@@ -43,7 +43,7 @@ import casadi as ca
 
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.model.special import soft_floor
-from sma_opt.model.wire import STATE_NAMES, WireModel
+from sma_opt.model.law import WireLaw, wire_law
 from sma_opt.parameters import ParameterSet
 
 MODES = ("stress", "strain", "coupled")
@@ -86,12 +86,18 @@ class WireSystem(ABC):
     slack_in_coupled = False
 
     @cached_property
-    def wire(self) -> WireModel:
-        return WireModel(self.params, self.smoothing)
+    def wire(self) -> WireLaw:
+        """The wire law of every wire (single crystal or polycrystal, as the parameter set says)."""
+        return wire_law(self.params, self.smoothing)
+
+    @property
+    def wire_states(self) -> int:
+        """State components per wire (3 for the single crystal, ``2 n + 1`` for ``n`` sub-populations)."""
+        return self.wire.n_states
 
     @property
     def n_states(self) -> int:
-        return 3 * self.n_wires
+        return self.wire_states * self.n_wires
 
     @property
     def cross_section(self) -> float:
@@ -110,21 +116,22 @@ class WireSystem(ABC):
 
     def state_names(self) -> list[str]:
         """Names of the state components, with per-wire suffixes when ``n_wires > 1``."""
-        return [f"{name}{self.suffix(i)}" for i in range(self.n_wires) for name in STATE_NAMES]
+        return [f"{name}{self.suffix(i)}" for i in range(self.n_wires) for name in self.wire.state_names]
 
     def suffix(self, wire: int) -> str:
         """Column suffix of wire ``wire`` (0-based): ``''`` for one wire, else ``_1``, ``_2``, ..."""
         return "" if self.n_wires == 1 else f"_{wire + 1}"
 
     def split(self, state) -> list:
-        """The per-wire 3-vectors of a system state."""
-        return [state[3 * i : 3 * i + 3] for i in range(self.n_wires)]
+        """The per-wire state vectors of a system state."""
+        m = self.wire_states
+        return [state[m * i : m * i + m] for i in range(self.n_wires)]
 
     # Equilibrium -----------------------------------------------------------------------
     def _offsets_and_compliances(self, state):
         wires = self.split(state)
-        offsets = [self.wire.transformation_strain(w[0], w[1]) for w in wires]
-        compliances = [self.wire.compliance(w[0], w[1]) for w in wires]
+        offsets = [self.wire.transformation_strain_of(w) for w in wires]
+        compliances = [self.wire.compliance_of(w) for w in wires]
         return offsets, compliances
 
     def stresses(self, state, mode: str, level, lock) -> list:
@@ -145,7 +152,7 @@ class WireSystem(ABC):
 
     def strains(self, state, stresses) -> list:
         """Wire strains from the stresses, eq. 2.8."""
-        return [self.wire.strain(s, w[0], w[1]) for s, w in zip(stresses, self.split(state))]
+        return [self.wire.strain_of(w, s) for s, w in zip(stresses, self.split(state))]
 
     @abstractmethod
     def coupled_strains(self, offsets, compliances, lock) -> list:
@@ -162,7 +169,7 @@ class WireSystem(ABC):
     # Dynamics ----------------------------------------------------------------------------
     def rhs(self, state, stresses, powers):
         """``d state / dt`` given the wire stresses (Pa) and powers (W)."""
-        return ca.vertcat(*[self.wire.rhs_at_stress(w, s, p) for w, s, p in zip(self.split(state), stresses, powers)])
+        return ca.vertcat(*[self.wire.rhs(w, s, p) for w, s, p in zip(self.split(state), stresses, powers)])
 
     def outputs(self, state, stresses, mode: str = "coupled", lock=()) -> dict[str, object]:
         """Named outputs (SI) as CasADi expressions: per wire strain, stress, force, resistance; displacement.
@@ -176,7 +183,9 @@ class WireSystem(ABC):
             out[f"strain{s}"] = eps
             out[f"stress_Pa{s}"] = sigma
             out[f"force_N{s}"] = self.strands * sigma * self.cross_section
-            out[f"resistance_ohm{s}"] = self.wire.resistance(w[2], w[0], w[1], sigma)
+            out[f"resistance_ohm{s}"] = self.wire.resistance_of(w, sigma)
+            if "x_plus" not in self.wire.state_names:  # polycrystal: the mean fractions beside the grains' states
+                out[f"x_plus{s}"], out[f"x_minus{s}"] = self.wire.mean_fractions(w)
         out["displacement_m"] = self.displacement(strains, stresses)
         out.update(self.extra_outputs(state, mode, lock))
         return out
@@ -195,4 +204,25 @@ class WireSystem(ABC):
             raise ValueError(f"initial x_plus + x_minus must be at most 1, got {x_plus + x_minus}")
         if not temp > 0:
             raise ValueError(f"initial temperature must be positive (K), got {temp}")
-        return [x_plus, x_minus, temp] * self.n_wires
+        return self.wire.expand_state(x_plus, x_minus, temp) * self.n_wires
+
+    def expand_state(self, compact) -> list[float]:
+        """A full system state from ``[x+, x-, T]`` per wire (every sub-population of a wire alike).
+
+        A state that already has :attr:`n_states` values is returned as it is.
+        """
+        values = [float(v) for v in compact]
+        if len(values) == self.n_states:
+            return values
+        if len(values) != 3 * self.n_wires:
+            raise ValueError(f"a {self.name} state needs {self.n_states} values, or [x+, x-, T] per wire "
+                             f"({3 * self.n_wires}), got {len(values)}")
+        return [v for i in range(self.n_wires) for v in self.wire.expand_state(*values[3 * i: 3 * i + 3])]
+
+    def compact_state(self, state) -> list[float]:
+        """``[x+, x-, T]`` per wire of a full state (the sub-populations' mean fractions)."""
+        out: list[float] = []
+        for w in self.split(state):
+            x_plus, x_minus = self.wire.mean_fractions(w)
+            out += [float(x_plus), float(x_minus), float(self.wire.temperature_of(w))]
+        return out

@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from sma_opt.model.rates import RateSmoothing
-from sma_opt.model.wire import WireModel
+from sma_opt.model.law import WireLaw, wire_law
 from sma_opt.parameters import ParameterSet
 from sma_opt.thermal.grid import GridError, HalfWireGrid
 
@@ -70,9 +70,10 @@ class ClampedWire:
             raise GridError(f"parameter set '{self.params.name}' has no thermal_conductivity (W/(m K))")
 
     @cached_property
-    def wire(self) -> WireModel:
-        return WireModel(self.params.with_values(source="clamped-wire grid length", wire_length=self.grid.length_m),
-                         self.smoothing)
+    def wire(self) -> WireLaw:
+        """The wire law of every cell (single crystal or polycrystal, as the parameter set says)."""
+        return wire_law(self.params.with_values(source="clamped-wire grid length", wire_length=self.grid.length_m),
+                        self.smoothing)
 
     @property
     def cells(self) -> int:
@@ -80,36 +81,36 @@ class ClampedWire:
 
     @property
     def n_states(self) -> int:
-        return 3 * self.cells
+        return self.wire.n_states * self.cells
 
     def split(self, state) -> list:
-        """Per-cell ``[x+, x-, T]``, clamp first."""
-        return [state[3 * i: 3 * i + 3] for i in range(self.cells)]
+        """Per-cell wire states (``[x+, x-, T]`` for the single crystal), clamp first."""
+        m = self.wire.n_states
+        return [state[m * i: m * i + m] for i in range(self.cells)]
 
     def uniform_state(self, x_plus: float, x_minus: float, temperature: float) -> np.ndarray:
-        return np.tile([x_plus, x_minus, temperature], self.cells)
+        return np.tile(self.wire.expand_state(x_plus, x_minus, temperature), self.cells)
 
     # Mechanics ---------------------------------------------------------------------------
     def stress_at_strain(self, state, mean_strain):
         """Uniform stress (Pa) that gives the mean strain ``mean_strain``."""
         w = self.grid.weights
         cells = self.split(state)
-        offset = sum(float(wi) * self.wire.transformation_strain(c[0], c[1]) for wi, c in zip(w, cells))
-        compliance = sum(float(wi) * self.wire.compliance(c[0], c[1]) for wi, c in zip(w, cells))
+        offset = sum(float(wi) * self.wire.transformation_strain_of(c) for wi, c in zip(w, cells))
+        compliance = sum(float(wi) * self.wire.compliance_of(c) for wi, c in zip(w, cells))
         return (mean_strain - offset) / compliance
 
     def mean_strain(self, state, stress):
         """Strain of the whole wire, the length-weighted mean of the cells' strains."""
-        return sum(float(wi) * self.wire.strain(stress, c[0], c[1]) for wi, c in zip(self.grid.weights, self.split(state)))
+        return sum(float(wi) * self.wire.strain_of(c, stress) for wi, c in zip(self.grid.weights, self.split(state)))
 
     def resistance(self, state, stress):
         """Resistance of the whole wire (ohm), eq. 18 by the cells."""
-        return sum(float(wi) * self.wire.resistance(c[2], c[0], c[1], stress)
-                   for wi, c in zip(self.grid.weights, self.split(state)))
+        return sum(float(wi) * self.wire.resistance_of(c, stress) for wi, c in zip(self.grid.weights, self.split(state)))
 
     def austenite_fraction(self, state):
         """Length-weighted austenite fraction of the whole wire."""
-        return sum(float(wi) * (1.0 - c[0] - c[1]) for wi, c in zip(self.grid.weights, self.split(state)))
+        return sum(float(wi) * (1.0 - sum(self.wire.mean_fractions(c))) for wi, c in zip(self.grid.weights, self.split(state)))
 
     # Heat ----------------------------------------------------------------------------------
     def rhs(self, state, stress, power_per_length):
@@ -119,7 +120,7 @@ class ClampedWire:
         area = math.pi * p["wire_radius"] ** 2
         heat_capacity = p["density"] * p["specific_heat"]  # J/(m^3 K)
         cells = self.split(state)
-        temperatures = [c[2] for c in cells]
+        temperatures = [self.wire.temperature_of(c) for c in cells]
         # heat flow (W) through each face, in +x direction: the clamp face, interior faces, the centre
         if self.end == "adiabatic":
             clamp_flow = 0.0
@@ -136,9 +137,9 @@ class ClampedWire:
         rates = []
         whole_wire_power = power_per_length * self.grid.length_m  # the lumped rate takes the whole wire's power
         for i, cell in enumerate(cells):
-            local = self.wire.rhs_at_stress(cell, stress, whole_wire_power)
+            local = self.wire.rhs(cell, stress, whole_wire_power)  # the temperature is the cell's last state
             conduction = (flows[i] - flows[i + 1]) / (heat_capacity * area * widths[i])
-            rates.append(ca.vertcat(local[0], local[1], local[2] + conduction))
+            rates.append(ca.vertcat(local[:-1], local[-1] + conduction))
         return ca.vertcat(*rates)
 
     def ode(self, mode: str = "stress") -> ca.Function:
@@ -162,9 +163,15 @@ class ClampedWire:
         return np.array(integrator(x0=x0)["xf"]).ravel()
 
 
-def boundary_layer_length(grid: HalfWireGrid, state: np.ndarray, threshold: float = 0.5) -> float:
-    """Distance (m) from the clamp to where the austenite fraction first reaches ``threshold`` (linear between cells)."""
-    austenite = 1.0 - state[0::3] - state[1::3]
+def boundary_layer_length(grid: HalfWireGrid, state: np.ndarray, threshold: float = 0.5,
+                          wire: WireLaw | None = None) -> float:
+    """Distance (m) from the clamp to where the austenite fraction first reaches ``threshold`` (linear between cells).
+
+    ``wire``: the cells' wire law (default: the single crystal, three states per cell).
+    """
+    m = 3 if wire is None else wire.n_states
+    cells = np.asarray(state, dtype=float).reshape(-1, m)
+    austenite = np.array([1.0 - sum(wire.mean_fractions(c)) if wire is not None else 1.0 - c[0] - c[1] for c in cells])
     centres = grid.centres
     above = np.nonzero(austenite >= threshold)[0]
     if above.size == 0:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
-from sma_opt.model.wire import STATE_NAMES
 from sma_opt.systems.base import slack
 from sma_opt.systems.single import SingleWire
 from sma_opt.thermal.clamped import ClampedWire
@@ -53,7 +52,7 @@ class ClampedSingleWire(SingleWire):
         return self.model.n_states
 
     def state_names(self) -> list[str]:
-        return [f"{name}_cell{k + 1:02d}" for k in range(self.model.cells) for name in STATE_NAMES]
+        return [f"{name}_cell{k + 1:02d}" for k in range(self.model.cells) for name in self.model.wire.state_names]
 
     def stresses(self, state, mode: str, level, lock) -> list:
         if mode == "stress":
