@@ -1,106 +1,193 @@
 """Fit the constant-stress Flexinol data (shared/data/flexinol_constant_stress): regenerates reports/identify/flexinol/.
 
 The three thermal cycles at 50, 100 and 150 MPa are fitted together with the ``constant_stress``
-model, starting from ``furst2012_tensile_100um`` with the transformation line, its slope, the
-hysteresis width and eps_T estimated from the logs' mid-stroke temperatures
-(:mod:`sma_opt.identify.initial`); then Ipopt fits the
-transformation-stress line, its slope, the hysteresis width, the transformation strain and the
-activation volume (the front width: the polycrystal transforms over tens of kelvin, the single
-crystal over one). Every 4th sample is used (quasi-static data, 0.9 K apart).
+model of a polycrystalline wire (:mod:`sma_opt.model.polycrystal`): the transformation-stress
+line (sigma_AL at T_L = 343.15 K, the middle of the data's transformations, and its slope), the
+hysteresis width, eps_T, the activation volume and the sub-populations' spread, skew and tail.
 
-How to check the fitted set on a stress level it has not seen: ``sma-opt predict`` on a fourth
-test (e.g. 200 MPa, same rig and ramp) and compare the RMS strain residual with the fit's; the
-report does the leave-one-out version of that with the three levels available.
+Deterministic pipeline (no random draws):
 
-Run: ``python problems/flexinol_fit.py`` (a few minutes).
+1. start values: the transformation line, its slope, the width and eps_T from the logs'
+   mid-stroke temperatures (:mod:`sma_opt.identify.initial`), the distribution from
+   :data:`DISTRIBUTION_START`;
+2. continuation in the sub-population count, :data:`COUNTS`: each fit starts from the last;
+3. the single crystal fitted the same way, for comparison;
+4. leave one stress level out: steps 1-2 on two levels, the third predicted;
+5. every RMS also by scipy's adaptive Radau (:mod:`sma_opt.identify.reference`), so the fit's
+   discretisation error is stated, not assumed.
+
+``--reduced`` runs the same pipeline at :data:`REDUCED` (every 8th sample, 8 sub-populations) and
+prints its constants: ``tests/identify/test_flexinol_report.py`` compares them with the
+``reduced`` entry committed in fit.json.
+
+Run: ``python problems/flexinol_fit.py`` (about 15 minutes on two cores).
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
 
 from sma_opt.atomic import write_json_atomic, write_text_atomic
-from sma_opt.identify.fit import FitError, FitSettings, fit, predict
+from sma_opt.identify.fit import FitSettings, fit, predict
+from sma_opt.identify.initial import estimate_constant_stress
 from sma_opt.identify.logs import read_flexinol_constant_stress
-from sma_opt.identify.report import plot_signals
-from sma_opt.parameters import load_parameters
+from sma_opt.identify.reference import constant_stress_strain
+from sma_opt.parameters import SPECS, ParameterSet, load_parameters
 
 DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in Path(__file__).resolve().parents
              if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), Path("shared/data/flexinol_constant_stress"))
 REPORT_DIR = Path(__file__).resolve().parents[1] / "reports" / "identify" / "flexinol"
 STRESSES = (50, 100, 150)
-NAMES = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",
-         "activation_volume"]
-EVERY = 4
-#: Wider than the default start/4..4 x start: with T_L fixed at 311 K, Flexinol HT's austenite start
-#: near 360 K puts sigma_AL below zero; the polycrystal needs a much smaller activation volume.
-BOUNDS = {"transformation_stress_low": (-400e6, 400e6), "activation_volume": (1e-26, 1e-21),
-          "hysteresis_width": (10e6, 600e6), "stress_temperature_slope": (1e5, 2e7), "transformation_strain": (0.01, 0.08)}
+BASE = "furst2012_tensile_100um"
+#: T_L (K) inside the data's transformation range, so that sigma_AL is a transformation stress the
+#: wire reaches (with the base set's 311 K it is negative) and nearly uncorrelated with the slope.
+REFERENCE_TEMPERATURE = 343.15
+SINGLE_CRYSTAL = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",
+                  "activation_volume"]
+DISTRIBUTION = ["transformation_stress_spread", "transformation_stress_skew", "transformation_stress_tail"]
+NAMES = SINGLE_CRYSTAL + DISTRIBUTION
+DISTRIBUTION_START = {"transformation_stress_spread": 30e6, "transformation_stress_skew": 0.0,
+                      "transformation_stress_tail": 0.5}
+BOUNDS = {"transformation_stress_low": (-400e6, 600e6), "stress_temperature_slope": (1e6, 2e7),
+          "hysteresis_width": (20e6, 900e6), "transformation_strain": (0.02, 0.08), "activation_volume": (1e-26, 1e-20),
+          "transformation_stress_spread": (1e5, 5e8), "transformation_stress_skew": (-3.0, 3.0),
+          "transformation_stress_tail": (0.12, 3.0)}
+#: Sample decimation and sub-population counts of the continuation (the last is the reported model).
+EVERY, COUNTS = 2, (8, 16, 32)
+REDUCED = {"every": 8, "counts": (8,)}
 
 
-def logs_for(stresses):
-    return [read_flexinol_constant_stress(DATA / f"filtered_data_{s}MPa.txt").every(EVERY) for s in stresses]
+def logs_for(stresses, every: int):
+    return [read_flexinol_constant_stress(DATA / f"filtered_data_{s}MPa.txt").every(every) for s in stresses]
 
 
-def main() -> int:
+def start_values(logs) -> ParameterSet:
+    base = load_parameters(BASE).with_values(source="reference temperature in the data's range",
+                                             low_temperature=REFERENCE_TEMPERATURE)
+    return estimate_constant_stress(logs, base)
+
+
+def fit_polycrystal(logs, counts):
+    """The continuation over ``counts``; returns the last fit's result."""
+    current = start_values(logs).with_values(source="distribution start", **DISTRIBUTION_START)
+    result = None
+    for count in counts:
+        result = fit(logs, "constant_stress", current.with_values(source="continuation", grain_count=count), NAMES, BOUNDS,
+                     FitSettings(max_iter=400))
+        current = result.parameters
+    return result
+
+
+def reference_rms(log, params) -> float:
+    """RMS strain of the model's ODE (scipy Radau), not of the fit's discretisation."""
+    return float(np.sqrt(np.mean((constant_stress_strain(log, params) - log["strain"]) ** 2)))
+
+
+def summary(result, logs) -> dict:
+    return {"values": result.values, "stderr": result.stderr, "warnings": result.warnings,
+            "fit_rms": {k: v["strain"] for k, v in result.rms.items()},
+            "reference_rms": {log.name: reference_rms(log, result.parameters) for log in logs},
+            "evaluations": result.iterations, "solve_time_s": result.solve_time_s}
+
+
+def reduced_run() -> dict:
+    logs = logs_for(STRESSES, REDUCED["every"])
+    result = fit_polycrystal(logs, REDUCED["counts"])
+    return {"every": REDUCED["every"], "counts": list(REDUCED["counts"]), "values": result.values,
+            "fit_rms": {k: v["strain"] for k, v in result.rms.items()}}
+
+
+def plot(logs, single, poly, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sma_opt.plotting.save import save_figure
+
+    fig, axes = plt.subplots(1, len(logs), figsize=(5 * len(logs), 4), sharey=True)
+    for ax, log in zip(axes, logs):
+        t_c = log["temperature_K"] - 273.15
+        ax.plot(t_c, 100 * log["strain"], ".", ms=2, color="0.4", label="measured")
+        ax.plot(t_c, 100 * constant_stress_strain(log, single), "-", lw=1, label="single crystal")
+        ax.plot(t_c, 100 * constant_stress_strain(log, poly), "-", lw=1.2, label=f"polycrystal ({int(poly['grain_count'])})")
+        ax.set(title=f"{log.metadata['stress_Pa'] / 1e6:.0f} MPa", xlabel="temperature (C)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("strain (%)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reduced", action="store_true", help="run the reduced pipeline only and print its constants")
+    args = parser.parse_args(argv)
+    if args.reduced:
+        print(reduced_run())
+        return 0
     REPORT_DIR.mkdir(parents=True, exist_ok=True)
-    base = load_parameters("furst2012_tensile_100um")
-    logs = logs_for(STRESSES)
-    from sma_opt.identify.initial import estimate_constant_stress
-
-    start = estimate_constant_stress(logs, base)  # from the mid-stroke temperatures at the three stresses
-    start_rms = sum(predict(log, "constant_stress", start)["rms"][log.name]["strain"] for log in logs)
-    result = fit(logs, "constant_stress", start, NAMES, BOUNDS, settings=FitSettings(max_iter=400))
-    result.parameters.save(REPORT_DIR / "flexinol_fitted.json")
-    write_json_atomic({**result.summary(), "estimated_start": {n: start[n] for n in NAMES[:4]},
-                       "estimated_start_rms_sum": start_rms}, REPORT_DIR / "fit.json")
-    plot_signals(result.signals, REPORT_DIR / "fit.png")
-
-    # Leave one stress level out: estimate and fit on two, predict the third.
+    logs = logs_for(STRESSES, EVERY)
+    poly = fit_polycrystal(logs, COUNTS)
+    single = fit(logs, "constant_stress", start_values(logs), SINGLE_CRYSTAL, BOUNDS, FitSettings(max_iter=400))
     held_out = {}
     for left in STRESSES:
-        train = logs_for([s for s in STRESSES if s != left])
-        try:
-            partial = fit(train, "constant_stress", estimate_constant_stress(train, base), NAMES, BOUNDS,
-                          settings=FitSettings(max_iter=800))
-            test = logs_for([left])[0]
-            held_out[left] = {"fit_rms": partial.rms, "predicted_rms": predict(test, "constant_stress", partial.parameters)["rms"]}
-        except FitError as exc:
-            held_out[left] = {"error": str(exc)}
-    write_json_atomic(held_out, REPORT_DIR / "leave_one_out.json")
-
-    rows = ["| constant | fitted | standard error | furst2012_tensile_100um | furst2012_opposing | furst2012_single_spring |",
-            "|---|---|---|---|---|---|"]
-    sets = [load_parameters(n) for n in ("furst2012_tensile_100um", "furst2012_opposing", "furst2012_single_spring")]
-    for name in NAMES:
-        rows.append(f"| {name} | {result.values[name]:.5g} | {result.stderr[name]:.3g} | " + " | ".join(f"{s[name]:.4g}" for s in sets) + " |")
-    lines = ["# Flexinol constant-stress data: fitted constants", "",
-             "Data: shared/data/flexinol_constant_stress (50, 100, 150 MPa thermal cycles, every 4th sample). Model: "
-             "`constant_stress` (single crystal, smoothed rates). Start: estimated from the mid-stroke temperatures, then "
-             f"Ipopt ({result.status}, {result.iterations} iterations, {result.solve_time_s:.0f} s). Regenerate with "
-             "`python problems/flexinol_fit.py`.", "", *rows, "",
-             "RMS strain residual per test: " + ", ".join(f"{k}: {v['strain']:.3g}" for k, v in result.rms.items()), "",
-             "Leave-one-out (fit two stress levels, predict the third):", ""]
-    for left, info in held_out.items():
-        if "error" in info:
-            lines.append(f"- {left} MPa held out: fit failed ({info['error']})")
-        else:
-            predicted = next(iter(info["predicted_rms"].values()))["strain"]
-            lines.append(f"- {left} MPa held out: predicted RMS strain {predicted:.3g}")
-    if result.warnings:
-        lines += ["", "Warnings:", ""] + [f"- {w}" for w in result.warnings]
-    lines += ["", "Reading the result: the fitted model places each stress level's transformations at the measured "
-              "temperatures (their shift with stress sets the slope, about 7 MPa/K against the tables' 4-6), and the "
-              "transformation strain near 3.8 %. It cannot follow the gradual tails of the polycrystal: the single "
-              "crystal's fronts are sharp, so the fit widens them with a far smaller activation volume and then trades "
-              "the hysteresis width against sigma_AL (correlation -1, width at its bound). Treat sigma_AL and the width "
-              "as one combination here; a polycrystalline (distributed) model is the fix, not tighter bounds.",
-              "", "![measured and fitted strain](fit.png)", ""]
-    write_text_atomic("\n".join(lines), REPORT_DIR / "README.md")
-    print("\n".join(lines))
+        partial = fit_polycrystal(logs_for([s for s in STRESSES if s != left], EVERY), COUNTS)
+        test = logs_for([left], EVERY)[0]
+        held_out[str(left)] = {"fit": summary(partial, []) | {"reference_rms": None},
+                               "held_out_fit_rms": predict(test, "constant_stress", partial.parameters)["rms"][test.name]["strain"],
+                               "held_out_reference_rms": reference_rms(test, partial.parameters)}
+    poly.parameters.save(REPORT_DIR / "flexinol_polycrystal.json")
+    single.parameters.save(REPORT_DIR / "flexinol_single_crystal.json")
+    numbers = {"data": "shared/data/flexinol_constant_stress", "every": EVERY, "counts": list(COUNTS),
+               "reference_temperature_K": REFERENCE_TEMPERATURE, "polycrystal": summary(poly, logs),
+               "single_crystal": summary(single, logs), "leave_one_out": held_out, "reduced": reduced_run()}
+    write_json_atomic(numbers, REPORT_DIR / "fit.json")
+    plot(logs, single.parameters, poly.parameters, REPORT_DIR / "fit.png")
+    write_text_atomic(readme(numbers), REPORT_DIR / "README.md")
+    print(readme(numbers))
     return 0
+
+
+def readme(numbers: dict) -> str:
+    """The report, every figure from ``numbers`` (the run's fit.json)."""
+    poly, single = numbers["polycrystal"], numbers["single_crystal"]
+
+    def rms_list(rms: dict) -> str:
+        return ", ".join(f"{name.split('_')[-1]} {100 * value:.3f} %" for name, value in rms.items())
+
+    rows = ["| constant | polycrystal | standard error | single crystal | unit |", "|---|---|---|---|---|"]
+    for name in NAMES:
+        spec = SPECS[name]
+        scale = spec.display_scale
+        single_value = f"{single['values'][name] * scale:.5g}" if name in single["values"] else "-"
+        rows.append(f"| {name} | {poly['values'][name] * scale:.5g} | {poly['stderr'][name] * scale:.3g} | {single_value} | "
+                    f"{spec.display_unit} |")
+    lines = ["# Flexinol constant-stress data: a polycrystalline wire fitted", "",
+             f"Data: {numbers['data']} (50, 100, 150 MPa thermal cycles, every {numbers['every']}nd sample). Model: "
+             f"`constant_stress`, polycrystal of {numbers['counts'][-1]} sub-populations (continuation over "
+             f"{', '.join(map(str, numbers['counts']))}), T_L = {numbers['reference_temperature_K']} K. Regenerate with "
+             "`python problems/flexinol_fit.py`; every number below is read from fit.json of that run.", "",
+             *rows, "",
+             "RMS strain residual per test (the fit's own Radau discretisation / the model's ODE by scipy's Radau):", "",
+             f"- polycrystal: {rms_list(poly['fit_rms'])} / {rms_list(poly['reference_rms'])}",
+             f"- single crystal: {rms_list(single['fit_rms'])} / {rms_list(single['reference_rms'])}", "",
+             "Leave one stress level out (fit the other two from their own estimate, predict this one):", ""]
+    for left, info in numbers["leave_one_out"].items():
+        lines.append(f"- {left} MPa held out: RMS {100 * info['held_out_fit_rms']:.3f} % (ODE: "
+                     f"{100 * info['held_out_reference_rms']:.3f} %)")
+    for label, block in (("polycrystal", poly), ("single crystal", single)):
+        if block["warnings"]:
+            lines += ["", f"Warnings ({label} fit):", ""] + [f"- {w}" for w in block["warnings"]]
+    lines += ["", "The single crystal's fronts are sharp, so it can only widen them with a small activation volume; the "
+              "polycrystal spreads the transformation stress over its sub-populations and follows the gradual tails. "
+              "`flexinol_polycrystal.json` loads by path like a built-in set (`load_parameters(path)`).", "",
+              "![measured, single crystal and polycrystal](fit.png)", ""]
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

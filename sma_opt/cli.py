@@ -153,9 +153,10 @@ def _read_logs(paths: tuple[str, ...], every: int):
 @click.option("--broadening", default="", help="Continuation factors on the front width, e.g. 16,4 (default none).")
 @click.option("--estimate-start", is_flag=True, help="constant_stress: start the transformation line, slope, width and "
               "eps_T from the logs' mid-stroke temperatures (needs two or more stress levels).")
-@click.option("--method", type=click.Choice(["collocation", "shooting"]), default="collocation", show_default=True,
-              help="collocation: Ipopt on states and constants (robust). shooting: compiled Radau steps with exact "
-              "sensitivities and scipy least squares (much faster for a few constants).")
+@click.option("--method", type=click.Choice(["auto", "collocation", "shooting", "grains"]), default="auto", show_default=True,
+              help="auto: grains for a polycrystal under constant stress, else collocation. collocation: Ipopt on "
+              "states and constants (robust). shooting: compiled Radau steps with exact sensitivities and scipy least "
+              "squares (much faster for a few constants). grains: each sub-population of a polycrystal stepped on its own.")
 def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening,
                 estimate_start, method) -> None:
     """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files)."""

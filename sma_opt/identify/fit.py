@@ -45,7 +45,7 @@ class FitError(SmaOptError, RuntimeError):
 
 
 #: Fit methods of :class:`FitSettings`.
-FIT_METHODS = ("collocation", "shooting")
+FIT_METHODS = ("collocation", "shooting", "grains", "auto")
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,9 @@ class FitSettings:
         slope, the hysteresis width and eps_T from the logs' mid-stroke temperatures
         (:mod:`sma_opt.identify.initial`) instead of the given start values.
     method : str
-        ``"collocation"`` (default): states at every sample and collocation point are variables,
+        ``"auto"`` (default): ``"grains"`` where the model splits into independent
+        sub-populations (a polycrystal under constant stress, :mod:`sma_opt.identify.grains`),
+        else ``"collocation"``. ``"collocation"``: states at every sample and collocation point are variables,
         Ipopt with exact second derivatives. ``"shooting"``: the same discretisation stepped by a
         Newton solve per interval, exact sensitivities, scipy's trust-region least squares
         (:mod:`sma_opt.identify.shooting`); much faster for a few constants on a stable system.
@@ -105,7 +107,7 @@ class FitSettings:
     seed: int = 0
     estimate_start: bool = False
     expand: bool = True
-    method: str = "collocation"
+    method: str = "auto"
     compile: bool = True
 
     def __post_init__(self) -> None:
@@ -339,6 +341,12 @@ def _fit_global(logs, system, start, names, bounds, settings) -> FitResult:
 def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
               bounds: dict[str, tuple[float, float]] | None, settings: FitSettings,
               original_start: ParameterSet | None = None) -> FitResult:
+    from sma_opt.identify.grains import fit_grains, separable
+
+    if settings.method == "grains" or (settings.method == "auto" and separable(system, start)):
+        if not separable(system, start):
+            raise FitError("method 'grains' needs the constant_stress model and a polycrystal (transformation_stress_spread)")
+        return fit_grains(logs, start, names, bounds, settings, original_start)
     if settings.method == "shooting":
         from sma_opt.identify.shooting import fit_shooting
 
@@ -617,6 +625,10 @@ class _ProgressCallback(ca.Callback):
 def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSettings | None = None) -> dict:
     """Run ``params`` on the log's inputs (from its initial-state guess); RMS residual per channel."""
     settings = settings or FitSettings()
+    from sma_opt.identify.grains import predict_grains, separable
+
+    if separable(system, params) and settings.method in ("auto", "grains"):
+        return predict_grains(log, params, settings)
     model = model_class(system)(params, settings.smoothing, dict(log.metadata))
     theta = ca.SX.sym("theta", 0)
     problem = _LogProblem(model, theta, settings.degree)

@@ -1,0 +1,52 @@
+"""Reference solutions by scipy's integrators, independent of the fits' Radau discretisation.
+
+A fit minimises the residuals of its own discretisation (fixed Radau IIA steps between the
+log's samples). Whether the fitted constants describe the data as the model's ODE does is a
+separate question, answered here with scipy's adaptive Radau at tight tolerances: the report of
+a fit states both RMS values, and their difference is the fit's discretisation error.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from sma_opt.identify.logs import LoggedTest
+from sma_opt.model.law import wire_law
+from sma_opt.model.rates import RateSmoothing
+from sma_opt.parameters import ParameterSet
+
+
+class ReferenceError(RuntimeError):
+    """The reference integration failed."""
+
+
+def constant_stress_strain(log: LoggedTest, params: ParameterSet, smoothing: RateSmoothing | None = RateSmoothing(),
+                           rtol: float = 1e-8, atol: float = 1e-10) -> np.ndarray:
+    """Strain of the ``constant_stress`` model (single crystal or polycrystal) on the log's temperature path.
+
+    The temperature is linear between samples (as in the fit), the stress the sidecar's
+    ``stress_Pa``, the strain referred to the hot austenite at that stress. Every wire state
+    starts as the fit model's initial guess (the log's first strain, all in M+). scipy's Radau
+    with the exact Jacobian, its step limited to the sample spacing so no temperature kink is
+    stepped over.
+    """
+    law = wire_law(params, smoothing)
+    fractions = law.n_states - 1
+    sigma = float(log.metadata["stress_Pa"])
+    x, temperature = ca.SX.sym("x", fractions), ca.SX.sym("T")
+    rates = ca.vertcat(*law.phase_rates_of(x, sigma, temperature))
+    f = ca.Function("rates", [x, temperature], [rates])
+    jac = ca.Function("rates_jacobian", [x, temperature], [ca.jacobian(rates, x)])
+    strain = ca.Function("strain", [x], [law.strain_of(x, sigma) - sigma / params["modulus_austenite"]])
+    times, path = log.time, log["temperature_K"]
+    e_a, e_m = params["modulus_austenite"], params["modulus_martensite"]
+    x_plus = (float(log["strain"][0]) - sigma * (1 / e_m - 1 / e_a)) / params["transformation_strain"]
+    x0 = np.tile([min(max(x_plus, 0.0), 1.0), 0.0], fractions // 2)
+    solution = solve_ivp(lambda t, y: np.array(f(y, np.interp(t, times, path))).ravel(), (times[0], times[-1]), x0,
+                         method="Radau", t_eval=times, jac=lambda t, y: np.array(jac(y, np.interp(t, times, path))),
+                         rtol=rtol, atol=atol, max_step=float(np.min(np.diff(times))))
+    if solution.status != 0:
+        raise ReferenceError(f"{log.path}: the reference integration failed: {solution.message}")
+    return np.array(strain.map(times.size)(solution.y)).ravel()
