@@ -9,6 +9,9 @@ import click
 
 from sma_opt.errors import SmaOptError
 
+#: Exit code of ``sma-opt fit --strict`` when the fit's verdict is poor (2 is bad input or a failed fit).
+EXIT_POOR_FIT = 3
+
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="sma-opt")
@@ -156,9 +159,16 @@ def _read_logs(paths: tuple[str, ...], every: int):
 @click.option("--method", type=click.Choice(["collocation", "shooting"]), default="collocation", show_default=True,
               help="collocation: Ipopt on states and constants (robust). shooting: compiled Radau steps with exact "
               "sensitivities and scipy least squares (much faster for a few constants).")
+@click.option("--strict", is_flag=True, help=f"Exit with code {EXIT_POOR_FIT} when the fit's verdict is poor (the files "
+              "are written first).")
 def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening,
-                estimate_start, method) -> None:
-    """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files)."""
+                estimate_start, method, strict) -> None:
+    """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files).
+
+    Prints the fitted values, the RMS residuals and the fit's verdict (good, questionable or poor,
+    with the reasons; see sma_opt.identify.verdict). Exit codes: 0 done, 2 bad input or a failed
+    fit, 3 (with --strict) a poor fit.
+    """
     from sma_opt.atomic import write_json_atomic
     from sma_opt.identify.fit import FitSettings, fit
     from sma_opt.parameters import load_parameters
@@ -183,6 +193,8 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
         click.echo(f"  rms {name}: " + ", ".join(f"{c} {v:.4g}" for c, v in channels.items()))
     for warning in result.warnings:
         click.echo(f"  warning: {warning}")
+    click.echo(f"solver: {result.status} after {result.iterations} iterations")
+    click.echo(f"verdict: {result.verdict.describe()}")
     click.echo(f"wrote {out_path}")
     if json_path:
         write_json_atomic(result.summary(), json_path)
@@ -190,6 +202,8 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
         from sma_opt.identify.report import fit_report
 
         click.echo(f"report: {fit_report(result, report_dir)}")
+    if strict and result.verdict.grade == "poor":
+        sys.exit(EXIT_POOR_FIT)
 
 
 @main.command("predict")

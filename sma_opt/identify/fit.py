@@ -32,6 +32,7 @@ import numpy as np
 from sma_opt.errors import SmaOptError
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.identify.models import FitModel, model_class
+from sma_opt.identify.verdict import Verdict, attach_verdict
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.parameters import SPECS, Parameter, ParameterSet, ParameterView
 
@@ -225,13 +226,15 @@ class FitResult:
     cost: float
     solve_time_s: float
     signals: dict[str, dict[str, np.ndarray]]
+    #: Quality verdict (:mod:`sma_opt.identify.verdict`): good / questionable / poor, with reasons.
+    verdict: Verdict | None = None
 
     def summary(self) -> dict:
-        """JSON summary: ``parameters`` (name -> value, stderr) and ``rms`` per log and channel."""
+        """JSON summary: ``parameters`` (name -> value, stderr), ``rms`` per log and channel, ``verdict``."""
         return {"parameters": {k: {"value": self.values[k], "stderr": self.stderr[k], "unit": SPECS[k].unit} for k in self.names},
                 "rms": self.rms, "correlation": {"names": self.names, "matrix": self.correlation.tolist()},
                 "warnings": self.warnings, "status": self.status, "iterations": self.iterations, "cost": self.cost,
-                "solve_time_s": self.solve_time_s}
+                "solve_time_s": self.solve_time_s, "verdict": self.verdict.to_dict() if self.verdict else None}
 
 
 def _default_bounds(name: str, start: float) -> tuple[float, float]:
@@ -442,9 +445,10 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
     stderr, correlation, warnings = _uncertainty(w, residual, g, z_param, per_log, w_opt, names, scales, settings,
                                                  np.array(lower), np.array(upper), z_opt)
     residual_value = np.array(ca.Function("residual", [w], [residual])(w_opt)).ravel()
-    return assemble_result(per_log, residual_value, logs, names, values, stderr, correlation, warnings,
-                           original_start or start, stats["return_status"], int(stats["iter_count"]),
-                           float(solution["f"]), elapsed)
+    result = assemble_result(per_log, residual_value, logs, names, values, stderr, correlation, warnings,
+                             original_start or start, stats["return_status"], int(stats["iter_count"]),
+                             float(solution["f"]), elapsed)
+    return attach_verdict(result, settings.noise, np.array(lower) * scales, np.array(upper) * scales)
 
 
 def assemble_result(blocks: list[dict], residual_value: np.ndarray, logs: list[LoggedTest], names: list[str],

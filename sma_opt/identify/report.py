@@ -41,6 +41,7 @@ def fit_report(result, directory: str | os.PathLike[str]) -> Path:
     start = result.parameters
     lines = [f"# Fit: {start.source}", "", f"Status {result.status}, {result.iterations} Ipopt iterations, "
              f"{result.solve_time_s:.1f} s, cost {result.cost:.4g}.", "",
+             f"Verdict: {result.verdict.describe() if result.verdict else 'not judged'}.", "",
              "| constant | fitted | standard error | unit | start |", "|---|---|---|---|---|"]
     for name in result.names:
         entry = start.entry(name)

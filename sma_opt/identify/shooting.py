@@ -315,6 +315,7 @@ def fit_shooting(logs: list[LoggedTest], system: str, start: ParameterSet, names
     from scipy.optimize import least_squares
 
     from sma_opt.identify.fit import FitError, assemble_result, standard_errors
+    from sma_opt.identify.verdict import attach_verdict
 
     problem = ShootingProblem(logs, system, start, names, bounds, settings)
     bar = None
@@ -365,6 +366,8 @@ def fit_shooting(logs: list[LoggedTest], system: str, start: ParameterSet, names
                                 "collocation method, which constrains it")
     result_blocks = [{"log": b.log, "channels": b.channels, "missing": b.missing, "n": b.n, "measured": b.measured,
                       "sigma": b.sigma} for b in problem.blocks]
-    return assemble_result(result_blocks, solution.fun, logs, names, values, stderr, correlation, warnings,
-                           original_start or start, solution.message, int(solution.nfev), float(solution.cost),
-                           elapsed)
+    result = assemble_result(result_blocks, solution.fun, logs, names, values, stderr, correlation, warnings,
+                             original_start or start, solution.message, int(solution.nfev), float(solution.cost),
+                             elapsed)
+    return attach_verdict(result, settings.noise, problem.lower_constants * problem.scales,
+                          problem.upper_constants * problem.scales)
