@@ -34,8 +34,9 @@ STRESSES = (50, 100, 150)
 NAMES = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",
          "activation_volume"]
 EVERY = 4
-#: Wider than the default start/4..4 x start: with T_L fixed at 311 K, Flexinol HT's austenite start
-#: near 360 K puts sigma_AL below zero; the polycrystal needs a much smaller activation volume.
+#: Wider than the default start/4..4 x start (the estimate puts T_L at 335.8 K, where sigma_A is about
+#: 44 MPa; at the shipped T_L = 311 K the same line gives -145 MPa); the polycrystal needs a much
+#: smaller activation volume.
 BOUNDS = {"transformation_stress_low": (-400e6, 400e6), "activation_volume": (1e-26, 1e-21),
           "hysteresis_width": (10e6, 600e6), "stress_temperature_slope": (1e5, 2e7), "transformation_strain": (0.01, 0.08)}
 

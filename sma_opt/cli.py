@@ -169,8 +169,11 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
     with the reasons; see sma_opt.identify.verdict). Exit codes: 0 done, 2 bad input or a failed
     fit, 3 (with --strict) a poor fit.
     """
+    import warnings
+
     from sma_opt.atomic import write_json_atomic
     from sma_opt.identify.fit import FitSettings, fit
+    from sma_opt.identify.initial import EstimateWarning
     from sma_opt.parameters import load_parameters
 
     start = _or_exit(load_parameters, params_name)
@@ -185,7 +188,9 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
         bounds[name] = (lo, hi)
     factors = tuple(float(f) for f in broadening.split(",") if f.strip())
     settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start, method=method)
-    result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EstimateWarning)  # printed below with the fit's warnings
+        result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)
     result.parameters.save(out_path)
     for name in names:
         click.echo(f"  {name:28s} {result.values[name]:.6g} +/- {result.stderr[name]:.3g}")

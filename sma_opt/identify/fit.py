@@ -23,7 +23,7 @@ weighted residuals to the constants (and initial states); the covariance is ``(J
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 
 import casadi as ca
@@ -280,12 +280,11 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
     if settings.estimate_start:
         if system != "constant_stress":
             raise FitError("estimate_start works for constant_stress logs only")
-        from sma_opt.identify.initial import estimate_constant_stress
+        from sma_opt.identify.initial import estimated_start
 
-        estimate = estimate_constant_stress(logs, start)
-        chosen = {n: estimate[n] for n in names if estimate.entry(n).source.startswith("estimated")}
-        if chosen:
-            start = start.with_values(source="estimated from the logs", **chosen)
+        start, notes = estimated_start(logs, start, names, bounds)
+        result = fit(logs, system, start, names, bounds, replace(settings, estimate_start=False))
+        return replace(result, warnings=notes + list(result.warnings))
     if settings.global_samples > 0:
         return _fit_global(logs, system, start, names, bounds, settings)
     current = start

@@ -140,6 +140,14 @@ def test_single_spring_fit_model_agrees_with_the_simulator():
 FRONT_CONSTANTS = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain"]
 
 
+def at_truth_low_temperature(result) -> dict[str, float]:
+    """The fitted values with sigma_AL taken on the fitted line at the truth's T_L (the estimate moves T_L)."""
+    values = dict(result.values)
+    shift = TRUTH["low_temperature"] - result.parameters["low_temperature"]
+    values["transformation_stress_low"] += values["stress_temperature_slope"] * shift
+    return values
+
+
 @pytest.fixture(scope="module")
 def three_stress_logs():
     return [synthetic(s, samples=81) for s in (100e6, 150e6, 200e6)]
@@ -149,7 +157,7 @@ def test_estimate_from_transformation_temperatures(three_stress_logs):
     from sma_opt.identify.initial import estimate_constant_stress
 
     start = TRUTH.with_values(**{n: TRUTH[n] * f for n, f in zip(FRONT_CONSTANTS, (1.3, 0.7, 1.3, 0.7))})
-    estimate = estimate_constant_stress(three_stress_logs, start)
+    estimate = estimate_constant_stress(three_stress_logs, start, low_temperature="keep")
     for name in FRONT_CONSTANTS:  # within the basin of the local fit (a sample is 3 K apart here)
         assert estimate[name] == pytest.approx(TRUTH[name], rel=0.15)
 
@@ -158,8 +166,9 @@ def test_noise_free_recovery_from_30_percent_off(three_stress_logs):
     start = TRUTH.with_values(**{n: TRUTH[n] * f for n, f in zip(FRONT_CONSTANTS, (1.3, 0.7, 1.3, 0.7))})
     result = fit(three_stress_logs, "constant_stress", start, FRONT_CONSTANTS,
                  settings=FitSettings(fit_initial_state=False, estimate_start=True))
+    values = at_truth_low_temperature(result)
     for name in FRONT_CONSTANTS:
-        assert result.values[name] == pytest.approx(TRUTH[name], rel=1e-4)
+        assert values[name] == pytest.approx(TRUTH[name], rel=1e-4)
 
 
 def test_noisy_recovery_of_all_front_constants_within_three_standard_errors():
@@ -168,8 +177,9 @@ def test_noisy_recovery_of_all_front_constants_within_three_standard_errors():
     start = TRUTH.with_values(**{n: TRUTH[n] * f for n, f in zip(FRONT_CONSTANTS, (0.7, 1.3, 0.7, 1.3))})
     result = fit(logs, "constant_stress", start, FRONT_CONSTANTS,
                  settings=FitSettings(fit_initial_state=False, estimate_start=True, noise={"strain": noise}))
+    values = at_truth_low_temperature(result)
     for name in FRONT_CONSTANTS:
-        assert abs(result.values[name] - TRUTH[name]) < 3 * result.stderr[name], name
+        assert abs(values[name] - TRUTH[name]) < 3 * result.stderr[name], name
 
 
 SPRING = load_parameters("furst2012_single_spring")
