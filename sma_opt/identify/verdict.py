@@ -237,7 +237,7 @@ def judge_fit(signals: dict[str, dict[str, np.ndarray]], noise: dict[str, float]
         value, lo, hi = values[name], lower[i], upper[i]
         span = hi - lo
         for bound, side in ((lo, "lower"), (hi, "upper")):
-            if span > 0 and abs(value - bound) <= BOUND_TOLERANCE * span:
+            if 0 < span < np.inf and abs(value - bound) <= BOUND_TOLERANCE * span:
                 distance = abs(value - bound) / span
                 reasons.append(Reason("at_bound", name, distance, BOUND_TOLERANCE, "questionable",
                                       f"'{name}' ended at its {side} bound {bound:.4g} (within {distance:.1e} of the "

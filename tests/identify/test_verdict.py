@@ -56,6 +56,8 @@ def test_a_constant_at_its_bound_is_questionable_and_named():
     assert "'hysteresis_width' ended at its upper bound 8e+08" in reason.message
     inside = dict(VALUES, hysteresis_width=UPPER[1] - 10 * BOUND_TOLERANCE * (UPPER[1] - LOWER[1]))
     assert judge_fit(signals(STROKE.copy()), NOISE, NAMES, inside, STDERR, np.eye(2), LOWER, UPPER).grade == "good"
+    unbounded = np.full(2, np.inf)
+    assert judge_fit(signals(STROKE.copy()), NOISE, NAMES, VALUES, STDERR, np.eye(2), -unbounded, unbounded).grade == "good"
 
 
 def test_strongly_correlated_pair_and_ill_conditioning_are_questionable():
