@@ -243,3 +243,114 @@ def read_flexinol_constant_stress(path: str | os.PathLike[str], heating_rate_K_p
                 "notes": f"pseudo-time: quasi-static ramp at {heating_rate_K_per_s:g} K/s"}
     metadata = {k: v for k, v in metadata.items() if v is not None}
     return LoggedTest(str(path), validate_columns(columns, str(path)), validate_metadata(metadata, str(path)))
+
+
+#: The fit models :func:`log_from_simulation` makes logs for, with the simulated system each needs.
+SIMULATED_SYSTEMS = {"constant_stress": "single_wire", "single_spring": "single_spring", "opposing": "opposing"}
+#: The columns a log of each fit model keeps from a simulation (inputs, measured outputs, and
+#: what a rig could also log), in the log format's names.
+_SIMULATED_COLUMNS = {
+    "constant_stress": ("time_s", "temperature_K", "strain", "power_W", "stress_Pa"),
+    "single_spring": ("time_s", "power_W", "resistance_ohm", "force_N", "displacement_m", "temperature_K"),
+    "opposing": ("time_s", "power_W_1", "power_W_2", "resistance_ohm_1", "resistance_ohm_2", "force_N_1", "force_N_2",
+                 "displacement_m", "temperature_K_1", "temperature_K_2"),
+}
+
+
+def log_from_simulation(result, model: str, start_segment: int = 0, times: np.ndarray | None = None,
+                        modulus_austenite: float | None = None, path: str | None = None) -> LoggedTest:
+    """A logged test of the fit model ``model`` from a simulation (:func:`sma_opt.simulate.simulate`).
+
+    The log starts where segment ``start_segment`` of the protocol starts: its first sample is the
+    last sample of the segment before (the state the simulator locks the system in), time reset
+    to 0. The sidecar metadata are what the fit model needs (docs/log_format.md):
+
+    ``constant_stress`` (from a ``single_wire`` run held at a constant stress)
+        ``stress_Pa`` (the held stress; it must be constant over the log to 1 ppm) and
+        ``initial_state`` ``[x+, x-]``; the ``strain`` column is referred to the hot austenite at
+        that stress, ``strain - stress / E_A``, the constant-stress model's convention (pass
+        ``modulus_austenite``, Pa); the input is the simulated ``temperature_K``.
+    ``single_spring``
+        ``stress_Pa`` (the pre-stress at locking) and ``initial_state`` ``[x+, x-, T]`` at locking.
+    ``opposing``
+        ``stress_Pa`` (the common pre-stress: both wires' stresses at locking must agree to 1 ppm)
+        and ``initial_state``, both wires' ``[x+, x-, T]``.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    model : str
+        The fit model: ``constant_stress``, ``single_spring`` or ``opposing``.
+    start_segment : int
+        Index (0-based) of the protocol segment where the log begins; for the locked systems, the
+        first coupled segment (the lock).
+    times : ndarray, optional
+        The log's sample times (s from its start); the simulated columns are interpolated
+        linearly onto them, so choose the simulation's sample rate such that they are on its grid
+        (then the values are exact). Default: the simulation's own samples.
+    modulus_austenite : float, optional
+        E_A (Pa), needed for ``constant_stress``.
+    path : str, optional
+        The log's name (default ``<system>_simulated.csv``).
+
+    Returns
+    -------
+    LoggedTest
+
+    Raises
+    ------
+    LogError
+        An unknown model, a run of another system, a segment out of range or that follows a state
+        change (pre-treatment twinning), a stress that is not held constant, unequal opposing
+        pre-stresses, or times outside the run.
+    """
+    if model not in SIMULATED_SYSTEMS:
+        raise LogError(f"log_from_simulation: model must be one of {', '.join(SIMULATED_SYSTEMS)}, got '{model}'")
+    origin = path or f"{model}_simulated.csv"
+    if result.system != SIMULATED_SYSTEMS[model]:
+        raise LogError(f"{origin}: the {model} model needs a '{SIMULATED_SYSTEMS[model]}' simulation, got '{result.system}'")
+    segment = np.asarray(result["segment"])
+    if not 0 <= start_segment <= int(segment.max()):
+        raise LogError(f"{origin}: start_segment must lie in [0, {int(segment.max())}], got {start_segment}")
+    n_wires = 2 if model == "opposing" else 1
+    if start_segment > 0 and result.protocol.segments(n_wires)[start_segment - 1].end_transform is not None:
+        raise LogError(f"{origin}: segment {start_segment - 1} ends with a state change (e.g. pre-treatment twinning), so "
+                       f"its last sample is not the state segment {start_segment} starts from; start the log later")
+    first = int(np.argmax(segment == start_segment))
+    first = max(first - 1, 0) if start_segment > 0 else 0
+    columns = {name: np.asarray(values, dtype=float)[first:] for name, values in result.columns.items()
+               if name != "segment"}
+    columns["time_s"] = columns["time_s"] - columns["time_s"][0]
+    if model == "constant_stress":
+        if modulus_austenite is None or not modulus_austenite > 0:
+            raise LogError(f"{origin}: the constant_stress model needs modulus_austenite (Pa, > 0), got {modulus_austenite!r}")
+        stress = columns["stress_Pa"]
+        if np.ptp(stress) > 1e-6 * max(abs(float(stress[0])), 1.0):
+            raise LogError(f"{origin}: the stress is not held constant from segment {start_segment} on "
+                           f"({stress.min():.6g} to {stress.max():.6g} Pa); a constant_stress log needs one stress")
+        metadata = {"stress_Pa": float(stress[0]), "initial_state": [float(columns["x_plus"][0]), float(columns["x_minus"][0])]}
+        columns["strain"] = columns["strain"] - metadata["stress_Pa"] / modulus_austenite
+    elif model == "single_spring":
+        metadata = {"stress_Pa": float(columns["stress_Pa"][0]),
+                    "initial_state": [float(columns[c][0]) for c in ("x_plus", "x_minus", "temperature_K")]}
+    else:
+        s1, s2 = float(columns["stress_Pa_1"][0]), float(columns["stress_Pa_2"][0])
+        if abs(s1 - s2) > 1e-6 * max(abs(s1), abs(s2), 1.0):
+            raise LogError(f"{origin}: the opposing model needs both wires at the same pre-stress at locking, got "
+                           f"{s1:.6g} and {s2:.6g} Pa")
+        metadata = {"stress_Pa": 0.5 * (s1 + s2),
+                    "initial_state": [float(columns[f"{c}_{i}"][0]) for i in (1, 2)
+                                      for c in ("x_plus", "x_minus", "temperature_K")]}
+    metadata = {"system": model, **metadata, "parameters": result.parameters,
+                "source": f"sma_opt.simulate (CVODES) of '{result.protocol.name}' from segment {start_segment}"}
+    columns = {name: columns[name] for name in _SIMULATED_COLUMNS[model]}
+    if times is not None:
+        times = np.asarray(times, dtype=float)
+        simulated = columns["time_s"]
+        tolerance = 1e-9 * max(simulated[-1], 1.0)
+        if times.ndim != 1 or times.size == 0 or times[0] < -tolerance or times[-1] > simulated[-1] + tolerance:
+            raise LogError(f"{origin}: times must lie within the simulated [0, {simulated[-1]:g}] s")
+        columns = {name: (times.copy() if name == "time_s" else np.interp(times, simulated, values))
+                   for name, values in columns.items()}
+    return LoggedTest(origin, validate_columns(columns, origin), validate_metadata(metadata, origin))

@@ -1,4 +1,11 @@
-"""Single-shooting fits (sma_opt.identify.shooting): exact Jacobian, same optimum as collocation, recovery."""
+"""Single-shooting fits (sma_opt.identify.shooting): exact Jacobian, same optimum as collocation, recovery.
+
+The recovery tests fit CVODES runs (:mod:`sma_opt.identify.simulated`), the fit model's own
+Radau logs only the Jacobian and same-optimum checks: the fit model reproduces the CVODES logs at
+the true constants to 3.4e-5 (single spring, 10 Hz) and 4.2e-5 (opposing pair, 10 Hz) of each
+channel's range RMS, so a noise-free recovery is good to about 1e-5 relative on well-determined
+constants; each tolerance is about 1.5x the error measured.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,7 @@ import numpy as np
 import pytest
 
 import sma_opt.identify.shooting as shooting
+from sma_opt.identify import simulated
 from sma_opt.identify.fit import FitError, FitSettings, fit
 from sma_opt.identify.shooting import ShootingProblem, StepFailure
 from sma_opt.identify.synthetic import opposing_log, single_spring_log
@@ -58,33 +66,61 @@ def test_shooting_and_collocation_reach_the_same_optimum():
     assert ours.cost == pytest.approx(other.cost, rel=1e-6)
 
 
+def test_opposing_fit_model_against_cvodes():
+    errors = simulated.discretisation_error(simulated.opposing_log(OPPOSING), "opposing", OPPOSING)
+    # measured: resistances 3.8e-5 and 3.6e-5, force 4.2e-5, displacement 2.2e-5 of their ranges
+    for channel, tolerance in {"resistance_ohm_1": 5.7e-5, "resistance_ohm_2": 5.4e-5, "force_N_2": 6.3e-5,
+                               "displacement_m": 3.3e-5}.items():
+        assert errors[channel] < tolerance, (channel, errors)
+
+
 def test_opposing_pair_noise_free_recovery_from_30_percent_off():
     start = off_by_30_percent(OPPOSING, CONSTANTS)
-    result = fit([opposing_log(OPPOSING)], "opposing", start, CONSTANTS, settings=SHOOTING)
-    for name in CONSTANTS:
-        assert result.values[name] == pytest.approx(OPPOSING[name], rel=1e-4), name
+    result = fit([simulated.opposing_log(OPPOSING)], "opposing", start, CONSTANTS, settings=SHOOTING)
+    # measured: -2.1e-5, 6e-7, -1.5e-6, 4e-7, 4.7e-5 relative
+    for name, tolerance in zip(CONSTANTS, (3.1e-5, 1e-6, 2.3e-6, 1e-6, 7e-5)):
+        assert result.values[name] == pytest.approx(OPPOSING[name], rel=tolerance), name
+    assert result.verdict.grade == "good", result.verdict.describe()
 
 
 def test_opposing_pair_noisy_recovery_within_three_standard_errors():
     # seeds 0, 1, 2 put the constants at most 2.5 standard errors from the truth
     start = off_by_30_percent(OPPOSING, CONSTANTS, first=0.7)
     settings = FitSettings(fit_initial_state=False, method="shooting", noise=OPPOSING_NOISE)
-    result = fit([opposing_log(OPPOSING, OPPOSING_NOISE, seed=0)], "opposing", start, CONSTANTS, settings=settings)
-    for name in CONSTANTS:
+    result = fit([simulated.opposing_log(OPPOSING, OPPOSING_NOISE, seed=0)], "opposing", start, CONSTANTS,
+                 settings=settings)
+    for name in CONSTANTS:  # measured: 2.5, -0.1, -0.7, -0.3, -1.4 standard errors
         assert abs(result.values[name] - OPPOSING[name]) < 3 * result.stderr[name], name
-    assert set(result.rms["opposing_synthetic"]) == set(OPPOSING_NOISE)
-    for channel, sigma in OPPOSING_NOISE.items():  # residuals at the noise level
-        assert result.rms["opposing_synthetic"][channel] == pytest.approx(sigma, rel=0.25), channel
+    assert set(result.rms["opposing_cvodes"]) == set(OPPOSING_NOISE)
+    for channel, sigma in OPPOSING_NOISE.items():  # residuals at the noise level (measured 0.96-1.02 of it)
+        assert result.rms["opposing_cvodes"][channel] == pytest.approx(sigma, rel=0.1), channel
+
+
+def test_single_spring_noisy_recovery_within_three_standard_errors():
+    # (collocation on this log, from 10 % off: Ipopt stops "Solve_Succeeded" after 533 iterations with
+    # the convection at its bound and flat outputs, a poor verdict; shooting lands on the truth)
+    start = off_by_30_percent(SPRING, CONSTANTS, first=0.7)
+    result = fit([simulated.single_spring_log(SPRING, NOISE, seed=4)], "single_spring", start, CONSTANTS,
+                 settings=FitSettings(fit_initial_state=False, method="shooting", noise=NOISE))
+    for name in CONSTANTS:  # measured: -0.6, -0.9, 0.1, 0.5, 1.8 standard errors
+        assert abs(result.values[name] - SPRING[name]) < 3 * result.stderr[name], name
+    assert result.verdict.grade == "good", result.verdict.describe()
 
 
 def test_transformation_line_recovered_with_the_others_from_30_percent_off():
     """sigma_AL and its slope with five more constants; the single-stress log cannot tell them apart well."""
     names = CONSTANTS + ["transformation_stress_low", "stress_temperature_slope"]
-    result = fit([single_spring_log(SPRING)], "single_spring", off_by_30_percent(SPRING, names), names, settings=SHOOTING)
-    for name in names:
-        assert result.values[name] == pytest.approx(SPRING[name], rel=1e-4), name
+    result = fit([simulated.single_spring_log(SPRING)], "single_spring", off_by_30_percent(SPRING, names), names,
+                 settings=SHOOTING)
+    # measured: 3.3e-3, -2e-6, 5.3e-5, 1.0e-5, 2.2e-4, 2.0e-3, 3.3e-3 relative: the discretisation
+    # error moves the fit along the poorly determined combination of h, sigma_AL and the slope
+    for name, tolerance in zip(names, (5e-3, 3e-6, 8e-5, 1.5e-5, 3.3e-4, 3e-3, 5e-3)):
+        assert result.values[name] == pytest.approx(SPRING[name], rel=tolerance), name
     assert any("'transformation_stress_low' and 'stress_temperature_slope' are strongly correlated" in w
                for w in result.warnings)
+    assert result.verdict.grade == "questionable"  # and the verdict says so
+    assert {"transformation_stress_low, stress_temperature_slope", "convection_coefficient, stress_temperature_slope"} <= {
+        r.subject for r in result.verdict.reasons if r.criterion == "correlation"}
 
 
 def test_failed_steps_raise_an_error_naming_log_and_time(monkeypatch):
@@ -117,7 +153,9 @@ def test_unknown_method_is_rejected():
 def test_fitted_initial_state_stays_physical_and_recovers():
     """With the initial state free (default) the fractions are bounded to [0, 1]; the truth is found."""
     start = off_by_30_percent(SPRING, CONSTANTS)
-    result = fit([single_spring_log(SPRING)], "single_spring", start, CONSTANTS, settings=FitSettings(method="shooting"))
-    for name in CONSTANTS:
-        assert result.values[name] == pytest.approx(SPRING[name], rel=1e-4), name
+    result = fit([simulated.single_spring_log(SPRING)], "single_spring", start, CONSTANTS,
+                 settings=FitSettings(method="shooting"))
+    # measured: 1.9e-5, -6.9e-6, 8.6e-7, -1.3e-6, -6.0e-6 relative
+    for name, tolerance in zip(CONSTANTS, (2.8e-5, 1e-5, 1.3e-6, 2e-6, 9e-6)):
+        assert result.values[name] == pytest.approx(SPRING[name], rel=tolerance), name
     assert not any("not physical" in w for w in result.warnings)
