@@ -32,7 +32,7 @@ GRADES = ("good", "questionable", "poor")
 
 #: Stroke ratio (fitted range / measured range) below which a channel's fit is *poor*: the model
 #: reproduces less than half of the stroke the data show (a flat fit measures about 0; the README's
-#: flat Flexinol fit before issue 15 measured 0.00-0.02). Above ``1 / STROKE_RATIO_POOR`` (twice the
+#: flat Flexinol fit before issue 15 measured 0.00-0.20). Above ``1 / STROKE_RATIO_POOR`` (twice the
 #: measured stroke) is poor too.
 STROKE_RATIO_POOR = 0.5
 #: Stroke ratio below which (or above whose inverse, 1.25) a fit is *questionable*: a fifth of the
