@@ -66,9 +66,7 @@ def logs_for(stresses, every: int):
 
 
 def start_values(logs) -> ParameterSet:
-    base = load_parameters(BASE).with_values(source="reference temperature in the data's range",
-                                             low_temperature=REFERENCE_TEMPERATURE)
-    return estimate_constant_stress(logs, base)
+    return estimate_constant_stress(logs, load_parameters(BASE), low_temperature=REFERENCE_TEMPERATURE)
 
 
 def fit_polycrystal(logs, counts):
