@@ -130,6 +130,7 @@ def fit_grains(logs: list[LoggedTest], start: ParameterSet, names: list[str],
     from scipy.optimize import least_squares
 
     from sma_opt.identify.fit import FitError, assemble_result, scaled_bounds, standard_errors
+    from sma_opt.identify.verdict import attach_verdict
 
     if not logs:
         raise FitError("fit needs at least one log")
@@ -162,9 +163,10 @@ def fit_grains(logs: list[LoggedTest], start: ParameterSet, names: list[str],
         raise FitError(f"the polycrystal fit did not converge: {solution.message} after {solution.nfev} evaluations")
     values = {n: float(solution.x[i] * scales[i]) for i, n in enumerate(names)}
     stderr, correlation, warnings = standard_errors(problem.jacobian(solution.x), names, scales, solution.x, lower, upper)
-    return assemble_result(_blocks(problem, solution.fun), solution.fun, logs, names, values, stderr, correlation,
-                           warnings, original_start or start, solution.message, int(solution.nfev),
-                           float(solution.cost), elapsed)
+    result = assemble_result(_blocks(problem, solution.fun), solution.fun, logs, names, values, stderr, correlation,
+                             warnings, original_start or start, solution.message, int(solution.nfev),
+                             float(solution.cost), elapsed)
+    return attach_verdict(result, settings.noise, lower * scales, upper * scales)
 
 
 def predict_grains(log: LoggedTest, params: ParameterSet, settings) -> dict:
