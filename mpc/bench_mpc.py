@@ -94,12 +94,12 @@ def timing_rows(steps: int = 400, dompc_steps: int = 60) -> list[dict]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             peer = DoMpcController(ours.data)
-        from mpc.nmpc import _preview_references
+        from mpc.nmpc import preview_references
 
         last = {"u": warm.copy()}
 
         def peer_step(state, t):
-            refs = _preview_references(lambda ahead: reference(t + ahead), reference(t), ours.settings)
+            refs = preview_references(lambda ahead: reference(t + ahead), reference(t), ours.settings)
             last["u"] = peer.control(state, refs, last["u"])
             return np.clip(last["u"], ours.data.power_min, ours.data.power_max)
 

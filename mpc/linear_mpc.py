@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import warnings
 
-import casadi as ca
 import numpy as np
 
-from mpc.nmpc import (SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, _preview_references,
-                      default_settings)
+from mpc.nmpc import (SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, default_settings,
+                      preview_references)
+from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.step import StepFailure, StepKernel, integrate
 
 
 #: Candidate operating levels, as fractions of each wire's power range.
@@ -40,8 +41,6 @@ class LinearMPC:
 
     def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
                  settings: MpcSettings | None = None, operating_powers_W=None) -> None:
-        from sma_opt.identify.models import model_class
-
         self.settings = settings or default_settings(system)
         self.model = model_class(system)(params, None, dict(metadata))
         self.data = OcpData(self.model, self.settings, power_limits_W)
@@ -55,8 +54,6 @@ class LinearMPC:
                     or np.any(candidates[0] > data.power_max):
                 raise MpcError(f"operating_powers_W must be {data.nu} powers within the limits "
                                f"{list(zip(data.power_min, data.power_max))}, got {operating_powers_W}")
-        from sma_opt.identify.shooting import StepFailure
-
         best, self._kernel = None, None
         for u in candidates:
             try:
@@ -88,8 +85,6 @@ class LinearMPC:
         self.u_prev = data.power_min.copy()
 
     def _steady_state(self, u_op: np.ndarray) -> np.ndarray:
-        from sma_opt.identify.shooting import integrate
-
         # A steady state of the discrete model is the ODE's (every stage at x_op), whatever the step: a step
         # finer than the horizon's lets the Newton iterations follow the heating transient.
         times = np.arange(0.0, 20.0 + 1e-9, min(self.settings.interval_s, STEADY_STATE_STEP_S))
@@ -101,11 +96,7 @@ class LinearMPC:
     def _step_kernel(self):
         """The Radau step kernel of the steady-state runs, built (and compiled) once for all levels."""
         if self._kernel is None:
-            from sma_opt.identify.fit import _LogProblem
-            from sma_opt.identify.shooting import StepKernel
-
-            problem = _LogProblem(self.model, ca.SX.sym("theta", 0), self.settings.degree)
-            self._kernel = StepKernel(problem, compile=self.settings.compile)
+            self._kernel = StepKernel(self.data.problem, compile=self.settings.compile)
         return self._kernel
 
     def _linearisation(self, x_op: np.ndarray, u_op: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -157,7 +148,7 @@ class LinearMPC:
         if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
             raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
         self._x0.value = state
-        self._refs.value = _preview_references(self._preview, target, self.settings)
+        self._refs.value = preview_references(self._preview, target, self.settings)
         self._u_prev.value = self.u_prev
         import cvxpy as cp
 

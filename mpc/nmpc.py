@@ -1,6 +1,6 @@
 """Nonlinear MPC of the wire systems: real-time iteration on the lifted Radau IIA model, and Ipopt for reference.
 
-The optimal control problem (one per locked system, :mod:`sma_opt.identify.models`): over ``N``
+The optimal control problem (one per locked system, :mod:`sma_opt.statespace.locked`): over ``N``
 intervals of ``h`` seconds (defaults 20 x 20 ms, a 0.4 s preview), powers held per interval,
 
     min  sum_k ||y(x_k) - r_k||^2_Wy + ||u_k - u_{k-1}||^2_Wdu + ||u_k||^2_Wu       (k = 1..N / 0..N-1)
@@ -36,6 +36,9 @@ import casadi as ca
 import numpy as np
 
 from sma_opt.errors import SmaOptError
+from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.radau import RadauProblem
+from sma_opt.statespace.step import held_rollout
 
 
 class MpcError(SmaOptError, ValueError):
@@ -98,17 +101,14 @@ def default_settings(system: str) -> MpcSettings:
     return replace(MpcSettings(), interval_s=DEFAULT_INTERVALS_S.get(system, MpcSettings.interval_s))
 
 
-def _interval_linearisation(model, degree: int) -> tuple[ca.Function, int, int]:
-    """``(z, x, u, h) -> (G, dG/dz, dG/dx, dG/du)``: one interval's Radau IIA equations and Jacobians."""
-    from sma_opt.identify.fit import _LogProblem
-
-    problem = _LogProblem(model, ca.SX.sym("theta", 0), degree)
+def _interval_linearisation(problem: RadauProblem) -> ca.Function:
+    """``(z, x, u, h) -> (G, dG/dz, dG/dx, dG/du)``: one interval's Radau IIA equations and Jacobians, powers held."""
     equations = problem.step_equations()
-    ns, nu = problem.ns, problem.nu
+    ns, nu, degree = problem.ns, problem.nu, problem.degree
     z, x, u, h = ca.SX.sym("z", ns * degree), ca.SX.sym("x", ns), ca.SX.sym("u", nu), ca.SX.sym("h")
     g = equations(z, ca.vertcat(x, u, u, h))
     jacobians = [ca.densify(ca.jacobian(g, v)) for v in (z, x, u)]
-    return ca.Function("interval", [z, x, u, h], [g, *jacobians]), ns, nu
+    return ca.Function("interval", [z, x, u, h], [g, *jacobians])
 
 
 def _state_functions(model) -> ca.Function:
@@ -128,7 +128,8 @@ class OcpData:
 
     def __init__(self, model, settings: MpcSettings, power_limits_W) -> None:
         self.model, self.settings = model, settings
-        self.interval, self.ns, self.nu = _interval_linearisation(model, settings.degree)
+        self.problem = RadauProblem(model, ca.SX.sym("theta", 0), settings.degree)
+        self.interval, self.ns, self.nu = _interval_linearisation(self.problem), self.problem.ns, self.problem.nu
         self.state_outputs = _state_functions(model)
         self.ny = self.state_outputs.size1_out(0)
         self.nw = self.state_outputs.size1_out(2)
@@ -236,24 +237,16 @@ def _qp_data_function(data: OcpData) -> ca.Function:
 def _rollout_function(data: OcpData, newton_iterations: int = 8) -> ca.Function:
     """``(x_hat, U, refs, u_prev) -> (X, Z, cost)``: the plan that holds the powers ``U``, and its cost.
 
-    Each interval's collocation equations are solved by a fixed number of full Newton steps from the
-    interval's start state (no convergence test: the result only seeds the real-time iteration,
-    whose next steps remove what is left of the residual). Used to judge candidate plans when the
-    iteration stalls (:meth:`NonlinearMPC._stall_search_step`).
+    The states come from the shared layer's symbolic rollout
+    (:func:`sma_opt.statespace.step.held_rollout`: a fixed number of full Newton steps per interval,
+    no convergence test; the result only seeds the real-time iteration, whose next steps remove
+    what is left of the residual). Used to judge candidate plans when the iteration stalls
+    (:meth:`NonlinearMPC._stall_search_step`).
     """
-    s, ns, nu, N, d = data.settings, data.ns, data.nu, data.settings.horizon, data.settings.degree
+    s, ns, nu, N = data.settings, data.ns, data.nu, data.settings.horizon
     x_hat, U = ca.MX.sym("x_hat", ns), ca.MX.sym("U", nu, N)
     refs, u_prev = ca.MX.sym("refs", data.ny, N), ca.MX.sym("u_prev", nu)
-    x, states, stages = x_hat, [x_hat], []
-    for k in range(N):
-        z = ca.repmat(x, d, 1)
-        for _ in range(newton_iterations):  # full Newton: simplified Newton diverges on hot 100 ms intervals
-            G, Gz, _, _ = data.interval(z, x, U[:, k], s.interval_s)
-            z = z - ca.solve(Gz, G, "qr")
-        x = z[ns * (d - 1):]
-        states.append(x)
-        stages.append(z)
-    X, Z = ca.horzcat(*states), ca.horzcat(*stages)
+    X, Z = held_rollout(data.problem, N, s.interval_s, newton_iterations)(x_hat, U, ca.DM.zeros(0))
     return ca.Function("nmpc_rollout", [x_hat, U, refs, u_prev], [X, Z, data.cost(X, U, refs, u_prev)],
                        ["x_hat", "U", "refs", "u_prev"], ["X", "Z", "cost"])
 
@@ -337,7 +330,7 @@ QP_SOLVERS = ("daqp", "osqp", "qrqp")
 STALL_CHECK_EVERY, STALL_STEP_W = 10, 1e-3
 
 
-def _preview_references(preview, target, settings: MpcSettings) -> np.ndarray:
+def preview_references(preview, target, settings: MpcSettings) -> np.ndarray:
     """Set points at the ends of the horizon's intervals (``ny x N``): from ``preview(ahead)``, else ``target`` held."""
     h, N = settings.interval_s, settings.horizon
     if preview is None:
@@ -366,8 +359,6 @@ class NonlinearMPC:
 
     def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
                  settings: MpcSettings | None = None) -> None:
-        from sma_opt.identify.models import model_class
-
         self.settings = settings or default_settings(system)
         self.model = model_class(system)(params, None, dict(metadata))
         self.data = OcpData(self.model, self.settings, power_limits_W)
@@ -419,7 +410,7 @@ class NonlinearMPC:
         self._preview = reference_ahead
 
     def _references(self, target) -> np.ndarray:
-        return _preview_references(self._preview, target, self.settings)
+        return preview_references(self._preview, target, self.settings)
 
     def control(self, state: np.ndarray, target) -> np.ndarray:
         """One real-time iteration from ``state``; the powers (W) to apply now (remembered as the last applied)."""

@@ -29,10 +29,11 @@ from scipy.optimize import least_squares
 
 from sma_opt.bench import BenchResult, machine_info, median_time
 from sma_opt.codegen import BufferedFunction, compile_function
-from sma_opt.identify.fit import FitSettings, fit, scaled_bounds
-from sma_opt.identify.models import SingleSpringModel
+from sma_opt.identify.fit import FitSettings, fit
+from sma_opt.identify.result import scaled_bounds
 from sma_opt.identify.synthetic import single_spring_log
 from sma_opt.parameters import ParameterView, load_parameters
+from sma_opt.statespace.locked import SingleSpringModel
 
 PARAMETER_SET = "furst2012_single_spring"
 NAMES = ["convection_coefficient", "transformation_strain", "resistivity_austenite", "resistivity_martensite",

@@ -1,16 +1,16 @@
 """Fit model constants to logged tests: direct collocation (Radau IIA) with Ipopt, Gauss-Newton uncertainty.
 
 For every log, the states at its samples and at the collocation points of each sample interval
-are decision variables; the collocation equations of the model (``sma_opt.identify.models``)
-with the log's inputs (linear between samples) are equality constraints; the objective is half
+are decision variables; the collocation equations of the locked model
+(:mod:`sma_opt.statespace.locked`, :class:`~sma_opt.statespace.radau.RadauProblem`) with the log's inputs (linear between samples) are equality constraints; the objective is half
 the sum of squared output residuals, each divided by the channel's noise level
 (:attr:`FitSettings.noise`). The constants to fit enter as scaled variables ``z = theta /
 theta_start`` (order one); the initial states are fitted too unless fixed. Exact first and second
 derivatives come from CasADi; Ipopt solves.
 
-The same discretisation, stepped interval by interval (a Radau IIA integrator whose Newton
-solve is checked, see :func:`forward`), initialises the fit, predicts logs and makes synthetic
-data, so a noise-free synthetic log is reproduced exactly at the true constants.
+The same discretisation, stepped interval by interval by the shared step kernel
+(:mod:`sma_opt.statespace.step`, see :func:`forward`), initialises the fit, predicts logs and makes
+synthetic data, so a noise-free synthetic log is reproduced exactly at the true constants.
 
 ``FitSettings(method="shooting")`` minimises the same cost by single shooting instead
 (:mod:`sma_opt.identify.shooting`).
@@ -24,24 +24,29 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 
 import casadi as ca
 import numpy as np
 
-from sma_opt.errors import SmaOptError
 from sma_opt.identify.logs import LoggedTest
-from sma_opt.identify.models import FitModel, model_class
+from sma_opt.identify.result import FitError, FitResult, assemble_result, default_bounds, scaled_bounds, standard_errors
 from sma_opt.model.rates import RateSmoothing
-from sma_opt.parameters import SPECS, Parameter, ParameterSet, ParameterView
+from sma_opt.parameters import ParameterSet, ParameterView
+from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.radau import RadauProblem
+from sma_opt.statespace.step import StepFailure, StepKernel, integrate
 
 #: Default noise levels (standard deviations) of the channels, SI (issue: resistance 0.05 ohm,
 #: displacement 1 um, force 1 mN; strain of an extensometer 1e-4).
 DEFAULT_NOISE = {"strain": 1e-4, "resistance_ohm": 0.05, "displacement_m": 1e-6, "force_N": 1e-3}
 
 
-class FitError(SmaOptError, RuntimeError):
-    """The fit or a forward simulation failed."""
+#: Newton tolerance of :func:`forward` (relative to the state scales; the step kernel's default is
+#: 1e-10): a start trajectory then meets the collocation constraints to about 1e-12, as CasADi's newton
+#: rootfinder left it before. Ipopt's path on a hard fit depends on its start at rounding level (the
+#: five-constant noisy single-spring fit of tests/identify/test_fit.py: 114 to 241 iterations for
+#: starts 1e-14 to 1e-12 apart, over 1000 for some), so this value was also checked on that test.
+FORWARD_TOLERANCE = 1e-12
 
 
 #: Fit methods of :class:`FitSettings`.
@@ -117,150 +122,24 @@ class FitSettings:
             raise FitError(f"FitSettings.max_iter must be at least 1, got {self.max_iter}")
 
 
-def _collocation(degree: int):
-    tau = [0.0] + list(ca.collocation_points(degree, "radau"))
-    c = np.zeros((degree + 1, degree + 1))
-    for j in range(degree + 1):
-        poly = np.poly1d([1.0])
-        for r in range(degree + 1):
-            if r != j:
-                poly *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
-        derivative = np.polyder(poly)
-        for r in range(degree + 1):
-            c[j, r] = derivative(tau[r])
-    return np.array(tau), c
-
-
-class _LogProblem:
-    """Symbolic pieces of one log: interval residual and output Functions."""
-
-    def __init__(self, model: FitModel, theta: ca.SX, degree: int):
-        self.model, self.theta = model, theta
-        ns, nu = len(model.state_names), len(model.input_columns)
-        self.ns, self.nu = ns, nu
-        tau, c = _collocation(degree)
-        self.tau = tau
-        x_start, x_end = ca.SX.sym("x_start", ns), ca.SX.sym("x_end", ns)
-        x_inner = ca.SX.sym("x_inner", ns, degree - 1)
-        u0, u1, h = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu), ca.SX.sym("h")
-        columns = [x_start] + [x_inner[:, i] for i in range(degree - 1)] + [x_end]
-        residuals = []
-        for r in range(1, degree + 1):
-            slope = sum(c[j, r] * columns[j] for j in range(degree + 1))
-            u = u0 + tau[r] * (u1 - u0)
-            residuals.append(slope - h * model.rhs(columns[r], u))
-        self.interval = ca.Function("interval", [x_start, x_inner, x_end, u0, u1, h, theta], [ca.vertcat(*residuals)])
-        x, u = ca.SX.sym("x", ns), ca.SX.sym("u", nu)
-        outputs = model.outputs(x, u)
-        self.channels = [name for name in model.output_columns]
-        self.output = ca.Function("outputs", [x, u, theta], [ca.vertcat(*[outputs[n] for n in self.channels])])
-        self.degree = degree
-
-    def step_equations(self) -> ca.Function:
-        """The collocation equations of one interval as ``g(z, p) = 0`` for a rootfinder.
-
-        ``z`` stacks the interior stages and the end state (``ns * degree``); ``p`` stacks the start
-        state, the inputs at both ends, the step (s) and the constants.
-        """
-        ns, d = self.ns, self.degree
-        z = ca.SX.sym("z", ns * d)
-        x_start, u0, u1, h = ca.SX.sym("xs", ns), ca.SX.sym("u0", self.nu), ca.SX.sym("u1", self.nu), ca.SX.sym("h")
-        inner = ca.reshape(z[: ns * (d - 1)], ns, d - 1)
-        end = z[ns * (d - 1):]
-        residual = self.interval(x_start, inner, end, u0, u1, h, self.theta)
-        return ca.Function("radau_equations", [z, ca.vertcat(x_start, u0, u1, h, self.theta)], [residual])
-
-
-def _inputs(model: FitModel, log: LoggedTest) -> np.ndarray:
-    missing = [c for c in model.input_columns if not log.has(c)]
-    if missing:
-        raise FitError(f"{log.path}: the {model.name} model needs input column(s) {', '.join(missing)}")
-    return np.vstack([log[c] for c in model.input_columns])
-
-
-def forward(problem: _LogProblem, log: LoggedTest, theta_values: np.ndarray, x0: np.ndarray,
+def forward(problem: RadauProblem, log: LoggedTest, theta_values: np.ndarray, x0: np.ndarray,
             with_interior: bool = False):
     """States at the log's samples from the Radau IIA discretisation, interval by interval.
 
     With ``with_interior=True`` also returns the states at the interior collocation points,
     ``(ns * (degree - 1), n - 1)``, the layout of the fit's variables.
 
-    Each interval's collocation equations are solved by Newton's method (CasADi ``newton``
-    rootfinder) from the previous state; a failure raises FitError naming the interval.
+    Each interval is one step of the shared kernel (:func:`sma_opt.statespace.step.integrate`,
+    evaluated by CasADi's virtual machine: nothing to compile for a prediction); a failure raises
+    FitError naming the log and the interval.
     """
-    model = problem.model
-    ns, d = problem.ns, problem.degree
-    solver = ca.rootfinder("radau_step", "newton", problem.step_equations(),
-                           {"abstol": 1e-13, "max_iter": 60, "error_on_fail": True})
-    inputs, times = _inputs(model, log), log.time
-    states = np.empty((ns, times.size))
-    interior = np.empty((ns * (d - 1), max(times.size - 1, 0)))
-    states[:, 0] = x0
-    guess = np.tile(x0, d)
-    for k in range(times.size - 1):
-        args = np.concatenate([states[:, k], inputs[:, k], inputs[:, k + 1], [times[k + 1] - times[k]], theta_values])
-        try:
-            solution = np.array(solver(guess, args)).ravel()
-        except RuntimeError:
-            raise FitError(f"{log.path}: the Radau step from t = {times[k]:g} s to {times[k + 1]:g} s did not converge") from None
-        states[:, k + 1] = solution[ns * (d - 1):]
-        interior[:, k] = solution[: ns * (d - 1)]
-        guess = solution
-    return (states, interior) if with_interior else states
-
-
-@dataclass(frozen=True)
-class FitResult:
-    """Outcome of :func:`fit`."""
-
-    parameters: ParameterSet
-    names: list[str]
-    values: dict[str, float]
-    stderr: dict[str, float]
-    correlation: np.ndarray
-    rms: dict[str, dict[str, float]]
-    warnings: list[str]
-    status: str
-    iterations: int
-    cost: float
-    solve_time_s: float
-    signals: dict[str, dict[str, np.ndarray]]
-
-    def summary(self) -> dict:
-        """JSON summary: ``parameters`` (name -> value, stderr) and ``rms`` per log and channel."""
-        return {"parameters": {k: {"value": self.values[k], "stderr": self.stderr[k], "unit": SPECS[k].unit} for k in self.names},
-                "rms": self.rms, "correlation": {"names": self.names, "matrix": self.correlation.tolist()},
-                "warnings": self.warnings, "status": self.status, "iterations": self.iterations, "cost": self.cost,
-                "solve_time_s": self.solve_time_s}
-
-
-def _default_bounds(name: str, start: float) -> tuple[float, float]:
-    spec = SPECS[name]
-    if start > 0:
-        return max(spec.minimum, start / 4.0), min(spec.maximum, start * 4.0)
-    return spec.minimum, spec.maximum
-
-
-def scaled_bounds(start: ParameterSet, names: list[str], bounds: dict[str, tuple[float, float]] | None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Scales (|start value|, or 1 for 0) and the scaled lower and upper bounds of the constants.
-
-    Unknown names raise UnknownParameterError; a start value outside its bounds raises FitError.
-    """
-    if not names:
-        raise FitError("name at least one constant to fit")
-    bounds = dict(bounds or {})
-    for name in list(bounds) + list(names):
-        start.entry(name)
-    scales = np.array([abs(start[n]) if start[n] != 0 else 1.0 for n in names])
-    lower, upper = [], []
-    for name, scale in zip(names, scales):
-        lo, hi = bounds.get(name, _default_bounds(name, start[name]))
-        if not lo <= start[name] <= hi:
-            raise FitError(f"start value {name} = {start[name]:g} lies outside its bounds [{lo:g}, {hi:g}] {SPECS[name].unit}")
-        lower.append(lo / scale)
-        upper.append(hi / scale)
-    return scales, np.array(lower), np.array(upper)
+    kernel = StepKernel(problem, compile=False, tolerance=FORWARD_TOLERANCE)
+    try:
+        states, stages, _ = integrate(kernel, problem.model.input_matrix(log), log.time, np.asarray(theta_values, float),
+                                      np.asarray(x0, dtype=float))
+    except StepFailure as exc:
+        raise FitError(f"{log.path}: {exc}") from None
+    return (states, stages[: problem.ns * (problem.degree - 1)]) if with_interior else states
 
 
 def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
@@ -303,7 +182,7 @@ def _fit_global(logs, system, start, names, bounds, settings) -> FitResult:
     from scipy.stats import qmc
 
     bounds = dict(bounds or {})
-    spans = [bounds.get(n, _default_bounds(n, start[n])) for n in names]
+    spans = [bounds.get(n, default_bounds(n, start[n])) for n in names]
     sampler = qmc.Sobol(len(names), seed=settings.seed)
     points = qmc.scale(sampler.random(settings.global_samples), [lo for lo, _ in spans], [hi for _, hi in spans])
     scored = []
@@ -359,9 +238,9 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
     residual_blocks, per_log = [], []
     for log in logs:
         model = cls(view, settings.smoothing, dict(log.metadata))
-        problem = _LogProblem(model, theta, settings.degree)
+        problem = RadauProblem(model, theta, settings.degree)
         ns, d, n = problem.ns, settings.degree, log.time.size
-        inputs = _inputs(model, log)
+        inputs = model.input_matrix(log)
         missing = [c for c in problem.channels if not log.has(c)]
         channels = [c for c in problem.channels if log.has(c)]
         if not channels:
@@ -447,33 +326,6 @@ def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: l
                            float(solution["f"]), elapsed)
 
 
-def assemble_result(blocks: list[dict], residual_value: np.ndarray, logs: list[LoggedTest], names: list[str],
-                    values: dict[str, float], stderr: dict[str, float], correlation: np.ndarray, warnings: list[str],
-                    start: ParameterSet, status: str, iterations: int, cost: float, elapsed: float) -> FitResult:
-    """RMS per log and channel, measured and fitted signals and the fitted set, from the weighted residuals.
-
-    ``residual_value`` stacks, log by log, ``(model - measured) / noise`` sample by sample (channels
-    fastest); each block gives the log, its ``channels``, ``missing`` channels, ``n``, ``measured``
-    and ``sigma``.
-    """
-    rms, signals, offset = {}, {}, 0
-    warnings = list(warnings)
-    for block in blocks:
-        count = len(block["channels"]) * block["n"]
-        weighted = residual_value[offset: offset + count].reshape(block["n"], len(block["channels"])).T
-        offset += count
-        errors = weighted * block["sigma"]
-        name = block["log"].name
-        rms[name] = {c: float(np.sqrt(np.mean(errors[i] ** 2))) for i, c in enumerate(block["channels"])}
-        signals[name] = {"time_s": block["log"].time, **{f"measured_{c}": block["measured"][i] for i, c in enumerate(block["channels"])},
-                         **{f"fitted_{c}": block["measured"][i] + errors[i] for i, c in enumerate(block["channels"])}}
-        for c in block["missing"]:
-            warnings.append(f"{name}: channel '{c}' is not in the log and was not fitted")
-    fitted = _fitted_set(start, values, stderr, logs, rms)
-    return FitResult(fitted, list(names), values, stderr, correlation, rms, warnings, status, iterations, cost, elapsed,
-                     signals)
-
-
 def _check_finite(w, objective, g, guess: np.ndarray) -> None:
     """Raise FitError if the NLP's values or first derivatives are not finite at the start."""
     lam = ca.MX.sym("lam", g.numel())
@@ -528,56 +380,6 @@ def _uncertainty(w, residual, g, z_param, per_log, w_opt, names, scales, setting
     return standard_errors(J, names, scales, z_opt, lower, upper)
 
 
-def standard_errors(J: np.ndarray, names: list[str], scales: np.ndarray, z_opt: np.ndarray, lower: np.ndarray,
-                    upper: np.ndarray) -> tuple[dict[str, float], np.ndarray, list[str]]:
-    """Gauss-Newton standard errors, correlation and warnings from the weighted-residual sensitivity ``J``.
-
-    ``J`` is d(residual / noise)/dq for q = the scaled constants ``z = theta / scales`` first (their
-    ``len(names)`` columns), then any other free quantities (initial states); ``lower``/``upper`` are
-    the scaled bounds of the constants.
-    """
-    n_param = len(names)
-    warnings = []
-    information = J.T @ J
-    # Covariance from the SVD of J: directions the data do not see (an unexcited initial state,
-    # say) are dropped instead of being inverted into noise.
-    _, singular, vt = np.linalg.svd(J, full_matrices=False)
-    keep = singular > singular[0] * 1e-10 if singular.size else singular.astype(bool)
-    covariance_z = (vt[keep].T / singular[keep] ** 2) @ vt[keep]
-    if not np.all(keep):
-        warnings.append(f"{int(np.sum(~keep))} direction(s) of the constants and initial states are not determined by the data")
-    cov = covariance_z[:n_param, :n_param] * np.outer(scales, scales)
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    correlation = cov / np.outer(np.where(std > 0, std, 1.0), np.where(std > 0, std, 1.0))
-    values = z_opt * scales
-    stderr = {n: float(std[i]) for i, n in enumerate(names)}
-    condition = np.linalg.cond(information[:n_param, :n_param]) if n_param else 1.0
-    for i, n in enumerate(names):
-        if not np.isfinite(std[i]) or std[i] > 0.25 * abs(values[i]):
-            warnings.append(f"'{n}' is poorly determined by these data: stderr {std[i]:.3g} against value {values[i]:.4g}")
-        if abs(z_opt[i] - lower[i]) < 1e-6 * max(1, abs(lower[i])) or abs(z_opt[i] - upper[i]) < 1e-6 * max(1, abs(upper[i])):
-            warnings.append(f"'{n}' ended at a bound ({values[i]:.4g}); its standard error is not meaningful")
-        for j in range(i + 1, n_param):
-            if abs(correlation[i, j]) > 0.99:
-                warnings.append(f"'{n}' and '{names[j]}' are strongly correlated ({correlation[i, j]:+.3f})")
-    if condition > 1e12:
-        warnings.append(f"the information matrix is ill-conditioned (condition number {condition:.2e})")
-    return stderr, correlation, warnings
-
-
-def _fitted_set(start: ParameterSet, values: dict, stderr: dict, logs: list[LoggedTest], rms: dict) -> ParameterSet:
-    entries = dict(start.entries)
-    for name, value in values.items():
-        spec = SPECS[name]
-        entries[name] = Parameter(spec.check(value), spec.unit, f"fitted (stderr {stderr[name]:.3g} {spec.unit})",
-                                  f"start {start[name]:g} from {start.name}")
-    provenance = {"fitted_from": start.name, "logs": [log.path for log in logs],
-                  "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "rms": rms,
-                  "fitted": sorted(values)}
-    return ParameterSet(f"{start.name}_fitted", f"sma-opt fit of {', '.join(sorted(values))} to {len(logs)} log(s)",
-                        entries, start.description, provenance)
-
-
 class _ProgressCallback(ca.Callback):
     """Ipopt iteration callback that advances a tqdm bar and shows the objective."""
 
@@ -619,9 +421,9 @@ def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSet
     settings = settings or FitSettings()
     model = model_class(system)(params, settings.smoothing, dict(log.metadata))
     theta = ca.SX.sym("theta", 0)
-    problem = _LogProblem(model, theta, settings.degree)
+    problem = RadauProblem(model, theta, settings.degree)
     states = forward(problem, log, np.zeros(0), model.initial_guess(log))
-    inputs = _inputs(model, log)
+    inputs = model.input_matrix(log)
     outputs = np.array(problem.output.map(log.time.size)(states, inputs, np.zeros((0, log.time.size))))
     channels = [c for c in problem.channels if log.has(c)]
     rms, signals = {}, {"time_s": log.time}

@@ -2,133 +2,33 @@
 
 The states are not decision variables here: each log is stepped sample interval by sample
 interval through the same Radau IIA collocation equations as the collocation fit
-(:meth:`sma_opt.identify.fit._LogProblem.step_equations`), so both methods minimise the same
-cost and share its optimum. Each interval's equations ``g(z, p) = 0`` are solved by Newton's
-method with a backtracking line search (:class:`StepKernel`); the sensitivities of the states to
-the constants (and initial states) follow exactly from the implicit-function theorem,
-``dz/dq = -(dg/dz)^-1 dg/dp dp/dq``, propagated interval by interval. scipy's trust-region
-reflective least-squares solver (``least_squares(method="trf")``, bounds on every variable)
-takes the steps with that exact Jacobian.
+(:class:`sma_opt.statespace.radau.RadauProblem`), so both methods minimise the same cost and share
+its optimum. Each interval is one step of the shared kernel (:mod:`sma_opt.statespace.step`:
+compiled damped Newton); the sensitivities of the states to the constants (and initial states)
+follow exactly from the implicit-function theorem, propagated interval by interval
+(:func:`~sma_opt.statespace.step.integrate`). scipy's trust-region reflective least-squares solver
+(``least_squares(method="trf")``, bounds on every variable) takes the steps with that exact
+Jacobian.
 
-Why not CasADi's own rootfinder inside a mapaccum: its ``newton`` plugin (which has the line
-search these stiff steps need) cannot be code-generated, and evaluated by CasADi's virtual
-machine it costs five times more per evaluation; ``fast_newton`` can be code-generated but has
-no line search and diverges on the opposing pair's switching intervals. So the per-interval
-equations and their Jacobians are compiled to C (one small library per model structure, cached
-on disk by a hash of the code) and the outer loop runs in numpy.
-
-A step that does not converge within :data:`NEWTON_MAX_ITER` iterations is never accepted: at the
-start point it raises FitError naming the log and time; at a trial point of the solver it
-answers non-finite residuals, which makes the trust-region solver shrink its step.
+A step that does not converge is never accepted: at the start point it raises FitError naming the
+log and time; at a trial point of the solver it answers non-finite residuals, which makes the
+trust-region solver shrink its step.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.linalg.lapack import dgesv
 
 from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.result import FitError, assemble_result, scaled_bounds, standard_errors
 from sma_opt.parameters import ParameterSet, ParameterView
-
-NEWTON_MAX_ITER = 60
-#: Converged when every equation residual is below this times its state's scale (fractions: 1,
-#: kelvin: 100). Rounding leaves residuals of about 1e-13 in the fraction rows, so tighter would
-#: stall; a line search that stalls within 100 times this is accepted as converged.
-NEWTON_TOLERANCE = 1e-10
-#: Optimisation flags of the compiled kernels (-O1 compiles twice as fast as -O2 and runs as fast).
-KERNEL_FLAGS = ("-O1", "-fno-math-errno")
-
-
-class StepFailure(Exception):
-    """Newton's method did not converge on one interval (internal; callers turn it into FitError)."""
-
-
-class StepKernel:
-    """The collocation equations of one interval, their Jacobians, and a damped Newton solve.
-
-    ``p`` stacks the interval's start state, inputs at both ends, step (s) and the fitted
-    constants, as :meth:`~sma_opt.identify.fit._LogProblem.step_equations` defines them.
-    """
-
-    def __init__(self, problem, compile: bool = True) -> None:
-        from sma_opt.codegen import BufferedFunction, compile_functions
-
-        equations = problem.step_equations()
-        z, p = ca.SX.sym("z", equations.size1_in(0)), ca.SX.sym("p", equations.size1_in(1))
-        g = equations(z, p)
-        name = f"radau_{problem.model.name}"
-        newton = ca.Function(f"{name}_newton", [z, p], [g, ca.densify(ca.jacobian(g, z))])
-        sensitivity = ca.Function(f"{name}_sensitivity", [z, p], [ca.densify(ca.jacobian(g, p))])
-        x, u = ca.SX.sym("x", problem.ns), ca.SX.sym("u", problem.nu)
-        y = problem.output(x, u, problem.theta)
-        outputs = ca.Function(f"{name}_outputs", [x, u, problem.theta],
-                              [y, ca.densify(ca.jacobian(y, x)), ca.densify(ca.jacobian(y, problem.theta))])
-        functions = [newton, sensitivity, outputs]
-        if compile:
-            functions = compile_functions(functions, KERNEL_FLAGS)
-        self._newton, self._sensitivity = BufferedFunction(functions[0]), BufferedFunction(functions[1])
-        self.outputs = functions[2]
-        self.ns, self.degree = problem.ns, problem.degree
-        self._tolerance = NEWTON_TOLERANCE * np.tile(problem.model.state_scale(), problem.degree)
-
-    def solve(self, guesses: list[np.ndarray], p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stages ``z`` with ``g(z, p) = 0`` and ``dg/dz`` there, Newton from each guess in turn.
-
-        A damped Newton iteration can stall in a local minimum of the residual norm (a trial
-        state with x+ above 1, say); the next guess then gets its chance. StepFailure if none
-        converges.
-        """
-        failures = []
-        for guess in guesses:
-            try:
-                return self._newton_from(guess, p)
-            except StepFailure as exc:
-                failures.append(str(exc))
-        raise StepFailure("; ".join(failures))
-
-    def _newton_from(self, guess: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        z = guess.copy()
-        g, J = self._evaluate(z, p)
-        scaled = g / self._tolerance
-        merit = float(scaled @ scaled)
-        for _ in range(NEWTON_MAX_ITER):
-            if not math.isfinite(merit):
-                raise StepFailure("non-finite equations")
-            if (np.abs(g) <= self._tolerance).all():
-                return z, J
-            # LAPACK dgesv directly: numpy.linalg.solve's checks cost 5x the 9x9 solve itself
-            _, _, step, info = dgesv(J, -g)
-            if info != 0:
-                raise StepFailure("singular collocation Jacobian")
-            alpha = 1.0
-            while True:
-                trial = z + alpha * step
-                g_trial, J_trial = self._evaluate(trial, p)
-                scaled = g_trial / self._tolerance
-                merit_trial = float(scaled @ scaled)
-                if merit_trial <= (1.0 - 1e-4 * alpha) * merit:  # False for NaN
-                    break
-                alpha *= 0.5
-                if alpha < 1e-6:
-                    if (np.abs(g) <= 100.0 * self._tolerance).all():
-                        return z, J  # at the rounding floor
-                    raise StepFailure("line search failed")
-            z, g, J, merit = trial, g_trial, J_trial, merit_trial
-        raise StepFailure(f"no convergence in {NEWTON_MAX_ITER} iterations")
-
-    def _evaluate(self, z: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        g, J = self._newton(z, p)
-        return g.ravel().copy(), J.copy()
-
-    def sensitivity(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """``dg/dp`` at the solution."""
-        return self._sensitivity(z, p)[0].copy()
-
+from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.radau import RadauProblem
+from sma_opt.statespace.step import StepFailure, StepKernel, integrate
 
 @dataclass
 class _ShootingLog:
@@ -150,48 +50,6 @@ class _ShootingLog:
     @property
     def n(self) -> int:
         return self.log.time.size
-
-
-def integrate(kernel: StepKernel, inputs: np.ndarray, times: np.ndarray, theta: np.ndarray, x0: np.ndarray,
-              sensitivities: bool = False):
-    """Step the Radau IIA discretisation through the sample intervals of a log.
-
-    Returns ``(states, stages, dstates)``: the states at the samples ``(ns, n)``, every interval's
-    stages (interior then end, ``(ns * degree, n - 1)``) and, if asked, ``d state_k / d(theta, x0)``
-    as ``(n, ns, n_theta + ns)`` (else None). Inputs are linear between samples. Raises
-    StepFailure naming the interval if its Newton solve fails.
-    """
-    ns, d = kernel.ns, kernel.degree
-    n, n_theta, nu = times.size, theta.size, inputs.shape[0]
-    states = np.empty((ns, n))
-    stages = np.empty((ns * d, max(n - 1, 0)))
-    states[:, 0] = x0
-    dstates = None
-    if sensitivities:
-        dstates = np.zeros((n, ns, n_theta + ns))
-        dstates[0, :, n_theta:] = np.eye(ns)
-    z = np.tile(x0, d)
-    for k in range(n - 1):
-        p = np.concatenate([states[:, k], inputs[:, k], inputs[:, k + 1], [times[k + 1] - times[k]], theta])
-        # guesses: the last interval's stages shifted by its change of state, the state held
-        held = np.tile(states[:, k], d)
-        guesses = [z + np.tile(states[:, k] - states[:, k - 1], d), held] if k > 0 else [held]
-        try:
-            z, J = kernel.solve(guesses, p)
-        except StepFailure as exc:
-            raise StepFailure(f"the Radau step from t = {times[k]:g} s to {times[k + 1]:g} s failed ({exc})") from None
-        states[:, k + 1] = z[ns * (d - 1):]
-        stages[:, k] = z
-        if sensitivities:
-            dg_dp = kernel.sensitivity(z, p)
-            # p = (x_start, u0, u1, h, theta): chain x_start and theta through
-            rhs = dg_dp[:, :ns] @ dstates[k]
-            rhs[:, :n_theta] += dg_dp[:, ns + 2 * nu + 1:]
-            _, _, dz, info = dgesv(J, -rhs)
-            if info != 0:
-                raise StepFailure(f"singular collocation Jacobian at t = {times[k + 1]:g} s")
-            dstates[k + 1] = dz[ns * (d - 1):]
-    return states, stages, dstates
 
 
 def shoot(block: _ShootingLog, theta: np.ndarray, x0: np.ndarray, sensitivities: bool
@@ -231,9 +89,6 @@ class ShootingProblem:
 
     def __init__(self, logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
                  bounds: dict[str, tuple[float, float]] | None, settings) -> None:
-        from sma_opt.identify.fit import FitError, _inputs, _LogProblem, scaled_bounds
-        from sma_opt.identify.models import model_class
-
         if not logs:
             raise FitError("fit needs at least one log")
         self.names, self.settings = list(names), settings
@@ -246,7 +101,7 @@ class ShootingProblem:
         self.models = []
         for log in logs:
             model = cls(view, settings.smoothing, dict(log.metadata))
-            problem = _LogProblem(model, theta, settings.degree)
+            problem = RadauProblem(model, theta, settings.degree)
             channels = [c for c in problem.channels if log.has(c)]
             if not channels:
                 raise FitError(f"{log.path}: none of the {model.name} outputs ({', '.join(problem.channels)}) is in the log")
@@ -256,7 +111,7 @@ class ShootingProblem:
             self.models.append(model)
             self.blocks.append(_ShootingLog(
                 log, StepKernel(problem, settings.compile), [problem.channels.index(c) for c in channels], channels,
-                [c for c in problem.channels if not log.has(c)], _inputs(model, log),
+                [c for c in problem.channels if not log.has(c)], model.input_matrix(log),
                 np.vstack([log[c] for c in channels]), np.array([settings.noise.get(c, 1.0) for c in channels])[:, None],
                 model.initial_guess(log), model.state_scale(), lo_x, hi_x))
         lower, upper, q0 = [self.lower_constants], [self.upper_constants], [np.ones(n_param)]
@@ -311,10 +166,8 @@ class ShootingProblem:
 
 def fit_shooting(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
                  bounds: dict[str, tuple[float, float]] | None, settings, original_start: ParameterSet | None = None):
-    """Fit by single shooting (see the module docstring); returns a :class:`~sma_opt.identify.fit.FitResult`."""
+    """Fit by single shooting (see the module docstring); returns a :class:`~sma_opt.identify.result.FitResult`."""
     from scipy.optimize import least_squares
-
-    from sma_opt.identify.fit import FitError, assemble_result, standard_errors
 
     problem = ShootingProblem(logs, system, start, names, bounds, settings)
     bar = None

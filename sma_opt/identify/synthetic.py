@@ -12,6 +12,8 @@ import numpy as np
 
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.parameters import ParameterSet
+from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.radau import RadauProblem
 
 
 def synthetic_log(system: str, params: ParameterSet, inputs: dict[str, np.ndarray], metadata: dict,
@@ -34,16 +36,15 @@ def synthetic_log(system: str, params: ParameterSet, inputs: dict[str, np.ndarra
     seed : int
         Seed of the noise generator.
     """
-    from sma_opt.identify.fit import FitSettings, _inputs, _LogProblem, forward
-    from sma_opt.identify.models import model_class
+    from sma_opt.identify.fit import FitSettings, forward
 
     settings = settings or FitSettings()
     log = LoggedTest(path, dict(inputs), dict(metadata))
     model = model_class(system)(params, settings.smoothing, dict(metadata))
-    problem = _LogProblem(model, ca.SX.sym("theta", 0), settings.degree)
+    problem = RadauProblem(model, ca.SX.sym("theta", 0), settings.degree)
     states = forward(problem, log, np.zeros(0), model.initial_guess(log))
     n = log.time.size
-    outputs = np.array(problem.output.map(n)(states, _inputs(model, log), np.zeros((0, n))))
+    outputs = np.array(problem.output.map(n)(states, model.input_matrix(log), np.zeros((0, n))))
     rng = np.random.default_rng(seed)
     columns = dict(log.columns)
     for i, channel in enumerate(problem.channels):

@@ -3,12 +3,12 @@
 The state is the model's (``x+, x-, T`` per wire) plus one slowly drifting resistance offset per
 wire (the contact and lead resistance of eq. 1.31). Prediction is one Radau IIA step of the
 model over the control interval at the power just applied (the same compiled kernel and damped
-Newton as the shooting fit, :class:`sma_opt.identify.shooting.StepKernel`), its state Jacobian
+Newton as the shooting fit, :class:`sma_opt.statespace.step.StepKernel`), its state Jacobian
 from the implicit-function theorem; the update uses the measured resistances. The observer
 reports its own uncertainty: the standard deviation of the displacement estimate from the
 covariance.
 
-Models: any fit model of :mod:`sma_opt.identify.models` with resistance outputs (``single_spring``,
+Models: any locked model of :mod:`sma_opt.statespace.locked` with resistance outputs (``single_spring``,
 ``opposing``, ``nozzle``), locked as its metadata says (``stress_Pa`` or ``lock``, ``initial_state``).
 The position estimated is the model's ``position_columns``: the displacement from the lock (m),
 or for the nozzle the tip position ``[x, y]`` (m) in the nozzle frame.
@@ -29,6 +29,9 @@ import casadi as ca
 import numpy as np
 
 from sma_opt.parameters import ParameterSet
+from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.radau import RadauProblem, step_parameters
+from sma_opt.statespace.step import StepFailure, StepKernel
 
 
 @dataclass
@@ -76,14 +79,10 @@ class ResistanceObserver:
     noise: ObserverNoise = field(default_factory=ObserverNoise)
 
     def __post_init__(self) -> None:
-        from sma_opt.identify.fit import _LogProblem
-        from sma_opt.identify.models import model_class
-        from sma_opt.identify.shooting import StepKernel
-
         if not self.rate_hz > 0:
             raise ValueError(f"ResistanceObserver.rate_hz must be positive, got {self.rate_hz}")
         model = model_class(self.system)(self.params, None, dict(self.metadata))
-        problem = _LogProblem(model, ca.SX.sym("theta", 0), 2)
+        problem = RadauProblem(model, ca.SX.sym("theta", 0), 2)
         self._kernel = StepKernel(problem)
         self._ns, self._nu = problem.ns, problem.nu
         self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
@@ -109,11 +108,9 @@ class ResistanceObserver:
         return y.ravel(), dy_dx
 
     def _predict(self, powers: np.ndarray) -> None:
-        from sma_opt.identify.shooting import StepFailure
-
         ns = self._ns
         state = self.x[:ns]
-        p = np.concatenate([state, powers, powers, [1.0 / self.rate_hz]])
+        p = step_parameters(state, powers, powers, 1.0 / self.rate_hz, np.zeros(0))
         shifted = self._z + np.tile(state - self._z[-ns:], self._kernel.degree)
         try:
             z, J = self._kernel.solve([shifted, np.tile(state, self._kernel.degree)], p)

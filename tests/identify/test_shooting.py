@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import sma_opt.identify.shooting as shooting
+import sma_opt.statespace.step as step
 from sma_opt.identify.fit import FitError, FitSettings, fit
-from sma_opt.identify.shooting import ShootingProblem, StepFailure
+from sma_opt.identify.shooting import ShootingProblem
 from sma_opt.identify.synthetic import opposing_log, single_spring_log
 from sma_opt.parameters import load_parameters
+from sma_opt.statespace.step import StepFailure
 
 SPRING = load_parameters("furst2012_single_spring")
 OPPOSING = load_parameters("furst2012_opposing")
@@ -88,20 +89,20 @@ def test_transformation_line_recovered_with_the_others_from_30_percent_off():
 
 
 def test_failed_steps_raise_an_error_naming_log_and_time(monkeypatch):
-    monkeypatch.setattr(shooting, "NEWTON_MAX_ITER", 0)
+    monkeypatch.setattr(step, "NEWTON_MAX_ITER", 0)
     with pytest.raises(FitError, match=r"single_spring_synthetic.csv.*t = 0 s"):
         fit([single_spring_log(SPRING, duration_s=1.0)], "single_spring", SPRING, ["convection_coefficient"],
             settings=SHOOTING)
 
 
 def test_step_kernel_rejects_non_finite_guesses():
-    from sma_opt.identify.fit import _LogProblem
-    from sma_opt.identify.models import SingleSpringModel
+    from sma_opt.statespace.locked import SingleSpringModel
+    from sma_opt.statespace.radau import RadauProblem
 
     import casadi as ca
 
     model = SingleSpringModel(SPRING, None, {"stress_Pa": 150e6, "initial_state": [1.0, 0.0, 295.0]})
-    kernel = shooting.StepKernel(_LogProblem(model, ca.SX.sym("theta", 0), 3))
+    kernel = step.StepKernel(RadauProblem(model, ca.SX.sym("theta", 0), 3))
     p = np.array([1.0, 0.0, 295.0, 0.0, 0.0, 0.1])
     z, _ = kernel.solve([np.tile([1.0, 0.0, 295.0], 3)], p)
     assert z[-1] == pytest.approx(295.0, abs=1e-9)  # no power, room temperature: stays put

@@ -124,12 +124,12 @@ def test_nmpc_on_the_observer_tracks_the_spring_within_its_limits():
 
 def test_linear_mpc_linearisation_matches_finite_differences_of_the_radau_step(warm_spring):
     from mpc.linear_mpc import LinearMPC
-    from sma_opt.identify.fit import _LogProblem
-    from sma_opt.identify.shooting import StepKernel, integrate
+    from sma_opt.statespace.radau import RadauProblem
+    from sma_opt.statespace.step import StepKernel, integrate
 
     plant, meta, _ = warm_spring
     lmpc = LinearMPC(plant.system.params, "single_spring", meta, LIMITS, operating_powers_W=[0.3])
-    problem = _LogProblem(lmpc.model, ca.SX.sym("theta", 0), 2)
+    problem = RadauProblem(lmpc.model, ca.SX.sym("theta", 0), 2)
     kernel = StepKernel(problem)
     h = lmpc.settings.interval_s
 

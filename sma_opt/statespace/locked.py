@@ -1,7 +1,10 @@
-"""State-space views of the wire systems for fitting: states, inputs from a log's columns, outputs.
+"""The locked wire systems as state-space models: states, inputs from a log's columns, outputs.
 
 Each model evaluates the wire physics of :mod:`sma_opt.model` with a
-:class:`~sma_opt.parameters.ParameterView`, so the constants being fitted are CasADi symbols.
+:class:`~sma_opt.parameters.ParameterView` (or a plain set), so constants being fitted may be
+CasADi symbols. The fit (:mod:`sma_opt.identify`), the observer (:mod:`sma_opt.sensing.observer`)
+and the MPCs (:mod:`mpc.nmpc`, :mod:`mpc.linear_mpc`) all discretise these same models with
+:mod:`sma_opt.statespace.radau`.
 
 ``constant_stress``
     A wire in an oven or on a heated stage under a constant stress (the sidecar's
@@ -12,6 +15,8 @@ Each model evaluates the wire physics of :mod:`sma_opt.model` with a
     The locked single SMA-spring of :class:`sma_opt.systems.SingleSpring`: input ``power_W``,
     states ``x+, x-, T``, outputs ``resistance_ohm``, ``force_N``, ``displacement_m``. The
     lock (pre-strain, pre-stress) comes from the sidecar (``initial_state`` and ``stress_Pa``).
+``opposing``, ``nozzle``
+    The locked opposing pair and nozzle joint (two and three wires), likewise.
 """
 
 from __future__ import annotations
@@ -32,8 +37,18 @@ class ModelError(SmaOptError, ValueError):
 
 
 @dataclass
-class FitModel:
-    """Base: names, scaling and the symbolic right-hand side and outputs."""
+class LockedModel:
+    """Base: names, scaling and the symbolic right-hand side and outputs.
+
+    Attributes
+    ----------
+    params : ParameterSet or ParameterView
+        The constants (SI); a view may hold CasADi symbols for the constants being fitted.
+    smoothing : RateSmoothing or None
+        Rate ceiling of the wire model (None: exact rates).
+    metadata : dict
+        The lock, from a log's sidecar (``stress_Pa``, ``initial_state``, ``lock``).
+    """
 
     params: object  # ParameterSet or ParameterView
     smoothing: RateSmoothing | None
@@ -78,8 +93,15 @@ class FitModel:
     def initial_guess(self, log) -> np.ndarray:
         raise NotImplementedError
 
+    def input_matrix(self, log) -> np.ndarray:
+        """The log's input columns as rows ``(len(input_columns), samples)``, SI; ModelError names missing ones."""
+        missing = [c for c in self.input_columns if not log.has(c)]
+        if missing:
+            raise ModelError(f"{log.path}: the {self.name} model needs input column(s) {', '.join(missing)}")
+        return np.vstack([log[c] for c in self.input_columns])
 
-class ConstantStressModel(FitModel):
+
+class ConstantStressModel(LockedModel):
     name = "constant_stress"
     state_names = ("x_plus", "x_minus")
     input_columns = ("temperature_K",)
@@ -114,7 +136,7 @@ class ConstantStressModel(FitModel):
         return np.array([min(max(x_plus, 0.0), 1.0), 0.0])
 
 
-class SingleSpringModel(FitModel):
+class SingleSpringModel(LockedModel):
     name = "single_spring"
     state_names = ("x_plus", "x_minus", "temperature")
     input_columns = ("power_W",)
@@ -165,7 +187,7 @@ class SingleSpringModel(FitModel):
         return np.asarray(self._lock()[1], dtype=float)
 
 
-class OpposingModel(FitModel):
+class OpposingModel(LockedModel):
     """The locked opposing pair of :class:`sma_opt.systems.OpposingPair` (both wires pre-stressed to ``stress_Pa``
     with the junction free, then locked; ``initial_state`` holds both wires' states at locking)."""
 
@@ -214,7 +236,7 @@ class OpposingModel(FitModel):
         return np.asarray(self.metadata["initial_state"], dtype=float)
 
 
-class NozzleModel(FitModel):
+class NozzleModel(LockedModel):
     """The locked nozzle joint (:class:`sma_opt.systems.NozzleJoint`), locked at the sidecar's ``lock`` values."""
 
     name = "nozzle"
@@ -256,11 +278,12 @@ class NozzleModel(FitModel):
         return np.asarray(self.metadata["initial_state"], dtype=float)
 
 
-MODELS: dict[str, type[FitModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel, OpposingModel,
+MODELS: dict[str, type[LockedModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel, OpposingModel,
                                                                 NozzleModel)}
 
 
-def model_class(name: str) -> type[FitModel]:
+def model_class(name: str) -> type[LockedModel]:
+    """The locked model called ``name`` (a key of :data:`MODELS`); ModelError lists the known ones."""
     try:
         return MODELS[name]
     except KeyError:
