@@ -220,9 +220,9 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
     channel limits) on the observer's state or, for ``"mapping"``, on the mapping-fed EKF's (the model
     corrected by the uncoupled mapping's tip position).
     """
-    from mpc.scenarios import _check_controller, _mapped_observer, _model_based_controller
+    from mpc.scenarios import check_controller, mapped_observer, model_based_controller
 
-    _check_controller(controller, "observer")
+    check_controller(controller, "observer")
     if controller != "pid" and "coupled" in estimators:
         raise ValueError(f"the nozzle's {controller} runs on the observer or the mapping-fed EKF: estimators "
                          "'observer' and 'mapping'")
@@ -240,7 +240,7 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
     uncoupled = NozzleMapping(mapping.channels)
     start_state, start_time = plant.state.copy(), plant.time_s
     limits = tuple((c.power_min_W, c.power_max_W) for c in mapping.channels)
-    model_based = None if controller == "pid" else _model_based_controller(controller, along[0], limits, mpc_settings)
+    model_based = None if controller == "pid" else model_based_controller(controller, along[0], limits, mpc_settings)
     out: dict[str, dict[str, ScenarioResult]] = {}
     for name in estimators:
         out[name] = {}
@@ -253,7 +253,7 @@ def nozzle_scenarios(duration_s: float = 30.0, sensor: SensorOptions | None = No
             else:
                 estimate = uncoupled if name == "mapping" else mapping
                 if mapped is not None:  # the tip mapping's errors are about a millimetre (Fig. 148): trusted so
-                    estimate = _mapped_observer(mapped, uncoupled, MAPPED_TIP_NOISE_M)
+                    estimate = mapped_observer(mapped, uncoupled, MAPPED_TIP_NOISE_M)
             if model_based is None:
                 control = NozzlePI(*NOZZLE_PI_GAINS, limits, plant.rate_hz)
             else:

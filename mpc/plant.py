@@ -19,7 +19,7 @@ import numpy as np
 from sma_opt.codegen import BufferedFunction
 from sma_opt.parameters import ParameterSet, load_parameters
 from sma_opt.protocols import PreStress, PreTreatment, Protocol, Rest, per_length
-from sma_opt.simulate import _equilibrium, simulate
+from sma_opt.simulate import equilibrium, simulate
 from sma_opt.systems import WireSystem, system_class
 
 
@@ -115,7 +115,7 @@ def prepared_state(system: WireSystem, protocol: Protocol) -> tuple[np.ndarray, 
     """Run a preparation ``protocol`` (ending in stress mode) and lock the system where it ends."""
     result = simulate(system, None, protocol)
     state = np.array([result[name.replace("temperature", "temperature_K")][-1] for name in system.state_names()])
-    strains, stresses = _equilibrium(system, state, "stress", float(result["stress_Pa" + system.suffix(0)][-1]), [])
+    strains, stresses = equilibrium(system, state, "stress", float(result["stress_Pa" + system.suffix(0)][-1]), [])
     return state, system.lock_values(strains, stresses)
 
 

@@ -86,7 +86,7 @@ def _observer_from_lock(plant: Plant, model: str, params=None, mapped: bool = Fa
     return observer
 
 
-def _mapped_observer(observer, sensor, noise_m: float | None = None):
+def mapped_observer(observer, sensor, noise_m: float | None = None):
     """A copy of the mapping-fed EKF from its state after calibration, reading ``sensor(resistances, powers)``
     trusted to ``noise_m`` (default the observer's)."""
     twin = observer.clone()
@@ -137,7 +137,7 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
     """
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
-    _check_controller(controller, estimator)
+    check_controller(controller, estimator)
     plant = single_spring_plant(sensor=sensor)
     observer = None
     if estimator == "observer" or controller != "pid":
@@ -149,7 +149,7 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
     amplitude = 0.35 * mapping.full_scale_m
     model_based = None
     if controller != "pid":
-        model_based = _model_based_controller(controller, observer, [(mapping.power_min_W, mapping.power_max_W)],
+        model_based = model_based_controller(controller, observer, [(mapping.power_min_W, mapping.power_max_W)],
                                               mpc_settings)
     out = []
     for name in scenarios:
@@ -163,7 +163,7 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
             return float(mapping(readings[0]))
 
         if estimator == "mapping":
-            estimate = mapped if controller == "pid" else _mapped_observer(observer, mapped)
+            estimate = mapped if controller == "pid" else mapped_observer(observer, mapped)
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
         if model_based is None:
@@ -225,7 +225,7 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
         raise ValueError(f"case must be 'pre-strain' or 'pre-stress', got '{case}'")
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
-    _check_controller(controller, estimator)
+    check_controller(controller, estimator)
     plant = opposing_plant(plant_params or "furst2012_opposing", pre_strain=0.0347 if case == "pre-strain" else None,
                            pre_stress_Pa=100e6 if case == "pre-stress" else None, sensor=sensor)
     if plant_params is not None and observer_params is None:
@@ -238,7 +238,7 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
     limits = [(lo, 0.35) for lo in mapping.power_min_W]
     model_based = None
     if controller != "pid":
-        model_based = _model_based_controller(controller, observer, limits, mpc_settings)
+        model_based = model_based_controller(controller, observer, limits, mpc_settings)
     out = []
     for name in scenarios:
         plant.state, plant.time_s = start_state.copy(), start_time
@@ -249,7 +249,7 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
         if estimator == "mapping":
             estimate = OpposingMapping(*mapping.wires)  # a fresh running average per run
             if controller != "pid":
-                estimate = _mapped_observer(observer, estimate)
+                estimate = mapped_observer(observer, estimate)
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
         if model_based is None:
@@ -263,12 +263,13 @@ def opposing_scenarios(case: str = "pre-strain", duration_s: float = 10.0, senso
     return out
 
 
-def _check_controller(controller: str, estimator: str) -> None:
+def check_controller(controller: str, estimator: str) -> None:
+    """Raise ValueError unless ``controller`` is one of :data:`CONTROLLERS` (``estimator`` is not checked here)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got '{controller}'")
 
 
-def _model_based_controller(kind: str, observer, limits, settings):
+def model_based_controller(kind: str, observer, limits, settings):
     """The NMPC or linear MPC on the observer's model (constants and lock), for the given power limits."""
     if kind == "nmpc":
         from mpc.nmpc import NonlinearMPC

@@ -145,7 +145,12 @@ def _level_expression(t, values):
     return start + (end - start) * ca.fmin(t / ramp, 1.0) + amplitude * triangle(frequency * t)
 
 
-def _power_expressions(t, values, profile: PowerProfile, n_wires: int) -> list:
+def power_expressions(t, values, profile: PowerProfile, n_wires: int) -> list:
+    """Each wire's power (W) at time ``t`` (s) for a ``triangle`` or ``alternating`` profile, as CasADi expressions.
+
+    ``values`` holds the constant powers (W, one per wire), the amplitudes (W, one per wire), the
+    frequency (Hz) and the delay (s), as the segment's parameters carry them.
+    """
     constant, amplitude = values[0:n_wires], values[n_wires : 2 * n_wires]
     frequency, delay = values[2 * n_wires], values[2 * n_wires + 1]
     local = t - delay
@@ -210,7 +215,7 @@ def _build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, se
         times, rows = segment.power.series
         powers = [_series_interpolant(f"power_series_{i}", times, row)(t) for i, row in enumerate(rows)]
     else:
-        powers = _power_expressions(t, p[system.n_lock + 5 :], segment.power, n)
+        powers = power_expressions(t, p[system.n_lock + 5 :], segment.power, n)
     stresses = system.stresses(x, mode, level, lock)
     ode = system.rhs(x, stresses, powers)
     frequency = segment.power.frequency_hz if segment.power.kind != "series" else 0.0
@@ -313,7 +318,7 @@ def simulate(
 
     mode, lock = "stress", []
     current = {"stress": 0.0, "strain": 0.0}
-    strains_now, stresses_now = _equilibrium(system, state, mode, 0.0, lock)
+    strains_now, stresses_now = equilibrium(system, state, mode, 0.0, lock)
     current["strain"] = float(np.mean(strains_now))
     chunks: list[dict[str, np.ndarray]] = []
     labels, solver_stats = [], []
@@ -360,7 +365,7 @@ def simulate(
         state = states[:, -1]
         if segment.end_transform is not None:
             state = segment.end_transform(state)
-        strains_now, stresses_now = _equilibrium(system, state, mode, float(level_end(level, segment)), lock)
+        strains_now, stresses_now = equilibrium(system, state, mode, float(level_end(level, segment)), lock)
         offset += segment.duration_s
     columns = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
     ordered = _ordered_columns(system, columns)
@@ -375,8 +380,9 @@ def level_end(level: LevelProfile, segment: Segment) -> float:
     return float(_level_expression(segment.duration_s, values))  # the integrator's own expression, numerically
 
 
-def _equilibrium(system: WireSystem, state: np.ndarray, mode: str, level: float, lock: list[float]):
-    """Numeric wire strains and stresses of ``state`` under ``mode``."""
+def equilibrium(system: WireSystem, state: np.ndarray, mode: str, level: float, lock: list[float]
+                ) -> tuple[list[float], list[float]]:
+    """Numeric wire strains and stresses (Pa) of ``state`` under ``mode`` at the boundary ``level`` (Pa or strain)."""
     stresses = system.stresses(ca.DM(state), mode, level, lock)
     strains = system.strains(ca.DM(state), stresses)
     return [float(e) for e in strains], [float(s) for s in stresses]

@@ -26,7 +26,7 @@ from sma_opt.bench import BenchResult, machine_info, median_time
 from sma_opt.codegen import BufferedFunction, compile_function
 from sma_opt.parameters import load_parameters
 from sma_opt.protocols import AlternatingActuation, PreStrain, PreTreatment, Protocol
-from sma_opt.simulate import SimulationSettings, _power_expressions, simulate
+from sma_opt.simulate import SimulationSettings, power_expressions, simulate
 from sma_opt.systems import OpposingPair
 
 PARAMETER_SET = "furst2012_opposing"
@@ -56,7 +56,7 @@ def _scipy_problem(system: OpposingPair, start: np.ndarray):
     # the same waveform expression simulate() integrates
     (segment,) = AlternatingActuation(AMPLITUDE_W, FREQUENCY_HZ).segments(2)
     profile = segment.power
-    powers = _power_expressions(t, [*profile.constant_W, *profile.amplitude_W, profile.frequency_hz, profile.delay_s],
+    powers = power_expressions(t, [*profile.constant_W, *profile.amplitude_W, profile.frequency_hz, profile.delay_s],
                                 profile, 2)
     ode = system.rhs(x, stresses, powers)
     symbolic = (ca.Function("bench_rhs", [t, x], [ode]),
