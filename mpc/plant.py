@@ -19,7 +19,7 @@ import numpy as np
 from sma_opt.codegen import BufferedFunction
 from sma_opt.parameters import ParameterSet, load_parameters
 from sma_opt.protocols import PreStress, PreTreatment, Protocol, Rest, per_length
-from sma_opt.simulate import equilibrium, simulate
+from sma_opt.simulate import SimulationSettings, cvodes_options, equilibrium, simulate
 from sma_opt.systems import WireSystem, system_class
 
 
@@ -62,9 +62,8 @@ class Plant:
         x, p = ca.SX.sym("x", self.system.n_states), ca.SX.sym("p", n + nl)
         stresses = self.system.stresses(x, "coupled", 0.0, [p[n + i] for i in range(nl)])
         ode = self.system.rhs(x, stresses, [p[i] for i in range(n)])
-        options = {"abstol": 1e-9, "reltol": 1e-7, "linear_solver": "lapacklu", "max_num_steps": 100000}
         self._step = BufferedFunction(ca.integrator("plant_step", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0,
-                                                    1.0 / self.rate_hz, options))
+                                                    1.0 / self.rate_hz, cvodes_options(SimulationSettings())))
         outputs = self.system.outputs(x, stresses, "coupled", [p[n + i] for i in range(nl)])
         self.output_names = list(outputs)
         self._outputs = BufferedFunction(ca.Function("plant_outputs", [x, p], [ca.vertcat(*outputs.values())]))

@@ -197,6 +197,25 @@ def _segment_parameters(system: WireSystem, segment: Segment, lock: list[float],
     return [float(v) for v in values]
 
 
+def cvodes_options(settings: SimulationSettings, max_step_s: float | None = None) -> dict[str, Any]:
+    """CasADi options of a CVODES integrator of the wire dynamics (the simulator's and the MPC plant's).
+
+    Tolerances and JIT compilation from ``settings``, at most a million steps per call, dense LU,
+    and a step ceiling of ``max_step_s`` seconds if given.
+    """
+    options: dict[str, Any] = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": 1_000_000,
+                               "print_stats": False,
+                               # CasADi's default sparse QR turns the 1e-150 Jacobian entries of a
+                               # stable phase into 0/0; dense LU (LAPACK) handles them, and is the
+                               # fastest choice for these few states.
+                               "linear_solver": "lapacklu"}
+    if max_step_s is not None:
+        options["max_step_size"] = max_step_s
+    if settings.jit:
+        options.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
+    return options
+
+
 def _build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, settings: SimulationSettings):
     """Integrator and output Function for one segment shape."""
     n = system.n_wires
@@ -223,15 +242,8 @@ def _build(system: WireSystem, mode: str, segment: Segment, grid: np.ndarray, se
     max_step = grid[-1] / 20.0
     if frequency > 0:
         max_step = min(max_step, 0.125 / frequency)
-    options: dict[str, Any] = {"abstol": settings.atol, "reltol": settings.rtol, "max_num_steps": 1_000_000,
-                               "max_step_size": max_step, "print_stats": False,
-                               # CasADi's default sparse QR turns the 1e-150 Jacobian entries of a
-                               # stable phase into 0/0; dense LU (LAPACK) handles them, and is the
-                               # fastest choice for these few states.
-                               "linear_solver": "lapacklu"}
-    if settings.jit:
-        options.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
-    integrator = ca.integrator("segment", "cvodes", {"x": x, "p": p, "t": t, "ode": ode}, 0.0, list(grid), options)
+    integrator = ca.integrator("segment", "cvodes", {"x": x, "p": p, "t": t, "ode": ode}, 0.0, list(grid),
+                               cvodes_options(settings, max_step))
     outputs = system.outputs(x, stresses, mode, lock)
     names = list(outputs) + [f"power_W{system.suffix(i)}" for i in range(n)]
     output_function = ca.Function("segment_outputs", [x, t, p], [ca.vertcat(*outputs.values(), *powers)])
