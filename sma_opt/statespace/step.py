@@ -223,7 +223,8 @@ def held_rollout(problem: RadauProblem, horizon: int, h: float, newton_iteration
     interval's start state, with no convergence test, so the result is only as good as a seed
     (the MPC's next iterations remove what is left of the residual). Compiled, a 20-interval
     single-spring rollout costs about 0.4 ms; :class:`StepKernel` stepped from Python costs 2-3x
-    that and gives up on some hot intervals that a fixed number of full steps still brings close. ``U`` is ``(nu, horizon)``,
+    that and raises StepFailure on some hot candidate plans of the pair and the nozzle, which this
+    rollout still prices (roughly: it is not converged there either). ``U`` is ``(nu, horizon)``,
     one input per interval (SI); ``X`` is ``(ns, horizon + 1)`` from ``x0``; ``Z`` is
     ``(ns * degree, horizon)``.
     """
