@@ -2,8 +2,9 @@
 
 For every log, the states at its samples and at the collocation points of each sample interval
 are decision variables; the collocation equations of the locked model
-(:mod:`sma_opt.statespace.locked`, :class:`~sma_opt.statespace.radau.RadauProblem`) with the log's inputs (linear between samples) are equality constraints; the objective is half
-the sum of squared output residuals, each divided by the channel's noise level
+(:mod:`sma_opt.statespace.locked`, :class:`~sma_opt.statespace.radau.RadauProblem`) with the log's
+inputs (linear between samples) are equality constraints; the objective is half the sum of squared
+output residuals, each divided by the channel's noise level
 (:attr:`FitSettings.noise`). The constants to fit enter as scaled variables ``z = theta /
 theta_start`` (order one); the initial states are fitted too unless fixed. Exact first and second
 derivatives come from CasADi; Ipopt solves.
