@@ -30,6 +30,7 @@ from sma_opt.statespace.locked import model_class
 from sma_opt.statespace.radau import RadauProblem
 from sma_opt.statespace.step import StepFailure, StepKernel, integrate
 
+
 @dataclass
 class _ShootingLog:
     """One log: its kernel, data and bookkeeping for the result."""
