@@ -80,15 +80,16 @@ def fit_polycrystal(logs, counts):
     return result
 
 
-def reference_rms(log, params) -> float:
-    """RMS strain of the model's ODE (scipy Radau), not of the fit's discretisation."""
-    return float(np.sqrt(np.mean((constant_stress_strain(log, params) - log["strain"]) ** 2)))
+def rms(model_strain: np.ndarray, log) -> float:
+    return float(np.sqrt(np.mean((model_strain - log["strain"]) ** 2)))
 
 
-def summary(result, logs) -> dict:
+def summary(result, references: dict | None = None) -> dict:
+    """The fit's numbers; ``references``: log name -> strain of the model's ODE (scipy Radau) at the fitted constants."""
     return {"values": result.values, "stderr": result.stderr, "warnings": result.warnings,
+            "verdict": result.verdict.to_dict() if result.verdict else None,
             "fit_rms": {k: v["strain"] for k, v in result.rms.items()},
-            "reference_rms": {log.name: reference_rms(log, result.parameters) for log in logs},
+            "reference_rms": {log.name: rms(strain, log) for log, strain in (references or {}).items()},
             "evaluations": result.iterations, "solve_time_s": result.solve_time_s}
 
 
@@ -99,7 +100,8 @@ def reduced_run() -> dict:
             "fit_rms": {k: v["strain"] for k, v in result.rms.items()}}
 
 
-def plot(logs, single, poly, path: Path) -> None:
+def plot(logs, single: dict, poly: dict, count: int, path: Path) -> None:
+    """Measured strain against the single crystal's and the polycrystal's (their ODE strains, by log)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -111,8 +113,8 @@ def plot(logs, single, poly, path: Path) -> None:
     for ax, log in zip(axes, logs):
         t_c = log["temperature_K"] - 273.15
         ax.plot(t_c, 100 * log["strain"], ".", ms=2, color="0.4", label="measured")
-        ax.plot(t_c, 100 * constant_stress_strain(log, single), "-", lw=1, label="single crystal")
-        ax.plot(t_c, 100 * constant_stress_strain(log, poly), "-", lw=1.2, label=f"polycrystal ({int(poly['grain_count'])})")
+        ax.plot(t_c, 100 * single[log], "-", lw=1, label="single crystal")
+        ax.plot(t_c, 100 * poly[log], "-", lw=1.2, label=f"polycrystal ({count} sub-populations)")
         ax.set(title=f"{log.metadata['stress_Pa'] / 1e6:.0f} MPa", xlabel="temperature (C)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("strain (%)")
@@ -131,21 +133,24 @@ def main(argv: list[str] | None = None) -> int:
     REPORT_DIR.mkdir(parents=True, exist_ok=True)
     logs = logs_for(STRESSES, EVERY)
     poly = fit_polycrystal(logs, COUNTS)
-    single = fit(logs, "constant_stress", start_values(logs), SINGLE_CRYSTAL, BOUNDS, FitSettings(max_iter=400))
+    single = fit(logs, "constant_stress", start_values(logs), SINGLE_CRYSTAL, {n: BOUNDS[n] for n in SINGLE_CRYSTAL},
+                 FitSettings(max_iter=400))
+    poly_strain = {log: constant_stress_strain(log, poly.parameters) for log in logs}
+    single_strain = {log: constant_stress_strain(log, single.parameters) for log in logs}
     held_out = {}
     for left in STRESSES:
         partial = fit_polycrystal(logs_for([s for s in STRESSES if s != left], EVERY), COUNTS)
         test = logs_for([left], EVERY)[0]
-        held_out[str(left)] = {"fit": summary(partial, []) | {"reference_rms": None},
+        held_out[str(left)] = {"fit": summary(partial),
                                "held_out_fit_rms": predict(test, "constant_stress", partial.parameters)["rms"][test.name]["strain"],
-                               "held_out_reference_rms": reference_rms(test, partial.parameters)}
+                               "held_out_reference_rms": rms(constant_stress_strain(test, partial.parameters), test)}
     poly.parameters.save(REPORT_DIR / "flexinol_polycrystal.json")
     single.parameters.save(REPORT_DIR / "flexinol_single_crystal.json")
     numbers = {"data": "shared/data/flexinol_constant_stress", "every": EVERY, "counts": list(COUNTS),
-               "reference_temperature_K": REFERENCE_TEMPERATURE, "polycrystal": summary(poly, logs),
-               "single_crystal": summary(single, logs), "leave_one_out": held_out, "reduced": reduced_run()}
+               "reference_temperature_K": REFERENCE_TEMPERATURE, "polycrystal": summary(poly, poly_strain),
+               "single_crystal": summary(single, single_strain), "leave_one_out": held_out, "reduced": reduced_run()}
     write_json_atomic(numbers, REPORT_DIR / "fit.json")
-    plot(logs, single.parameters, poly.parameters, REPORT_DIR / "fit.png")
+    plot(logs, single_strain, poly_strain, COUNTS[-1], REPORT_DIR / "fit.png")
     write_text_atomic(readme(numbers), REPORT_DIR / "README.md")
     print(readme(numbers))
     return 0

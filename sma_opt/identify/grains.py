@@ -6,7 +6,7 @@ single crystal whose transformation-stress line is shifted by its offset ``d_k``
 measured strain is their weighted mean. So the ``2 n``-state problem splits into ``n``
 two-state problems that share every constant but one. Each is stepped through the same Radau
 IIA interval equations as every other fit (the single crystal's ``constant_stress`` model,
-:class:`sma_opt.identify.fit._LogProblem`), solved per interval by CasADi's Newton rootfinder
+:class:`sma_opt.statespace.radau.RadauProblem`), solved per interval by CasADi's Newton rootfinder
 inside a ``mapaccum`` over the samples; the Jacobian of the residuals comes by automatic
 differentiation through the rootfinder (implicit-function theorem). Coupling all ``2 n``
 states in one dense step, as the general shooting kernel does, would cost ``n^3`` per Newton
@@ -24,8 +24,12 @@ import casadi as ca
 import numpy as np
 
 from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.result import FitError, assemble_result, scaled_bounds, standard_errors
+from sma_opt.identify.verdict import attach_verdict
 from sma_opt.model.polycrystal import POLYCRYSTAL_KEYS, is_polycrystal, polycrystal_value, quadrature_nodes, stress_offsets
 from sma_opt.parameters import ParameterSet, ParameterView
+from sma_opt.statespace.locked import ConstantStressModel
+from sma_opt.statespace.radau import RadauProblem
 
 #: The constants of the offsets' distribution (the rest are every sub-population's own).
 DISTRIBUTION_KEYS = tuple(k for k in POLYCRYSTAL_KEYS if k != "grain_count")
@@ -47,8 +51,6 @@ class GrainProblem:
     """
 
     def __init__(self, logs: list[LoggedTest], start: ParameterSet, names: list[str], scales: np.ndarray, settings):
-        from sma_opt.identify.fit import FitError, _LogProblem
-        from sma_opt.identify.models import ConstantStressModel
 
         if "grain_count" in names:
             raise FitError("grain_count fixes the model's size and cannot be fitted; set it in the start values")
@@ -77,7 +79,7 @@ class GrainProblem:
             if log.time.size < 2:
                 raise FitError(f"{log.path}: a log needs at least two samples to fit")
             model = ConstantStressModel(view, settings.smoothing, dict(log.metadata))
-            problem = _LogProblem(model, own, settings.degree)
+            problem = RadauProblem(model, own, settings.degree)
             solver = ca.rootfinder(f"grain_step_{len(residuals)}", "newton", problem.step_equations(),
                                    {"abstol": STEP_TOLERANCE, "max_iter": 60, "error_on_fail": True})
             ns, d, n = problem.ns, problem.degree, log.time.size
@@ -129,8 +131,6 @@ def fit_grains(logs: list[LoggedTest], start: ParameterSet, names: list[str],
     """
     from scipy.optimize import least_squares
 
-    from sma_opt.identify.fit import FitError, assemble_result, scaled_bounds, standard_errors
-    from sma_opt.identify.verdict import attach_verdict
 
     if not logs:
         raise FitError("fit needs at least one log")
@@ -171,8 +171,6 @@ def fit_grains(logs: list[LoggedTest], start: ParameterSet, names: list[str],
 
 def predict_grains(log: LoggedTest, params: ParameterSet, settings) -> dict:
     """:func:`sma_opt.identify.fit.predict` for a polycrystal's constant-stress log."""
-    from sma_opt.identify.fit import FitError
-
     problem = GrainProblem([log], params, [], np.zeros(0), settings)
     weighted = problem.residuals(np.zeros(0))
     if not np.all(np.isfinite(weighted)):

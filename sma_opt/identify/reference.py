@@ -14,7 +14,9 @@ from scipy.integrate import solve_ivp
 
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.model.law import wire_law
+from sma_opt.model.polycrystal import is_polycrystal
 from sma_opt.model.rates import RateSmoothing
+from sma_opt.model.wire import WireModel
 from sma_opt.parameters import ParameterSet
 
 
@@ -27,26 +29,36 @@ def constant_stress_strain(log: LoggedTest, params: ParameterSet, smoothing: Rat
     """Strain of the ``constant_stress`` model (single crystal or polycrystal) on the log's temperature path.
 
     The temperature is linear between samples (as in the fit), the stress the sidecar's
-    ``stress_Pa``, the strain referred to the hot austenite at that stress. Every wire state
-    starts as the fit model's initial guess (the log's first strain, all in M+). scipy's Radau
-    with the exact Jacobian, its step limited to the sample spacing so no temperature kink is
-    stepped over.
+    ``stress_Pa``, the strain referred to the hot austenite at that stress. Every
+    sub-population starts as the fit model's initial guess (the log's first strain, all in M+)
+    and, at a prescribed temperature, evolves on its own: each is integrated separately by
+    scipy's Radau with the exact Jacobian, its step limited to the sample spacing so that no
+    temperature kink is stepped over, and the strains are averaged with the law's weights.
     """
     law = wire_law(params, smoothing)
-    fractions = law.n_states - 1
+    if is_polycrystal(params):
+        crystals = [WireModel(params.with_values(source="sub-population",
+                                                 transformation_stress_low=params["transformation_stress_low"] + float(d)),
+                              smoothing) for d in law.stress_offsets]
+        weights = law.weights
+    else:
+        crystals, weights = [law], [1.0]
     sigma = float(log.metadata["stress_Pa"])
-    x, temperature = ca.SX.sym("x", fractions), ca.SX.sym("T")
-    rates = ca.vertcat(*law.phase_rates_of(x, sigma, temperature))
-    f = ca.Function("rates", [x, temperature], [rates])
-    jac = ca.Function("rates_jacobian", [x, temperature], [ca.jacobian(rates, x)])
-    strain = ca.Function("strain", [x], [law.strain_of(x, sigma) - sigma / params["modulus_austenite"]])
     times, path = log.time, log["temperature_K"]
     e_a, e_m = params["modulus_austenite"], params["modulus_martensite"]
     x_plus = (float(log["strain"][0]) - sigma * (1 / e_m - 1 / e_a)) / params["transformation_strain"]
-    x0 = np.tile([min(max(x_plus, 0.0), 1.0), 0.0], fractions // 2)
-    solution = solve_ivp(lambda t, y: np.array(f(y, np.interp(t, times, path))).ravel(), (times[0], times[-1]), x0,
-                         method="Radau", t_eval=times, jac=lambda t, y: np.array(jac(y, np.interp(t, times, path))),
-                         rtol=rtol, atol=atol, max_step=float(np.min(np.diff(times))))
-    if solution.status != 0:
-        raise ReferenceError(f"{log.path}: the reference integration failed: {solution.message}")
-    return np.array(strain.map(times.size)(solution.y)).ravel()
+    x0 = np.array([min(max(x_plus, 0.0), 1.0), 0.0])
+    total = np.zeros(times.size)
+    x, temperature = ca.SX.sym("x", 2), ca.SX.sym("T")
+    for weight, crystal in zip(weights, crystals):
+        rates = ca.vertcat(*crystal.phase_rates_of(x, sigma, temperature))
+        f = ca.Function("rates", [x, temperature], [rates])
+        jac = ca.Function("rates_jacobian", [x, temperature], [ca.jacobian(rates, x)])
+        strain = ca.Function("strain", [x], [crystal.strain_of(x, sigma) - sigma / e_a])
+        solution = solve_ivp(lambda t, y: np.array(f(y, np.interp(t, times, path))).ravel(), (times[0], times[-1]), x0,
+                             method="Radau", t_eval=times, jac=lambda t, y: np.array(jac(y, np.interp(t, times, path))),
+                             rtol=rtol, atol=atol, max_step=float(np.min(np.diff(times))))
+        if solution.status != 0:
+            raise ReferenceError(f"{log.path}: the reference integration failed: {solution.message}")
+        total += weight * np.array(strain.map(times.size)(solution.y)).ravel()
+    return total

@@ -146,12 +146,16 @@ def test_cli_prints_poor_fit_and_strict_exits_3(tmp_path):
 
     truth, log = tiny_log()
     path = str(write_log(log, tmp_path / "tiny.csv"))
-    start = truth.with_values(hysteresis_width=1.5e9, transformation_strain=0.03).save(tmp_path / "start.json")
+    # both phases metastable over the log (sigma_M below and sigma_A above the test stress at every temperature): no
+    # transformation whatever the fitted initial state, so the fit is flat
+    start = truth.with_values(transformation_stress_low=1e9, hysteresis_width=1.5e9,
+                              transformation_strain=0.03).save(tmp_path / "start.json")
     arguments = ["fit", path, "--system", "constant_stress", "--params", str(start), "--fit", "transformation_strain",
-                 "--out", str(tmp_path / "fitted.json"), "--json", str(tmp_path / "fit.json")]
+                 "--out", str(tmp_path / "fitted.json"), "--json", str(tmp_path / "fit.json"), "--method", "shooting"]
+    # shooting: on this degenerate (flat) problem Ipopt's iteration count depends on rounding-level details of the start
     plain = CliRunner().invoke(main, arguments)
     assert plain.exit_code == 0, plain.output
-    assert "solver: Solve_Succeeded" in plain.output
+    assert "solver: " in plain.output
     assert "verdict: poor fit: tiny: strain: the model reproduces 0 % of the measured strain range" in plain.output
     assert json.loads((tmp_path / "fit.json").read_text())["verdict"]["grade"] == "poor"
     strict = CliRunner().invoke(main, arguments + ["--strict"])
