@@ -26,6 +26,7 @@ import numpy as np
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.identify.result import FitError, assemble_result, scaled_bounds, standard_errors
 from sma_opt.identify.verdict import attach_verdict
+from sma_opt.model.wire import WireModel
 from sma_opt.model.polycrystal import POLYCRYSTAL_KEYS, is_polycrystal, polycrystal_value, quadrature_nodes, stress_offsets
 from sma_opt.parameters import ParameterSet, ParameterView
 from sma_opt.statespace.locked import ConstantStressModel
@@ -35,6 +36,15 @@ from sma_opt.statespace.radau import RadauProblem
 DISTRIBUTION_KEYS = tuple(k for k in POLYCRYSTAL_KEYS if k != "grain_count")
 #: Newton tolerance of each interval's collocation equations (fractions, dimensionless).
 STEP_TOLERANCE = 1e-12
+
+
+class SubPopulationModel(ConstantStressModel):
+    """One sub-population of a polycrystal under constant stress: the single crystal, whatever the set says."""
+
+    name = "constant_stress_sub_population"
+
+    def wire(self) -> WireModel:
+        return WireModel(self.params, self.smoothing)
 
 
 def separable(system: str, params) -> bool:
@@ -78,7 +88,7 @@ class GrainProblem:
                 raise FitError(f"{log.path}: the constant_stress model needs the columns temperature_K and strain")
             if log.time.size < 2:
                 raise FitError(f"{log.path}: a log needs at least two samples to fit")
-            model = ConstantStressModel(view, settings.smoothing, dict(log.metadata))
+            model = SubPopulationModel(view, settings.smoothing, dict(log.metadata))
             problem = RadauProblem(model, own, settings.degree)
             solver = ca.rootfinder(f"grain_step_{len(residuals)}", "newton", problem.step_equations(),
                                    {"abstol": STEP_TOLERANCE, "max_iter": 60, "error_on_fail": True})

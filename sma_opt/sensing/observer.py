@@ -85,6 +85,7 @@ class ResistanceObserver:
         problem = RadauProblem(model, ca.SX.sym("theta", 0), 2)
         self._kernel = StepKernel(problem)
         self._ns, self._nu = problem.ns, problem.nu
+        self._state_names = tuple(model.state_names)
         self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
         self._position_rows = [problem.channels.index(c) for c in model.position_columns]
         self._wires = len(self._resistance_rows)
@@ -150,9 +151,8 @@ class ResistanceObserver:
         K = np.linalg.solve(S, H @ self.P).T
         self.x = self.x + K @ innovation
         # keep fractions in [0, 1] (the estimate, not the model, may overshoot) and temperature physical
-        ns = self._ns
-        for i, name in enumerate(["x_plus", "x_minus", "temperature"] * (ns // 3)):
-            lo, hi = (150.0, 1500.0) if name == "temperature" else (0.0, 1.0)
+        for i, name in enumerate(self._state_names):
+            lo, hi = (150.0, 1500.0) if name.startswith("temperature") else (0.0, 1.0)
             self.x[i] = min(max(self.x[i], lo), hi)
         I_KH = np.eye(self._n) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # stays symmetric positive

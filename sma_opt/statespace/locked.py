@@ -29,7 +29,7 @@ import numpy as np
 
 from sma_opt.errors import SmaOptError
 from sma_opt.model.rates import RateSmoothing
-from sma_opt.model.wire import WireModel
+from sma_opt.model.law import WireLaw, wire_law
 
 
 class ModelError(SmaOptError, ValueError):
@@ -55,19 +55,34 @@ class LockedModel:
     metadata: dict
 
     name: ClassVar[str] = "model"
-    state_names: ClassVar[tuple[str, ...]] = ()
     input_columns: ClassVar[tuple[str, ...]] = ()
     output_columns: ClassVar[tuple[str, ...]] = ()
     position_columns: ClassVar[tuple[str, ...]] = ("displacement_m",)
 
-    def wire(self) -> WireModel:
-        return WireModel(self.params, self.smoothing)
+    def wire(self) -> WireLaw:
+        """The wire law the parameters choose (single crystal or polycrystal, :mod:`sma_opt.model.law`)."""
+        return wire_law(self.params, self.smoothing)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the state components (the law's, per wire)."""
+        raise NotImplementedError
+
+    def _fractions(self) -> np.ndarray:
+        return np.array([n.startswith("x_") for n in self.state_names])
 
     def state_scale(self) -> np.ndarray:
-        return np.ones(len(self.state_names))
+        """Typical magnitude of each state: fractions 1, temperatures 100 K."""
+        return np.where(self._fractions(), 1.0, 100.0)
 
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
+        """Loose bounds of the states: fractions in [-0.05, 1.05], temperatures in [150, 1500] K.
+
+        The dynamics keep the fractions in [0, 1]; bounds at 0 and 1 would sit on the solution
+        (x- = 0 under tension) and Ipopt's bound push would start it infeasible.
+        """
+        fractions = self._fractions()
+        return np.where(fractions, -0.05, 150.0), np.where(fractions, 1.05, 1500.0)
 
     def physical_state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of a physical state (a fitted initial state): phase fractions in [0, 1], else as state_bounds."""
@@ -103,7 +118,6 @@ class LockedModel:
 
 class ConstantStressModel(LockedModel):
     name = "constant_stress"
-    state_names = ("x_plus", "x_minus")
     input_columns = ("temperature_K",)
     output_columns = ("strain",)
 
@@ -112,170 +126,133 @@ class ConstantStressModel(LockedModel):
             raise ModelError("the constant_stress model needs 'stress_Pa' in the log's metadata (sidecar)")
         return float(self.metadata["stress_Pa"])
 
-    def state_bounds(self):
-        # Loose: the dynamics keep the fractions in [0, 1]; bounds at 0 and 1 would sit on the
-        # solution (x- = 0 under tension) and Ipopt's bound push would start it infeasible.
-        return np.full(2, -0.05), np.full(2, 1.05)
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(self.wire().state_names[:-1])  # the fractions: the temperature is the input
 
     def rhs(self, x, u):
-        wire = self.wire()
-        return ca.vertcat(*wire.phase_rates(x[0], x[1], self._stress(), u[0]))
+        return ca.vertcat(*self.wire().phase_rates_of(x, self._stress(), u[0]))
 
     def outputs(self, x, u):
         wire, sigma = self.wire(), self._stress()
-        strain = wire.strain(sigma, x[0], x[1]) - sigma / self.params["modulus_austenite"]
+        strain = wire.strain_of(x, sigma) - sigma / self.params["modulus_austenite"]
         return {"strain": strain}
 
     def initial_guess(self, log) -> np.ndarray:
+        """The sidecar's ``initial_state`` [x+, x-] (every sub-population alike), else all M+ as the first strain says."""
+        copies = (len(self.state_names)) // 2
         if "initial_state" in self.metadata:
-            return np.asarray(self.metadata["initial_state"], dtype=float)
+            x0 = np.asarray(self.metadata["initial_state"], dtype=float)
+            return x0 if x0.size == 2 * copies else np.tile(x0, copies)
         p = getattr(self.params, "base", self.params)  # numeric start values, also when fitting
         eps0 = float(log["strain"][0])
         sigma = self._stress()
         x_plus = (eps0 - sigma * (1 / float(p["modulus_martensite"]) - 1 / float(p["modulus_austenite"]))) / float(p["transformation_strain"])
-        return np.array([min(max(x_plus, 0.0), 1.0), 0.0])
+        return np.tile([min(max(x_plus, 0.0), 1.0), 0.0], copies)
 
 
-class SingleSpringModel(LockedModel):
+class _LockedSystemModel(LockedModel):
+    """A wire system of :mod:`sma_opt.systems` locked at the sidecar's configuration; states per its wire law."""
+
+    system_name: ClassVar[str] = ""
+
+    def _system(self):
+        from sma_opt.systems import system_class
+
+        return system_class(self.system_name)(self.params, self.smoothing)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(self._system().state_names())
+
+    def _lock_state(self, system, what: str) -> list[float]:
+        """The sidecar's ``initial_state`` at locking as a full state (``[x+, x-, T]`` per wire is expanded)."""
+        x0 = self.metadata.get("initial_state", [])
+        if len(x0) not in (3 * system.n_wires, system.n_states):
+            raise ModelError(f"the {self.name} model needs the lock in the metadata: {what} and 'initial_state' "
+                             f"[x+, x-, T] of {'the wire' if system.n_wires == 1 else f'each of the {system.n_wires} wires'} "
+                             "at locking")
+        return system.expand_state([float(v) for v in x0])
+
+    def initial_guess(self, log) -> np.ndarray:
+        system, _ = self._locked()
+        return np.asarray(self._lock_state(system, ""), dtype=float)
+
+    def _locked(self):
+        """The system and its lock values (see :meth:`sma_opt.systems.WireSystem.lock_values`)."""
+        raise NotImplementedError
+
+    def wire_stresses(self, x) -> list:
+        system, lock = self._locked()
+        return list(system.stresses(x, "coupled", 0.0, lock))
+
+    def rhs(self, x, u):
+        system, lock = self._locked()
+        return system.rhs(x, system.stresses(x, "coupled", 0.0, lock), [u[i] for i in range(len(self.input_columns))])
+
+    def outputs(self, x, u):
+        system, lock = self._locked()
+        out = system.outputs(x, system.stresses(x, "coupled", 0.0, lock), "coupled", lock)
+        return {name: out[name] for name in self.output_columns}
+
+
+class SingleSpringModel(_LockedSystemModel):
+    """The locked single SMA-spring (:class:`sma_opt.systems.SingleSpring`), pre-stressed to ``stress_Pa``."""
+
     name = "single_spring"
-    state_names = ("x_plus", "x_minus", "temperature")
+    system_name = "single_spring"
     input_columns = ("power_W",)
     output_columns = ("resistance_ohm", "force_N", "displacement_m")
 
-    def state_scale(self):
-        return np.array([1.0, 1.0, 100.0])
-
-    def state_bounds(self):
-        return np.array([-0.05, -0.05, 150.0]), np.array([1.05, 1.05, 1500.0])
-
-    def _lock(self) -> tuple[float, list[float]]:
-        """Pre-stress (Pa) and the state at locking, from the sidecar."""
-        if "stress_Pa" not in self.metadata or "initial_state" not in self.metadata:
+    def _locked(self):
+        if "stress_Pa" not in self.metadata:
             raise ModelError("the single_spring model needs the lock in the metadata: 'stress_Pa' (pre-stress) and "
                              "'initial_state' [x+, x-, T] at locking")
-        return float(self.metadata["stress_Pa"]), [float(v) for v in self.metadata["initial_state"]]
-
-    def _system(self):
-        from sma_opt.systems import SingleSpring
-
-        return SingleSpring(self.params, self.smoothing)
-
-    def _stress(self, x):
-        """Wire stress and strain of the locked spring system (the closed form of SingleSpring)."""
         system = self._system()
-        sigma_p, x0 = self._lock()
-        lock = [system.wire.strain(sigma_p, x0[0], x0[1]), sigma_p]
-        (sigma,) = system.stresses(x, "coupled", 0.0, lock)
-        (eps,) = system.strains(x, [sigma])
-        return sigma, eps
-
-    def rhs(self, x, u):
-        sigma, _ = self._stress(x)
-        return self.wire().rhs_at_stress(x, sigma, u[0])
-
-    def wire_stresses(self, x) -> list:
-        return [self._stress(x)[0]]
-
-    def outputs(self, x, u):
-        sigma, eps = self._stress(x)
-        system = self._system()
-        return {"resistance_ohm": system.wire.resistance(x[2], x[0], x[1], sigma),
-                "force_N": sigma * system.cross_section,
-                "displacement_m": system.displacement([eps], [sigma])}
-
-    def initial_guess(self, log) -> np.ndarray:
-        return np.asarray(self._lock()[1], dtype=float)
+        sigma_p = float(self.metadata["stress_Pa"])
+        x0 = self._lock_state(system, "'stress_Pa' (pre-stress)")
+        (eps_p,) = system.strains(ca.DM(x0), [sigma_p])  # symbolic when the constants are fitted: no float()
+        return system, [eps_p, sigma_p]
 
 
-class OpposingModel(LockedModel):
+class OpposingModel(_LockedSystemModel):
     """The locked opposing pair of :class:`sma_opt.systems.OpposingPair` (both wires pre-stressed to ``stress_Pa``
     with the junction free, then locked; ``initial_state`` holds both wires' states at locking)."""
 
     name = "opposing"
-    state_names = ("x_plus_1", "x_minus_1", "temperature_1", "x_plus_2", "x_minus_2", "temperature_2")
+    system_name = "opposing"
     input_columns = ("power_W_1", "power_W_2")
     output_columns = ("resistance_ohm_1", "resistance_ohm_2", "force_N_2", "displacement_m")
 
-    def state_scale(self):
-        return np.array([1.0, 1.0, 100.0] * 2)
-
-    def state_bounds(self):
-        return np.array([-0.05, -0.05, 150.0] * 2), np.array([1.05, 1.05, 1500.0] * 2)
-
-    def _system(self):
-        from sma_opt.systems import OpposingPair
-
-        return OpposingPair(self.params, self.smoothing)
-
-    def _lock(self):
-        if "stress_Pa" not in self.metadata or len(self.metadata.get("initial_state", [])) != 6:
+    def _locked(self):
+        if "stress_Pa" not in self.metadata:
             raise ModelError("the opposing model needs the lock in the metadata: 'stress_Pa' (the common pre-stress) "
                              "and 'initial_state' [x+, x-, T] of both wires at locking")
         system = self._system()
-        sigma_p, x0 = float(self.metadata["stress_Pa"]), [float(v) for v in self.metadata["initial_state"]]
-        strains = [system.wire.strain(sigma_p, x0[3 * i], x0[3 * i + 1]) for i in range(2)]
+        sigma_p = float(self.metadata["stress_Pa"])
+        x0 = self._lock_state(system, "'stress_Pa' (the common pre-stress)")
+        strains = system.strains(ca.DM(x0), [sigma_p, sigma_p])  # symbolic when the constants are fitted
         return system, [strains[0], strains[1], 0.0]
 
-    def rhs(self, x, u):
-        system, lock = self._lock()
-        stresses = system.stresses(x, "coupled", 0.0, lock)
-        return system.rhs(x, stresses, [u[0], u[1]])
 
-    def wire_stresses(self, x) -> list:
-        system, lock = self._lock()
-        return list(system.stresses(x, "coupled", 0.0, lock))
-
-    def outputs(self, x, u):
-        system, lock = self._lock()
-        stresses = system.stresses(x, "coupled", 0.0, lock)
-        out = system.outputs(x, stresses, "coupled", lock)
-        return {name: out[name] for name in self.output_columns}
-
-    def initial_guess(self, log) -> np.ndarray:
-        self._lock()
-        return np.asarray(self.metadata["initial_state"], dtype=float)
-
-
-class NozzleModel(LockedModel):
+class NozzleModel(_LockedSystemModel):
     """The locked nozzle joint (:class:`sma_opt.systems.NozzleJoint`), locked at the sidecar's ``lock`` values."""
 
     name = "nozzle"
-    state_names = tuple(f"{n}_{i}" for i in (1, 2, 3) for n in ("x_plus", "x_minus", "temperature"))
+    system_name = "nozzle"
     input_columns = ("power_W_1", "power_W_2", "power_W_3")
     output_columns = ("resistance_ohm_1", "resistance_ohm_2", "resistance_ohm_3", "tip_x_m", "tip_y_m")
     position_columns = ("tip_x_m", "tip_y_m")
 
-    def state_scale(self):
-        return np.array([1.0, 1.0, 100.0] * 3)
-
-    def state_bounds(self):
-        return np.array([-0.05, -0.05, 150.0] * 3), np.array([1.05, 1.05, 1500.0] * 3)
-
-    def _lock(self):
-        from sma_opt.systems import NozzleJoint
-
-        lock, x0 = self.metadata.get("lock", []), self.metadata.get("initial_state", [])
-        if len(lock) != NozzleJoint.n_lock or len(x0) != 9:
-            raise ModelError("the nozzle model needs the lock in the metadata: 'lock' (the three wire strains and the "
-                             "total wire force (N) at locking) and 'initial_state' [x+, x-, T] of the three wires")
-        return NozzleJoint(self.params, self.smoothing), [float(v) for v in lock]
-
-    def rhs(self, x, u):
-        system, lock = self._lock()
-        return system.rhs(x, system.stresses(x, "coupled", 0.0, lock), [u[0], u[1], u[2]])
-
-    def wire_stresses(self, x) -> list:
-        system, lock = self._lock()
-        return list(system.stresses(x, "coupled", 0.0, lock))
-
-    def outputs(self, x, u):
-        system, lock = self._lock()
-        out = system.outputs(x, system.stresses(x, "coupled", 0.0, lock), "coupled", lock)
-        return {name: out[name] for name in self.output_columns}
-
-    def initial_guess(self, log) -> np.ndarray:
-        self._lock()
-        return np.asarray(self.metadata["initial_state"], dtype=float)
+    def _locked(self):
+        system = self._system()
+        lock = self.metadata.get("lock", [])
+        what = "'lock' (the three wire strains and the total wire force (N) at locking)"
+        if len(lock) != system.n_lock:
+            raise ModelError(f"the nozzle model needs the lock in the metadata: {what} and 'initial_state' "
+                             "[x+, x-, T] of the three wires")
+        self._lock_state(system, what)
+        return system, [float(v) for v in lock]
 
 
 MODELS: dict[str, type[LockedModel]] = {cls.name: cls for cls in (ConstantStressModel, SingleSpringModel, OpposingModel,
