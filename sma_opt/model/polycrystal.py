@@ -53,8 +53,9 @@ from sma_opt.parameters import ParameterSet, ParameterView
 POLYCRYSTAL_KEYS: tuple[str, ...] = ("grain_count", "transformation_stress_spread", "transformation_stress_skew",
                                      "transformation_stress_tail")
 
-#: Sub-populations when the set does not say: doubling 32 to 64 moves the Flexinol fit's
-#: strain by under a tenth of its residual (reports/model/polycrystal_convergence.md).
+#: Sub-populations when the set does not say. What doubling it changes on the Flexinol cycles is in
+#: reports/model/polycrystal_convergence.md (a few hundredths of a per cent of strain, RMS); coupled
+#: systems pay two states per sub-population and wire, so the MPC may choose fewer.
 DEFAULT_GRAIN_COUNT = 32
 
 #: Values of the optional keys: a symmetric distribution with normal tails, DEFAULT_GRAIN_COUNT nodes.
