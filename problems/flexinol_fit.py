@@ -76,6 +76,8 @@ def fit_polycrystal(logs, counts):
     for count in counts:
         result = fit(logs, "constant_stress", current.with_values(source="continuation", grain_count=count), NAMES, BOUNDS,
                      FitSettings(max_iter=400))
+        print(f"  {', '.join(log.name for log in logs)}: {count} sub-populations, {result.iterations} evaluations, "
+              f"{result.solve_time_s:.0f} s", flush=True)
         current = result.parameters
     return result
 
@@ -123,34 +125,58 @@ def plot(logs, single: dict, poly: dict, count: int, path: Path) -> None:
     save_figure(fig, path)
 
 
+def _held_out(left: int) -> dict:
+    """Fit the other two levels from their own estimate, predict ``left`` (one task of the pool)."""
+    partial = fit_polycrystal(logs_for([s for s in STRESSES if s != left], EVERY), COUNTS)
+    test = logs_for([left], EVERY)[0]
+    print(f"held out {left} MPa: done", flush=True)
+    return {"fit": summary(partial),
+            "held_out_fit_rms": predict(test, "constant_stress", partial.parameters)["rms"][test.name]["strain"],
+            "held_out_reference_rms": rms(constant_stress_strain(test, partial.parameters), test)}
+
+
+def _full() -> dict:
+    """The reported fits on all three levels: the polycrystal, the single crystal, their ODE strains."""
+    logs = logs_for(STRESSES, EVERY)
+    poly = fit_polycrystal(logs, COUNTS)
+    single = fit(logs, "constant_stress", start_values(logs), SINGLE_CRYSTAL, {n: BOUNDS[n] for n in SINGLE_CRYSTAL},
+                 FitSettings(max_iter=400))
+    poly_strain = {log.name: constant_stress_strain(log, poly.parameters) for log in logs}
+    single_strain = {log.name: constant_stress_strain(log, single.parameters) for log in logs}
+    print("all three levels: done", flush=True)
+    return {"poly": poly.parameters.to_dict(), "single": single.parameters.to_dict(),
+            "poly_summary": summary(poly, {log: poly_strain[log.name] for log in logs}),
+            "single_summary": summary(single, {log: single_strain[log.name] for log in logs}),
+            "poly_strain": poly_strain, "single_strain": single_strain}
+
+
 def main(argv: list[str] | None = None) -> int:
+    from concurrent.futures import ProcessPoolExecutor
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reduced", action="store_true", help="run the reduced pipeline only and print its constants")
+    parser.add_argument("--workers", type=int, default=2, help="processes for the five independent fits (default 2)")
     args = parser.parse_args(argv)
     if args.reduced:
         print(reduced_run())
         return 0
     REPORT_DIR.mkdir(parents=True, exist_ok=True)
-    logs = logs_for(STRESSES, EVERY)
-    poly = fit_polycrystal(logs, COUNTS)
-    single = fit(logs, "constant_stress", start_values(logs), SINGLE_CRYSTAL, {n: BOUNDS[n] for n in SINGLE_CRYSTAL},
-                 FitSettings(max_iter=400))
-    poly_strain = {log: constant_stress_strain(log, poly.parameters) for log in logs}
-    single_strain = {log: constant_stress_strain(log, single.parameters) for log in logs}
-    held_out = {}
-    for left in STRESSES:
-        partial = fit_polycrystal(logs_for([s for s in STRESSES if s != left], EVERY), COUNTS)
-        test = logs_for([left], EVERY)[0]
-        held_out[str(left)] = {"fit": summary(partial),
-                               "held_out_fit_rms": predict(test, "constant_stress", partial.parameters)["rms"][test.name]["strain"],
-                               "held_out_reference_rms": rms(constant_stress_strain(test, partial.parameters), test)}
-    poly.parameters.save(REPORT_DIR / "flexinol_polycrystal.json")
-    single.parameters.save(REPORT_DIR / "flexinol_single_crystal.json")
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        full = pool.submit(_full)
+        reduced = pool.submit(reduced_run)
+        held = {left: pool.submit(_held_out, left) for left in STRESSES}
+        full, reduced = full.result(), reduced.result()
+        held_out = {str(left): future.result() for left, future in held.items()}
+    poly, single = ParameterSet.from_dict(full["poly"]), ParameterSet.from_dict(full["single"])
+    poly.save(REPORT_DIR / "flexinol_polycrystal.json")
+    single.save(REPORT_DIR / "flexinol_single_crystal.json")
     numbers = {"data": "shared/data/flexinol_constant_stress", "every": EVERY, "counts": list(COUNTS),
-               "reference_temperature_K": REFERENCE_TEMPERATURE, "polycrystal": summary(poly, poly_strain),
-               "single_crystal": summary(single, single_strain), "leave_one_out": held_out, "reduced": reduced_run()}
+               "reference_temperature_K": REFERENCE_TEMPERATURE, "polycrystal": full["poly_summary"],
+               "single_crystal": full["single_summary"], "leave_one_out": held_out, "reduced": reduced}
     write_json_atomic(numbers, REPORT_DIR / "fit.json")
-    plot(logs, single_strain, poly_strain, COUNTS[-1], REPORT_DIR / "fit.png")
+    logs = logs_for(STRESSES, EVERY)
+    plot(logs, {log: full["single_strain"][log.name] for log in logs}, {log: full["poly_strain"][log.name] for log in logs},
+         COUNTS[-1], REPORT_DIR / "fit.png")
     write_text_atomic(readme(numbers), REPORT_DIR / "README.md")
     print(readme(numbers))
     return 0
