@@ -58,7 +58,7 @@ def run(repeats: int = 1, scenario: str | None = None, duration_s: float = 10.0,
             ratios.append(ratio)
         beyond.append(max(m["time_beyond_power_limit_s"], o["time_beyond_power_limit_s"]))
         rows.append({"scenario": label, "mapping_meas_mm": m["measurement_rms_mm"], "observer_meas_mm": o["measurement_rms_mm"],
-                     "ratio": ratio, "mapping_track_mm": m["tracking_rms_mm"], "observer_track_mm": o["tracking_rms_mm"],
+                     "ratio": ratio, "mapping_true_track_mm": m["true_tracking_rms_mm"], "observer_true_track_mm": o["true_tracking_rms_mm"],
                      "observer_step_us_median": o["compute_median_us"], "observer_step_us_p99": o["compute_p99_us"],
                      "plant_moves": bool(moving)})
     ours = float(np.median([r["observer_step_us_median"] for r in rows])) * 1e-6

@@ -150,7 +150,7 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
             keep[("opposing", r.name, label)] = r.result
     for name in opposing:
         text = TABLE_12.get(tuple(name.split(", ")))
-        opposing[name]["text (hardware PID)"] = {"tracking_rms_mm": text[0], "measurement_rms_mm": text[1]}
+        opposing[name]["text (hardware PID)"] = {"estimate_tracking_rms_mm": text[0], "measurement_rms_mm": text[1]}
     # Pre-stressed to 100 MPa the model pair stays twinned (below its 155 MPa detwinning stress) and
     # barely moves (reports/opposing/README.md): the rows show what each controller makes of that.
     pre_stressed = {}
@@ -169,7 +169,7 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
             pre_stressed.setdefault(r.name, {})[label] = r.result.metrics()
     for name in pre_stressed:
         text = TABLE_12.get(tuple(name.split(", ")))
-        pre_stressed[name]["text (hardware PID)"] = {"tracking_rms_mm": text[0], "measurement_rms_mm": text[1]}
+        pre_stressed[name]["text (hardware PID)"] = {"estimate_tracking_rms_mm": text[0], "measurement_rms_mm": text[1]}
     single = {}
     for label, options in {"PI, mapping (the dissertation's scheme)": dict(estimator="mapping"),
                            "PI, observer": dict(estimator="observer"),
@@ -181,7 +181,7 @@ def closed_loop_tables(duration_s: float = 10.0, keep: dict | None = None) -> di
         for r in single_spring_scenarios(duration_s, sensor, **options):
             single.setdefault(r.name, {})[label] = r.result.metrics()
     for name in single:
-        single[name]["text (hardware PI)"] = dict(zip(("tracking_rms_mm", "measurement_rms_mm"), TABLE_11[name]))
+        single[name]["text (hardware PI)"] = dict(zip(("estimate_tracking_rms_mm", "measurement_rms_mm"), TABLE_11[name]))
     nozzle = {}
     both = ("mapping", "observer")
     for controller, kind, estimators, shapes in (("pid", "PI", both, ("Mercedes star", "circle")),
@@ -279,9 +279,9 @@ def _write_report(report_dir: Path, timing: list[dict], tables: dict, figures: l
                 elif "error" in m:
                     cells.append("no operating point")
                 elif "peak_power_W" not in m:
-                    cells.append(f"{m['tracking_rms_mm']:.3f}")
+                    cells.append(f"{m['estimate_tracking_rms_mm']:.3f} (eq. 2.45)")
                 else:
-                    cells.append(f"{m['tracking_rms_mm']:.3f} / {m['peak_power_W']:.3f} / "
+                    cells.append(f"{m['true_tracking_rms_mm']:.3f} / {m['peak_power_W']:.3f} / "
                                  f"{m['time_beyond_power_limit_s']:.2f}; {m.get('controller_median_us', 0):.0f} us")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [""] + [f"![{name}]({name})" for name in figures]
@@ -300,10 +300,10 @@ def run(repeats: int = 1, steps: int = 400, dompc_steps: int = 60, duration_s: f
     if tables:
         table = tables["opposing pair, pre-strained (Table 12)"]
         for name in ("pre-strain, 1.0 Hz", "pre-strain, 2.0 Hz"):
-            ratios[name] = (table[name]["NMPC, observer"]["tracking_rms_mm"]
-                            / table[name]["PID, mapping (the dissertation's scheme)"]["tracking_rms_mm"])
-            ratios[name + ", plant 10 % off"] = (table[name]["NMPC, observer, plant constants 10 % off"]["tracking_rms_mm"]
-                                                 / table[name]["PID, mapping, plant constants 10 % off"]["tracking_rms_mm"])
+            ratios[name] = (table[name]["NMPC, observer"]["true_tracking_rms_mm"]
+                            / table[name]["PID, mapping (the dissertation's scheme)"]["true_tracking_rms_mm"])
+            ratios[name + ", plant 10 % off"] = (table[name]["NMPC, observer, plant constants 10 % off"]["true_tracking_rms_mm"]
+                                                 / table[name]["PID, mapping, plant constants 10 % off"]["true_tracking_rms_mm"])
         beyond = max(m.get("time_beyond_power_limit_s", 0.0) for t in tables.values() for row in t.values()
                      for m in row.values())
     return BenchResult(

@@ -2,10 +2,17 @@
 
 Every control step: the sensor reads the resistances, the estimator turns them into a
 displacement, the controller picks the powers, the plant advances one interval. The result holds
-every signal and the dissertation's metrics (2.45-2.48): RMS tracking error ``E_T = delta_C -
-delta_M,res`` and RMS measurement error ``E_M = delta_laser - delta_M,res``, both over the last
-three quarters of the run, plus peak power, time spent at or beyond the power limits, and the
-computation time per step (estimator plus controller; median and 99th percentile).
+every signal and the metrics, RMS over the last three quarters of the run:
+
+- true tracking error (the headline): set point minus the plant's true position;
+- measurement error (eq. 2.46): the plant's true position minus the estimate;
+- estimate-based tracking error (eqs. 2.45 / 2.48, the dissertation's): set point minus the signal fed
+  back; named ``estimate_tracking_rms_mm``, never a headline (a wrong estimate hides its error there);
+
+plus peak power, time spent at or beyond the power limits, and the computation time per sample
+(estimator plus controller: median, 99th percentile, maximum and the share of samples over the
+control period). With ``compute_delay=True`` that measured time is also a delay of the plant: the
+previous powers stay on for it before the new ones apply.
 
 Displacements here are the dissertation's ``delta = L0 (eps - eps_pre)`` (eq. 2.43): zero at
 the locked pre-strain, negative as the wire contracts.
@@ -47,35 +54,62 @@ class ClosedLoopResult:
         return float(np.sqrt(np.mean(squared)))
 
     @property
-    def tracking_rms_m(self) -> float:
-        """Eq. 2.45 (resistance feedback) or 2.48 (laser feedback): set point minus the fed-back measurement."""
-        return self._rms(self.reference_m, self.measured_m if self.feedback_m is None else self.feedback_m)
+    def true_tracking_rms_m(self) -> float:
+        """The headline tracking error: set point minus the plant's true position (what a laser sees)."""
+        return self._rms(self.reference_m, self.true_m)
 
     @property
     def measurement_rms_m(self) -> float:
-        """Eq. 2.46: true minus resistance-based position."""
+        """Eq. 2.46: the plant's true position minus the resistance-based estimate."""
         return self._rms(self.true_m, self.measured_m)
 
     @property
-    def true_tracking_rms_m(self) -> float:
-        """Against the true position (what a laser would call the tracking error)."""
-        return self._rms(self.reference_m, self.true_m)
+    def estimate_tracking_rms_m(self) -> float:
+        """Eq. 2.45 (resistance feedback) or 2.48 (laser feedback): set point minus the fed-back signal.
+
+        Estimate-based: what the controller believes its error is. Not a headline figure (an estimator
+        that is wrong hides its error here); :attr:`true_tracking_rms_m` is.
+        """
+        return self._rms(self.reference_m, self.measured_m if self.feedback_m is None else self.feedback_m)
+
+    @property
+    def period_s(self) -> float:
+        """The control period (s): the median interval of the time stamps."""
+        return float(np.median(np.diff(self.time_s))) if self.time_s.size > 1 else float("nan")
+
+    def step_timing(self) -> dict[str, float]:
+        """Estimator plus controller time per sample against the control period.
+
+        Returns
+        -------
+        dict
+            ``median_ms``, ``p99_ms``, ``max_ms`` (ms) and ``over_period_share`` (the fraction of
+            samples whose estimator plus controller time exceeded the period).
+        """
+        c = self.compute_s
+        return {"median_ms": 1e3 * float(np.median(c)), "p99_ms": 1e3 * float(np.percentile(c, 99)),
+                "max_ms": 1e3 * float(np.max(c)), "over_period_share": float(np.mean(c > self.period_s))}
 
     def metrics(self) -> dict[str, float]:
+        """True tracking error, measurement error (mm RMS), estimate-based tracking error (named so), power use and
+        the time per sample (estimator plus controller)."""
         powers = np.atleast_2d(self.power_W.T).T if self.power_W.ndim == 1 else self.power_W
         lo, hi = self.power_limits_W
         at_limit = np.any((powers >= hi - 1e-12) | (powers <= lo + 1e-12), axis=1)
         beyond = np.any((powers > hi + 1e-12) | (powers < lo - 1e-12), axis=1)
-        dt = float(np.median(np.diff(self.time_s))) if self.time_s.size > 1 else 0.0
+        dt = self.period_s if self.time_s.size > 1 else 0.0
+        timing = self.step_timing()
         return {
-            "tracking_rms_mm": 1e3 * self.tracking_rms_m,
-            "measurement_rms_mm": 1e3 * self.measurement_rms_m,
             "true_tracking_rms_mm": 1e3 * self.true_tracking_rms_m,
+            "measurement_rms_mm": 1e3 * self.measurement_rms_m,
+            "estimate_tracking_rms_mm": 1e3 * self.estimate_tracking_rms_m,
             "peak_power_W": float(np.max(powers)),
             "time_at_power_limit_s": float(np.count_nonzero(at_limit) * dt),
             "time_beyond_power_limit_s": float(np.count_nonzero(beyond) * dt),
             "compute_median_us": 1e6 * float(np.median(self.compute_s)),
             "compute_p99_us": 1e6 * float(np.percentile(self.compute_s, 99)),
+            "step_max_ms": timing["max_ms"],
+            "over_period_share": timing["over_period_share"],
             **({} if self.controller_s is None else {
                 "controller_median_us": 1e6 * float(np.median(self.controller_s)),
                 "controller_p99_us": 1e6 * float(np.percentile(self.controller_s, 99))}),
@@ -84,7 +118,8 @@ class ClosedLoopResult:
 
 def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, reference: Callable,
                     duration_s: float, power_limits_W: tuple[float, float], feedback: str = "resistance",
-                    position: Callable[[Plant], object] | None = None) -> ClosedLoopResult:
+                    position: Callable[[Plant], object] | None = None,
+                    compute_delay: bool = False) -> ClosedLoopResult:
     """Run the loop for ``duration_s`` at the plant's rate.
 
     ``estimate(resistances, last_powers) -> position`` is the mapping or the observer;
@@ -94,6 +129,8 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
     one (the nozzle's tip [x, y] in m); errors of vector positions are their Euclidean norms.
     ``feedback="laser"`` feeds the controller the true position instead (Table 12's laser runs);
     the resistance-based estimate still runs and is what the measurement error judges.
+    ``compute_delay=True``: the estimator plus controller time measured for each sample delays the new
+    powers by as much within the interval (the previous powers stay on meanwhile; at most one period).
     """
     if feedback not in ("resistance", "laser"):
         raise ValueError(f"feedback must be 'resistance' or 'laser', got '{feedback}'")
@@ -130,7 +167,7 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
             signals[name].append(value)
         powers[k] = last
         resistances[k] = reading
-        plant.step(last)
+        plant.step(last, compute[k] if compute_delay else 0.0)
     arrays = {name: np.array(values) for name, values in signals.items()}
     return ClosedLoopResult(times, arrays["reference"], arrays["measured"], arrays["true"],
                             powers[:, 0] if n == 1 else powers,

@@ -25,18 +25,28 @@ from sma_opt.systems import WireSystem, system_class
 
 @dataclass(frozen=True)
 class SensorOptions:
-    """Non-idealities of the resistance measurement (SI)."""
+    """Non-idealities of the resistance measurement (SI).
+
+    ``offset_ohm`` (a constant contact and lead resistance) and ``drift_ohm_per_s`` (its slow drift)
+    are one value for every wire or a tuple with one per wire.
+    """
 
     noise_ohm: float = 0.0
     quantisation_ohm: float = 0.0
-    drift_ohm_per_s: float = 0.0
+    drift_ohm_per_s: float | tuple[float, ...] = 0.0
     delay_steps: int = 0
     seed: int = 0
+    offset_ohm: float | tuple[float, ...] = 0.0
 
     def __post_init__(self) -> None:
         for name in ("noise_ohm", "quantisation_ohm"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"SensorOptions.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("offset_ohm", "drift_ohm_per_s"):
+            value = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if value.ndim != 1 or not np.all(np.isfinite(value)) or np.any(np.abs(value) > 1e3):
+                raise ValueError(f"SensorOptions.{name} must be finite values within +-1000 (ohm or ohm/s), one or "
+                                 f"one per wire, got {getattr(self, name)!r}")
         if self.delay_steps < 0:
             raise ValueError(f"SensorOptions.delay_steps must be >= 0, got {self.delay_steps}")
 
@@ -71,7 +81,6 @@ class Plant:
         self._rng = np.random.default_rng(self.sensor.seed)
         self._pending: deque = deque()
         self._powers = np.zeros(n)
-        self._index_in = {name: i for i, name in enumerate(self._step.function.name_in())}
         #: Displacement (m) at the lock: the origin of the dissertation's delta (eq. 2.43).
         self.origin_m = self.truth()["displacement_m"]
 
@@ -88,7 +97,8 @@ class Plant:
         truth = self.truth()
         n = self.system.n_wires
         names = [f"resistance_ohm{self.system.suffix(i)}" for i in range(n)]
-        reading = np.array([truth[k] for k in names]) + self.sensor.drift_ohm_per_s * self.time_s
+        reading = (np.array([truth[k] for k in names]) + _per_wire(self.sensor.offset_ohm, n, "offset_ohm")
+                   + _per_wire(self.sensor.drift_ohm_per_s, n, "drift_ohm_per_s") * self.time_s)
         if self.sensor.noise_ohm > 0:
             reading = reading + self._rng.normal(0.0, self.sensor.noise_ohm, n)
         if self.sensor.quantisation_ohm > 0:
@@ -98,17 +108,57 @@ class Plant:
             self._pending.popleft()
         return self._pending[0].copy()
 
-    def step(self, powers) -> None:
-        """Apply ``powers`` (W per wire) for one control interval."""
+    def step(self, powers, delay_s: float = 0.0) -> None:
+        """Apply ``powers`` (W per wire) for one control interval.
+
+        ``delay_s`` (s, clipped to one period): the previous powers stay on that long first (the
+        controller's computation time), then ``powers`` for the rest of the interval.
+        """
         powers = np.atleast_1d(np.asarray(powers, dtype=float))
         if powers.shape != (self.system.n_wires,) or not np.all(np.isfinite(powers)) or np.any(powers < 0):
             raise ValueError(f"powers must be {self.system.n_wires} finite values >= 0 W, got {powers}")
-        args = [np.zeros(self._step.function.nnz_in(i)) for i in range(self._step.function.n_in())]
-        args[self._index_in["x0"]] = self.state
-        args[self._index_in["p"]] = self._parameters(powers)
-        self.state = self._step(*args)[self._step.function.index_out("xf")].ravel().copy()
+        if not (np.isfinite(delay_s) and delay_s >= 0):
+            raise ValueError(f"delay_s must be a finite time >= 0 s, got {delay_s}")
+        period = 1.0 / self.rate_hz
+        delay_s = min(float(delay_s), period)
+        if delay_s == 0.0:
+            self.state = self._advance(self._step, self.state, self._parameters(powers))
+        else:
+            hold = self._hold_integrator()
+            previous = self._parameters(self._powers)
+            state = self._advance(hold, self.state, np.append(previous, delay_s))
+            if delay_s < period:
+                state = self._advance(hold, state, np.append(self._parameters(powers), period - delay_s))
+            self.state = state
         self._powers = powers
-        self.time_s += 1.0 / self.rate_hz
+        self.time_s += period
+
+    def _advance(self, integrator: BufferedFunction, state: np.ndarray, parameters: np.ndarray) -> np.ndarray:
+        function = integrator.function
+        args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        args[function.index_in("x0")] = state
+        args[function.index_in("p")] = parameters
+        return integrator(*args)[function.index_out("xf")].ravel().copy()
+
+    def _hold_integrator(self) -> BufferedFunction:
+        """CVODES over a duration given as the last parameter (the time-scaled ODE on [0, 1]); built once."""
+        if getattr(self, "_hold", None) is None:
+            n, nl = self.system.n_wires, len(self.lock)
+            x, p = ca.SX.sym("x", self.system.n_states), ca.SX.sym("p", n + nl + 1)
+            stresses = self.system.stresses(x, "coupled", 0.0, [p[n + i] for i in range(nl)])
+            ode = p[n + nl] * self.system.rhs(x, stresses, [p[i] for i in range(n)])
+            options = {"abstol": 1e-9, "reltol": 1e-7, "linear_solver": "lapacklu", "max_num_steps": 100000}
+            self._hold = BufferedFunction(ca.integrator("plant_hold", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, 1.0,
+                                                        options))
+        return self._hold
+
+
+def _per_wire(value, n: int, name: str) -> np.ndarray:
+    """``value`` (one number or one per wire) as ``n`` values."""
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    if values.size not in (1, n):
+        raise ValueError(f"SensorOptions.{name} must give 1 or {n} values (one per wire), got {values.size}")
+    return np.broadcast_to(values, (n,))
 
 
 def prepared_state(system: WireSystem, protocol: Protocol) -> tuple[np.ndarray, list[float]]:

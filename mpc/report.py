@@ -62,14 +62,14 @@ def single_spring_report(report_dir: Path, duration_s: float = 10.0, sensor: Sen
     runs = {kind: {s.name: s for s in single_spring_scenarios(duration_s, sensor, estimator=kind)}
             for kind in ("mapping", "observer")}
     lines = ["# Closed-loop control of the single SMA-spring (Table 11)", "", INTRO_SINGLE, "",
-             "| set point | tracking error (mm RMS): text / mapping / observer | measurement error (mm RMS): text / "
+             "| set point | tracking error (mm RMS; text: eq. 2.45 against its own estimate; ours: true, set point - plant): text / mapping / observer | measurement error (mm RMS): text / "
              "mapping / observer | observer / mapping | compute per step, observer (us, median / p99) |",
              "|---|---|---|---|---|"]
     numbers = {}
     for name, (text_track, text_meas) in TABLE_11.items():
         m, o = runs["mapping"][name].result.metrics(), runs["observer"][name].result.metrics()
-        numbers[name] = {"mapping": m, "observer": o, "text": {"tracking_rms_mm": text_track, "measurement_rms_mm": text_meas}}
-        lines.append(f"| {name} | {text_track:.3f} / {m['tracking_rms_mm']:.3f} / {o['tracking_rms_mm']:.3f} "
+        numbers[name] = {"mapping": m, "observer": o, "text": {"estimate_tracking_rms_mm": text_track, "measurement_rms_mm": text_meas}}
+        lines.append(f"| {name} | {text_track:.3f} / {m['true_tracking_rms_mm']:.3f} / {o['true_tracking_rms_mm']:.3f} "
                      f"| {text_meas:.3f} / {m['measurement_rms_mm']:.3f} / {o['measurement_rms_mm']:.4f} "
                      f"| {o['measurement_rms_mm'] / m['measurement_rms_mm']:.2f} "
                      f"| {o['compute_median_us']:.0f} / {o['compute_p99_us']:.0f} |")
@@ -113,7 +113,7 @@ def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOp
              "Resistance-based feedback: each cell the dissertation's hardware / ours with the linear mapping / ours "
              "with the EKF observer. Laser feedback (the true displacement closes the loop, the mapping is judged): "
              "the hardware / ours. mm RMS over the last three quarters.", "",
-             "| experiment | tracking error | measurement error | laser feedback: tracking | laser feedback: "
+             "| experiment | tracking error (text: eq. 2.45, against its estimate; ours: true) | measurement error | laser feedback: tracking | laser feedback: "
              "measurement | observer / mapping | compute per step, observer (us, median / p99) |",
              "|---|---|---|---|---|---|---|"]
     numbers = {}
@@ -123,13 +123,13 @@ def opposing_report(report_dir: Path, duration_s: float = 10.0, sensor: SensorOp
         m = runs[(case, "mapping")][f"{case}, {name}"].result.metrics()
         o = runs[(case, "observer")][f"{case}, {name}"].result.metrics()
         numbers[f"{case}, {name}"] = {"mapping": m, "observer": o,
-                                     "text": {"tracking_rms_mm": text_track, "measurement_rms_mm": text_meas}}
+                                     "text": {"estimate_tracking_rms_mm": text_track, "measurement_rms_mm": text_meas}}
         lz = laser[case][f"{case}, {name}"].result.metrics()
         laser_track, laser_meas = TABLE_12_LASER[(case, name)]
         numbers[f"{case}, {name}"]["laser"] = lz
-        lines.append(f"| {case}, {name} | {text_track:.3f} / {m['tracking_rms_mm']:.3f} / {o['tracking_rms_mm']:.3f} "
+        lines.append(f"| {case}, {name} | {text_track:.3f} / {m['true_tracking_rms_mm']:.3f} / {o['true_tracking_rms_mm']:.3f} "
                      f"| {text_meas:.3f} / {m['measurement_rms_mm']:.3f} / {o['measurement_rms_mm']:.4f} "
-                     f"| {laser_track:.3f} / {lz['tracking_rms_mm']:.3f} | {laser_meas:.3f} / {lz['measurement_rms_mm']:.3f} "
+                     f"| {laser_track:.3f} / {lz['true_tracking_rms_mm']:.3f} | {laser_meas:.3f} / {lz['measurement_rms_mm']:.3f} "
                      f"| {o['measurement_rms_mm'] / m['measurement_rms_mm']:.2f} "
                      f"| {o['compute_median_us']:.0f} / {o['compute_p99_us']:.0f} |")
     lines += ["", "Findings against the text: the tracking error grows with frequency; with the laser closing the loop the "
@@ -179,7 +179,7 @@ def nozzle_report(report_dir: Path, duration_s: float = 30.0, sensor: SensorOpti
              "2.49-2.55 (corrected), and the three-channel PI (2.2.3.2), fed by the uncoupled mapping, the "
              "power-coupled mapping or the EKF observer on the nozzle model (run from the lock through the "
              "calibration). Errors are Euclidean distances of the tip, RMS over the last three quarters.", "",
-             "| trajectory | estimator | tracking error (mm RMS) | measurement error (mm RMS) | largest measurement "
+             "| trajectory | estimator | true tracking error (mm RMS) | measurement error (mm RMS) | largest measurement "
              "error (mm) | compute per step (us, median / p99) | text |",
              "|---|---|---|---|---|---|---|"]
     numbers: dict = {}
@@ -190,7 +190,7 @@ def nozzle_report(report_dir: Path, duration_s: float = 30.0, sensor: SensorOpti
             m = r.metrics()
             worst = float(np.max(np.linalg.norm(r.true_m - r.measured_m, axis=1))) * 1e3
             numbers.setdefault(shape, {})[kind] = {**m, "largest_measurement_error_mm": worst}
-            lines.append(f"| {shape} | {labels[kind]} | {m['tracking_rms_mm']:.2f} | {m['measurement_rms_mm']:.3f} | "
+            lines.append(f"| {shape} | {labels[kind]} | {m['true_tracking_rms_mm']:.2f} | {m['measurement_rms_mm']:.3f} | "
                          f"{worst:.2f} | {m['compute_median_us']:.0f} / {m['compute_p99_us']:.0f} | {text[kind]} |")
     mapping = next(iter(next(iter(runs.values())).values())).mapping
     lines += ["", "Calibrated channels (slope mm/ohm, offset mm, power limits W; Table 13: slopes -2.0 to -2.3 mm/ohm): "
@@ -259,13 +259,13 @@ def sensor_report(report_dir: Path, duration_s: float = 10.0, set_point: str = "
              "The Table 11 rig and PI with the resistance reading degraded as named (the plant's sensor, "
              "mpc.plant.SensorOptions); the calibration runs on the degraded sensor too. The observer keeps its "
              "default noise model. mm RMS over the last three quarters.", "",
-             "| sensor | tracking: mapping / observer | measurement: mapping / observer | observer / mapping |",
+             "| sensor | true tracking: mapping / observer | measurement: mapping / observer | observer / mapping |",
              "|---|---|---|---|"]
     numbers = {}
     for case, pair in runs.items():
         m, o = pair["mapping"].result.metrics(), pair["observer"].result.metrics()
         numbers[case] = {"mapping": m, "observer": o}
-        lines.append(f"| {case} | {m['tracking_rms_mm']:.3f} / {o['tracking_rms_mm']:.3f} | "
+        lines.append(f"| {case} | {m['true_tracking_rms_mm']:.3f} / {o['true_tracking_rms_mm']:.3f} | "
                      f"{m['measurement_rms_mm']:.4f} / {o['measurement_rms_mm']:.4f} | "
                      f"{o['measurement_rms_mm'] / m['measurement_rms_mm']:.2f} |")
     write_text_atomic("\n".join(lines) + "\n", report_dir / "sensor.md")

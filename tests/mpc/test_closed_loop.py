@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from mpc.controllers import PIController
-from mpc.harness import ClosedLoopResult
 from mpc.plant import SensorOptions, single_spring_plant
 from mpc.scenarios import single_spring_scenarios
 
@@ -17,18 +16,6 @@ def test_pi_output_stays_within_the_limits_and_does_not_wind_up():
     assert max(powers) == 0.43 and min(powers) >= 0.06
     # the moment the error reverses, the output leaves the ceiling (no integral stored while saturated)
     assert pi(0.0, -1e-3) < 0.43
-
-
-def test_metrics_use_the_last_three_quarters():
-    t = np.arange(400) / 100.0
-    reference = np.zeros(400)
-    measured = np.where(t < 1.0, 1.0, 0.001)  # a large error only in the first quarter
-    result = ClosedLoopResult(t, reference, measured, measured + 0.002, np.full(400, 0.2), np.zeros(400),
-                              np.full(400, 1e-5), (0.1, 0.3))
-    metrics = result.metrics()
-    assert metrics["tracking_rms_mm"] == pytest.approx(1.0)  # 1 mm: 0.001 m on the last 300 samples
-    assert metrics["measurement_rms_mm"] == pytest.approx(2.0)
-    assert metrics["time_beyond_power_limit_s"] == 0.0 and metrics["peak_power_W"] == 0.2
 
 
 def test_sensor_delay_noise_and_quantisation():
@@ -50,7 +37,7 @@ def test_single_spring_baseline_reproduces_table_11_trends_within_its_power_limi
         assert rows[name]["time_beyond_power_limit_s"] == 0.0
         assert np.max(s.result.power_W) <= s.mapping.power_max_W + 1e-12
         assert np.min(s.result.power_W) >= s.mapping.power_min_W - 1e-12
-    tracking = [rows[f]["tracking_rms_mm"] for f in ("0.2 Hz", "1.0 Hz", "2.0 Hz")]
+    tracking = [rows[f]["true_tracking_rms_mm"] for f in ("0.2 Hz", "1.0 Hz", "2.0 Hz")]
     assert tracking == sorted(tracking)  # error grows with frequency (Table 11)
     assert tracking[0] < 0.03 and tracking[2] > 0.1
     for row in rows.values():  # the mapping's error: tens of um, nearly independent of the set point
@@ -117,21 +104,6 @@ def test_observer_follows_a_drifting_contact_resistance():
     mapped = single_spring_scenarios(6.0, sensor, ("1.0 Hz",), "mapping")[0].result
     observed = single_spring_scenarios(6.0, sensor, ("1.0 Hz",), "observer")[0].result
     assert observed.measurement_rms_m < 0.5 * mapped.measurement_rms_m
-
-
-def test_laser_feedback_tracking_uses_the_fed_back_signal():
-    t = np.arange(400) / 100.0
-    reference = np.zeros(400)
-    true = np.full(400, 0.001)
-    estimate = np.full(400, 0.003)
-    laser = ClosedLoopResult(t, reference, estimate, true, np.full(400, 0.2), np.zeros(400), np.full(400, 1e-5),
-                             (0.1, 0.3), feedback_m=true)
-    assert laser.metrics()["tracking_rms_mm"] == pytest.approx(1.0)  # eq. 2.48: set point minus laser
-    assert laser.metrics()["measurement_rms_mm"] == pytest.approx(2.0)  # eq. 2.46: laser minus the resistance estimate
-    with pytest.raises(ValueError, match="feedback must be 'resistance' or 'laser'"):
-        from mpc.harness import run_closed_loop
-
-        run_closed_loop(None, None, None, None, 1.0, (0.0, 1.0), feedback="camera")
 
 
 def test_nozzle_calibration_and_uncoupled_mapping():

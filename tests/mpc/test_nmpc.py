@@ -117,7 +117,7 @@ def test_nmpc_on_the_observer_tracks_the_spring_within_its_limits():
     limits = (nmpc.mapping.power_min_W, nmpc.mapping.power_max_W)
     assert m["time_beyond_power_limit_s"] == 0.0
     assert limits[0] - 1e-12 <= nmpc.result.power_W.min() and nmpc.result.power_W.max() <= limits[1] + 1e-12
-    assert m["tracking_rms_mm"] < 0.8 * pi.result.metrics()["tracking_rms_mm"]  # seen: 0.022 against 0.034 mm
+    assert m["true_tracking_rms_mm"] < 0.8 * pi.result.metrics()["true_tracking_rms_mm"]  # seen: 0.022 against 0.034 mm
     with pytest.raises(ValueError, match="controller must be one of pid, nmpc, lmpc"):
         single_spring_scenarios(1.0, sensor, ("1.0 Hz",), controller="mpc")
 
