@@ -31,3 +31,17 @@ class ToyPlant:
         decay = np.exp(-1.0 / (self.rate_hz * self.tau))
         self.state = decay * self.state + (1 - decay) * (-self.gain * u)
         self.time_s += 1.0 / self.rate_hz
+
+
+class IntegratorPlant(ToyPlant):
+    """``y_{k+1} = y_k - b (u_k - u0)`` per sample: with P control from the feedforward ``u0`` the error shrinks by
+    ``1 - b kp`` per sample, so ``kp = 1/b`` (deadbeat) is the unique optimum of any sum of squared errors, with
+    the integral off."""
+
+    def __init__(self, b_m_per_W: float = 1e-4, u0_W: float = 5.0, rate_hz: float = 400.0) -> None:
+        super().__init__(rate_hz=rate_hz)
+        self.b, self.u0 = b_m_per_W, u0_W
+
+    def step(self, powers, delay_s: float = 0.0) -> None:
+        self.state = self.state - self.b * (float(np.atleast_1d(powers)[0]) - self.u0)
+        self.time_s += 1.0 / self.rate_hz

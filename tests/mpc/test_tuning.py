@@ -1,0 +1,43 @@
+"""The PI/PID gain search finds the known optimum of a toy plant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpc.controllers import PIController
+from mpc.harness import run_closed_loop
+from mpc.scenarios import steps
+from mpc.tuning import GainGrid, search_gains
+from tests.mpc.toy import IntegratorPlant
+
+
+def _cost(gains) -> float:
+    plant = IntegratorPlant()
+    pi = PIController(gains[0], gains[1], 0.0, 10.0, plant.rate_hz, feedforward_W=plant.u0)
+    result = run_closed_loop(plant, lambda r, u: (r[0] - plant.r0) * plant.slope, pi,
+                             steps([-0.1e-3, 0.1e-3], 0.1, 0.0), 1.0, (0.0, 10.0))
+    return result.metrics()["true_tracking_rms_mm"]
+
+
+def test_search_finds_the_deadbeat_gain_of_an_integrator():
+    """Optimum kp = 1/b = 1e4 W/m, ki = 0: not on the grid, found by the refinement to 2 %."""
+    grid = GainGrid(kp=(2e3, 5e3, 3e4, 8e4), ki=(0.0, 1e4))
+    result = search_gains(_cost, grid, refine_evaluations=40)
+    assert len(result.evaluations) > len(grid.points())
+    assert result.gains[1] == 0.0 and result.gains[2] == 0.0
+    assert result.gains[0] == pytest.approx(1e4, rel=0.02)
+    assert result.cost == pytest.approx(_cost((1e4, 0.0, 0.0)), rel=0.01)
+    grid_best = min(result.evaluations[: len(grid.points())], key=lambda e: e[1])
+    assert result.cost < 0.9 * grid_best[1]  # the refinement did the work
+    no_refine = search_gains(_cost, grid)
+    assert no_refine.gains == grid_best[0] and len(no_refine.evaluations) == 8
+
+
+def test_grid_settings_are_checked():
+    with pytest.raises(ValueError, match=r"GainGrid.ki must be a non-empty tuple of gains in \[0, 1e12\]"):
+        GainGrid(kp=(1.0,), ki=(-1.0,))
+    with pytest.raises(ValueError, match=r"refine_evaluations must be an integer in \[0, 10000\]"):
+        search_gains(lambda g: 0.0, GainGrid(kp=(1.0,)), refine_evaluations=-1)
+    result = search_gains(lambda g: np.nan if g[0] > 1 else g[0], GainGrid(kp=(0.5, 2.0)))
+    assert result.gains[0] == 0.5 and result.evaluations[1][1] == np.inf
