@@ -69,6 +69,30 @@ def test_opposing_pid_choose_rule_minimum_ceiling_and_burst():
         OpposingPID(1.0, 0.0, 0.0, (0.4, 0.0), 400.0)
 
 
+def test_opposing_pid_ceiling_below_the_burst_error_and_burst_above():
+    """|e| <= 0.2 mm: at most the 0.32 W ceiling even when the PID asks for more; beyond: the 0.35 W burst."""
+    from mpc.controllers import OpposingPID
+
+    pid = OpposingPID(6000.0, 0.0, 0.0, (0.05, 0.05), 400.0)
+    assert pid(0.0, 0.1e-3) == [0.32, 0.05]  # asks 0.6 W at 0.1 mm
+    assert pid(0.0, -0.19e-3) == [0.05, 0.32]
+    assert pid(0.0, 0.3e-3) == [0.35, 0.05]  # asks 1.8 W at 0.3 mm
+    same = OpposingPID(6000.0, 0.0, 0.0, (0.05, 0.05), 400.0, ceiling_W=0.35, burst_W=0.35)
+    assert same(0.0, 0.1e-3) == [0.35, 0.05]  # the tuned baseline's single ceiling (the NMPC's)
+
+
+def test_opposing_pid_does_not_wind_up():
+    """4 s saturated on wire 1; when the error reverses, wire 2 is powered at once (no stored integral)."""
+    from mpc.controllers import OpposingPID
+
+    pid = OpposingPID(600.0, 6000.0, 0.0, (0.05, 0.05), 400.0)
+    for _ in range(1600):
+        powers = pid(0.0, 1e-3)
+    assert powers == [0.35, 0.05]
+    p1, p2 = pid(0.0, -0.1e-3)
+    assert p1 == 0.05 and p2 == pytest.approx(600.0 * 1e-4 + 6000.0 * 1e-4 / 400.0, rel=1e-9)
+
+
 def test_opposing_mapping_uses_the_powered_wire_and_averages_four_samples():
     from sma_opt.sensing import LinearMapping, OpposingMapping
 

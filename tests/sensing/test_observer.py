@@ -71,3 +71,17 @@ def test_mapped_position_observer_runs_on_the_model_then_corrects_with_the_mappe
     assert np.sqrt(np.mean(errors[:400] ** 2)) < 5e-6  # the model alone, on the plant's constants, is right
     assert abs(errors[400]) > 4e-5  # the spoiled estimate was wrong (seen 62 um after its first correction)
     assert np.sqrt(np.mean(errors[int(3 * plant.rate_hz):] ** 2)) < 1.5e-5  # and is pulled back below the noise
+
+
+def test_observer_takes_up_a_constant_contact_resistance():
+    """0.5 ohm of contact and lead resistance on the reading (25 times the observer's initial offset spread):
+    zeroed at the lock, the offset state holds it and the estimate stays within 10 um while the wire moves."""
+    plant = single_spring_plant(sensor=SensorOptions(noise_ohm=0.01, offset_ohm=0.5, seed=3))
+    metadata = {"stress_Pa": 150e6, "initial_state": list(plant.state)}
+    observer = ResistanceObserver(plant.system.params, "single_spring", metadata, plant.rate_hz)
+    observer.zero(plant.measure())
+    assert observer.x[3] == pytest.approx(0.5, abs=0.05)
+    t = np.arange(0, 4.0, 1.0 / plant.rate_hz)
+    errors, _ = _run_open_loop(plant, observer, 0.25 + 0.15 * np.sin(2 * np.pi * 0.5 * t))
+    assert np.sqrt(np.mean(errors[400:] ** 2)) < 1e-5
+    assert observer.x[3] == pytest.approx(0.5, abs=0.05)
