@@ -16,9 +16,17 @@ from mpc.nmpc import MpcError, OcpData
 
 
 class DoMpcController:
-    """do-mpc's MPC on ``data`` (an :class:`mpc.nmpc.OcpData`); ``control(state, references)`` per step."""
+    """do-mpc's MPC on ``data`` (an :class:`mpc.nmpc.OcpData`); ``control(state, references)`` per step.
 
-    def __init__(self, data: OcpData) -> None:
+    ``best=False``: as do-mpc configures it (Ipopt to 1e-8; do-mpc passes the previous solution and
+    multipliers, which Ipopt ignores without ``warm_start_init_point``; the NLP in CasADi's virtual
+    machine). ``best=True``: Ipopt warm-started from them (``warm_start_init_point``), ``tolerance``
+    (default 1e-6, the converged NMPC's), and with ``compile=True`` the NLP compiled by do-mpc's
+    ``compile_nlp`` (gcc -O1); ``compiled`` says whether it was.
+    """
+
+    def __init__(self, data: OcpData, best: bool = False, tolerance: float = 1e-6, compile: bool = False,
+                 workdir: str | None = None) -> None:
         try:
             import do_mpc
         except ImportError:
@@ -47,8 +55,14 @@ class DoMpcController:
         mpc.settings.collocation_deg = 2
         mpc.settings.collocation_ni = 1
         mpc.settings.store_full_solution = False
-        mpc.settings.nlpsol_opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-                                    "ipopt.tol": 1e-8}
+        options = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-8}
+        if best:
+            options.update({"ipopt.tol": tolerance, "ipopt.acceptable_tol": 10 * tolerance,
+                            "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
+                            "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_frac": 1e-9,
+                            "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
+                            "ipopt.mu_init": 1e-4})
+        mpc.settings.nlpsol_opts = options
         mpc.set_objective(lterm=0.5 * (wy * model.aux["position_error"] + wu * model.aux["power"]),
                           mterm=0.5 * wy * model.aux["position_error"])
         mpc.set_rterm(u=0.5 * wdu)
@@ -69,6 +83,19 @@ class DoMpcController:
 
         mpc.set_tvp_fun(tvp)
         mpc.setup()
+        self.compiled = False
+        if best and compile:
+            import os
+            import tempfile
+
+            folder = workdir or tempfile.mkdtemp(prefix="dompc_nlp_")
+            cwd = os.getcwd()
+            try:  # compile_nlp writes the C file and library into the working directory
+                os.chdir(folder)
+                mpc.compile_nlp(overwrite=True)
+                self.compiled = True
+            finally:
+                os.chdir(cwd)
         self._mpc, self.data = mpc, data
         self._started = False
 

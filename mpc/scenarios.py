@@ -191,14 +191,15 @@ TABLE_12_LASER = {("pre-strain", "0.2 Hz"): (0.024, 0.059), ("pre-strain", "1.0 
                   ("pre-stress", "2.0 Hz"): (0.218, 0.099), ("pre-stress", "Step"): (0.067, 0.094)}
 
 
-def calibrate_opposing(plant: Plant, observer=None) -> OpposingMapping:
-    """2.2.2.2's calibration: each wire cycled five times with 0.25 W triangles at 0.1 Hz, the other off.
+def calibrate_opposing(plant: Plant, observer=None, cycles: int = 5) -> OpposingMapping:
+    """2.2.2.2's calibration: each wire cycled five times (``cycles``) with 0.25 W triangles at 0.1 Hz, the other off.
 
     Lower power limit at the highest resistance after the first cycle; no upper limit from the data
     (the opposing wire prevents complete transformation), the controller's 0.32 W ceiling instead;
     the line fitted on the last four cycles.
     """
-    wires = [calibrate_on_plant(plant, 0.25, wire=i, observer=observer, fit_within_limits=False, lower_from="all",
+    wires = [calibrate_on_plant(plant, 0.25, cycles=cycles, wire=i, observer=observer, fit_within_limits=False,
+                                lower_from="all",
                                 power_ceiling_W=0.32, source=f"opposing calibration, wire {i + 1}") for i in range(2)]
     return OpposingMapping(*wires)
 

@@ -223,7 +223,8 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
 @click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported).")
 @click.option("--scenario", default=None, help="closed-loop only: single_spring, opposing, nozzle or sensor (default all).")
-def bench(name: str, json_path: str | None, repeats: int, scenario: str | None) -> None:
+@click.option("--quick", is_flag=True, help="mpc only: the smoke-test size (minutes, not the tables).")
+def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, quick: bool) -> None:
     """Run the benchmark NAME (ours and its baseline, same run) and print a table."""
     from sma_opt.bench import BENCHMARKS, run_benchmark
 
@@ -234,6 +235,10 @@ def bench(name: str, json_path: str | None, repeats: int, scenario: str | None) 
         if name != "closed-loop":
             raise click.BadParameter("--scenario applies to the closed-loop benchmark only", param_hint="--scenario")
         options["scenario"] = scenario
+    if quick:
+        if name != "mpc":
+            raise click.BadParameter("--quick applies to the mpc benchmark only", param_hint="--quick")
+        options["quick"] = True
     result = _or_exit(run_benchmark, name, repeats=repeats, json_path=json_path, **options)
     click.echo(result.table())
     if json_path:

@@ -1,0 +1,266 @@
+"""Monte-Carlo closed-loop runs on a wire population: tuned PI/PID, RTI NMPC and converged NMPC, true errors.
+
+Per system (``single_spring``, ``opposing`` pre-strained, ``nozzle``):
+
+1. the nominal rig (the controller's constants) is calibrated once: its power limits and set points
+   are the task every wire is given (the same limits for the PI/PID and both NMPCs: the opposing
+   pair's ceiling is the NMPC's 0.35 W for the PID too, burst and ceiling alike);
+2. each wire of :mod:`mpc.population` is built, its observer (nominal constants) started at the
+   nominal lock and zeroed there, and the wire calibrated by the dissertation's procedure (its
+   own linear mapping) with the observer running along;
+3. from the state after calibration each set point is run with every configuration of
+   :data:`CONFIGS` (estimator, controller), the measured estimator plus controller time delaying
+   the powers (``compute_delay``).
+
+The PI/PID gains are searched (:mod:`mpc.tuning`) on training wires (another seed) for each
+estimator separately, and reported on the test wires. Rows give the median and 90th percentile over
+the test wires of the true tracking error and the measurement error, and the time per sample
+pooled over the wires' samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+
+import numpy as np
+
+from mpc.harness import ClosedLoopResult, run_closed_loop
+from mpc.plant import Plant
+from mpc.population import NOMINAL_SETS, Wire, build_plant, nominal_lock, wire_plant
+from mpc.tuning import GainGrid, search_gains
+from sma_opt.parameters import load_parameters
+
+SCENARIOS = {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
+             "opposing": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
+             "nozzle": ("Mercedes star", "circle")}
+#: (estimator, controller) of every row: the tuned PI/PID on the linear mapping and on the observer, the
+#: real-time-iteration NMPC and the converged NMPC on the observer.
+CONFIGS = (("mapping", "pid"), ("observer", "pid"), ("observer", "rti"), ("observer", "converged"))
+#: The opposing pair's power ceiling (W), the NMPC's and the tuned PID's.
+OPPOSING_CEILING_W = 0.35
+#: The documented gain grids (W/m, W/(m s), W s/m) of the full benchmark and of ``--quick``.
+GRIDS = {"single_spring": GainGrid(kp=(1e3, 3e3, 1e4, 3e4), ki=(1e4, 3e4, 1e5, 3e5)),
+         "opposing": GainGrid(kp=(600.0, 2000.0, 6000.0, 20000.0), ki=(2000.0, 6000.0, 20000.0), kd=(0.0, 10.0)),
+         "nozzle": GainGrid(kp=(10.0, 30.0, 100.0, 300.0), ki=(100.0, 300.0, 1000.0))}
+QUICK_GRIDS = {"single_spring": GainGrid(kp=(3e3, 1e4), ki=(3e4, 1e5)),
+               "opposing": GainGrid(kp=(2000.0, 6000.0), ki=(6000.0,), kd=(0.0, 10.0)),
+               "nozzle": GainGrid(kp=(30.0, 100.0), ki=(300.0,))}
+
+
+@dataclass(frozen=True)
+class MonteCarloSettings:
+    """What to run (SI). ``calibration_cycles``: 0.1 Hz triangles per wire (the text: 5); ``duration_s`` per set
+    point (the nozzle's three times as long); ``refine_evaluations``: the gain search's Nelder-Mead budget."""
+
+    duration_s: float = 10.0
+    calibration_cycles: int = 5
+    tuning_scenarios: tuple[str, ...] | None = None  # default: all of the system's
+    refine_evaluations: int = 20
+    compute_delay: bool = True
+    quick: bool = False
+
+    def __post_init__(self) -> None:
+        if not 1.0 <= self.duration_s <= 600.0:
+            raise ValueError(f"MonteCarloSettings.duration_s must lie in [1, 600] s, got {self.duration_s}")
+        if not (isinstance(self.calibration_cycles, int) and 2 <= self.calibration_cycles <= 10):
+            raise ValueError(f"MonteCarloSettings.calibration_cycles must be an integer in [2, 10], got "
+                             f"{self.calibration_cycles!r}")
+
+
+@dataclass
+class Rig:
+    """One calibrated wire: the plant at its post-calibration state, its mapping, the observer that ran along."""
+
+    system: str
+    plant: Plant
+    mapping: object
+    observer: object
+    start: tuple[np.ndarray, float]
+    wire: Wire | None = None
+
+    def restart(self) -> None:
+        self.plant.state, self.plant.time_s = self.start[0].copy(), self.start[1]
+
+
+@dataclass(frozen=True)
+class Task:
+    """A system's task, from the nominal rig: power limits per wire (W) and set-point constants (m)."""
+
+    system: str
+    limits: tuple[tuple[float, float], ...]
+    centre_m: float = 0.0
+    amplitude_m: float = 0.4e-3
+    extras: dict = field(default_factory=dict)
+
+
+def _observer(system: str, plant: Plant):
+    from sma_opt.sensing.observer import ResistanceObserver
+
+    observer = ResistanceObserver(load_parameters(NOMINAL_SETS[system]), system, nominal_lock(system, plant.rate_hz),
+                                  plant.rate_hz)
+    observer.zero(plant.measure())  # the rig is at its lock: zero the offsets there
+    return observer
+
+
+def _calibrate(system: str, plant: Plant, observer, cycles: int):
+    from mpc.nozzle_scenarios import calibrate_nozzle
+    from mpc.scenarios import calibrate_on_plant, calibrate_opposing
+    from sma_opt.protocols import per_length
+
+    if system == "single_spring":
+        peak = per_length(0.008, load_parameters(NOMINAL_SETS[system])["wire_length"])
+        return calibrate_on_plant(plant, peak, cycles=cycles, observer=observer)
+    if system == "opposing":
+        return calibrate_opposing(plant, observer, cycles=cycles)
+    return calibrate_nozzle(plant, cycles=cycles, observer=observer)
+
+
+@lru_cache(maxsize=8)
+def nominal_task(system: str, cycles: int = 5) -> Task:
+    """The task of ``system`` from its nominal rig's calibration (cached)."""
+    plant = build_plant(system)
+    mapping = _calibrate(system, plant, None, cycles)
+    if system == "single_spring":
+        centre = 0.5 * (mapping.displacement_min_m + mapping.displacement_max_m)
+        return Task(system, ((mapping.power_min_W, mapping.power_max_W),), centre, 0.35 * mapping.full_scale_m)
+    if system == "opposing":
+        return Task(system, tuple((lo, OPPOSING_CEILING_W) for lo in mapping.power_min_W))
+    return Task(system, tuple((c.power_min_W, c.power_max_W) for c in mapping.channels), 0.0, 4e-3)
+
+
+def prepare_rig(system: str, wire: Wire | None, cycles: int = 5) -> Rig:
+    """Build the wire's plant (``None``: the nominal rig), start its observer at the nominal lock, calibrate."""
+    plant = wire_plant(wire) if wire is not None else build_plant(system)
+    observer = _observer(system, plant)
+    mapping = _calibrate(system, plant, observer, cycles)
+    return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire)
+
+
+def reference(task: Task, scenario: str, start_s: float) -> Callable[[float], object]:
+    """The set point of ``scenario`` (Table 11 / 12 / Fig. 148 layouts; see :mod:`mpc.scenarios`)."""
+    from mpc.nozzle_scenarios import circle, mercedes_star
+    from mpc.scenarios import sinusoid, steps
+
+    if scenario not in SCENARIOS[task.system]:
+        raise ValueError(f"scenario of {task.system} must be one of {', '.join(SCENARIOS[task.system])}, got "
+                         f"'{scenario}'")
+    if task.system == "nozzle":
+        return (mercedes_star(task.amplitude_m, 2.5, start_s) if scenario == "Mercedes star"
+                else circle(task.amplitude_m, 10.0, start_s))
+    c, a = task.centre_m, task.amplitude_m
+    if scenario == "Step":
+        return steps([c - a, c + 0.5 * a if task.system == "opposing" else c + 0.3 * a, c + a,
+                      c - 0.5 * a if task.system == "opposing" else c - 0.3 * a], 1.25, start_s)
+    return sinusoid(c, a, float(scenario.split()[0]), start_s)
+
+
+def make_pid(task: Task, gains: tuple[float, float, float], rate_hz: float):
+    """The system's PI/PID with ``gains`` (kp, ki, kd) within the task's limits (the NMPC's)."""
+    from mpc.controllers import NozzlePI, OpposingPID, PIController
+
+    kp, ki, kd = gains
+    if task.system == "single_spring":
+        (lo, hi), = task.limits
+        return PIController(kp, ki, lo, hi, rate_hz)
+    if task.system == "opposing":
+        return OpposingPID(kp, ki, kd, tuple(lo for lo, _ in task.limits), rate_hz, ceiling_W=OPPOSING_CEILING_W,
+                           burst_W=OPPOSING_CEILING_W)
+    return NozzlePI(kp, ki, task.limits, rate_hz)
+
+
+def make_estimator(rig: Rig, estimator: str):
+    """A fresh estimator for one run: the wire's own linear mapping, or a copy of the observer after calibration."""
+    from sma_opt.sensing import NozzleMapping, OpposingMapping
+
+    if estimator == "observer":
+        return rig.observer.clone()
+    if estimator != "mapping":
+        raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
+    if rig.system == "single_spring":
+        mapping = rig.mapping
+        return lambda readings, powers: float(mapping(readings[0]))
+    if rig.system == "opposing":
+        return OpposingMapping(*rig.mapping.wires)
+    return NozzleMapping(rig.mapping.channels)
+
+
+def _position(system: str):
+    if system != "nozzle":
+        return None
+    return lambda p: np.array([p.truth()["tip_x_m"], p.truth()["tip_y_m"]])
+
+
+def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, duration_s: float,
+            compute_delay: bool = True) -> ClosedLoopResult:
+    """One closed-loop run of ``controller`` (a PI/PID or an MPC to attach) on the rig from its start."""
+    rig.restart()
+    estimate = make_estimator(rig, estimator)
+    if hasattr(controller, "attach"):
+        controller.attach(estimate)
+    lo = min(lo for lo, _ in task.limits)
+    hi = max(hi for _, hi in task.limits)
+    return run_closed_loop(rig.plant, estimate, controller, reference(task, scenario, rig.start[1]),
+                           duration_s * (3 if rig.system == "nozzle" else 1), (lo, hi),
+                           position=_position(rig.system), compute_delay=compute_delay)
+
+
+def model_controllers(task: Task, kinds=("rti", "converged")) -> dict:
+    """The NMPCs on the nominal constants and lock, within the task's limits (built once per system)."""
+    from mpc.converged import ConvergedMPC
+    from mpc.nmpc import NonlinearMPC
+
+    params, meta = load_parameters(NOMINAL_SETS[task.system]), nominal_lock(task.system)
+    out = {}
+    if "rti" in kinds:
+        out["rti"] = NonlinearMPC(params, task.system, meta, list(task.limits))
+    if "converged" in kinds:
+        out["converged"] = ConvergedMPC(params, task.system, meta, list(task.limits))
+    return out
+
+
+def tune(task: Task, rigs: list[Rig], estimator: str, grid: GainGrid, scenarios: tuple[str, ...], duration_s: float,
+         refine_evaluations: int, compute_delay: bool = True):
+    """The gains minimising the mean true tracking error (mm RMS) of the PI/PID on ``rigs`` (training wires)."""
+    def cost(gains):
+        values = []
+        for rig in rigs:
+            for scenario in scenarios:
+                pid = make_pid(task, gains, rig.plant.rate_hz)
+                values.append(run_one(rig, task, estimator, pid, scenario, duration_s, compute_delay)
+                              .metrics()["true_tracking_rms_mm"])
+        return float(np.mean(values))
+
+    return search_gains(cost, grid, refine_evaluations)
+
+
+def summarise(results: list[ClosedLoopResult]) -> dict:
+    """Median and 90th percentile over the wires of the true tracking and measurement errors (mm RMS); the time
+    per sample (estimator plus controller, ms) pooled over the wires' samples, against the control period."""
+    metrics = [r.metrics() for r in results]
+    compute = np.concatenate([r.compute_s for r in results])
+    period = results[0].period_s
+
+    def spread(key):
+        values = np.array([m[key] for m in metrics])
+        return {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
+
+    return {"true_tracking_rms_mm": spread("true_tracking_rms_mm"), "measurement_rms_mm": spread("measurement_rms_mm"),
+            "estimate_tracking_rms_mm": spread("estimate_tracking_rms_mm"), "wires": len(results),
+            "step_ms": {"median": 1e3 * float(np.median(compute)), "p99": 1e3 * float(np.percentile(compute, 99)),
+                        "max": 1e3 * float(np.max(compute))},
+            "over_period_share": float(np.mean(compute > period)), "period_ms": 1e3 * period,
+            "peak_power_W": float(max(m["peak_power_W"] for m in metrics)),
+            "time_beyond_power_limit_s": float(max(m["time_beyond_power_limit_s"] for m in metrics))}
+
+
+def settings_for(quick: bool) -> MonteCarloSettings:
+    if quick:
+        return MonteCarloSettings(duration_s=2.0, calibration_cycles=2, tuning_scenarios=("1.0 Hz",),
+                                  refine_evaluations=0, quick=True)
+    return MonteCarloSettings()
+
+
+def with_duration(settings: MonteCarloSettings, duration_s: float) -> MonteCarloSettings:
+    return replace(settings, duration_s=duration_s)

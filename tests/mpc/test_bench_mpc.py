@@ -1,0 +1,92 @@
+"""The Monte-Carlo benchmark's rows, JSON schema and report columns (fast: synthetic runs; the real quick run is slow)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mpc import bench_mpc
+from mpc import montecarlo as mc
+from mpc.harness import ClosedLoopResult
+from mpc.peers import PEERS
+
+ROW_KEYS = {"system", "scenario", "estimator", "controller", "true_tracking_rms_mm", "measurement_rms_mm", "wires",
+            "step_ms", "over_period_share"}
+
+
+def _result(offset_m: float, compute_s: float) -> ClosedLoopResult:
+    t = np.arange(400) / 400.0
+    true = np.full(400, offset_m)
+    return ClosedLoopResult(t, np.zeros(400), true + 1e-5, true, np.full(400, 0.2), np.zeros(400),
+                            np.full(400, compute_s), (0.1, 0.3))
+
+
+def test_summary_is_median_and_p90_over_wires_and_pooled_step_times():
+    results = [_result(k * 1e-4, 1e-3 if k < 9 else 3e-3) for k in range(10)]  # 0 ... 0.9 mm; one slow wire
+    s = mc.summarise(results)
+    assert s["true_tracking_rms_mm"]["median"] == pytest.approx(0.45)
+    assert s["true_tracking_rms_mm"]["p90"] == pytest.approx(np.percentile(np.arange(10) * 0.1, 90))
+    assert s["measurement_rms_mm"]["median"] == pytest.approx(0.01)
+    assert s["wires"] == 10 and s["step_ms"]["median"] == pytest.approx(1.0) and s["step_ms"]["max"] == pytest.approx(3.0)
+    assert s["over_period_share"] == pytest.approx(0.1)  # the slow wire's samples, of all samples
+
+
+def test_the_tuned_pid_gets_the_nmpcs_power_ceiling():
+    task = mc.Task("opposing", ((0.05, 0.35), (0.06, 0.35)))
+    pid = mc.make_pid(task, (6000.0, 0.0, 0.0), 400.0)
+    assert pid.ceiling_W == pid.burst_W == 0.35 and pid.power_min_W == (0.05, 0.06)
+    assert pid(0.0, 0.1e-3) == [0.35, 0.06]
+
+
+def _peers() -> dict:
+    row = {}
+    for k, name in enumerate(PEERS):
+        row.update({f"{name}_ms": 1.0 + k, f"{name}_p99_ms": 2.0 + k, f"{name}_max_ms": 3.0 + k,
+                    f"{name}_cost": 10.0 + k, f"{name}_true_tracking_rms_mm": 0.01 * (k + 1)})
+    return {"single_spring": row, "opposing": row}
+
+
+def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_path):
+    rows = []
+    for scenario in ("1.0 Hz", "Step"):
+        for estimator, controller in mc.CONFIGS:
+            rows.append({"system": "opposing", "scenario": scenario, "estimator": estimator, "controller": controller,
+                         **mc.summarise([_result(2e-4, 1e-3), _result(3e-4, 2e-3)])})
+    tuning = {"opposing": {"mapping": {"kp": 1.0, "ki": 2.0, "kd": 0.0, "cost": 0.1, "evaluations": 4, "grid": {}},
+                           "observer": {"kp": 3.0, "ki": 4.0, "kd": 0.0, "cost": 0.2, "evaluations": 4, "grid": {}}}}
+    monkeypatch.setattr(bench_mpc, "closed_loop_rows", lambda *a, **k: (rows, tuning))
+    monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
+    result = bench_mpc.run(quick=False, report_dir=tmp_path, progress=False)
+    data = json.loads(json.dumps(result.to_dict()))
+    assert {"name", "ours_s", "baseline", "baseline_s", "speedup", "agreement", "rows", "details", "peers"} <= set(data)
+    for row in data["rows"]:
+        assert ROW_KEYS <= set(row)
+        assert set(row["true_tracking_rms_mm"]) == set(row["measurement_rms_mm"]) == {"median", "p90"}
+        assert set(row["step_ms"]) == {"median", "p99", "max"}
+    for peers in data["peers"].values():
+        for name in PEERS:
+            assert {f"{name}_ms", f"{name}_cost"} <= set(peers)
+    assert data["ours_s"] == pytest.approx(1e-3) and data["baseline_s"] == pytest.approx(5e-3)
+    assert data["agreement"]["opposing: rti_cost_over_converged"] == pytest.approx(10.0 / 11.0)
+    report = (tmp_path / "mpc.md").read_text()
+    for column in ("true tracking (mm)", "measurement (mm)", "step median / p99 / max (ms)", "over 2.5 ms",
+                   "ours RTI", "ours converged", "CasADi sqpmethod 1 it.", "do-mpc default", "do-mpc best"):
+        assert column in report
+    assert report.count("| opposing | ") == len(rows) + 1  # every row, and the peers' line
+    assert "| opposing | 1.0 Hz | observer | converged | 2 | 0.250 / 0.290 |" in report
+    assert json.loads((tmp_path / "mpc.json").read_text())["rows"][0]["wires"] == 2
+
+
+@pytest.mark.slow
+def test_quick_benchmark_runs_and_fills_every_field(tmp_path):
+    """The real ``--quick`` run (minutes)."""
+    result = bench_mpc.run(quick=True, report_dir=tmp_path, progress=False)
+    data = result.to_dict()
+    assert len(data["rows"]) == 2 * len(mc.CONFIGS)
+    for row in data["rows"]:
+        assert ROW_KEYS <= set(row) and row["wires"] == 2
+        assert np.isfinite(row["true_tracking_rms_mm"]["median"]) and row["step_ms"]["p99"] > 0
+    for peers in data["peers"].values():
+        assert all(np.isfinite(peers[f"{name}_ms"]) and np.isfinite(peers[f"{name}_cost"]) for name in PEERS)
