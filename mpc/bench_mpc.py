@@ -18,8 +18,9 @@ the closed-loop cost and true error of the whole run.
 
 ``--quick`` (about 3 minutes once the NLPs are compiled and cached; the first run compiles them):
 single SMA-spring and opposing pair, the 1.0 Hz set point, 2 test wires and 1 training wire, 2
-calibration cycles, 1 s runs, a 4-point gain grid without refinement, 100 peer samples, do-mpc not
-compiled. Its numbers show the machinery works; they are not the tables.
+calibration cycles, 1 s runs, a 4-point gain grid without refinement, 100 peer samples, the peers'
+NLPs (ours converged, sqpmethod, do-mpc) not compiled (the rows' converged NMPC is, from the cache).
+Its numbers show the machinery works; they are not the tables.
 """
 
 from __future__ import annotations
@@ -36,9 +37,9 @@ from sma_opt.bench import BenchResult, machine_info
 REPORT_DIR = Path("reports") / "mpc"
 TRAIN_SEED, TEST_SEED = 1, 2
 FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
-        "compile_dompc": True}
+        "compile_dompc": True, "compile_peers": True}
 QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires": 1, "peer_steps": 100,
-         "compile_dompc": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0}
+         "compile_dompc": False, "compile_peers": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0}
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         for scenario in tqdm(scenarios, desc=f"{system}: set points", file=sys.stderr, disable=not progress):
             for estimator, controller in mc.CONFIGS:
                 results = []
+                failures_before = 0 if controller == "pid" else mpcs[controller].failures
                 for rig in test:
                     if controller == "pid":
                         control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
@@ -116,7 +118,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                 if controller == "pid":
                     row["gains"] = list(gains[estimator].gains)
                 else:
-                    row["failures"] = int(mpcs[controller].failures)
+                    row["failures"] = int(mpcs[controller].failures - failures_before)  # this row's samples
                 rows.append(row)
         if progress:
             _say(f"{system}: done in {time.perf_counter() - started:.0f} s")
@@ -167,7 +169,7 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
     plan = QUICK if quick else FULL
     rows, tuning = closed_loop_rows(quick, test_wires, progress=progress)
     peers = peer_rows(plan["systems"], plan["peer_steps"], compile_dompc=plan["compile_dompc"],
-                      progress=_say if progress else None)
+                      compile_nlp=plan["compile_peers"], progress=_say if progress else None)
     details = {"quick": quick, "train_seed": TRAIN_SEED, "test_seed": TEST_SEED, "tuning": tuning,
                "plan": {k: v for k, v in plan.items()}, "runtime_s": time.perf_counter() - began,
                "machine": machine_info()}

@@ -80,8 +80,12 @@ def state_feedback_run(plant, controller: Callable, reference: Callable, steps: 
 
 
 def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | None = None, compile_dompc: bool = True,
-              progress: Callable[[str], None] | None = None) -> dict:
-    """``{system: {peer_ms, peer_p99_ms, peer_max_ms, peer_cost, peer_true_tracking_rms_mm, ...}}`` (see module)."""
+              compile_nlp: bool = True, progress: Callable[[str], None] | None = None) -> dict:
+    """``{system: {peer_ms, peer_p99_ms, peer_max_ms, peer_cost, peer_true_tracking_rms_mm, ...}}`` (see module).
+
+    ``compile_nlp=False`` runs our converged NMPC and the sqpmethod peer in CasADi's virtual machine (the
+    quick run: compiling a new exact-Hessian NLP takes minutes); ``*_compiled`` in the row says which.
+    """
     from mpc.converged import ConvergedMPC, ConvergedSettings
     from mpc.dompc_baseline import DoMpcController
     from mpc.nmpc import NonlinearMPC, _preview_references
@@ -117,7 +121,7 @@ def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | Non
             def build():
                 begin = time.perf_counter()
                 controller = ConvergedMPC(plant.system.params, system, meta, limits,
-                                          solver=ConvergedSettings(method=method))
+                                          solver=ConvergedSettings(method=method, compile=compile_nlp))
                 built[method] = {"build_s": time.perf_counter() - begin, "compiled": controller.compiled}
                 return fresh(controller)
             return build
