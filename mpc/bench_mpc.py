@@ -16,8 +16,9 @@ Peers (:mod:`mpc.peers`): state feedback on the nominal rigs, our RTI and conver
 sqpmethod with one iteration, do-mpc as configured and at its best settings; time per sample and
 the closed-loop cost and true error of the whole run.
 
-``--quick`` (about 3 minutes once the NLPs are compiled and cached; the first run compiles them):
-single SMA-spring and opposing pair, the 1.0 Hz set point, 2 test wires and 1 training wire, 2
+``--quick`` (the first run compiles the converged NMPC's NLPs, minutes each; then cached): single
+SMA-spring and opposing pair (the opposing pair's converged NMPC row skipped, too slow; peers on the
+single SMA-spring only), the 1.0 Hz set point, 2 test wires and 1 training wire, 2
 calibration cycles, 1 s runs, a 4-point gain grid without refinement, 100 peer samples, the peers'
 NLPs (ours converged, sqpmethod, do-mpc) not compiled (the rows' converged NMPC is, from the cache).
 Its numbers show the machinery works; they are not the tables.
@@ -39,7 +40,11 @@ TRAIN_SEED, TEST_SEED = 1, 2
 FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
         "compile_dompc": True, "compile_peers": True}
 QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires": 1, "peer_steps": 100,
-         "compile_dompc": False, "compile_peers": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0}
+         "compile_dompc": False, "compile_peers": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0,
+         "peer_systems": ("single_spring",),
+         "skip": {("opposing", "converged"): "quick: the converged NMPC on the opposing pair takes about 2.5 s per "
+                                             "sample on this machine (Ipopt: 70 iterations median, 40 % of samples "
+                                             "at the iteration limit), minutes for one row; run the full benchmark"}}
 
 
 @dataclass(frozen=True)
@@ -104,6 +109,11 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         mpcs = mc.model_controllers(task)
         for scenario in tqdm(scenarios, desc=f"{system}: set points", file=sys.stderr, disable=not progress):
             for estimator, controller in mc.CONFIGS:
+                reason = plan.get("skip", {}).get((system, controller))
+                if reason:
+                    rows.append({"system": system, "scenario": scenario, "estimator": estimator,
+                                 "controller": controller, "wires": 0, "skipped": reason})
+                    continue
                 results = []
                 failures_before = 0 if controller == "pid" else mpcs[controller].failures
                 for rig in test:
@@ -136,6 +146,10 @@ def _write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict,
              "| system | set point | estimator | controller | wires | true tracking (mm) | measurement (mm) | "
              "step median / p99 / max (ms) | over 2.5 ms |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        if "skipped" in r:
+            lines.append(f"| {r['system']} | {r['scenario']} | {r['estimator']} | {r['controller']} | 0 | skipped: "
+                         f"{r['skipped']} | | | |")
+            continue
         t, m, s = r["true_tracking_rms_mm"], r["measurement_rms_mm"], r["step_ms"]
         lines.append(f"| {r['system']} | {r['scenario']} | {r['estimator']} | {r['controller']} | {r['wires']} | "
                      f"{t['median']:.3f} / {t['p90']:.3f} | {m['median']:.4f} / {m['p90']:.4f} | "
@@ -168,7 +182,7 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
     began = time.perf_counter()
     plan = QUICK if quick else FULL
     rows, tuning = closed_loop_rows(quick, test_wires, progress=progress)
-    peers = peer_rows(plan["systems"], plan["peer_steps"], compile_dompc=plan["compile_dompc"],
+    peers = peer_rows(plan.get("peer_systems", plan["systems"]), plan["peer_steps"], compile_dompc=plan["compile_dompc"],
                       compile_nlp=plan["compile_peers"], progress=_say if progress else None)
     details = {"quick": quick, "train_seed": TRAIN_SEED, "test_seed": TEST_SEED, "tuning": tuning,
                "plan": {k: v for k, v in plan.items()}, "runtime_s": time.perf_counter() - began,
@@ -181,8 +195,9 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
         agreement[f"{system}: rti_cost_over_converged"] = p["ours_rti_cost"] / p["ours_converged_cost"]
         agreement[f"{system}: sqp1_cost_over_rti"] = p["casadi_sqp1_cost"] / p["ours_rti_cost"]
         agreement[f"{system}: dompc_best_cost_over_converged"] = p["dompc_best_cost"] / p["ours_converged_cost"]
-    agreement["max_time_beyond_power_limit_s"] = float(max(r["time_beyond_power_limit_s"] for r in rows))
-    agreement["max_over_period_share"] = float(max(r["over_period_share"] for r in rows))
+    measured = [r for r in rows if "skipped" not in r]
+    agreement["max_time_beyond_power_limit_s"] = float(max(r["time_beyond_power_limit_s"] for r in measured))
+    agreement["max_over_period_share"] = float(max(r["over_period_share"] for r in measured))
     return MpcBenchResult(
         name="mpc",
         ours_s=opposing["ours_rti_ms"] * 1e-3,

@@ -86,6 +86,8 @@ def test_quick_benchmark_runs_and_fills_every_field(tmp_path):
     data = result.to_dict()
     assert len(data["rows"]) == 2 * len(mc.CONFIGS)
     for row in data["rows"]:
+        if "skipped" in row:
+            continue
         assert ROW_KEYS <= set(row) and row["wires"] == 2
         assert np.isfinite(row["true_tracking_rms_mm"]["median"]) and row["step_ms"]["p99"] > 0
     for peers in data["peers"].values():
