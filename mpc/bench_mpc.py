@@ -185,7 +185,8 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
     peers = peer_rows(plan.get("peer_systems", plan["systems"]), plan["peer_steps"], compile_dompc=plan["compile_dompc"],
                       compile_nlp=plan["compile_peers"], progress=_say if progress else None)
     details = {"quick": quick, "train_seed": TRAIN_SEED, "test_seed": TEST_SEED, "tuning": tuning,
-               "plan": {k: v for k, v in plan.items()}, "runtime_s": time.perf_counter() - began,
+               "plan": {k: ({", ".join(key): why for key, why in v.items()} if k == "skip" else v)
+                        for k, v in plan.items()}, "runtime_s": time.perf_counter() - began,
                "machine": machine_info()}
     if not quick:
         _write_report(Path(report_dir), rows, peers, tuning, details)

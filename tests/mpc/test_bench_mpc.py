@@ -60,6 +60,8 @@ def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_pat
     monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
     result = bench_mpc.run(quick=False, report_dir=tmp_path, progress=False)
     data = json.loads(json.dumps(result.to_dict()))
+    quick = bench_mpc.run(quick=True, report_dir=tmp_path / "quick", progress=False)
+    assert json.loads(json.dumps(quick.to_dict()))["details"]["plan"]["skip"]  # the quick plan serialises too
     assert {"name", "ours_s", "baseline", "baseline_s", "speedup", "agreement", "rows", "details", "peers"} <= set(data)
     for row in data["rows"]:
         assert ROW_KEYS <= set(row)
