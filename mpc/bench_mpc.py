@@ -190,7 +190,8 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                "machine": machine_info()}
     if not quick:
         _write_report(Path(report_dir), rows, peers, tuning, details)
-    opposing = peers.get("opposing") or next(iter(peers.values()))
+    headline = "opposing" if "opposing" in peers else next(iter(peers))
+    opposing = peers[headline]
     agreement = {}
     for system, p in peers.items():
         agreement[f"{system}: rti_cost_over_converged"] = p["ours_rti_cost"] / p["ours_converged_cost"]
@@ -202,8 +203,8 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
     return MpcBenchResult(
         name="mpc",
         ours_s=opposing["ours_rti_ms"] * 1e-3,
-        baseline="do-mpc 5 at its best (same OCP, Ipopt to 1e-6 warm-started with multipliers), opposing pair, "
-                 "median time per sample",
+        baseline=f"do-mpc 5 at its best (same OCP, Ipopt to 1e-6 warm-started with multipliers, compiled: "
+                 f"{opposing['dompc_best_compiled']}), {headline}, median time per sample against our RTI's",
         baseline_s=opposing["dompc_best_ms"] * 1e-3,
         agreement=agreement,
         rows=rows,

@@ -45,6 +45,7 @@ def _peers() -> dict:
     for k, name in enumerate(PEERS):
         row.update({f"{name}_ms": 1.0 + k, f"{name}_p99_ms": 2.0 + k, f"{name}_max_ms": 3.0 + k,
                     f"{name}_cost": 10.0 + k, f"{name}_true_tracking_rms_mm": 0.01 * (k + 1)})
+    row["dompc_best_compiled"] = False
     return {"single_spring": row, "opposing": row}
 
 
