@@ -16,9 +16,9 @@ Deterministic pipeline (no random draws):
 5. every RMS also by scipy's adaptive Radau (:mod:`sma_opt.identify.reference`), so the fit's
    discretisation error is stated, not assumed.
 
-``--reduced`` runs the same pipeline at :data:`REDUCED` (every 8th sample, 8 sub-populations) and
-prints its constants: ``tests/identify/test_flexinol_report.py`` compares them with the
-``reduced`` entry committed in fit.json.
+``--reduced`` runs the same pipeline at :data:`REDUCED` (every 8th sample, 8 sub-populations, about
+20 s) and prints its constants; the full run commits them in fit.json (``reduced``), so that a test
+can rerun the reduced pipeline and compare.
 
 Run: ``python problems/flexinol_fit.py`` (about 15 minutes on two cores).
 """
