@@ -215,8 +215,8 @@ class WireSystem(ABC):
         if len(values) == self.n_states:
             return values
         if len(values) != 3 * self.n_wires:
-            raise ValueError(f"a {self.name} state needs {self.n_states} values, or [x+, x-, T] per wire "
-                             f"({3 * self.n_wires}), got {len(values)}")
+            raise ValueError(f"initial_state needs {self.n_states} values (the full {self.name} state) or [x+, x-, T] "
+                             f"per wire ({3 * self.n_wires}), got {len(values)}")
         return [v for i in range(self.n_wires) for v in self.wire.expand_state(*values[3 * i: 3 * i + 3])]
 
     def compact_state(self, state) -> list[float]:
