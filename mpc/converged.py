@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from mpc.nmpc import SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, preview_references, \
-    default_settings
+    checked_state, default_settings
 
 
 @dataclass(frozen=True)
@@ -188,9 +188,7 @@ class ConvergedMPC:
 
     def control(self, state: np.ndarray, target) -> np.ndarray:
         """Solve to convergence from ``state``; the first powers (W), remembered as the last applied."""
-        state = np.asarray(state, dtype=float)
-        if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
-            raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
+        state = checked_state(state, self.data.ns)
         refs = preview_references(self._preview, target, self.settings)
         p = np.concatenate([state, refs.ravel("F"), self.u_prev])
         args = {"x0": self._w, "p": p, "lbx": self._lbw, "ubx": self._ubw, "lbg": self._lbg, "ubg": self._ubg}

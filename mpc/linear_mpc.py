@@ -22,7 +22,7 @@ import warnings
 import numpy as np
 
 from mpc.nmpc import (SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, default_settings,
-                      preview_references)
+                      checked_state, preview_references)
 from sma_opt.statespace.locked import model_class
 from sma_opt.statespace.step import StepFailure, StepKernel, integrate
 
@@ -144,9 +144,7 @@ class LinearMPC:
 
     def control(self, state: np.ndarray, target) -> np.ndarray:
         """The powers (W) to apply now from the state estimate ``state``."""
-        state = np.asarray(state, dtype=float)
-        if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
-            raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
+        state = checked_state(state, self.data.ns)
         self._x0.value = state
         self._refs.value = preview_references(self._preview, target, self.settings)
         self._u_prev.value = self.u_prev

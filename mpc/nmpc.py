@@ -330,6 +330,14 @@ QP_SOLVERS = ("daqp", "osqp", "qrqp")
 STALL_CHECK_EVERY, STALL_STEP_W = 10, 1e-3
 
 
+def checked_state(state, ns: int) -> np.ndarray:
+    """``state`` as a float array, or MpcError unless it is ``ns`` finite values (a controller's state estimate)."""
+    state = np.asarray(state, dtype=float)
+    if state.shape != (ns,) or not np.all(np.isfinite(state)):
+        raise MpcError(f"the state estimate must be {ns} finite values, got {state}")
+    return state
+
+
 def preview_references(preview, target, settings: MpcSettings) -> np.ndarray:
     """Set points at the ends of the horizon's intervals (``ny x N``): from ``preview(ahead)``, else ``target`` held."""
     h, N = settings.interval_s, settings.horizon
@@ -421,9 +429,7 @@ class NonlinearMPC:
     def iterate(self, state: np.ndarray, target) -> np.ndarray:
         """One Gauss-Newton SQP step on the problem at ``state`` (the plan is updated, the last applied powers
         are not); returns the first powers of the plan, or the minimum powers if the QP failed."""
-        state = np.asarray(state, dtype=float)
-        if state.shape != (self.data.ns,) or not np.all(np.isfinite(state)):
-            raise MpcError(f"the state estimate must be {self.data.ns} finite values, got {state}")
+        state = checked_state(state, self.data.ns)
         refs = self._references(target)
         H, g, A, lba, uba, lbx, ubx, Phi, phi, a, P, Q = self._qp_data(state, self.X, self.Z, self.U, refs,
                                                                       self.u_prev)
