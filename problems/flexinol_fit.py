@@ -57,7 +57,7 @@ BOUNDS = {"transformation_stress_low": (-400e6, 600e6), "stress_temperature_slop
           "transformation_stress_spread": (1e5, 5e8), "transformation_stress_skew": (-3.0, 3.0),
           "transformation_stress_tail": (0.12, 3.0)}
 #: Sample decimation and sub-population counts of the continuation (the last is the reported model).
-EVERY, COUNTS = 2, (8, 16, 32)
+EVERY, COUNTS = 4, (8, 16, 32)
 REDUCED = {"every": 8, "counts": (8,)}
 
 
@@ -197,7 +197,7 @@ def readme(numbers: dict) -> str:
         rows.append(f"| {name} | {poly['values'][name] * scale:.5g} | {poly['stderr'][name] * scale:.3g} | {single_value} | "
                     f"{spec.display_unit} |")
     lines = ["# Flexinol constant-stress data: a polycrystalline wire fitted", "",
-             f"Data: {numbers['data']} (50, 100, 150 MPa thermal cycles, every {numbers['every']}nd sample). Model: "
+             f"Data: {numbers['data']} (50, 100, 150 MPa thermal cycles, one sample in {numbers['every']}). Model: "
              f"`constant_stress`, polycrystal of {numbers['counts'][-1]} sub-populations (continuation over "
              f"{', '.join(map(str, numbers['counts']))}), T_L = {numbers['reference_temperature_K']} K. Regenerate with "
              "`python problems/flexinol_fit.py`; every number below is read from fit.json of that run.", "",

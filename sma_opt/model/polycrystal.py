@@ -91,9 +91,9 @@ def stress_offsets(nodes: list[float], spread, skew, tail) -> list:
 class PolycrystalWire:
     """Symbolic model of a polycrystalline wire: ``grain_count`` single crystals in series.
 
-    Same interface as :class:`~sma_opt.model.wire.WireModel` for the systems (the state-vector
-    methods ``rhs``, ``strain_of``, ``resistance_of``, ...); the single crystal's per-phase
-    methods (``compliance(x_plus, x_minus)``, ...) are those of one sub-population.
+    The state-vector interface of :mod:`sma_opt.model.law` (``rhs``, ``strain_of``,
+    ``resistance_of``, ...), as :class:`~sma_opt.model.wire.WireModel` has it; the median
+    sub-population as a single crystal is :attr:`crystal`.
 
     Parameters
     ----------
@@ -152,29 +152,6 @@ class PolycrystalWire:
         width = len(str(self.grain_count))
         names = [f"{n}_g{k + 1:0{width}d}" for k in range(self.grain_count) for n in ("x_plus", "x_minus")]
         return (*names, "temperature")
-
-    # Properties every law shares with the single crystal ---------------------------------------
-    @property
-    def cross_section(self) -> float:
-        return self.crystal.cross_section
-
-    @property
-    def volume(self) -> float:
-        return self.crystal.volume
-
-    @property
-    def thermal_time_constant(self) -> float:
-        return self.crystal.thermal_time_constant
-
-    def steady_temperature(self, power: float) -> float:
-        return self.crystal.steady_temperature(power)
-
-    # The per-phase relations of one sub-population (the systems' closed forms are linear in them)
-    def compliance(self, x_plus, x_minus):
-        return self.crystal.compliance(x_plus, x_minus)
-
-    def transformation_strain(self, x_plus, x_minus):
-        return self.crystal.transformation_strain(x_plus, x_minus)
 
     # State-vector interface --------------------------------------------------------------------
     def _grains(self, state) -> list[tuple]:
