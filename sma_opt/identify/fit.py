@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
+from sma_opt.identify.grains import fit_grains, predict_grains, separable
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.identify.result import FitError, FitResult, assemble_result, default_bounds, scaled_bounds, standard_errors
 from sma_opt.identify.verdict import attach_verdict
@@ -221,8 +222,6 @@ def _fit_global(logs, system, start, names, bounds, settings) -> FitResult:
 def _fit_once(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
               bounds: dict[str, tuple[float, float]] | None, settings: FitSettings,
               original_start: ParameterSet | None = None) -> FitResult:
-    from sma_opt.identify.grains import fit_grains, separable
-
     if settings.method == "grains" or (settings.method == "auto" and separable(system, start)):
         if not separable(system, start):
             raise FitError("method 'grains' needs the constant_stress model and a polycrystal (transformation_stress_spread)")
@@ -429,8 +428,6 @@ class _ProgressCallback(ca.Callback):
 def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSettings | None = None) -> dict:
     """Run ``params`` on the log's inputs (from its initial-state guess); RMS residual per channel."""
     settings = settings or FitSettings()
-    from sma_opt.identify.grains import predict_grains, separable
-
     if separable(system, params) and settings.method in ("auto", "grains"):
         return predict_grains(log, params, settings)
     model = model_class(system)(params, settings.smoothing, dict(log.metadata))

@@ -27,13 +27,11 @@ from sma_opt.identify.logs import LoggedTest
 from sma_opt.identify.result import FitError, assemble_result, scaled_bounds, standard_errors
 from sma_opt.identify.verdict import attach_verdict
 from sma_opt.model.wire import WireModel
-from sma_opt.model.polycrystal import POLYCRYSTAL_KEYS, is_polycrystal, polycrystal_value, quadrature_nodes, stress_offsets
+from sma_opt.model.polycrystal import DISTRIBUTION_KEYS, POLYCRYSTAL_KEYS, is_polycrystal, polycrystal_value, quadrature_nodes, stress_offsets
 from sma_opt.parameters import ParameterSet, ParameterView
 from sma_opt.statespace.locked import ConstantStressModel
 from sma_opt.statespace.radau import RadauProblem
 
-#: The constants of the offsets' distribution (the rest are every sub-population's own).
-DISTRIBUTION_KEYS = tuple(k for k in POLYCRYSTAL_KEYS if k != "grain_count")
 #: Newton tolerance of each interval's collocation equations (fractions, dimensionless).
 STEP_TOLERANCE = 1e-12
 

@@ -53,6 +53,9 @@ from sma_opt.parameters import ParameterSet, ParameterView
 POLYCRYSTAL_KEYS: tuple[str, ...] = ("grain_count", "transformation_stress_spread", "transformation_stress_skew",
                                      "transformation_stress_tail")
 
+#: The constants of the offsets' distribution (every other constant is each sub-population's own).
+DISTRIBUTION_KEYS: tuple[str, ...] = POLYCRYSTAL_KEYS[1:]
+
 #: Sub-populations when the set does not say. What doubling it changes on the Flexinol cycles is in
 #: reports/model/polycrystal_convergence.md (a few hundredths of a per cent of strain, RMS); coupled
 #: systems pay two states per sub-population and wire, so the MPC may choose fewer.
@@ -136,7 +139,7 @@ class PolycrystalWire:
     def stress_offsets(self) -> list:
         """Transformation-stress offsets ``d_k`` (Pa), increasing with ``k``."""
         nodes = quadrature_nodes(self.grain_count)[0]
-        return stress_offsets(nodes, *(polycrystal_value(self.params, k) for k in POLYCRYSTAL_KEYS[1:]))
+        return stress_offsets(nodes, *(polycrystal_value(self.params, k) for k in DISTRIBUTION_KEYS))
 
     @cached_property
     def grain_rate_constants(self) -> list[RateConstants]:
