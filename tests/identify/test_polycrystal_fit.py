@@ -1,0 +1,68 @@
+"""The polycrystal fit (sma_opt.identify.grains) recovers the distribution of a wire it did not simulate itself.
+
+The logs come from scipy's adaptive Radau at tight tolerances (sma_opt.identify.reference), not from the
+fit's fixed Radau IIA steps, so a bug shared by the fit's discretisation and its data cannot pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sma_opt.identify.fit import FitSettings, fit, predict
+from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.reference import constant_stress_strain
+from sma_opt.parameters import load_parameters
+
+DISTRIBUTION = ["transformation_stress_low", "transformation_stress_spread", "transformation_stress_skew",
+                "transformation_stress_tail"]
+TRUTH = load_parameters("furst2012_tensile_100um").with_values(
+    low_temperature=343.15, transformation_stress_low=200e6, stress_temperature_slope=7.5e6, hysteresis_width=280e6,
+    activation_volume=5e-25, transformation_strain=0.042, grain_count=8, transformation_stress_spread=8e6,
+    transformation_stress_skew=0.3, transformation_stress_tail=0.6)
+
+
+def _cycle(stress_Pa: float) -> LoggedTest:
+    """A thermal cycle 300 -> 410 -> 300 K at 0.1 K/s, one sample per kelvin, strain by scipy's Radau."""
+    temperature = np.concatenate([np.linspace(300.0, 410.0, 111), np.linspace(409.0, 300.0, 110)])
+    time = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(temperature)) / 0.1)])
+    shell = LoggedTest("cycle.csv", {"time_s": time, "temperature_K": temperature, "strain": np.full(time.size, 0.042)},
+                       {"stress_Pa": stress_Pa})
+    strain = constant_stress_strain(shell, TRUTH, rtol=1e-10, atol=1e-12)
+    return LoggedTest(f"cycle_{stress_Pa / 1e6:.0f}MPa.csv", {"time_s": time, "temperature_K": temperature,
+                                                              "strain": strain}, {"stress_Pa": stress_Pa})
+
+
+@pytest.fixture(scope="module")
+def logs():
+    return [_cycle(50e6), _cycle(150e6)]
+
+
+def _start():
+    return TRUTH.with_values(source="30 % off", transformation_stress_low=1.3 * 200e6, transformation_stress_spread=0.7 * 8e6,
+                             transformation_stress_skew=1.3 * 0.3, transformation_stress_tail=0.7 * 0.6)
+
+
+def test_centre_width_and_shape_recovered_from_30_percent_off(logs):
+    result = fit(logs, "constant_stress", _start(), DISTRIBUTION, settings=FitSettings())
+    # The fit's 10 s Radau steps against scipy's adaptive steps: measured relative errors 2.9e-7 (sigma_AL), 3.0e-4
+    # (spread), 3.5e-4 (skew), 1.6e-4 (tail), residual RMS 6.1e-5 strain at 150 MPa; tolerances 1.5x those.
+    for name, tolerance in zip(DISTRIBUTION, (5e-7, 4.5e-4, 5.3e-4, 2.4e-4)):
+        assert result.values[name] == pytest.approx(TRUTH[name], rel=tolerance), name
+    assert max(channels["strain"] for channels in result.rms.values()) < 9e-5
+    assert result.verdict.grade == "good", result.verdict.describe()
+    # predict takes the same path: the fitted set reproduces the fit's residual
+    again = predict(logs[1], "constant_stress", result.parameters)["rms"][logs[1].name]["strain"]
+    assert again == pytest.approx(result.rms[logs[1].name]["strain"], rel=1e-6)
+
+
+def test_noisy_recovery_within_three_standard_errors(logs):
+    rng = np.random.default_rng(7)
+    noise = 3e-4
+    noisy = [LoggedTest(log.path, {**log.columns, "strain": log["strain"] + rng.normal(0.0, noise, log.time.size)},
+                        dict(log.metadata)) for log in logs]
+    result = fit(noisy, "constant_stress", _start(), DISTRIBUTION,
+                 settings=FitSettings(noise={"strain": noise}))
+    for name in DISTRIBUTION:
+        assert abs(result.values[name] - TRUTH[name]) < 3 * result.stderr[name], name
+        assert result.stderr[name] < 0.2 * abs(TRUTH[name]), name  # and the data do determine it
