@@ -16,7 +16,6 @@ from sma_opt.identify.logs import LoggedTest
 from sma_opt.model.law import wire_law
 from sma_opt.model.polycrystal import is_polycrystal
 from sma_opt.model.rates import RateSmoothing
-from sma_opt.model.wire import WireModel
 from sma_opt.parameters import ParameterSet
 
 
@@ -36,13 +35,8 @@ def constant_stress_strain(log: LoggedTest, params: ParameterSet, smoothing: Rat
     temperature kink is stepped over, and the strains are averaged with the law's weights.
     """
     law = wire_law(params, smoothing)
-    if is_polycrystal(params):
-        crystals = [WireModel(params.with_values(source="sub-population",
-                                                 transformation_stress_low=params["transformation_stress_low"] + float(d)),
-                              smoothing) for d in law.stress_offsets]
-        weights = law.weights
-    else:
-        crystals, weights = [law], [1.0]
+    poly = is_polycrystal(params)
+    weights = law.weights if poly else [1.0]
     sigma = float(log.metadata["stress_Pa"])
     times, path = log.time, log["temperature_K"]
     e_a, e_m = params["modulus_austenite"], params["modulus_martensite"]
@@ -50,11 +44,13 @@ def constant_stress_strain(log: LoggedTest, params: ParameterSet, smoothing: Rat
     x0 = np.array([min(max(x_plus, 0.0), 1.0), 0.0])
     total = np.zeros(times.size)
     x, temperature = ca.SX.sym("x", 2), ca.SX.sym("T")
-    for weight, crystal in zip(weights, crystals):
-        rates = ca.vertcat(*crystal.phase_rates_of(x, sigma, temperature))
+    crystal = law.crystal if poly else law  # every sub-population's strain relation is the crystal's
+    strain = ca.Function("strain", [x], [crystal.strain_of(x, sigma) - sigma / e_a])
+    for k, weight in enumerate(weights):
+        rates = ca.vertcat(*(law.sub_population_rates(k, x[0], x[1], sigma, temperature) if poly
+                             else law.phase_rates_of(x, sigma, temperature)))
         f = ca.Function("rates", [x, temperature], [rates])
         jac = ca.Function("rates_jacobian", [x, temperature], [ca.jacobian(rates, x)])
-        strain = ca.Function("strain", [x], [crystal.strain_of(x, sigma) - sigma / e_a])
         solution = solve_ivp(lambda t, y: np.array(f(y, np.interp(t, times, path))).ravel(), (times[0], times[-1]), x0,
                              method="Radau", t_eval=times, jac=lambda t, y: np.array(jac(y, np.interp(t, times, path))),
                              rtol=rtol, atol=atol, max_step=float(np.min(np.diff(times))))

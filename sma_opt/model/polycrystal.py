@@ -189,28 +189,25 @@ class PolycrystalWire:
         return sum(w * self.crystal.resistance(temperature, g[0], g[1], stress)
                    for w, g in zip(self.weights, self._grains(state)))
 
+    def sub_population_rates(self, k: int, x_plus, x_minus, stress, temperature) -> tuple:
+        """``(dx+_k/dt, dx-_k/dt)`` (1/s) of sub-population ``k`` (eqs. 2.1, 2.2 with its own transformation line)."""
+        p_plus_a, p_minus_a, p_a_plus, p_a_minus = transition_rates(stress, temperature, self.grain_rate_constants[k],
+                                                                    self.smoothing)
+        x_a = 1.0 - x_plus - x_minus
+        return -x_plus * p_plus_a + x_a * p_a_plus, -x_minus * p_minus_a + x_a * p_a_minus
+
+    def phase_rates_of(self, state, stress, temperature) -> list:
+        """``[dx+_1, dx-_1, ...]`` (1/s) at ``temperature`` (K): the constant-stress fit's dynamics."""
+        return [rate for k, (x_plus, x_minus) in enumerate(self._grains(state))
+                for rate in self.sub_population_rates(k, x_plus, x_minus, stress, temperature)]
+
     def rhs(self, state, stress, power):
         """``d state / dt`` at ``stress`` (Pa) and ``power`` (W); latent heat from every sub-population."""
         temperature = self.temperature_of(state)
-        rates, latent_sum = [], 0.0
-        for w, (x_plus, x_minus), constants in zip(self.weights, self._grains(state), self.grain_rate_constants):
-            p_plus_a, p_minus_a, p_a_plus, p_a_minus = transition_rates(stress, temperature, constants, self.smoothing)
-            x_a = 1.0 - x_plus - x_minus
-            dx_plus = -x_plus * p_plus_a + x_a * p_a_plus  # (2.1) per sub-population
-            dx_minus = -x_minus * p_minus_a + x_a * p_a_minus  # (2.2)
-            rates += [dx_plus, dx_minus]
-            latent_sum = latent_sum + w * (dx_plus + dx_minus)
+        rates = self.phase_rates_of(state, stress, temperature)
+        latent_sum = sum(w * (rates[2 * k] + rates[2 * k + 1]) for k, w in enumerate(self.weights))
         dtemp = self.crystal.temperature_rate(temperature, power, latent_sum, 0.0)
         return ca.vertcat(*rates, dtemp)
-
-    def phase_rates_of(self, state, stress, temperature) -> list:
-        """``[dx+_1, dx-_1, ...]`` (1/s) at a prescribed ``temperature`` (K): the constant-stress fit's dynamics."""
-        rates = []
-        for (x_plus, x_minus), constants in zip(self._grains(state), self.grain_rate_constants):
-            p_plus_a, p_minus_a, p_a_plus, p_a_minus = transition_rates(stress, temperature, constants, self.smoothing)
-            x_a = 1.0 - x_plus - x_minus
-            rates += [-x_plus * p_plus_a + x_a * p_a_plus, -x_minus * p_minus_a + x_a * p_a_minus]
-        return rates
 
     def expand_state(self, x_plus: float, x_minus: float, temperature: float) -> list[float]:
         """The wire state with every sub-population at ``(x_plus, x_minus)`` and temperature ``temperature`` (K)."""
