@@ -8,7 +8,7 @@ is all the systems, the fit models, the observer and the MPC use:
 ``state_names``, ``n_states``, ``temperature_of(w)``, ``mean_fractions(w)``,
 ``transformation_strain_of(w)``, ``compliance_of(w)``, ``strain_of(w, stress)``,
 ``resistance_of(w, stress)``, ``rhs(w, stress, power)``, ``phase_rates_of(w, stress, T)``,
-``expand_state(x+, x-, T)``, ``state_scale()``, ``fraction_mask()``.
+``expand_state(x+, x-, T)``.
 """
 
 from __future__ import annotations

@@ -213,12 +213,6 @@ class PolycrystalWire:
         """The wire state with every sub-population at ``(x_plus, x_minus)`` and temperature ``temperature`` (K)."""
         return [x_plus, x_minus] * self.grain_count + [temperature]
 
-    def state_scale(self) -> list[float]:
-        return [1.0, 1.0] * self.grain_count + [100.0]
-
-    def fraction_mask(self) -> list[bool]:
-        return [True, True] * self.grain_count + [False]
-
 
 def is_polycrystal(params: ParameterSet | ParameterView) -> bool:
     """Whether the parameter set chooses the polycrystal (it has ``transformation_stress_spread``)."""

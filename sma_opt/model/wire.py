@@ -208,13 +208,6 @@ class WireModel:
         """The wire state ``[x+, x-, T]``."""
         return [x_plus, x_minus, temperature]
 
-    def state_scale(self) -> list[float]:
-        """Typical magnitude of each state component (fractions 1, kelvin 100)."""
-        return [1.0, 1.0, 100.0]
-
-    def fraction_mask(self) -> list[bool]:
-        """Which state components are phase fractions."""
-        return [True, True, False]
 
     # Compiled-once CasADi Functions --------------------------------------------------------
     @cached_property

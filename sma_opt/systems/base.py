@@ -218,11 +218,3 @@ class WireSystem(ABC):
             raise ValueError(f"initial_state needs {self.n_states} values (the full {self.name} state) or [x+, x-, T] "
                              f"per wire ({3 * self.n_wires}), got {len(values)}")
         return [v for i in range(self.n_wires) for v in self.wire.expand_state(*values[3 * i: 3 * i + 3])]
-
-    def compact_state(self, state) -> list[float]:
-        """``[x+, x-, T]`` per wire of a full state (the sub-populations' mean fractions)."""
-        out: list[float] = []
-        for w in self.split(state):
-            x_plus, x_minus = self.wire.mean_fractions(w)
-            out += [float(x_plus), float(x_minus), float(self.wire.temperature_of(w))]
-        return out
