@@ -87,7 +87,7 @@ class LockedModel:
     def physical_state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of a physical state (a fitted initial state): phase fractions in [0, 1], else as state_bounds."""
         lo, hi = self.state_bounds()
-        fractions = np.array([n.startswith("x_") for n in self.state_names])
+        fractions = self._fractions()
         return np.where(fractions, 0.0, lo), np.where(fractions, 1.0, hi)
 
     def austenite_fractions(self, x: np.ndarray) -> list[float]:
