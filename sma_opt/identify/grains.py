@@ -80,7 +80,8 @@ class GrainProblem:
         view = ParameterView(start, {"transformation_stress_low": own[0], **{n: own[1 + i] for i, n in enumerate(crystal)}})
         shared = [current(n) for n in crystal]
         sigma_low = current("transformation_stress_low")
-        residuals, self.sizes, self.channels_rows = [], [], []
+        self.noise = float(settings.noise.get("strain", 1.0))
+        residuals, self.sizes = [], []
         for log in self.logs:
             if not log.has("temperature_K") or not log.has("strain"):
                 raise FitError(f"{log.path}: the constant_stress model needs the columns temperature_K and strain")
@@ -104,13 +105,11 @@ class GrainProblem:
                 constants_k = ca.vertcat(sigma_low + offset, *shared)
                 states = ca.horzcat(ca.DM(x0), stepper(x0, intervals, ca.repmat(constants_k, 1, n - 1)))
                 strain = strain + weight * output(states, temperature[None, :], ca.repmat(constants_k, 1, n))
-            noise = float(settings.noise.get("strain", 1.0))
-            residuals.append(((strain - log["strain"][None, :]) / noise).T)
+            residuals.append(((strain - log["strain"][None, :]) / self.noise).T)
             self.sizes.append(n)
         r = ca.vertcat(*residuals)
         self._residuals = ca.Function("grain_residuals", [q], [r])
         self._jacobian = ca.Function("grain_jacobian", [q], [ca.jacobian(r, q)]) if names else None
-        self.noise = float(settings.noise.get("strain", 1.0))
 
     def residuals(self, q: np.ndarray) -> np.ndarray:
         """Weighted residuals at ``q``; NaN where a step's Newton solve fails."""
