@@ -86,12 +86,12 @@ def rms(model_strain: np.ndarray, log) -> float:
     return float(np.sqrt(np.mean((model_strain - log["strain"]) ** 2)))
 
 
-def summary(result, references: dict | None = None) -> dict:
-    """The fit's numbers; ``references``: log name -> strain of the model's ODE (scipy Radau) at the fitted constants."""
+def summary(result, references: list | None = None) -> dict:
+    """The fit's numbers; ``references``: (log, strain of the model's ODE by scipy's Radau at the fitted constants)."""
     return {"values": result.values, "stderr": result.stderr, "warnings": result.warnings,
             "verdict": result.verdict.to_dict() if result.verdict else None,
             "fit_rms": {k: v["strain"] for k, v in result.rms.items()},
-            "reference_rms": {log.name: rms(strain, log) for log, strain in (references or {}).items()},
+            "reference_rms": {log.name: rms(strain, log) for log, strain in references or []},
             "evaluations": result.iterations, "solve_time_s": result.solve_time_s}
 
 
@@ -103,7 +103,7 @@ def reduced_run() -> dict:
 
 
 def plot(logs, single: dict, poly: dict, count: int, path: Path) -> None:
-    """Measured strain against the single crystal's and the polycrystal's (their ODE strains, by log)."""
+    """Measured strain against the single crystal's and the polycrystal's (their ODE strains, by log name)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -115,8 +115,8 @@ def plot(logs, single: dict, poly: dict, count: int, path: Path) -> None:
     for ax, log in zip(axes, logs):
         t_c = log["temperature_K"] - 273.15
         ax.plot(t_c, 100 * log["strain"], ".", ms=2, color="0.4", label="measured")
-        ax.plot(t_c, 100 * single[log], "-", lw=1, label="single crystal")
-        ax.plot(t_c, 100 * poly[log], "-", lw=1.2, label=f"polycrystal ({count} sub-populations)")
+        ax.plot(t_c, 100 * single[log.name], "-", lw=1, label="single crystal")
+        ax.plot(t_c, 100 * poly[log.name], "-", lw=1.2, label=f"polycrystal ({count} sub-populations)")
         ax.set(title=f"{log.metadata['stress_Pa'] / 1e6:.0f} MPa", xlabel="temperature (C)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("strain (%)")
@@ -145,8 +145,8 @@ def _full() -> dict:
     single_strain = {log.name: constant_stress_strain(log, single.parameters) for log in logs}
     print("all three levels: done", flush=True)
     return {"poly": poly.parameters.to_dict(), "single": single.parameters.to_dict(),
-            "poly_summary": summary(poly, {log: poly_strain[log.name] for log in logs}),
-            "single_summary": summary(single, {log: single_strain[log.name] for log in logs}),
+            "poly_summary": summary(poly, [(log, poly_strain[log.name]) for log in logs]),
+            "single_summary": summary(single, [(log, single_strain[log.name]) for log in logs]),
             "poly_strain": poly_strain, "single_strain": single_strain}
 
 
@@ -175,8 +175,7 @@ def main(argv: list[str] | None = None) -> int:
                "single_crystal": full["single_summary"], "leave_one_out": held_out, "reduced": reduced}
     write_json_atomic(numbers, REPORT_DIR / "fit.json")
     logs = logs_for(STRESSES, EVERY)
-    plot(logs, {log: full["single_strain"][log.name] for log in logs}, {log: full["poly_strain"][log.name] for log in logs},
-         COUNTS[-1], REPORT_DIR / "fit.png")
+    plot(logs, full["single_strain"], full["poly_strain"], COUNTS[-1], REPORT_DIR / "fit.png")
     write_text_atomic(readme(numbers), REPORT_DIR / "README.md")
     print(readme(numbers))
     return 0
