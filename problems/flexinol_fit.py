@@ -10,7 +10,8 @@ Deterministic pipeline (no random draws):
 1. start values: the transformation line, its slope, the width and eps_T from the logs'
    mid-stroke temperatures (:mod:`sma_opt.identify.initial`), the distribution from
    :data:`DISTRIBUTION_START`;
-2. continuation in the sub-population count, :data:`COUNTS`: each fit starts from the last;
+2. continuation in the sub-population count, :data:`COUNTS`: each fit starts from the last, the first
+   from each of :data:`VOLUME_STARTS` (the cheapest kept);
 3. the single crystal fitted the same way, for comparison;
 4. leave one stress level out: steps 1-2 on two levels, the third predicted;
 5. every RMS also by scipy's adaptive Radau (:mod:`sma_opt.identify.reference`), so the fit's
@@ -56,6 +57,9 @@ BOUNDS = {"transformation_stress_low": (-400e6, 600e6), "stress_temperature_slop
           "hysteresis_width": (20e6, 900e6), "transformation_strain": (0.02, 0.08), "activation_volume": (1e-26, 1e-20),
           "transformation_stress_spread": (1e5, 5e8), "transformation_stress_skew": (-3.0, 3.0),
           "transformation_stress_tail": (0.12, 3.0)}
+#: Starts of the activation volume (m^3) for the first stage: the thermal-activation width trades against the
+#: hysteresis width and sigma_AL (correlated at 0.99+), so the cost has several basins along that valley.
+VOLUME_STARTS = (5e-23, 5e-24, 5e-25)
 #: Sample decimation and sub-population counts of the continuation (the last is the reported model).
 EVERY, COUNTS = 4, (8, 16, 32)
 REDUCED = {"every": 8, "counts": (8,)}
@@ -69,16 +73,22 @@ def start_values(logs) -> ParameterSet:
     return estimate_constant_stress(logs, load_parameters(BASE), low_temperature=REFERENCE_TEMPERATURE)
 
 
+def _stage(logs, start: ParameterSet, count: int):
+    result = fit(logs, "constant_stress", start.with_values(source="continuation", grain_count=count), NAMES, BOUNDS,
+                 FitSettings(max_iter=400))
+    print(f"  {', '.join(log.name for log in logs)}: {count} sub-populations, {result.iterations} evaluations, "
+          f"{result.solve_time_s:.0f} s, cost {result.cost:.6g}", flush=True)
+    return result
+
+
 def fit_polycrystal(logs, counts):
-    """The continuation over ``counts``; returns the last fit's result."""
-    current = start_values(logs).with_values(source="distribution start", **DISTRIBUTION_START)
-    result = None
-    for count in counts:
-        result = fit(logs, "constant_stress", current.with_values(source="continuation", grain_count=count), NAMES, BOUNDS,
-                     FitSettings(max_iter=400))
-        print(f"  {', '.join(log.name for log in logs)}: {count} sub-populations, {result.iterations} evaluations, "
-              f"{result.solve_time_s:.0f} s", flush=True)
-        current = result.parameters
+    """The continuation over ``counts`` (the first stage from each of :data:`VOLUME_STARTS`, the cheapest kept)."""
+    start = start_values(logs).with_values(source="distribution start", **DISTRIBUTION_START)
+    tries = [_stage(logs, start.with_values(source="activation-volume start", activation_volume=v), counts[0])
+             for v in VOLUME_STARTS]
+    result = min(tries, key=lambda r: r.cost)
+    for count in counts[1:]:
+        result = _stage(logs, result.parameters, count)
     return result
 
 
