@@ -21,12 +21,13 @@ Deterministic pipeline (no random draws):
 20 s) and prints its constants; the full run commits them in fit.json (``reduced``), so that a test
 can rerun the reduced pipeline and compare.
 
-Run: ``python problems/flexinol_fit.py`` (about 15 minutes on two cores).
+Run: ``python problems/flexinol_fit.py`` (about 7 minutes on two cores).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -165,10 +166,14 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reduced", action="store_true", help="run the reduced pipeline only and print its constants")
+    parser.add_argument("--readme-only", action="store_true", help="rewrite README.md from the committed fit.json")
     parser.add_argument("--workers", type=int, default=2, help="processes for the five independent fits (default 2)")
     args = parser.parse_args(argv)
     if args.reduced:
         print(reduced_run())
+        return 0
+    if args.readme_only:
+        write_text_atomic(readme(json.loads((REPORT_DIR / "fit.json").read_text())), REPORT_DIR / "README.md")
         return 0
     REPORT_DIR.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -218,6 +223,10 @@ def readme(numbers: dict) -> str:
     for left, info in numbers["leave_one_out"].items():
         lines.append(f"- {left} MPa held out: RMS {100 * info['held_out_fit_rms']:.3f} % (ODE: "
                      f"{100 * info['held_out_reference_rms']:.3f} %)")
+    for label, block in (("polycrystal", poly), ("single crystal", single)):
+        verdict = block.get("verdict") or {}
+        lines += ["", f"Verdict ({label} fit): {verdict.get('grade', 'none')}"]
+        lines += [f"- {reason['message']}" for reason in verdict.get("reasons", [])]
     for label, block in (("polycrystal", poly), ("single crystal", single)):
         if block["warnings"]:
             lines += ["", f"Warnings ({label} fit):", ""] + [f"- {w}" for w in block["warnings"]]
