@@ -51,6 +51,10 @@ class BenchResult:
         The full table (one dict per line; keys are the columns).
     details : dict
         Anything else worth recording (sizes, compile times, machine).
+    cases : list of dict
+        A benchmark of several cases: one dict per case with at least ``name``, ``ours_s``,
+        ``baseline``, ``baseline_s``, ``speedup`` and ``agreement`` (the headline above is one of
+        them; the benchmark's docstring says which). Empty for a single-case benchmark.
     """
 
     name: str
@@ -60,6 +64,7 @@ class BenchResult:
     agreement: dict[str, float]
     rows: list[dict[str, Any]] = field(default_factory=list)
     details: dict[str, Any] = field(default_factory=dict)
+    cases: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def speedup(self) -> float:
@@ -75,6 +80,7 @@ class BenchResult:
             "agreement": self.agreement,
             "rows": self.rows,
             "details": self.details,
+            **({"cases": self.cases} if self.cases else {}),
         }
 
     def table(self) -> str:
@@ -90,6 +96,10 @@ class BenchResult:
             lines.append("")
         lines.append(f"{self.name}: ours {self.ours_s:.4g} s, baseline ({self.baseline}) {self.baseline_s:.4g} s, speedup {self.speedup:.3g}x")
         lines.append("agreement: " + ", ".join(f"{k} = {v:.3g}" for k, v in self.agreement.items()))
+        for case in self.cases:
+            lines.append(f"case {case['name']}: ours {case['ours_s']:.4g} s, baseline {case['baseline_s']:.4g} s, "
+                         f"speedup {case['speedup']:.3g}x")
+            lines.append("  agreement: " + ", ".join(f"{k} = {v:.3g}" for k, v in case["agreement"].items()))
         return "\n".join(lines)
 
 

@@ -1,6 +1,16 @@
-"""``sma-opt bench fit``: the synthetic single SMA-spring fit, ours against scipy single shooting.
+"""``sma-opt bench fit``: two fits, ours against scipy single shooting (least_squares + solve_ivp).
 
-Problem: the 2.1.2.6 single SMA-spring log (150 MPa pre-stress, two 0.1 Hz triangles of
+Cases (both in the JSON's ``cases``; the headline at the top level is the single-spring case, kept
+there so that the committed figures stay comparable with earlier runs):
+
+1. ``fit_single_spring`` (below);
+2. ``fit_polycrystal_flexinol``: the measured Flexinol constant-stress cycles fitted with a
+   polycrystal of 16 sub-populations, ours (grains) against scipy least_squares driving solve_ivp
+   per sub-population (:mod:`sma_opt.bench.fit_polycrystal`, whose docstring has the set-up). Its
+   timings are medians of ``polycrystal_repeats`` fits of ours and ``polycrystal_baseline_repeats``
+   of the baseline (3 and 1 by default: one baseline fit takes minutes).
+
+Single spring. Problem: the 2.1.2.6 single SMA-spring log (150 MPa pre-stress, two 0.1 Hz triangles of
 0-0.43 W, 10 Hz, :func:`sma_opt.identify.synthetic.single_spring_log`) with the issue's noise
 (resistance 0.05 ohm, displacement 1 um, force 1 mN; fixed seed), five constants (h, eps_T,
 rho_A, rho_M, hysteresis width) started 30 % off, initial state held, residuals weighted by the
@@ -28,6 +38,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 
 from sma_opt.bench import BenchResult, machine_info, median_time
+from sma_opt.bench.fit_polycrystal import run_case as polycrystal_case
 from sma_opt.codegen import BufferedFunction, compile_function
 from sma_opt.identify.fit import FitSettings, fit
 from sma_opt.identify.result import scaled_bounds
@@ -83,7 +94,35 @@ class ScipyShooting:
         return ((y - self.measured) / self.sigma).T.ravel()
 
 
-def run(repeats: int = 5, baseline_repeats: int = 3, collocation: bool = True) -> BenchResult:
+def run(repeats: int = 5, baseline_repeats: int = 3, collocation: bool = True, polycrystal: bool = True,
+        polycrystal_repeats: int = 3, polycrystal_baseline_repeats: int = 1,
+        polycrystal_options: dict | None = None) -> BenchResult:
+    """Both cases; the single-spring case is the headline (``repeats``/``baseline_repeats`` are its timing repeats).
+
+    ``polycrystal=False`` skips the polycrystal case; ``polycrystal_options`` go to
+    :func:`sma_opt.bench.fit_polycrystal.run_case` (``every``, ``count``, ``names``, ``perturbation``,
+    ``survey``: a smaller case for tests).
+    """
+    single = single_spring_case(repeats, baseline_repeats, collocation)
+    cases = [_case_dict(single)]
+    rows = [{"case": "single_spring", **row} for row in single.rows]
+    if polycrystal:
+        poly = polycrystal_case(polycrystal_repeats, polycrystal_baseline_repeats, **(polycrystal_options or {}))
+        cases.append(poly)
+        rows += poly["rows"]
+    return BenchResult(name="fit", ours_s=single.ours_s, baseline=single.baseline, baseline_s=single.baseline_s,
+                       agreement=single.agreement, rows=rows,
+                       details={**single.details, "headline_case": cases[0]["name"]}, cases=cases)
+
+
+def _case_dict(result: BenchResult) -> dict:
+    """One case's entry of ``cases`` (its rows stay in the benchmark's table)."""
+    return {"name": result.name, "ours_s": result.ours_s, "baseline": result.baseline, "baseline_s": result.baseline_s,
+            "speedup": result.speedup, "agreement": result.agreement, "details": result.details}
+
+
+def single_spring_case(repeats: int = 5, baseline_repeats: int = 3, collocation: bool = True) -> BenchResult:
+    """The synthetic single SMA-spring fit (see the module docstring), as its own BenchResult."""
     truth = load_parameters(PARAMETER_SET)
     log = single_spring_log(truth, NOISE, SEED)
     start = truth.with_values(**{n: truth[n] * (1.3 if i % 2 == 0 else 0.7) for i, n in enumerate(NAMES)})
@@ -129,7 +168,7 @@ def run(repeats: int = 5, baseline_repeats: int = 3, collocation: bool = True) -
     rows.append({"implementation": "scipy least_squares + solve_ivp BDF, finite differences", "median_s": baseline_s,
                  "cost": float(reference.cost), "evaluations": int(reference.nfev)})
     return BenchResult(
-        name="fit",
+        name="fit_single_spring",
         ours_s=ours_s,
         baseline="scipy least_squares (trf, 2-point finite differences) driving solve_ivp (BDF, exact state "
                  "Jacobian, rtol 1e-8), same compiled right-hand side, same weighted residuals",

@@ -57,7 +57,8 @@ def test_design_benchmark_same_optimum(tmp_path):
 
 def test_fit_benchmark_reaches_the_baseline_optimum(tmp_path):
     path = tmp_path / "fit.json"
-    run_benchmark("fit", repeats=1, json_path=path, baseline_repeats=1, collocation=False)
+    # the polycrystal case at its tiny size: tests/bench/test_fit_polycrystal_bench.py
+    run_benchmark("fit", repeats=1, json_path=path, baseline_repeats=1, collocation=False, polycrystal=False)
     data = json.loads(path.read_text())
     for key in ("name", "ours_s", "baseline", "baseline_s", "speedup"):
         assert key in data

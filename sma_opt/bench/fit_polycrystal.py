@@ -1,0 +1,267 @@
+"""The polycrystal Flexinol case of ``sma-opt bench fit``: ours (grains) against scipy least_squares + solve_ivp.
+
+Problem: the three measured Flexinol constant-stress thermal cycles (50, 100, 150 MPa) at the
+pipeline's subsampling, the pipeline's eight constants (transformation line, slope, width,
+eps_T, activation volume, the sub-populations' spread, skew and tail), its bounds and its T_L,
+everything read from ``problems/flexinol_fit.py`` so the case cannot drift from the pipeline.
+The model has :data:`GRAIN_COUNT` sub-populations (not the committed 32): 16 is the count at
+which the eight constants are interior and determined (at 8 the tail runs to its bound and
+correlates with the spread at 1.000), and it keeps the baseline's single fit to minutes.
+
+Start: the committed fitted set (reports/identify/flexinol/flexinol_polycrystal.json, a 32
+sub-population optimum) at 16 sub-populations, each fitted constant then moved by
+:data:`PERTURBATION` (alternately up and down). The same start, bounds, scaling (scaled
+constants ``q = theta / start``, ``x_scale="jac"``) and stopping tolerances on both sides.
+
+Ours: :func:`sma_opt.identify.fit.fit` (method "auto" -> "grains": every sub-population stepped
+on its own by Radau IIA between the samples, exact Jacobian by automatic differentiation through
+the Newton solves, scipy's trust-region least squares).
+
+Baseline, what a competent scipy user writes: ``least_squares`` (trf, same bounds, 2-point
+finite differences with :data:`BASELINE_DIFF_STEP`) whose residual function integrates, for every
+test and every sub-population on its own (they decouple at a prescribed temperature, as ours
+exploits), the sub-population's two-state ODE with ``solve_ivp`` (:data:`BASELINE_METHOD`, the
+compiled exact state Jacobian, rtol :data:`BASELINE_RTOL`, atol :data:`BASELINE_ATOL`, the
+temperature linear between samples as in ours) through the same compiled CasADi right-hand side
+and strain output (:class:`~sma_opt.identify.grains.SubPopulationModel`, compiled by
+:mod:`sma_opt.codegen`), and returns the same weighted residuals ``(strain - measured) / noise``.
+LSODA (ODEPACK's stiff BDF in Fortran) is chosen because it is the fastest of solve_ivp's stiff
+methods on this problem: with ``survey=True`` the run times one residual evaluation with each of
+BDF, Radau and LSODA and records it (``details.integrator_survey``).
+
+Agreement: the optima differ by the two discretisations of the same ODE (Radau IIA at the
+samples against adaptive LSODA), so the figure is the largest difference in units of our
+standard errors, with each optimum's cost in both models.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+from pathlib import Path
+from types import ModuleType
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import least_squares
+
+from sma_opt.bench import median_time
+from sma_opt.codegen import BufferedFunction, compile_functions
+from sma_opt.identify.fit import FitSettings, fit
+from sma_opt.identify.grains import STEP_TOLERANCE, GrainProblem, SubPopulationModel
+from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.result import scaled_bounds
+from sma_opt.model.polycrystal import DISTRIBUTION_KEYS, quadrature_nodes, stress_offsets
+from sma_opt.parameters import ParameterSet, ParameterView, load_parameters
+
+PIPELINE = Path(__file__).resolve().parents[2] / "problems" / "flexinol_fit.py"
+#: Sub-populations of the bench's model (see the module docstring for why 16).
+GRAIN_COUNT = 16
+#: Relative move of every fitted constant from the committed set, alternately up and down.
+PERTURBATION = 0.05
+BASELINE_METHOD, BASELINE_RTOL, BASELINE_ATOL, BASELINE_DIFF_STEP = "LSODA", 1e-8, 1e-10, 1e-5
+#: Stopping tolerances of both least-squares runs (those of :func:`sma_opt.identify.grains.fit_grains`).
+FTOL, XTOL = 1e-8, 1e-8
+SURVEY_METHODS = ("BDF", "Radau", "LSODA")
+
+
+def load_pipeline() -> ModuleType:
+    """``problems/flexinol_fit.py`` as a module (its data path, subsampling, constants and bounds)."""
+    if not PIPELINE.is_file():
+        raise FileNotFoundError(f"the polycrystal fit bench needs the Flexinol pipeline at {PIPELINE}")
+    spec = importlib.util.spec_from_file_location("flexinol_fit", PIPELINE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    if not Path(module.DATA).is_dir():
+        raise FileNotFoundError(f"the polycrystal fit bench needs the Flexinol data at {module.DATA}")
+    return module
+
+
+def perturbed_start(fitted: ParameterSet, names: list[str], count: int, perturbation: float) -> ParameterSet:
+    """``fitted`` at ``count`` sub-populations, constant ``i`` of ``names`` times ``1 +- perturbation`` (+ for even i)."""
+    if not 0 <= perturbation < 1:
+        raise ValueError(f"perturbation must lie in [0, 1), got {perturbation}")
+    moved = {n: fitted[n] * (1 + perturbation if i % 2 == 0 else 1 - perturbation) for i, n in enumerate(names)}
+    return fitted.with_values(source=f"committed set, {count} sub-populations, {perturbation:g} off", grain_count=count,
+                              **moved)
+
+
+def temperature_at(t: float, times: np.ndarray, temperature: np.ndarray) -> float:
+    """The prescribed temperature (K) at time ``t`` (s): linear between the samples, as the fit's Radau steps take it."""
+    return float(np.interp(t, times, temperature))
+
+
+class ScipyPolycrystal:
+    """Weighted strain residuals of constant-stress logs of a polycrystal by solve_ivp (the baseline).
+
+    ``residuals(q)`` takes the scaled constants ``q = theta / scales`` of ``names`` (as
+    :class:`~sma_opt.identify.grains.GrainProblem` does) and integrates every sub-population of
+    every log on its own through compiled CasADi functions of the sub-population model.
+    """
+
+    def __init__(self, logs: list[LoggedTest], start: ParameterSet, names: list[str], scales: np.ndarray,
+                 settings: FitSettings, method: str = BASELINE_METHOD) -> None:
+        self.logs, self.names, self.scales, self.method = list(logs), list(names), np.asarray(scales, float), method
+        self.crystal = [n for n in names if n not in DISTRIBUTION_KEYS and n != "transformation_stress_low"]
+        own = ca.SX.sym("own", 1 + len(self.crystal))
+        view = ParameterView(start, {"transformation_stress_low": own[0],
+                                     **{n: own[1 + i] for i, n in enumerate(self.crystal)}})
+        x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+        functions, self.x0 = [], []
+        for i, log in enumerate(self.logs):
+            model = SubPopulationModel(view, settings.smoothing, dict(log.metadata))
+            rhs = model.rhs(x, u)
+            functions += [ca.Function(f"bench_poly_rhs_{i}", [x, u, own], [rhs]),
+                          ca.Function(f"bench_poly_jac_{i}", [x, u, own], [ca.densify(ca.jacobian(rhs, x))]),
+                          ca.Function(f"bench_poly_strain_{i}", [x, u, own], [model.outputs(x, u)["strain"]])]
+            self.x0.append(model.initial_guess(log)[:2])  # every sub-population starts alike, as in ours
+        compiled = compile_functions(functions)
+        self._rhs = [BufferedFunction(f) for f in compiled[0::3]]
+        self._jac = [BufferedFunction(f) for f in compiled[1::3]]
+        self._strain = [f.map(log.time.size) for f, log in zip(compiled[2::3], self.logs)]
+        self.nodes, self.weights = quadrature_nodes(int(start["grain_count"]))
+        self.noise = float(settings.noise.get("strain", 1.0))
+        self.solves = 0
+
+    def sub_population_constants(self, q: np.ndarray) -> np.ndarray:
+        """Each sub-population's own constants ``[sigma_AL + d_k, crystal constants...]`` (a column per sub-population)."""
+        theta = dict(zip(self.names, np.asarray(q, float) * self.scales))
+        offsets = stress_offsets(self.nodes, *(theta[k] for k in DISTRIBUTION_KEYS))
+        shared = [theta[n] for n in self.crystal]
+        return np.array([[theta["transformation_stress_low"] + d, *shared] for d in offsets]).T
+
+    def log_strain(self, i: int, constants: np.ndarray) -> np.ndarray | None:
+        """Model strain at the samples of log ``i`` (weighted over the sub-populations); None if a solve fails."""
+        log = self.logs[i]
+        times, path = log.time, log["temperature_K"]
+        rhs, jac = self._rhs[i], self._jac[i]
+        strain = np.zeros(times.size)
+        for weight, c in zip(self.weights, constants.T):
+            solution = solve_ivp(lambda t, y: rhs(y, temperature_at(t, times, path), c)[0].ravel().copy(),
+                                 (times[0], times[-1]), self.x0[i], method=self.method, t_eval=times,
+                                 jac=lambda t, y: jac(y, temperature_at(t, times, path), c)[0].copy(),
+                                 rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
+            if solution.status != 0:
+                return None
+            strain += weight * np.array(self._strain[i](solution.y, path[None, :], np.tile(c[:, None], times.size))).ravel()
+        return strain
+
+    def residuals(self, q: np.ndarray) -> np.ndarray:
+        """``(strain - measured) / noise``, log by log, sample by sample; NaN where an integration fails."""
+        self.solves += 1
+        constants = self.sub_population_constants(q)
+        blocks = []
+        for i, log in enumerate(self.logs):
+            strain = self.log_strain(i, constants)
+            if strain is None:
+                return np.full(sum(log.time.size for log in self.logs), np.nan)
+            blocks.append((strain - log["strain"]) / self.noise)
+        return np.concatenate(blocks)
+
+
+def integrator_survey(baseline: ScipyPolycrystal, q: np.ndarray) -> dict[str, dict[str, float]]:
+    """Wall time (s) of one residual evaluation at ``q`` with each of :data:`SURVEY_METHODS`, and its cost."""
+    survey, chosen = {}, baseline.method
+    try:
+        for method in SURVEY_METHODS:
+            baseline.method = method
+            begin = time.perf_counter()
+            r = baseline.residuals(q)
+            survey[method] = {"residual_evaluation_s": time.perf_counter() - begin, "cost": 0.5 * float(r @ r)}
+    finally:
+        baseline.method = chosen
+    return survey
+
+
+def _cost(residual: np.ndarray) -> float:
+    return 0.5 * float(np.sum(residual ** 2))
+
+
+def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = None, count: int = GRAIN_COUNT,
+             names: list[str] | None = None, perturbation: float = PERTURBATION, survey: bool = True) -> dict:
+    """The polycrystal case as a dict (name, ours_s, baseline, baseline_s, speedup, agreement, rows, details).
+
+    ``every`` (default: the pipeline's), ``count`` and ``names`` (default: the pipeline's constants)
+    shrink the case for tests; ``repeats`` / ``baseline_repeats`` are the timing repeats (medians).
+    """
+    pipeline = load_pipeline()
+    every = pipeline.EVERY if every is None else every
+    names = list(pipeline.NAMES if names is None else names)
+    unknown = [n for n in names if n not in pipeline.NAMES]
+    if unknown:
+        raise ValueError(f"constants {unknown} are not among the pipeline's ({', '.join(pipeline.NAMES)})")
+    logs = pipeline.logs_for(pipeline.STRESSES, every)
+    fitted = load_parameters(pipeline.REPORT_DIR / "flexinol_polycrystal.json")
+    start = perturbed_start(fitted, names, count, perturbation)
+    bounds = {n: pipeline.BOUNDS[n] for n in names}
+    settings = FitSettings(max_iter=400)
+
+    def ours():
+        return fit(logs, "constant_stress", start, names, bounds, settings)
+
+    begin = time.perf_counter()
+    result = ours()
+    first_call_s = time.perf_counter() - begin
+    ours_s = median_time(ours, repeats - 1, warmup=0) if repeats > 1 else first_call_s
+    scales, lower, upper = scaled_bounds(start, names, bounds)
+    baseline = ScipyPolycrystal(logs, start, names, scales, settings)
+    q0 = np.ones(len(names))
+    surveyed = integrator_survey(baseline, q0) if survey else {}
+    baseline.solves = 0
+
+    def scipy_fit():
+        return least_squares(baseline.residuals, q0, bounds=(lower, upper), method="trf", x_scale="jac",
+                             diff_step=BASELINE_DIFF_STEP, ftol=FTOL, xtol=XTOL, gtol=settings.tol,
+                             max_nfev=settings.max_iter)
+
+    begin = time.perf_counter()
+    reference = scipy_fit()
+    baseline_first_s = time.perf_counter() - begin
+    solves = baseline.solves
+    if reference.status <= 0 or not np.all(np.isfinite(reference.fun)):
+        raise RuntimeError(f"the scipy polycrystal baseline did not converge: {reference.message}")
+    baseline_s = median_time(scipy_fit, baseline_repeats - 1, warmup=0) if baseline_repeats > 1 else baseline_first_s
+    ours_values = np.array([result.values[n] for n in names])
+    stderr = np.array([result.stderr[n] for n in names])
+    baseline_values = reference.x * scales
+    ours_model = GrainProblem(logs, start, names, scales, settings)
+    agreement = {
+        "max_diff_in_stderr": float(np.max(np.abs(ours_values - baseline_values) / stderr)),
+        "max_relative_diff": float(np.max(np.abs(ours_values - baseline_values) / np.abs(baseline_values))),
+        "cost_ours": float(result.cost),
+        "cost_baseline": float(reference.cost),
+        "cost_of_ours_in_baseline_model": _cost(baseline.residuals(ours_values / scales)),
+        "cost_of_baseline_in_ours_model": _cost(ours_model.residuals(reference.x)),
+    }
+    rows = [{"case": "polycrystal", "implementation": "sma-opt fit, grains (Radau IIA per sub-population, exact Jacobian)",
+             "median_s": ours_s, "cost": float(result.cost), "evaluations": int(result.iterations)},
+            {"case": "polycrystal", "implementation": f"scipy least_squares + solve_ivp {BASELINE_METHOD}, finite differences",
+             "median_s": baseline_s, "cost": float(reference.cost), "evaluations": int(reference.nfev)}]
+    return {
+        "name": "fit_polycrystal_flexinol",
+        "ours_s": ours_s,
+        "baseline": f"scipy least_squares (trf, 2-point finite differences, diff_step {BASELINE_DIFF_STEP:g}) driving "
+                    f"solve_ivp ({BASELINE_METHOD}, exact state Jacobian, rtol {BASELINE_RTOL:g}, atol {BASELINE_ATOL:g}) "
+                    "per sub-population, same compiled right-hand side and strain, same weighted residuals",
+        "baseline_s": baseline_s,
+        "speedup": baseline_s / ours_s,
+        "agreement": agreement,
+        "rows": rows,
+        "details": {
+            "data": str(pipeline.DATA), "stresses_MPa": list(pipeline.STRESSES), "every": every,
+            "samples": [int(log.time.size) for log in logs], "grain_count": count, "constants": names,
+            "bounds": bounds, "start": f"committed flexinol_polycrystal.json at {count} sub-populations, constants "
+                                      f"alternately {perturbation:g} up and down",
+            "start_values": {n: start[n] for n in names},
+            "ours_values": dict(zip(names, ours_values.tolist())), "ours_stderr": dict(zip(names, stderr.tolist())),
+            "baseline_values": dict(zip(names, baseline_values.tolist())),
+            "diff_in_stderr": dict(zip(names, (np.abs(ours_values - baseline_values) / stderr).tolist())),
+            "ours_warnings": list(result.warnings), "repeats": repeats, "baseline_repeats": baseline_repeats,
+            "first_call_s": first_call_s, "baseline_residual_evaluations_per_fit": solves,
+            "baseline_method": BASELINE_METHOD, "baseline_rtol": BASELINE_RTOL, "baseline_atol": BASELINE_ATOL,
+            "baseline_diff_step": BASELINE_DIFF_STEP, "ftol": FTOL, "xtol": XTOL, "gtol": settings.tol,
+            "ours_step_tolerance": STEP_TOLERANCE, "integrator_survey": surveyed,
+            "targets": {"speedup_at_least": 10.0},
+        },
+    }

@@ -1,0 +1,71 @@
+"""The polycrystal Flexinol case of ``sma-opt bench fit`` at a tiny size: fields, agreement, and a bug it catches.
+
+No timing is asserted (speed targets live in the benchmark's JSON). The tiny case: every 16th
+sample of the three Flexinol cycles, 4 sub-populations, four of the pipeline's constants.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sma_opt.bench import run_benchmark
+from sma_opt.bench import fit_polycrystal
+
+TINY = {"every": 16, "count": 4, "names": ["transformation_stress_low", "stress_temperature_slope",
+                                           "transformation_strain", "transformation_stress_spread"], "survey": False}
+#: Agreement required of the tiny case (in our standard errors): the two discretisations differ by less.
+AGREEMENT = 1.0
+
+
+def _pipeline_or_skip():
+    try:
+        return fit_polycrystal.load_pipeline()
+    except FileNotFoundError as exc:
+        pytest.skip(str(exc))
+
+
+def test_fit_bench_json_has_both_cases(tmp_path):
+    _pipeline_or_skip()
+    path = tmp_path / "fit.json"
+    result = run_benchmark("fit", repeats=1, json_path=path, baseline_repeats=1, collocation=False,
+                           polycrystal_repeats=1, polycrystal_baseline_repeats=1, polycrystal_options=TINY)
+    data = json.loads(path.read_text())
+    for key in ("name", "ours_s", "baseline", "baseline_s", "speedup", "cases"):
+        assert key in data
+    assert [case["name"] for case in data["cases"]] == ["fit_single_spring", "fit_polycrystal_flexinol"]
+    assert data["details"]["headline_case"] == "fit_single_spring" and data["ours_s"] == data["cases"][0]["ours_s"]
+    poly = data["cases"][1]
+    for key in ("ours_s", "baseline", "baseline_s", "speedup", "agreement", "details"):
+        assert key in poly
+    assert poly["speedup"] == pytest.approx(poly["baseline_s"] / poly["ours_s"])
+    assert poly["details"]["grain_count"] == 4 and poly["details"]["constants"] == TINY["names"]
+    assert poly["agreement"]["max_diff_in_stderr"] < AGREEMENT
+    agreement = poly["agreement"]
+    assert agreement["cost_ours"] == pytest.approx(agreement["cost_baseline"], rel=1e-2)
+    # each optimum is (nearly) as good in the other's model as that model's own optimum
+    assert agreement["cost_of_ours_in_baseline_model"] == pytest.approx(agreement["cost_baseline"], rel=1e-3)
+    assert agreement["cost_of_baseline_in_ours_model"] == pytest.approx(agreement["cost_ours"], rel=1e-3)
+    assert "fit_polycrystal_flexinol" in result.table()
+
+
+def test_a_baseline_that_holds_the_temperature_between_samples_fails_the_agreement(monkeypatch):
+    """A zero-order hold of the temperature (np.interp's neighbour, a plausible slip) shifts the fronts by half a step."""
+    _pipeline_or_skip()
+
+    def held(t, times, temperature):
+        return float(temperature[max(np.searchsorted(times, t, side="right") - 1, 0)])
+
+    monkeypatch.setattr(fit_polycrystal, "temperature_at", held)
+    case = fit_polycrystal.run_case(repeats=1, baseline_repeats=1, **TINY)
+    assert case["agreement"]["max_diff_in_stderr"] > AGREEMENT
+
+
+def test_bad_inputs_raise_clear_errors():
+    _pipeline_or_skip()
+    with pytest.raises(ValueError, match="not among the pipeline's"):
+        fit_polycrystal.run_case(names=["convection_coefficient"], survey=False)
+    with pytest.raises(ValueError, match="perturbation"):
+        fit_polycrystal.perturbed_start(None, [], 4, 1.5)
