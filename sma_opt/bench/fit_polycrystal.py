@@ -52,7 +52,7 @@ from sma_opt.identify.fit import FitSettings, fit
 from sma_opt.identify.grains import STEP_TOLERANCE, GrainProblem, SubPopulationModel
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.identify.result import scaled_bounds
-from sma_opt.model.polycrystal import DISTRIBUTION_KEYS, quadrature_nodes, stress_offsets
+from sma_opt.model.polycrystal import DISTRIBUTION_KEYS, polycrystal_value, quadrature_nodes, stress_offsets
 from sma_opt.parameters import ParameterSet, ParameterView, load_parameters
 
 PIPELINE = Path(__file__).resolve().parents[2] / "problems" / "flexinol_fit.py"
@@ -120,13 +120,16 @@ class ScipyPolycrystal:
         self._rhs = [BufferedFunction(f) for f in compiled[0::3]]
         self._jac = [BufferedFunction(f) for f in compiled[1::3]]
         self._strain = [f.map(log.time.size) for f, log in zip(compiled[2::3], self.logs)]
-        self.nodes, self.weights = quadrature_nodes(int(start["grain_count"]))
+        # the distribution and sigma_AL where not fitted: the start's (as GrainProblem takes them)
+        self.fixed = {k: float(polycrystal_value(start, k)) for k in DISTRIBUTION_KEYS}
+        self.fixed["transformation_stress_low"] = float(start["transformation_stress_low"])
+        self.nodes, self.weights = quadrature_nodes(int(polycrystal_value(start, "grain_count")))
         self.noise = float(settings.noise.get("strain", 1.0))
         self.solves = 0
 
     def sub_population_constants(self, q: np.ndarray) -> np.ndarray:
         """Each sub-population's own constants ``[sigma_AL + d_k, crystal constants...]`` (a column per sub-population)."""
-        theta = dict(zip(self.names, np.asarray(q, float) * self.scales))
+        theta = {**self.fixed, **dict(zip(self.names, np.asarray(q, float) * self.scales))}
         offsets = stress_offsets(self.nodes, *(theta[k] for k in DISTRIBUTION_KEYS))
         shared = [theta[n] for n in self.crystal]
         return np.array([[theta["transformation_stress_low"] + d, *shared] for d in offsets]).T

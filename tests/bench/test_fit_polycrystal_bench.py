@@ -1,20 +1,21 @@
 """The polycrystal Flexinol case of ``sma-opt bench fit`` at a tiny size: fields, agreement, and a bug it catches.
 
-No timing is asserted (speed targets live in the benchmark's JSON). The tiny case: every 16th
-sample of the three Flexinol cycles, 4 sub-populations, four of the pipeline's constants.
+No timing is asserted (speed targets live in the benchmark's JSON). The tiny case: the three
+Flexinol cycles at the pipeline's subsampling, 4 sub-populations, four of the pipeline's constants
+(about 20 s a fit pair). Coarser samples are not smaller in the sense that matters: at every 16th
+sample our Radau steps and the adaptive baseline disagree by 2 standard errors (the discretisation).
 """
 
 from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from sma_opt.bench import run_benchmark
 from sma_opt.bench import fit_polycrystal
 
-TINY = {"every": 16, "count": 4, "names": ["transformation_stress_low", "stress_temperature_slope",
+TINY = {"every": 4, "count": 4, "names": ["transformation_stress_low", "stress_temperature_slope",
                                            "transformation_strain", "transformation_stress_spread"], "survey": False}
 #: Agreement required of the tiny case (in our standard errors): the two discretisations differ by less.
 AGREEMENT = 1.0
@@ -51,16 +52,19 @@ def test_fit_bench_json_has_both_cases(tmp_path):
     assert "fit_polycrystal_flexinol" in result.table()
 
 
-def test_a_baseline_that_holds_the_temperature_between_samples_fails_the_agreement(monkeypatch):
-    """A zero-order hold of the temperature (np.interp's neighbour, a plausible slip) shifts the fronts by half a step."""
+def test_a_baseline_that_weights_one_test_twice_fails_the_agreement(monkeypatch):
+    """Residual weights that differ from ours (the 50 MPa test counted twice) move the optimum by tens of stderr."""
     _pipeline_or_skip()
+    plain = fit_polycrystal.ScipyPolycrystal.residuals
 
-    def held(t, times, temperature):
-        return float(temperature[max(np.searchsorted(times, t, side="right") - 1, 0)])
+    def first_log_doubled(self, q):
+        r = plain(self, q).copy()
+        r[: self.logs[0].time.size] *= 2.0
+        return r
 
-    monkeypatch.setattr(fit_polycrystal, "temperature_at", held)
+    monkeypatch.setattr(fit_polycrystal.ScipyPolycrystal, "residuals", first_log_doubled)
     case = fit_polycrystal.run_case(repeats=1, baseline_repeats=1, **TINY)
-    assert case["agreement"]["max_diff_in_stderr"] > AGREEMENT
+    assert case["agreement"]["max_diff_in_stderr"] > 10 * AGREEMENT
 
 
 def test_bad_inputs_raise_clear_errors():
