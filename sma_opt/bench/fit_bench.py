@@ -30,6 +30,7 @@ standard errors, and the final cost of each.
 
 from __future__ import annotations
 
+import os
 import time
 
 import casadi as ca
@@ -103,6 +104,7 @@ def run(repeats: int = 5, baseline_repeats: int = 3, collocation: bool = True, p
     :func:`sma_opt.bench.fit_polycrystal.run_case` (``every``, ``count``, ``names``, ``perturbation``,
     ``survey``: a smaller case for tests).
     """
+    load_before = os.getloadavg()
     single = single_spring_case(repeats, baseline_repeats, collocation)
     cases = [_case_dict(single)]
     rows = [{"case": "single_spring", **row} for row in single.rows]
@@ -112,7 +114,10 @@ def run(repeats: int = 5, baseline_repeats: int = 3, collocation: bool = True, p
         rows += poly["rows"]
     return BenchResult(name="fit", ours_s=single.ours_s, baseline=single.baseline, baseline_s=single.baseline_s,
                        agreement=single.agreement, rows=rows,
-                       details={**single.details, "headline_case": cases[0]["name"]}, cases=cases)
+                       details={**single.details, "headline_case": cases[0]["name"],
+                                # the machine is shared: 1, 5 and 15 min load averages before and after the run
+                                "load_average_before": list(load_before), "load_average_after": list(os.getloadavg())},
+                       cases=cases)
 
 
 def _case_dict(result: BenchResult) -> dict:

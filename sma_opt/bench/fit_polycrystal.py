@@ -27,7 +27,9 @@ and strain output (:class:`~sma_opt.identify.grains.SubPopulationModel`, compile
 :mod:`sma_opt.codegen`), and returns the same weighted residuals ``(strain - measured) / noise``.
 LSODA (ODEPACK's stiff BDF in Fortran) is chosen because it is the fastest of solve_ivp's stiff
 methods on this problem: with ``survey=True`` the run times one residual evaluation with each of
-BDF, Radau and LSODA and records it (``details.integrator_survey``).
+BDF, Radau and LSODA and records it (``details.integrator_survey``), and also with scipy's older
+``odeint`` (the same LSODA, stepping in Fortran rather than in solve_ivp's Python loop), which is
+not solve_ivp but shows what that loop costs.
 
 Agreement: the optima differ by the two discretisations of the same ODE (Radau IIA at the
 samples against adaptive LSODA), so the figure is the largest difference in units of our
@@ -37,16 +39,19 @@ standard errors, with each optimum's cost in both models.
 from __future__ import annotations
 
 import importlib.util
+import os
+import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import odeint, solve_ivp
 from scipy.optimize import least_squares
 
-from sma_opt.bench import median_time
 from sma_opt.codegen import BufferedFunction, compile_functions
 from sma_opt.identify.fit import FitSettings, fit
 from sma_opt.identify.grains import STEP_TOLERANCE, GrainProblem, SubPopulationModel
@@ -63,7 +68,8 @@ PERTURBATION = 0.05
 BASELINE_METHOD, BASELINE_RTOL, BASELINE_ATOL, BASELINE_DIFF_STEP = "LSODA", 1e-8, 1e-10, 1e-5
 #: Stopping tolerances of both least-squares runs (those of :func:`sma_opt.identify.grains.fit_grains`).
 FTOL, XTOL = 1e-8, 1e-8
-SURVEY_METHODS = ("BDF", "Radau", "LSODA")
+#: Integrators timed by the survey: solve_ivp's stiff methods, and odeint (the same LSODA, its loop in Fortran).
+SURVEY_METHODS = ("BDF", "Radau", "LSODA", "odeint")
 
 
 def load_pipeline() -> ModuleType:
@@ -102,6 +108,8 @@ class ScipyPolycrystal:
 
     def __init__(self, logs: list[LoggedTest], start: ParameterSet, names: list[str], scales: np.ndarray,
                  settings: FitSettings, method: str = BASELINE_METHOD) -> None:
+        if method not in SURVEY_METHODS:
+            raise ValueError(f"the baseline integrates with one of {', '.join(SURVEY_METHODS)}, not '{method}'")
         self.logs, self.names, self.scales, self.method = list(logs), list(names), np.asarray(scales, float), method
         self.crystal = [n for n in names if n not in DISTRIBUTION_KEYS and n != "transformation_stress_low"]
         own = ca.SX.sym("own", 1 + len(self.crystal))
@@ -134,20 +142,36 @@ class ScipyPolycrystal:
         shared = [theta[n] for n in self.crystal]
         return np.array([[theta["transformation_stress_low"] + d, *shared] for d in offsets]).T
 
-    def log_strain(self, i: int, constants: np.ndarray) -> np.ndarray | None:
-        """Model strain at the samples of log ``i`` (weighted over the sub-populations); None if a solve fails."""
+    def integrate(self, i: int, c: np.ndarray) -> np.ndarray | None:
+        """States ``(2, n)`` of one sub-population (constants ``c``) at the samples of log ``i``; None if it fails."""
         log = self.logs[i]
         times, path = log.time, log["temperature_K"]
         rhs, jac = self._rhs[i], self._jac[i]
-        strain = np.zeros(times.size)
+
+        def f(t, y):
+            return rhs(y, temperature_at(t, times, path), c)[0].ravel().copy()
+
+        def dfdy(t, y):
+            return jac(y, temperature_at(t, times, path), c)[0].copy()
+
+        if self.method == "odeint":  # for the survey only: LSODA without solve_ivp's per-step Python loop
+            y, info = odeint(f, self.x0[i], times, Dfun=dfdy, tfirst=True, rtol=BASELINE_RTOL, atol=BASELINE_ATOL,
+                             mxstep=100000, full_output=True)
+            return y.T if info["message"] == "Integration successful." else None
+        solution = solve_ivp(f, (times[0], times[-1]), self.x0[i], method=self.method, t_eval=times, jac=dfdy,
+                             rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
+        return solution.y if solution.status == 0 else None
+
+    def log_strain(self, i: int, constants: np.ndarray) -> np.ndarray | None:
+        """Model strain at the samples of log ``i`` (weighted over the sub-populations); None if a solve fails."""
+        log = self.logs[i]
+        strain = np.zeros(log.time.size)
         for weight, c in zip(self.weights, constants.T):
-            solution = solve_ivp(lambda t, y: rhs(y, temperature_at(t, times, path), c)[0].ravel().copy(),
-                                 (times[0], times[-1]), self.x0[i], method=self.method, t_eval=times,
-                                 jac=lambda t, y: jac(y, temperature_at(t, times, path), c)[0].copy(),
-                                 rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
-            if solution.status != 0:
+            states = self.integrate(i, c)
+            if states is None:
                 return None
-            strain += weight * np.array(self._strain[i](solution.y, path[None, :], np.tile(c[:, None], times.size))).ravel()
+            strain += weight * np.array(self._strain[i](states, log["temperature_K"][None, :],
+                                                        np.tile(c[:, None], log.time.size))).ravel()
         return strain
 
     def residuals(self, q: np.ndarray) -> np.ndarray:
@@ -178,7 +202,50 @@ def integrator_survey(baseline: ScipyPolycrystal, q: np.ndarray) -> dict[str, di
 
 
 def _cost(residual: np.ndarray) -> float:
+    """Half the sum of squared weighted residuals (dimensionless)."""
     return 0.5 * float(np.sum(residual ** 2))
+
+
+def _timed(function: Callable[[], Any], repeats: int) -> tuple[Any, float, list[float]]:
+    """``function()`` called ``repeats`` times: its first result, the median wall time (s) and every time (s)."""
+    if repeats < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats}")
+    first, times = None, []
+    for i in range(repeats):
+        begin = time.perf_counter()
+        value = function()
+        times.append(time.perf_counter() - begin)
+        first = value if i == 0 else first
+    return first, statistics.median(times), times
+
+
+def case_problem(every: int | None, count: int, names: list[str] | None, perturbation: float) -> dict:
+    """The case's logs, start, constants and bounds, from the pipeline and the committed fitted set."""
+    pipeline = load_pipeline()
+    every = pipeline.EVERY if every is None else every
+    names = list(pipeline.NAMES if names is None else names)
+    unknown = [n for n in names if n not in pipeline.NAMES]
+    if unknown or not names:
+        raise ValueError(f"constants {unknown or names} are not among the pipeline's ({', '.join(pipeline.NAMES)})")
+    fitted = load_parameters(pipeline.REPORT_DIR / "flexinol_polycrystal.json")
+    return {"pipeline": pipeline, "every": every, "names": names, "logs": pipeline.logs_for(pipeline.STRESSES, every),
+            "start": perturbed_start(fitted, names, count, perturbation), "bounds": {n: pipeline.BOUNDS[n] for n in names}}
+
+
+def agreement_figures(result, reference, names: list[str], scales: np.ndarray, baseline: ScipyPolycrystal,
+                      ours_model: GrainProblem) -> dict[str, float]:
+    """Both optima compared: the largest difference in our standard errors, the costs, each in the other's model."""
+    ours_values = np.array([result.values[n] for n in names])
+    stderr = np.array([result.stderr[n] for n in names])
+    baseline_values = reference.x * scales
+    return {
+        "max_diff_in_stderr": float(np.max(np.abs(ours_values - baseline_values) / stderr)),
+        "max_relative_diff": float(np.max(np.abs(ours_values - baseline_values) / np.abs(baseline_values))),
+        "cost_ours": float(result.cost),
+        "cost_baseline": float(reference.cost),
+        "cost_of_ours_in_baseline_model": _cost(baseline.residuals(ours_values / scales)),
+        "cost_of_baseline_in_ours_model": _cost(ours_model.residuals(reference.x)),
+    }
 
 
 def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = None, count: int = GRAIN_COUNT,
@@ -186,27 +253,15 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
     """The polycrystal case as a dict (name, ours_s, baseline, baseline_s, speedup, agreement, rows, details).
 
     ``every`` (default: the pipeline's), ``count`` and ``names`` (default: the pipeline's constants)
-    shrink the case for tests; ``repeats`` / ``baseline_repeats`` are the timing repeats (medians).
+    shrink the case for tests; ``repeats`` / ``baseline_repeats``: fits timed (medians, s, of all of
+    them: ours has nothing to compile and caches nothing between fits, the baseline compiles once
+    before its first fit).
     """
-    pipeline = load_pipeline()
-    every = pipeline.EVERY if every is None else every
-    names = list(pipeline.NAMES if names is None else names)
-    unknown = [n for n in names if n not in pipeline.NAMES]
-    if unknown:
-        raise ValueError(f"constants {unknown} are not among the pipeline's ({', '.join(pipeline.NAMES)})")
-    logs = pipeline.logs_for(pipeline.STRESSES, every)
-    fitted = load_parameters(pipeline.REPORT_DIR / "flexinol_polycrystal.json")
-    start = perturbed_start(fitted, names, count, perturbation)
-    bounds = {n: pipeline.BOUNDS[n] for n in names}
+    load_before = os.getloadavg()
+    case = case_problem(every, count, names, perturbation)
+    pipeline, logs, start, names, bounds = case["pipeline"], case["logs"], case["start"], case["names"], case["bounds"]
     settings = FitSettings(max_iter=400)
-
-    def ours():
-        return fit(logs, "constant_stress", start, names, bounds, settings)
-
-    begin = time.perf_counter()
-    result = ours()
-    first_call_s = time.perf_counter() - begin
-    ours_s = median_time(ours, repeats - 1, warmup=0) if repeats > 1 else first_call_s
+    result, ours_s, ours_times = _timed(lambda: fit(logs, "constant_stress", start, names, bounds, settings), repeats)
     scales, lower, upper = scaled_bounds(start, names, bounds)
     baseline = ScipyPolycrystal(logs, start, names, scales, settings)
     q0 = np.ones(len(names))
@@ -218,25 +273,14 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
                              diff_step=BASELINE_DIFF_STEP, ftol=FTOL, xtol=XTOL, gtol=settings.tol,
                              max_nfev=settings.max_iter)
 
-    begin = time.perf_counter()
-    reference = scipy_fit()
-    baseline_first_s = time.perf_counter() - begin
-    solves = baseline.solves
+    reference, baseline_s, baseline_times = _timed(scipy_fit, baseline_repeats)
+    solves = baseline.solves // baseline_repeats
     if reference.status <= 0 or not np.all(np.isfinite(reference.fun)):
         raise RuntimeError(f"the scipy polycrystal baseline did not converge: {reference.message}")
-    baseline_s = median_time(scipy_fit, baseline_repeats - 1, warmup=0) if baseline_repeats > 1 else baseline_first_s
-    ours_values = np.array([result.values[n] for n in names])
+    agreement = agreement_figures(result, reference, names, scales, baseline,
+                                  GrainProblem(logs, start, names, scales, settings))
     stderr = np.array([result.stderr[n] for n in names])
-    baseline_values = reference.x * scales
-    ours_model = GrainProblem(logs, start, names, scales, settings)
-    agreement = {
-        "max_diff_in_stderr": float(np.max(np.abs(ours_values - baseline_values) / stderr)),
-        "max_relative_diff": float(np.max(np.abs(ours_values - baseline_values) / np.abs(baseline_values))),
-        "cost_ours": float(result.cost),
-        "cost_baseline": float(reference.cost),
-        "cost_of_ours_in_baseline_model": _cost(baseline.residuals(ours_values / scales)),
-        "cost_of_baseline_in_ours_model": _cost(ours_model.residuals(reference.x)),
-    }
+    ours_values, baseline_values = np.array([result.values[n] for n in names]), reference.x * scales
     rows = [{"case": "polycrystal", "implementation": "sma-opt fit, grains (Radau IIA per sub-population, exact Jacobian)",
              "median_s": ours_s, "cost": float(result.cost), "evaluations": int(result.iterations)},
             {"case": "polycrystal", "implementation": f"scipy least_squares + solve_ivp {BASELINE_METHOD}, finite differences",
@@ -252,7 +296,7 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
         "agreement": agreement,
         "rows": rows,
         "details": {
-            "data": str(pipeline.DATA), "stresses_MPa": list(pipeline.STRESSES), "every": every,
+            "data": str(pipeline.DATA), "stresses_MPa": list(pipeline.STRESSES), "every": case["every"],
             "samples": [int(log.time.size) for log in logs], "grain_count": count, "constants": names,
             "bounds": bounds, "start": f"committed flexinol_polycrystal.json at {count} sub-populations, constants "
                                       f"alternately {perturbation:g} up and down",
@@ -260,11 +304,14 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
             "ours_values": dict(zip(names, ours_values.tolist())), "ours_stderr": dict(zip(names, stderr.tolist())),
             "baseline_values": dict(zip(names, baseline_values.tolist())),
             "diff_in_stderr": dict(zip(names, (np.abs(ours_values - baseline_values) / stderr).tolist())),
-            "ours_warnings": list(result.warnings), "repeats": repeats, "baseline_repeats": baseline_repeats,
-            "first_call_s": first_call_s, "baseline_residual_evaluations_per_fit": solves,
+            "ours_warnings": list(result.warnings), "ours_evaluations": int(result.iterations),
+            "repeats": repeats, "baseline_repeats": baseline_repeats, "ours_times_s": ours_times,
+            "baseline_times_s": baseline_times, "baseline_residual_evaluations_per_fit": solves,
             "baseline_method": BASELINE_METHOD, "baseline_rtol": BASELINE_RTOL, "baseline_atol": BASELINE_ATOL,
             "baseline_diff_step": BASELINE_DIFF_STEP, "ftol": FTOL, "xtol": XTOL, "gtol": settings.tol,
             "ours_step_tolerance": STEP_TOLERANCE, "integrator_survey": surveyed,
             "targets": {"speedup_at_least": 10.0},
+            # the machine is shared: 1, 5 and 15 min load averages before and after the case
+            "load_average_before": list(load_before), "load_average_after": list(os.getloadavg()),
         },
     }

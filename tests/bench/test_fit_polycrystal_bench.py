@@ -32,7 +32,8 @@ def test_fit_bench_json_has_both_cases(tmp_path):
     _pipeline_or_skip()
     path = tmp_path / "fit.json"
     result = run_benchmark("fit", repeats=1, json_path=path, baseline_repeats=1, collocation=False,
-                           polycrystal_repeats=1, polycrystal_baseline_repeats=1, polycrystal_options=TINY)
+                           polycrystal_repeats=1, polycrystal_baseline_repeats=1,
+                           polycrystal_options={**TINY, "survey": True})
     data = json.loads(path.read_text())
     for key in ("name", "ours_s", "baseline", "baseline_s", "speedup", "cases"):
         assert key in data
@@ -49,6 +50,11 @@ def test_fit_bench_json_has_both_cases(tmp_path):
     # each optimum is (nearly) as good in the other's model as that model's own optimum
     assert agreement["cost_of_ours_in_baseline_model"] == pytest.approx(agreement["cost_baseline"], rel=1e-3)
     assert agreement["cost_of_baseline_in_ours_model"] == pytest.approx(agreement["cost_ours"], rel=1e-3)
+    # every integrator of the survey computes the same residuals at the start
+    survey = poly["details"]["integrator_survey"]
+    assert set(survey) == set(fit_polycrystal.SURVEY_METHODS)
+    costs = [entry["cost"] for entry in survey.values()]
+    assert max(costs) == pytest.approx(min(costs), rel=1e-5)
     assert "fit_polycrystal_flexinol" in result.table()
 
 
@@ -71,5 +77,7 @@ def test_bad_inputs_raise_clear_errors():
     _pipeline_or_skip()
     with pytest.raises(ValueError, match="not among the pipeline's"):
         fit_polycrystal.run_case(names=["convection_coefficient"], survey=False)
+    with pytest.raises(ValueError, match="integrates with one of"):
+        fit_polycrystal.ScipyPolycrystal([], None, [], [], None, method="RK45")
     with pytest.raises(ValueError, match="perturbation"):
         fit_polycrystal.perturbed_start(None, [], 4, 1.5)
