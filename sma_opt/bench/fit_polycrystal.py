@@ -201,6 +201,21 @@ def integrator_survey(baseline: ScipyPolycrystal, q: np.ndarray) -> dict[str, di
     return survey
 
 
+def evaluation_costs(ours: GrainProblem, baseline: ScipyPolycrystal, q: np.ndarray) -> dict[str, float]:
+    """Wall time (s) at ``q`` of ours' residuals, ours' exact Jacobian and the baseline's residuals (one call each).
+
+    Where the time goes: the baseline's finite differences cost ``1 + len(q)`` residual
+    evaluations per Jacobian, ours one Jacobian evaluation.
+    """
+    timings = {}
+    for label, function in (("ours_residuals", ours.residuals), ("ours_jacobian", ours.jacobian),
+                            ("baseline_residuals", baseline.residuals)):
+        begin = time.perf_counter()
+        function(q)
+        timings[label] = time.perf_counter() - begin
+    return timings
+
+
 def _cost(residual: np.ndarray) -> float:
     """Half the sum of squared weighted residuals (dimensionless)."""
     return 0.5 * float(np.sum(residual ** 2))
@@ -277,8 +292,8 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
     solves = baseline.solves // baseline_repeats
     if reference.status <= 0 or not np.all(np.isfinite(reference.fun)):
         raise RuntimeError(f"the scipy polycrystal baseline did not converge: {reference.message}")
-    agreement = agreement_figures(result, reference, names, scales, baseline,
-                                  GrainProblem(logs, start, names, scales, settings))
+    ours_model = GrainProblem(logs, start, names, scales, settings)
+    agreement = agreement_figures(result, reference, names, scales, baseline, ours_model)
     stderr = np.array([result.stderr[n] for n in names])
     ours_values, baseline_values = np.array([result.values[n] for n in names]), reference.x * scales
     rows = [{"case": "polycrystal", "implementation": "sma-opt fit, grains (Radau IIA per sub-population, exact Jacobian)",
@@ -310,6 +325,7 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
             "baseline_method": BASELINE_METHOD, "baseline_rtol": BASELINE_RTOL, "baseline_atol": BASELINE_ATOL,
             "baseline_diff_step": BASELINE_DIFF_STEP, "ftol": FTOL, "xtol": XTOL, "gtol": settings.tol,
             "ours_step_tolerance": STEP_TOLERANCE, "integrator_survey": surveyed,
+            "evaluation_costs_at_start_s": evaluation_costs(ours_model, baseline, q0),
             "targets": {"speedup_at_least": 10.0},
             # the machine is shared: 1, 5 and 15 min load averages before and after the case
             "load_average_before": list(load_before), "load_average_after": list(os.getloadavg()),
