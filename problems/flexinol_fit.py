@@ -3,7 +3,11 @@
 The three thermal cycles at 50, 100 and 150 MPa are fitted together with the ``constant_stress``
 model of a polycrystalline wire (:mod:`sma_opt.model.polycrystal`): the transformation-stress
 line (sigma_AL at T_L = 343.15 K, the middle of the data's transformations, and its slope), the
-hysteresis width, eps_T, the activation volume and the sub-populations' spread, skew and tail.
+hysteresis width, eps_T and the sub-populations' spread, skew and tail. The activation volume is
+held at :data:`ACTIVATION_VOLUME`: the logs have no time axis (a quasi-static ramp is assumed), so
+the rate the volume sets is not in the data, and left free it trades against sigma_AL and the
+width (correlated beyond 0.999). The run shows this: a last fit frees it from the reported
+optimum and fit.json keeps its value, standard error and correlations (``free_volume``).
 
 Deterministic pipeline (no random draws):
 
@@ -11,7 +15,7 @@ Deterministic pipeline (no random draws):
    mid-stroke temperatures (:mod:`sma_opt.identify.initial`), the distribution from
    :data:`DISTRIBUTION_START`;
 2. continuation in the sub-population count, :data:`COUNTS`: each fit starts from the last, the first
-   from each of :data:`VOLUME_STARTS` (the cheapest kept);
+   from each of :data:`TAIL_STARTS` (the cheapest kept);
 3. the single crystal fitted the same way, for comparison;
 4. leave one stress level out: steps 1-2 on two levels, the third predicted;
 5. every RMS also by scipy's adaptive Radau (:mod:`sma_opt.identify.reference`), so the fit's
@@ -51,16 +55,20 @@ REFERENCE_TEMPERATURE = 343.15
 SINGLE_CRYSTAL = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",
                   "activation_volume"]
 DISTRIBUTION = ["transformation_stress_spread", "transformation_stress_skew", "transformation_stress_tail"]
-NAMES = SINGLE_CRYSTAL + DISTRIBUTION
-DISTRIBUTION_START = {"transformation_stress_spread": 30e6, "transformation_stress_skew": 0.0,
-                      "transformation_stress_tail": 0.5}
+NAMES = [n for n in SINGLE_CRYSTAL if n != "activation_volume"] + DISTRIBUTION
+#: The polycrystal's activation volume (m^3), held (see the module docstring): inside one standard error of the
+#: free fit's value, and large enough that each sub-population's front is narrower than the spread of the
+#: population, which then carries the gradual tails.
+ACTIVATION_VOLUME = 5e-25
+DISTRIBUTION_START = {"transformation_stress_spread": 30e6, "transformation_stress_skew": 0.0}
 BOUNDS = {"transformation_stress_low": (-400e6, 600e6), "stress_temperature_slope": (1e6, 2e7),
           "hysteresis_width": (20e6, 900e6), "transformation_strain": (0.02, 0.08), "activation_volume": (1e-26, 1e-20),
           "transformation_stress_spread": (1e5, 5e8), "transformation_stress_skew": (-3.0, 3.0),
           "transformation_stress_tail": (0.12, 3.0)}
-#: Starts of the activation volume (m^3) for the first stage: the thermal-activation width trades against the
-#: hysteresis width and sigma_AL (correlated at 0.99+), so the cost has several basins along that valley.
-VOLUME_STARTS = (5e-23, 5e-24, 5e-25)
+#: Starts of the distribution's tail for the first stage. The cost has basins where a heavy tail (small tail
+#: constant) puts some sub-populations out of reach of the data's temperatures and a larger eps_T makes up the
+#: stroke; the start decides which one the fit lands in.
+TAIL_STARTS = (0.3, 0.5, 1.0)
 #: Sample decimation and sub-population counts of the continuation (the last is the reported model).
 EVERY, COUNTS = 4, (8, 16, 32)
 REDUCED = {"every": 8, "counts": (8,)}
@@ -74,23 +82,36 @@ def start_values(logs) -> ParameterSet:
     return estimate_constant_stress(logs, load_parameters(BASE), low_temperature=REFERENCE_TEMPERATURE)
 
 
-def _stage(logs, start: ParameterSet, count: int):
-    result = fit(logs, "constant_stress", start.with_values(source="continuation", grain_count=count), NAMES, BOUNDS,
-                 FitSettings(max_iter=400))
+def _stage(logs, start: ParameterSet, count: int, names: list[str] = NAMES):
+    result = fit(logs, "constant_stress", start.with_values(source="continuation", grain_count=count), names,
+                 {n: BOUNDS[n] for n in names}, FitSettings(max_iter=400))
     print(f"  {', '.join(log.name for log in logs)}: {count} sub-populations, {result.iterations} evaluations, "
           f"{result.solve_time_s:.0f} s, cost {result.cost:.6g}", flush=True)
     return result
 
 
 def fit_polycrystal(logs, counts):
-    """The continuation over ``counts`` (the first stage from each of :data:`VOLUME_STARTS`, the cheapest kept)."""
-    start = start_values(logs).with_values(source="distribution start", **DISTRIBUTION_START)
-    tries = [_stage(logs, start.with_values(source="activation-volume start", activation_volume=v), counts[0])
-             for v in VOLUME_STARTS]
+    """The continuation over ``counts`` (the first stage from each of :data:`TAIL_STARTS`, the cheapest kept)."""
+    start = start_values(logs).with_values(source="distribution start", activation_volume=ACTIVATION_VOLUME,
+                                           **DISTRIBUTION_START)
+    tries = [_stage(logs, start.with_values(source="tail start", transformation_stress_tail=tail), counts[0])
+             for tail in TAIL_STARTS]
     result = min(tries, key=lambda r: r.cost)
     for count in counts[1:]:
         result = _stage(logs, result.parameters, count)
     return result
+
+
+def free_volume(logs, result) -> dict:
+    """The reported fit again with the activation volume free too, from the reported optimum: its value, standard
+    error, its correlations with the other constants and the cost it saves (the case for holding it)."""
+    names = NAMES + ["activation_volume"]
+    free = _stage(logs, result.parameters, int(result.parameters["grain_count"]), names)
+    row = free.correlation[names.index("activation_volume")]
+    return {"value": free.values["activation_volume"], "stderr": free.stderr["activation_volume"],
+            "correlation": {n: float(row[i]) for i, n in enumerate(names) if n != "activation_volume"},
+            "cost": free.cost, "held_cost": result.cost,
+            "verdict": free.verdict.to_dict() if free.verdict else None}
 
 
 def rms(model_strain: np.ndarray, log) -> float:
@@ -152,13 +173,14 @@ def _full() -> dict:
     poly = fit_polycrystal(logs, COUNTS)
     single = fit(logs, "constant_stress", start_values(logs), SINGLE_CRYSTAL, {n: BOUNDS[n] for n in SINGLE_CRYSTAL},
                  FitSettings(max_iter=400))
+    volume = free_volume(logs, poly)
     poly_strain = {log.name: constant_stress_strain(log, poly.parameters) for log in logs}
     single_strain = {log.name: constant_stress_strain(log, single.parameters) for log in logs}
     print("all three levels: done", flush=True)
     return {"poly": poly.parameters.to_dict(), "single": single.parameters.to_dict(),
             "poly_summary": summary(poly, [(log, poly_strain[log.name]) for log in logs]),
             "single_summary": summary(single, [(log, single_strain[log.name]) for log in logs]),
-            "poly_strain": poly_strain, "single_strain": single_strain}
+            "poly_strain": poly_strain, "single_strain": single_strain, "free_volume": volume}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -187,7 +209,8 @@ def main(argv: list[str] | None = None) -> int:
     single.save(REPORT_DIR / "flexinol_single_crystal.json")
     numbers = {"data": "shared/data/flexinol_constant_stress", "every": EVERY, "counts": list(COUNTS),
                "reference_temperature_K": REFERENCE_TEMPERATURE, "polycrystal": full["poly_summary"],
-               "single_crystal": full["single_summary"], "leave_one_out": held_out, "reduced": reduced}
+               "single_crystal": full["single_summary"], "leave_one_out": held_out, "reduced": reduced,
+               "activation_volume_held_m3": ACTIVATION_VOLUME, "free_volume": full["free_volume"]}
     write_json_atomic(numbers, REPORT_DIR / "fit.json")
     logs = logs_for(STRESSES, EVERY)
     plot(logs, full["single_strain"], full["poly_strain"], COUNTS[-1], REPORT_DIR / "fit.png")
@@ -204,12 +227,16 @@ def readme(numbers: dict) -> str:
         return ", ".join(f"{name.split('_')[-1]} {100 * value:.3f} %" for name, value in rms.items())
 
     rows = ["| constant | polycrystal | standard error | single crystal | unit |", "|---|---|---|---|---|"]
-    for name in NAMES:
+    held = {"activation_volume": numbers["activation_volume_held_m3"]}
+    for name in SINGLE_CRYSTAL + DISTRIBUTION:
         spec = SPECS[name]
         scale = spec.display_scale
         single_value = f"{single['values'][name] * scale:.5g}" if name in single["values"] else "-"
-        rows.append(f"| {name} | {poly['values'][name] * scale:.5g} | {poly['stderr'][name] * scale:.3g} | {single_value} | "
-                    f"{spec.display_unit} |")
+        if name in poly["values"]:
+            value, error = f"{poly['values'][name] * scale:.5g}", f"{poly['stderr'][name] * scale:.3g}"
+        else:
+            value, error = f"{held[name] * scale:.5g}", "held"
+        rows.append(f"| {name} | {value} | {error} | {single_value} | {spec.display_unit} |")
     lines = ["# Flexinol constant-stress data: a polycrystalline wire fitted", "",
              f"Data: {numbers['data']} (50, 100, 150 MPa thermal cycles, one sample in {numbers['every']}). Model: "
              f"`constant_stress`, polycrystal of {numbers['counts'][-1]} sub-populations (continuation over "
@@ -223,6 +250,13 @@ def readme(numbers: dict) -> str:
     for left, info in numbers["leave_one_out"].items():
         lines.append(f"- {left} MPa held out: RMS {100 * info['held_out_fit_rms']:.3f} % (ODE: "
                      f"{100 * info['held_out_reference_rms']:.3f} %)")
+    free = numbers["free_volume"]
+    partner, corr = max(free["correlation"].items(), key=lambda item: abs(item[1]))
+    lines += ["", "The polycrystal's activation volume is held, not fitted: the logs have no time axis, so the rate it "
+              f"sets is not in the data. Freed from the reported optimum, the fit moves it to {free['value']:.3g} m^3 "
+              f"(standard error {free['stderr']:.2g} m^3), correlated {corr:+.4f} with {partner}, and lowers the cost by "
+              f"{100 * (1 - free['cost'] / free['held_cost']):.2f} % (verdict of that fit: "
+              f"{(free['verdict'] or {}).get('grade', 'none')})."]
     for label, block in (("polycrystal", poly), ("single crystal", single)):
         verdict = block.get("verdict") or {}
         lines += ["", f"Verdict ({label} fit): {verdict.get('grade', 'none')}"]

@@ -1,12 +1,12 @@
 """The polycrystal Flexinol case of ``sma-opt bench fit``: ours (grains) against scipy least_squares + solve_ivp.
 
 Problem: the three measured Flexinol constant-stress thermal cycles (50, 100, 150 MPa) at the
-pipeline's subsampling, the pipeline's eight constants (transformation line, slope, width,
-eps_T, activation volume, the sub-populations' spread, skew and tail), its bounds and its T_L,
+pipeline's subsampling, the pipeline's constants (transformation line, slope, width, eps_T,
+the sub-populations' spread, skew and tail; the activation volume held as there), its bounds and its T_L,
 everything read from ``problems/flexinol_fit.py`` so the case cannot drift from the pipeline.
 The model has :data:`GRAIN_COUNT` sub-populations (not the committed 32): 16 is the count at
-which the eight constants are interior and determined (at 8 the tail runs to its bound and
-correlates with the spread at 1.000), and it keeps the baseline's single fit to minutes.
+which the constants were interior and determined when the case was set up (at 8 the tail ran to its
+bound and correlated with the spread at 1.000), and it keeps the baseline's single fit to minutes.
 
 Start: the committed fitted set (reports/identify/flexinol/flexinol_polycrystal.json, a 32
 sub-population optimum) at 16 sub-populations, each fitted constant then moved by
@@ -54,7 +54,7 @@ from scipy.optimize import least_squares
 
 from sma_opt.codegen import BufferedFunction, compile_functions
 from sma_opt.identify.fit import FitSettings, fit
-from sma_opt.identify.grains import STEP_TOLERANCE, GrainProblem, SubPopulationModel
+from sma_opt.identify.grains import STEP_TOLERANCE, GrainProblem, SubPopulationModel, start_state_function
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.identify.result import scaled_bounds
 from sma_opt.model.polycrystal import DISTRIBUTION_KEYS, polycrystal_value, quadrature_nodes, stress_offsets
@@ -123,7 +123,7 @@ class ScipyPolycrystal:
             functions += [ca.Function(f"bench_poly_rhs_{i}", [x, u, own], [rhs]),
                           ca.Function(f"bench_poly_jac_{i}", [x, u, own], [ca.densify(ca.jacobian(rhs, x))]),
                           ca.Function(f"bench_poly_strain_{i}", [x, u, own], [model.outputs(x, u)["strain"]])]
-            self.x0.append(model.initial_guess(log)[:2])  # every sub-population starts alike, as in ours
+            self.x0.append(start_state_function(model, log, own))  # follows eps_T and the moduli, as in ours
         compiled = compile_functions(functions)
         self._rhs = [BufferedFunction(f) for f in compiled[0::3]]
         self._jac = [BufferedFunction(f) for f in compiled[1::3]]
@@ -142,6 +142,9 @@ class ScipyPolycrystal:
         shared = [theta[n] for n in self.crystal]
         return np.array([[theta["transformation_stress_low"] + d, *shared] for d in offsets]).T
 
+    def _start(self, i: int, c: np.ndarray) -> np.ndarray:
+        return np.array(self.x0[i](c)).ravel()
+
     def integrate(self, i: int, c: np.ndarray) -> np.ndarray | None:
         """States ``(2, n)`` of one sub-population (constants ``c``) at the samples of log ``i``; None if it fails."""
         log = self.logs[i]
@@ -155,10 +158,10 @@ class ScipyPolycrystal:
             return jac(y, temperature_at(t, times, path), c)[0].copy()
 
         if self.method == "odeint":  # for the survey only: LSODA without solve_ivp's per-step Python loop
-            y, info = odeint(f, self.x0[i], times, Dfun=dfdy, tfirst=True, rtol=BASELINE_RTOL, atol=BASELINE_ATOL,
+            y, info = odeint(f, self._start(i, c), times, Dfun=dfdy, tfirst=True, rtol=BASELINE_RTOL, atol=BASELINE_ATOL,
                              mxstep=100000, full_output=True)
             return y.T if info["message"] == "Integration successful." else None
-        solution = solve_ivp(f, (times[0], times[-1]), self.x0[i], method=self.method, t_eval=times, jac=dfdy,
+        solution = solve_ivp(f, (times[0], times[-1]), self._start(i, c), method=self.method, t_eval=times, jac=dfdy,
                              rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
         return solution.y if solution.status == 0 else None
 

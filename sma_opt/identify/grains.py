@@ -50,6 +50,15 @@ def separable(system: str, params) -> bool:
     return system == "constant_stress" and is_polycrystal(params)
 
 
+def start_state_function(model: SubPopulationModel, log: LoggedTest, own: ca.SX) -> ca.Function:
+    """A sub-population's first state ``[x+, x-]`` as a function of its own constants ``own`` (those ``model``'s view
+    maps to ``own``): the sidecar's ``initial_state`` if it has one, else all M+ as the first strain says under the
+    current eps_T and moduli, so the start follows the fit and the cost does not depend on where the fit started."""
+    if "initial_state" in model.metadata:
+        return ca.Function("grain_start", [own], [ca.DM(model.initial_guess(log)[:2])])
+    return ca.Function("grain_start", [own], [ca.vertcat(model.martensite_fraction_at_start(log), 0.0)])
+
+
 class GrainProblem:
     """Weighted strain residuals of constant-stress logs of a polycrystal, as functions of the scaled constants.
 
@@ -81,7 +90,7 @@ class GrainProblem:
         shared = [current(n) for n in crystal]
         sigma_low = current("transformation_stress_low")
         self.noise = float(settings.noise.get("strain", 1.0))
-        residuals, self.sizes = [], []
+        residuals, jacobians, self.sizes = [], [], []
         for log in self.logs:
             if not log.has("temperature_K") or not log.has("strain"):
                 raise FitError(f"{log.path}: the constant_stress model needs the columns temperature_K and strain")
@@ -89,27 +98,23 @@ class GrainProblem:
                 raise FitError(f"{log.path}: a log needs at least two samples to fit")
             model = SubPopulationModel(view, settings.smoothing, dict(log.metadata))
             problem = RadauProblem(model, own, settings.degree)
-            solver = ca.rootfinder(f"grain_step_{len(residuals)}", "newton", problem.step_equations(),
-                                   {"abstol": STEP_TOLERANCE, "max_iter": 60, "error_on_fail": True})
-            ns, d, n = problem.ns, problem.degree, log.time.size
-            x, interval, constants = ca.MX.sym("x", ns), ca.MX.sym("interval", 3), ca.MX.sym("c", own.numel())
-            stages = solver(ca.repmat(x, d, 1), ca.vertcat(x, interval, constants))
-            step = ca.Function("grain_step", [x, interval, constants], [stages[ns * (d - 1):]])
-            stepper = step.mapaccum("grain_steps", n - 1)
-            temperature = log["temperature_K"]
-            intervals = np.vstack([temperature[:-1], temperature[1:], np.diff(log.time)])
-            x0 = model.initial_guess(log)
-            output = problem.output.map(n)
-            strain = 0
+            steps = _LogSteps(problem, model, log, own, f"{len(residuals)}")
+            strain, strain_jacobian = 0, 0
             for weight, offset in zip(weights, offsets):
                 constants_k = ca.vertcat(sigma_low + offset, *shared)
-                states = ca.horzcat(ca.DM(x0), stepper(x0, intervals, ca.repmat(constants_k, 1, n - 1)))
-                strain = strain + weight * output(states, temperature[None, :], ca.repmat(constants_k, 1, n))
+                states, sensitivities = steps.states(constants_k, with_sensitivities=bool(names))
+                strain = strain + weight * steps.strain(states, constants_k)
+                if names:  # d strain / d q = (d strain / d c_k) (d c_k / d q): the chain through the sub-population
+                    strain_jacobian = strain_jacobian + weight * ca.mtimes(
+                        steps.strain_by_constants(states, sensitivities, constants_k), ca.jacobian(constants_k, q))
             residuals.append(((strain - log["strain"][None, :]) / self.noise).T)
-            self.sizes.append(n)
+            if names:
+                jacobians.append(strain_jacobian / self.noise)
+            self.sizes.append(log.time.size)
         r = ca.vertcat(*residuals)
         self._residuals = ca.Function("grain_residuals", [q], [r])
-        self._jacobian = ca.Function("grain_jacobian", [q], [ca.jacobian(r, q)]) if names else None
+        self._jacobian = ca.Function("grain_jacobian", [q], [ca.vertcat(*jacobians)]) if names else None
+        self._ad_jacobian = ca.Function("grain_ad_jacobian", [q], [ca.jacobian(r, q)]) if names else None
 
     def residuals(self, q: np.ndarray) -> np.ndarray:
         """Weighted residuals at ``q``; NaN where a step's Newton solve fails."""
@@ -119,8 +124,77 @@ class GrainProblem:
             return np.full(sum(self.sizes), np.nan)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """Exact ``d residuals / d q`` (only asked for where the residuals converged)."""
+        """Exact ``d residuals / d q`` by forward sensitivities of the steps (only asked for where the residuals
+        converged)."""
         return np.array(self._jacobian(q))
+
+    def ad_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The same by CasADi's automatic differentiation through the Newton solves (several times slower; the
+        check of :meth:`jacobian`)."""
+        return np.array(self._ad_jacobian(q))
+
+
+class _LogSteps:
+    """One log's Radau IIA steps of a sub-population, with forward sensitivities to its own constants.
+
+    The state after a step solves the collocation equations ``g(z, p) = 0`` (Newton, CasADi's rootfinder); by the
+    implicit-function theorem ``dz/dp = -g_z^-1 g_p``, so the sensitivities ``X = dx/dc`` step as
+    ``X' = (dx'/dx) X + dx'/dc`` with both blocks from one small compiled function at the converged stages:
+    one Newton solve and one compiled evaluation per step instead of differentiating through the solver.
+    """
+
+    def __init__(self, problem: RadauProblem, model: SubPopulationModel, log: LoggedTest, own: ca.SX, tag: str):
+        ns, d, n, m = problem.ns, problem.degree, log.time.size, own.numel()
+        self.ns, self.m, self.n = ns, m, n
+        equations = problem.step_equations()
+        solver = ca.rootfinder(f"grain_step_{tag}", "newton", equations,
+                               {"abstol": STEP_TOLERANCE, "max_iter": 60, "error_on_fail": True})
+        z, p = ca.SX.sym("z", ns * d), ca.SX.sym("p", equations.size1_in(1))
+        g = equations(z, p)
+        sensitivity = -ca.solve(ca.jacobian(g, z), ca.jacobian(g, p))[ns * (d - 1):, :]
+        start_x, start_c = 0, ns + 3  # p = [x (ns), T0, T1, h, constants (m)]
+        blocks = ca.Function(f"grain_step_sensitivity_{tag}", [z, p],
+                             [sensitivity[:, start_x:start_x + ns], sensitivity[:, start_c:start_c + m]])
+        x, interval, c = ca.MX.sym("x", ns), ca.MX.sym("interval", 3), ca.MX.sym("c", m)
+        sens = ca.MX.sym("X", ns * m)
+        p_mx = ca.vertcat(x, interval, c)
+        stages = solver(ca.repmat(x, d, 1), p_mx)
+        end = stages[ns * (d - 1):]
+        self._stepper = ca.Function("grain_step", [x, interval, c], [end]).mapaccum("grain_steps", n - 1)
+        by_state, by_constants = blocks(stages, p_mx)
+        next_sens = ca.mtimes(by_state, ca.reshape(sens, ns, m)) + by_constants
+        augmented = ca.Function("grain_step_with_sensitivities", [ca.vertcat(x, sens), interval, c],
+                                [ca.vertcat(end, ca.vec(next_sens))])
+        self._sens_stepper = augmented.mapaccum("grain_steps_with_sensitivities", n - 1)
+        temperature = log["temperature_K"]
+        self._temperature = temperature[None, :]
+        self._intervals = np.vstack([temperature[:-1], temperature[1:], np.diff(log.time)])
+        self._output = problem.output.map(n)
+        start = start_state_function(model, log, own)
+        self._start = start
+        self._start_jacobian = ca.Function("grain_start_jacobian", [own], [ca.jacobian(start(own), own)])
+        xs, us, xsens = ca.SX.sym("xs", ns), ca.SX.sym("us", 1), ca.SX.sym("xsens", ns * m)
+        strain = problem.output(xs, us, own)
+        total = ca.mtimes(ca.jacobian(strain, xs), ca.reshape(xsens, ns, m)) + ca.jacobian(strain, own)
+        self._strain_by_constants = ca.Function("grain_strain_by_constants", [xs, us, own, xsens], [total.T]).map(n)
+
+    def states(self, c: ca.MX, with_sensitivities: bool) -> tuple[ca.MX, ca.MX | None]:
+        """States ``(ns, n)`` at the samples and, if asked, the sensitivities ``dx/dc`` (``(ns m, n)``, column-major)."""
+        x0 = self._start(c)
+        repeated = ca.repmat(c, 1, self.n - 1)
+        if not with_sensitivities:
+            return ca.horzcat(x0, self._stepper(x0, self._intervals, repeated)), None
+        sens0 = ca.vec(self._start_jacobian(c))
+        both = ca.horzcat(ca.vertcat(x0, sens0), self._sens_stepper(ca.vertcat(x0, sens0), self._intervals, repeated))
+        return both[:self.ns, :], both[self.ns:, :]
+
+    def strain(self, states: ca.MX, c: ca.MX) -> ca.MX:
+        """The sub-population's strain at the samples (a row)."""
+        return self._output(states, self._temperature, ca.repmat(c, 1, self.n))
+
+    def strain_by_constants(self, states: ca.MX, sensitivities: ca.MX, c: ca.MX) -> ca.MX:
+        """``d strain / d c`` at the samples, ``(n, m)``: the output's partials through the state sensitivities."""
+        return self._strain_by_constants(states, self._temperature, ca.repmat(c, 1, self.n), sensitivities).T
 
 
 def _blocks(problem: GrainProblem, residual: np.ndarray) -> list[dict]:

@@ -30,9 +30,10 @@ def constant_stress_strain(log: LoggedTest, params: ParameterSet, smoothing: Rat
     The temperature is linear between samples (as in the fit), the stress the sidecar's
     ``stress_Pa``, the strain referred to the hot austenite at that stress. Every
     sub-population starts as the fit model's initial guess (the log's first strain, all in M+)
-    and, at a prescribed temperature, evolves on its own: each is integrated separately by
-    scipy's Radau with the exact Jacobian, its step limited to the sample spacing so that no
-    temperature kink is stepped over, and the strains are averaged with the law's weights.
+    and, at a prescribed temperature, evolves on its own: all of them are integrated together
+    by scipy's Radau with the exact (block-diagonal) Jacobian, the step limited to the sample
+    spacing so that no temperature kink is stepped over, and the strains are averaged with the
+    law's weights.
     """
     law = wire_law(params, smoothing)
     poly = is_polycrystal(params)
@@ -42,19 +43,20 @@ def constant_stress_strain(log: LoggedTest, params: ParameterSet, smoothing: Rat
     e_a, e_m = params["modulus_austenite"], params["modulus_martensite"]
     x_plus = (float(log["strain"][0]) - sigma * (1 / e_m - 1 / e_a)) / params["transformation_strain"]
     x0 = np.array([min(max(x_plus, 0.0), 1.0), 0.0])
-    total = np.zeros(times.size)
-    x, temperature = ca.SX.sym("x", 2), ca.SX.sym("T")
+    x, temperature = ca.SX.sym("x", 2 * len(weights)), ca.SX.sym("T")
     crystal = law.crystal if poly else law  # every sub-population's strain relation is the crystal's
-    strain = ca.Function("strain", [x], [crystal.strain_of(x, sigma) - sigma / e_a])
-    for k, weight in enumerate(weights):
-        rates = ca.vertcat(*(law.sub_population_rates(k, x[0], x[1], sigma, temperature) if poly
-                             else law.phase_rates_of(x, sigma, temperature)))
-        f = ca.Function("rates", [x, temperature], [rates])
-        jac = ca.Function("rates_jacobian", [x, temperature], [ca.jacobian(rates, x)])
-        solution = solve_ivp(lambda t, y: np.array(f(y, np.interp(t, times, path))).ravel(), (times[0], times[-1]), x0,
-                             method="Radau", t_eval=times, jac=lambda t, y: np.array(jac(y, np.interp(t, times, path))),
-                             rtol=rtol, atol=atol, max_step=float(np.min(np.diff(times))))
-        if solution.status != 0:
-            raise ReferenceError(f"{log.path}: the reference integration failed: {solution.message}")
-        total += weight * np.array(strain.map(times.size)(solution.y)).ravel()
-    return total
+    pairs = [x[2 * k:2 * k + 2] for k in range(len(weights))]
+    rates = ca.vertcat(*[ca.vertcat(*(law.sub_population_rates(k, xk[0], xk[1], sigma, temperature) if poly
+                                      else law.phase_rates_of(xk, sigma, temperature))) for k, xk in enumerate(pairs)])
+    f = ca.Function("rates", [x, temperature], [rates])
+    jac = ca.Function("rates_jacobian", [x, temperature], [ca.densify(ca.jacobian(rates, x))])
+    mean_strain = sum(w * (crystal.strain_of(xk, sigma) - sigma / e_a) for w, xk in zip(weights, pairs))
+    strain = ca.Function("strain", [x], [mean_strain])
+    # all sub-populations in one integration (block-diagonal Jacobian): one Python call per step for all of them
+    solution = solve_ivp(lambda t, y: np.array(f(y, np.interp(t, times, path))).ravel(), (times[0], times[-1]),
+                         np.tile(x0, len(weights)), method="Radau", t_eval=times,
+                         jac=lambda t, y: np.array(jac(y, np.interp(t, times, path))),
+                         rtol=rtol, atol=atol, max_step=float(np.min(np.diff(times))))
+    if solution.status != 0:
+        raise ReferenceError(f"{log.path}: the reference integration failed: {solution.message}")
+    return np.array(strain.map(times.size)(solution.y)).ravel()

@@ -53,6 +53,8 @@ RELATIVE_RMS_QUESTIONABLE = 0.15
 #: transformation above the noise and is not judged on stroke or RMS (10: a range of 10 sigma is
 #: unmistakable in a few hundred samples; noise alone spans about 6 sigma there).
 NOISE_FLOOR_RANGES = 10.0
+#: Positive bounds further apart than this ratio are judged on a log scale (:func:`bound_distance`).
+LOG_SPAN = 100.0
 #: A constant within this fraction of its bound interval from a bound "ended at a bound": its
 #: value is set by the bound, not by the data (questionable). Interior-point and trust-region
 #: solvers stop within about 1e-8 of an active bound; 1e-4 leaves room for loose tolerances.
@@ -235,10 +237,9 @@ def judge_fit(signals: dict[str, dict[str, np.ndarray]], noise: dict[str, float]
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     for i, name in enumerate(names):
         value, lo, hi = values[name], lower[i], upper[i]
-        span = hi - lo
         for bound, side in ((lo, "lower"), (hi, "upper")):
-            if 0 < span < np.inf and abs(value - bound) <= BOUND_TOLERANCE * span:
-                distance = abs(value - bound) / span
+            distance = bound_distance(value, bound, lo, hi)
+            if distance <= BOUND_TOLERANCE:
                 reasons.append(Reason("at_bound", name, distance, BOUND_TOLERANCE, "questionable",
                                       f"'{name}' ended at its {side} bound {bound:.4g} (within {distance:.1e} of the "
                                       f"bound interval, questionable below {BOUND_TOLERANCE:g}): the bound sets it, "
@@ -283,6 +284,19 @@ def _condition(correlation: np.ndarray) -> float:
     eigenvalues = np.linalg.eigvalsh(0.5 * (correlation + correlation.T))
     smallest, largest = float(eigenvalues[0]), float(eigenvalues[-1])
     return largest / smallest if smallest > 0 else float("inf")
+
+
+def bound_distance(value: float, bound: float, lower: float, upper: float) -> float:
+    """How far ``value`` is from ``bound`` as a fraction of the bound interval ``[lower, upper]``.
+
+    Linear, except for a positive interval spanning more than :data:`LOG_SPAN` (an activation volume
+    bounded by 1e-26 and 1e-20 m^3, say), where the fraction is of the logarithms: there 4.7e-25 is a
+    fifth of the way up, not 4.6e-5 of the interval. ``inf`` when the interval is empty or unbounded.
+    """
+    if lower > 0 and upper / lower > LOG_SPAN and value > 0:
+        return abs(np.log(value / bound)) / np.log(upper / lower)
+    span = upper - lower
+    return abs(value - bound) / span if 0 < span < np.inf else np.inf
 
 
 def attach_verdict(result, noise: dict[str, float], lower: np.ndarray, upper: np.ndarray):

@@ -145,10 +145,19 @@ class ConstantStressModel(LockedModel):
             x0 = np.asarray(self.metadata["initial_state"], dtype=float)
             return x0 if x0.size == 2 * copies else np.tile(x0, copies)
         p = getattr(self.params, "base", self.params)  # numeric start values, also when fitting
-        eps0 = float(log["strain"][0])
+        return np.tile([float(self.martensite_fraction_at_start(log, p)), 0.0], copies)
+
+    def martensite_fraction_at_start(self, log, params=None):
+        """x+ that the log's first strain means with all martensite in M+, clipped to [0, 1]: a number for numeric
+        ``params`` (default: this model's), a CasADi expression where the constants are symbols (a fit in which the
+        start state follows the fitted eps_T and moduli, as the reference integration's does)."""
+        p = self.params if params is None else params
         sigma = self._stress()
-        x_plus = (eps0 - sigma * (1 / float(p["modulus_martensite"]) - 1 / float(p["modulus_austenite"]))) / float(p["transformation_strain"])
-        return np.tile([min(max(x_plus, 0.0), 1.0), 0.0], copies)
+        x_plus = (float(log["strain"][0]) - sigma * (1 / p["modulus_martensite"] - 1 / p["modulus_austenite"])) \
+            / p["transformation_strain"]
+        if isinstance(x_plus, (ca.SX, ca.MX)):
+            return ca.fmin(ca.fmax(x_plus, 0.0), 1.0)
+        return min(max(float(x_plus), 0.0), 1.0)
 
 
 class _LockedSystemModel(LockedModel):

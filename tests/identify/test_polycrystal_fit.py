@@ -26,8 +26,11 @@ def _cycle(stress_Pa: float) -> LoggedTest:
     """A thermal cycle 300 -> 410 -> 300 K at 0.1 K/s, one sample per kelvin, strain by scipy's Radau."""
     temperature = np.concatenate([np.linspace(300.0, 410.0, 111), np.linspace(409.0, 300.0, 110)])
     time = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(temperature)) / 0.1)])
-    shell = LoggedTest("cycle.csv", {"time_s": time, "temperature_K": temperature, "strain": np.full(time.size, 0.042)},
-                       {"stress_Pa": stress_Pa})
+    # the first strain that both the reference and the fit read as all M+ (x+ = 1), so that they start alike
+    fully_martensite = TRUTH["transformation_strain"] + stress_Pa * (1 / TRUTH["modulus_martensite"]
+                                                                     - 1 / TRUTH["modulus_austenite"])
+    shell = LoggedTest("cycle.csv", {"time_s": time, "temperature_K": temperature,
+                                     "strain": np.full(time.size, fully_martensite)}, {"stress_Pa": stress_Pa})
     strain = constant_stress_strain(shell, TRUTH, rtol=1e-10, atol=1e-12)
     return LoggedTest(f"cycle_{stress_Pa / 1e6:.0f}MPa.csv", {"time_s": time, "temperature_K": temperature,
                                                               "strain": strain}, {"stress_Pa": stress_Pa})

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sma_opt.identify.verdict import (BOUND_TOLERANCE, CORRELATION_QUESTIONABLE, RELATIVE_RMS_POOR,
-                                      STROKE_RATIO_POOR, judge_fit)
+                                      STROKE_RATIO_POOR, bound_distance, judge_fit)
 
 TIME = np.linspace(0.0, 100.0, 201)
 #: A thermal cycle's strain: transformed (0.04) for the middle half of the log, else 0.
@@ -58,6 +58,22 @@ def test_a_constant_at_its_bound_is_questionable_and_named():
     assert judge_fit(signals(STROKE.copy()), NOISE, NAMES, inside, STDERR, np.eye(2), LOWER, UPPER).grade == "good"
     unbounded = np.full(2, np.inf)
     assert judge_fit(signals(STROKE.copy()), NOISE, NAMES, VALUES, STDERR, np.eye(2), -unbounded, unbounded).grade == "good"
+
+
+def test_bounds_spanning_decades_are_judged_on_a_log_scale():
+    """An activation volume of 4.7e-25 m^3 in [1e-26, 1e-20] is a fifth of the way up in decades, not at its bound
+    (linearly it would be 4.6e-5 of the interval from it); 1.0001e-26 is at it on either scale."""
+    lo, hi = 1e-26, 1e-20
+    assert bound_distance(4.7e-25, lo, lo, hi) == pytest.approx(np.log(47) / np.log(1e6), rel=1e-12)
+    assert bound_distance(4.7e-25, lo, lo, hi) > 0.2
+    assert bound_distance(lo * (1 + 1e-5), lo, lo, hi) < BOUND_TOLERANCE
+    assert bound_distance(hi * (1 - 1e-5), hi, lo, hi) < BOUND_TOLERANCE
+    # a span of less than LOG_SPAN stays linear (the hysteresis width's [5e7, 8e8])
+    assert bound_distance(6e7, 5e7, 5e7, 8e8) == pytest.approx(1e7 / 7.5e8, rel=1e-12)
+    names, values = ["activation_volume"], {"activation_volume": 4.7e-25}
+    verdict = judge_fit(signals(STROKE.copy()), NOISE, names, values, {"activation_volume": 1e-26}, np.eye(1),
+                        np.array([lo]), np.array([hi]))
+    assert verdict.grade == "good"
 
 
 def test_strongly_correlated_pair_and_ill_conditioning_are_questionable():
