@@ -37,14 +37,35 @@ from sma_opt.bench import BenchResult, machine_info
 
 REPORT_DIR = Path("reports") / "mpc"
 TRAIN_SEED, TEST_SEED = 1, 2
-FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
-        "compile_dompc": True, "compile_peers": True}
+#: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
+#: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
+SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
+             "compile_dompc": True, "compile_peers": True, "duration_s": 10.0, "calibration_cycles": 5,
+             "tuning_scenarios": None, "refine_evaluations": 20, "grids": "full", "polycrystal": True}
+#: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` sized to about 75 minutes on one shared core
+#: (measured costs per closed-loop sample in docs/mpc.md); every reduction is named in ``reductions`` (and goes
+#: into the JSON's details and the report).
+FULL = {"systems": ("single_spring", "opposing"), "test_wires": 30, "train_wires": 2, "peer_steps": 400,
+        "compile_dompc": True, "compile_peers": True, "duration_s": 2.0, "calibration_cycles": 2,
+        "tuning_scenarios": ("1.0 Hz",), "refine_evaluations": 0, "grids": "full", "polycrystal": False,
+        "peer_systems": (),
+        "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",)},
+        "reductions": (
+            "nozzle not run: its calibration (2 x 3 channels of erase + triangles) alone costs about 200 s per wire "
+            "on this machine, over 100 minutes for 31 wires",
+            "single-crystal plants (WireSpread.polycrystal_stress_spread=None): the polycrystalline plant (8 grains) "
+            "costs 6x (single spring) to 17x (opposing) the single crystal's time per plant step",
+            "2 s per set point (the issue: 10 s; RMS over its last 1.5 s, less than one period of the 0.2 Hz sinusoid)",
+            "2 calibration cycles per wire (the text: 5)",
+            "2 training wires, gains tuned on the 1.0 Hz sinusoid only, the full grid without Nelder-Mead refinement",
+            "converged NMPC on the 1.0 Hz sinusoid only (its other rows skipped)",
+            "peers not run in this campaign (reports/bench/mpc_quick.json has the single spring's)")}
 QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires": 1, "peer_steps": 100,
          "compile_dompc": False, "compile_peers": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0,
-         "peer_systems": ("single_spring",),
-         "skip": {("opposing", "converged"): "quick: the converged NMPC on the opposing pair takes about 2.5 s per "
-                                             "sample on this machine (Ipopt: 70 iterations median, 40 % of samples "
-                                             "at the iteration limit), minutes for one row; run the full benchmark"}}
+         "calibration_cycles": 2, "tuning_scenarios": ("1.0 Hz",), "refine_evaluations": 0, "grids": "quick",
+         "polycrystal": False, "peer_systems": ("single_spring",),
+         "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ()},
+         "reductions": ("quick: the machinery only, not the tables",)}
 
 
 @dataclass(frozen=True)
@@ -62,58 +83,64 @@ def _say(message: str) -> None:
 
 
 def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_wires: int | None = None,
-                     systems: tuple[str, ...] | None = None, progress: bool = True) -> tuple[list[dict], dict]:
-    """The Monte-Carlo rows (see the module docstring) and the tuned gains per system and estimator."""
-    from tqdm import tqdm
+                     systems: tuple[str, ...] | None = None, progress: bool = True, plan: dict | None = None,
+                     on_row=None) -> tuple[list[dict], dict]:
+    """The Monte-Carlo rows (see the module docstring) and the tuned gains per system and estimator.
 
+    ``plan`` (default :data:`QUICK` or :data:`FULL`): systems, wires, ``duration_s`` per set point,
+    ``calibration_cycles``, ``tuning_scenarios``, ``refine_evaluations``, ``grids`` ("full" or "quick"),
+    ``polycrystal`` (the plants: polycrystals of :mod:`mpc.population` or single crystals), ``scenarios``
+    (default all of a system's) and ``converged_scenarios`` per system (the converged NMPC's rows; the others
+    are written as skipped). ``on_row(rows, tuning)`` after every row (the benchmark saves partial results).
+    Progress: a line per row on stderr (set point, configuration, median true error, wall time).
+    """
     from mpc import montecarlo as mc
-    from mpc.population import draw
+    from mpc.population import WireSpread, draw
 
-    plan = QUICK if quick else FULL
-    settings = mc.settings_for(quick)
-    if quick:
-        settings = mc.with_duration(settings, plan["duration_s"])
+    plan = plan or (QUICK if quick else FULL)
     systems = systems or plan["systems"]
     test_wires = test_wires or plan["test_wires"]
     train_wires = train_wires or plan["train_wires"]
-    cycles = settings.calibration_cycles
+    cycles, duration = plan["calibration_cycles"], plan["duration_s"]
+    spread = WireSpread() if plan["polycrystal"] else WireSpread(polycrystal_stress_spread=None)
+    grids = mc.GRIDS if plan["grids"] == "full" else mc.QUICK_GRIDS
     rows, tuning = [], {}
     for system in systems:
         scenarios = plan.get("scenarios") or mc.SCENARIOS[system]
+        converged_scenarios = plan.get("converged_scenarios", {}).get(system, scenarios)
         started = time.perf_counter()
         task = mc.nominal_task(system, cycles)
-        bar = tqdm(total=train_wires + test_wires, desc=f"{system}: calibrating wires", file=sys.stderr,
-                   disable=not progress)
-        train = []
-        for wire in draw(system, train_wires, TRAIN_SEED):
-            train.append(mc.prepare_rig(system, wire, cycles))
-            bar.update()
-        test = []
-        for wire in draw(system, test_wires, TEST_SEED):
-            test.append(mc.prepare_rig(system, wire, cycles))
-            bar.update()
-        bar.close()
-        grid = (mc.QUICK_GRIDS if quick else mc.GRIDS)[system]
-        tuning_scenarios = settings.tuning_scenarios or scenarios
+        train, test = [], []
+        for group, n, seed in ((train, train_wires, TRAIN_SEED), (test, test_wires, TEST_SEED)):
+            for k, wire in enumerate(draw(system, n, seed, spread)):
+                group.append(mc.prepare_rig(system, wire, cycles))
+                if progress:
+                    _say(f"{system}: calibrated {'training' if seed == TRAIN_SEED else 'test'} wire {k + 1}/{n} "
+                         f"({time.perf_counter() - started:.0f} s)")
+        grid = grids[system]
+        tuning_scenarios = plan.get("tuning_scenarios") or scenarios
         gains = {}
         for estimator in ("mapping", "observer"):
             if progress:
                 _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
-                     f"{settings.refine_evaluations} refinements, {len(train)} training wires)")
-            found = mc.tune(task, train, estimator, grid, tuning_scenarios, settings.duration_s,
-                            settings.refine_evaluations, settings.compute_delay)
-            gains[estimator] = found
+                     f"{plan['refine_evaluations']} refinements, {len(train)} training wires)")
+            gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
+                                       plan["refine_evaluations"], True)
         tuning[system] = {k: v.to_dict() for k, v in gains.items()}
         if progress:
             _say(f"{system}: building the NMPCs")
-        mpcs = mc.model_controllers(task)
-        for scenario in tqdm(scenarios, desc=f"{system}: set points", file=sys.stderr, disable=not progress):
+        mpcs = mc.model_controllers(task, ("rti", "converged") if converged_scenarios else ("rti",))
+        for number, scenario in enumerate(scenarios):
+            if progress:
+                _say(f"{system}: set point {number + 1}/{len(scenarios)}: {scenario}")
             for estimator, controller in mc.CONFIGS:
-                reason = plan.get("skip", {}).get((system, controller))
-                if reason:
+                if controller == "converged" and scenario not in converged_scenarios:
                     rows.append({"system": system, "scenario": scenario, "estimator": estimator,
-                                 "controller": controller, "wires": 0, "skipped": reason})
+                                 "controller": controller, "wires": 0,
+                                 "skipped": "not in this plan (converged NMPC on "
+                                            f"{', '.join(converged_scenarios) or 'no set point'} only)"})
                     continue
+                begin = time.perf_counter()
                 results = []
                 failures_before = 0 if controller == "pid" else mpcs[controller].failures
                 for rig in test:
@@ -121,15 +148,20 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
                     else:
                         control = mpcs[controller]
-                    results.append(mc.run_one(rig, task, estimator, control, scenario, settings.duration_s,
-                                              settings.compute_delay))
+                    results.append(mc.run_one(rig, task, estimator, control, scenario, duration, True))
                 row = {"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
-                       **mc.summarise(results)}
+                       **mc.summarise(results), "wall_s": time.perf_counter() - begin}
                 if controller == "pid":
                     row["gains"] = list(gains[estimator].gains)
                 else:
                     row["failures"] = int(mpcs[controller].failures - failures_before)  # this row's samples
                 rows.append(row)
+                if progress:
+                    _say(f"{system}: {scenario}, {controller} on the {estimator}: true tracking median "
+                         f"{row['true_tracking_rms_mm']['median']:.3f} mm over {row['wires']} wires, "
+                         f"{row['wall_s']:.0f} s")
+                if on_row is not None:
+                    on_row(rows, tuning)
         if progress:
             _say(f"{system}: done in {time.perf_counter() - started:.0f} s")
     return rows, tuning
@@ -154,6 +186,8 @@ def _write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict,
         lines.append(f"| {r['system']} | {r['scenario']} | {r['estimator']} | {r['controller']} | {r['wires']} | "
                      f"{t['median']:.3f} / {t['p90']:.3f} | {m['median']:.4f} / {m['p90']:.4f} | "
                      f"{s['median']:.2f} / {s['p99']:.2f} / {s['max']:.2f} | {100 * r['over_period_share']:.1f} % |")
+    lines += ["", "## Reductions against the specified benchmark (issue 16; mpc/bench_mpc.py SPECIFIED)", ""]
+    lines += [f"- {why}" for why in details.get("reductions", ())] or ["- none"]
     lines += ["", "## Tuned PI/PID gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires)",
               ""]
     for system, by_estimator in tuning.items():
@@ -174,24 +208,37 @@ def _write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict,
                       Path(report_dir) / "mpc.json")
 
 
+def _details(plan: dict, quick: bool, tuning: dict, began: float) -> dict:
+    return {"quick": quick, "train_seed": TRAIN_SEED, "test_seed": TEST_SEED, "tuning": tuning,
+            "plan": {k: v for k, v in plan.items() if k != "reductions"},
+            "reductions": list(plan.get("reductions", ())), "runtime_s": time.perf_counter() - began,
+            "machine": machine_info()}
+
+
 def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_DIR, progress: bool = True,
-        test_wires: int | None = None) -> MpcBenchResult:
-    """The benchmark of the module docstring; ``quick`` for the smoke-test size (reports/ untouched then)."""
+        test_wires: int | None = None, plan: dict | None = None) -> MpcBenchResult:
+    """The benchmark of the module docstring; ``quick`` for the smoke-test size (reports/ untouched then).
+
+    The full run writes ``report_dir``/mpc.json after every row (``details.partial`` true until the end)."""
     from mpc.peers import peer_rows
+    from sma_opt.atomic import write_json_atomic
 
     began = time.perf_counter()
-    plan = QUICK if quick else FULL
-    rows, tuning = closed_loop_rows(quick, test_wires, progress=progress)
-    peers = peer_rows(plan.get("peer_systems", plan["systems"]), plan["peer_steps"], compile_dompc=plan["compile_dompc"],
-                      compile_nlp=plan["compile_peers"], progress=_say if progress else None)
-    details = {"quick": quick, "train_seed": TRAIN_SEED, "test_seed": TEST_SEED, "tuning": tuning,
-               "plan": {k: ({", ".join(key): why for key, why in v.items()} if k == "skip" else v)
-                        for k, v in plan.items()}, "runtime_s": time.perf_counter() - began,
-               "machine": machine_info()}
+    plan = plan or (QUICK if quick else FULL)
+
+    def save_partial(rows, tuning):
+        if not quick:
+            write_json_atomic({"rows": rows, "peers": {}, "tuning": tuning,
+                               "details": {**_details(plan, quick, tuning, began), "partial": True}},
+                              Path(report_dir) / "mpc.json")
+
+    rows, tuning = closed_loop_rows(quick, test_wires, progress=progress, plan=plan, on_row=save_partial)
+    peer_systems = plan.get("peer_systems", plan["systems"])
+    peers = peer_rows(peer_systems, plan["peer_steps"], compile_dompc=plan["compile_dompc"],
+                      compile_nlp=plan["compile_peers"], progress=_say if progress else None) if peer_systems else {}
+    details = _details(plan, quick, tuning, began)
     if not quick:
         _write_report(Path(report_dir), rows, peers, tuning, details)
-    headline = "opposing" if "opposing" in peers else next(iter(peers))
-    opposing = peers[headline]
     agreement = {}
     for system, p in peers.items():
         agreement[f"{system}: rti_cost_over_converged"] = p["ours_rti_cost"] / p["ours_converged_cost"]
@@ -200,14 +247,18 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
     measured = [r for r in rows if "skipped" not in r]
     agreement["max_time_beyond_power_limit_s"] = float(max(r["time_beyond_power_limit_s"] for r in measured))
     agreement["max_over_period_share"] = float(max(r["over_period_share"] for r in measured))
-    return MpcBenchResult(
-        name="mpc",
-        ours_s=opposing["ours_rti_ms"] * 1e-3,
-        baseline=f"do-mpc 5 at its best (same OCP, Ipopt to 1e-6 warm-started with multipliers, compiled: "
-                 f"{opposing['dompc_best_compiled']}), {headline}, median time per sample against our RTI's",
-        baseline_s=opposing["dompc_best_ms"] * 1e-3,
-        agreement=agreement,
-        rows=rows,
-        details=details,
-        peers=peers,
-    )
+    if peers:
+        headline = "opposing" if "opposing" in peers else next(iter(peers))
+        p = peers[headline]
+        ours_s, baseline_s = p["ours_rti_ms"] * 1e-3, p["dompc_best_ms"] * 1e-3
+        baseline = (f"do-mpc 5 at its best (same OCP, Ipopt to 1e-6 warm-started with multipliers, compiled: "
+                    f"{p['dompc_best_compiled']}), {headline}, median time per sample against our RTI's")
+    else:  # no peers in the plan: our converged NMPC against our RTI, the rows' estimator plus controller time
+        timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == "1.0 Hz"}
+        system = "opposing" if ("opposing", "converged") in timed else measured[0]["system"]
+        ours_s = timed[(system, "rti")] * 1e-3
+        baseline_s = timed.get((system, "converged"), float("nan")) * 1e-3
+        baseline = (f"our converged NMPC (Ipopt, compiled), {system}, 1.0 Hz rows: median estimator plus controller "
+                    f"time per sample against the RTI's (no peers in this plan)")
+    return MpcBenchResult(name="mpc", ours_s=ours_s, baseline=baseline, baseline_s=baseline_s, agreement=agreement,
+                          rows=rows, details=details, peers=peers)

@@ -11,7 +11,7 @@ of the code; ``compile=True``) or run in CasADi's virtual machine (``compile=Fal
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -28,8 +28,13 @@ class ConvergedSettings:
     per sample with the exact Hessian, regularised convex, and its ``qrqp`` QP solver: the peer of the
     real-time iteration; CasADi's sqpmethod has no Gauss-Newton Hessian). ``tolerance``: Ipopt's ``tol``
     (and ``acceptable_tol`` ten times it); ``max_iter`` per sample (Ipopt); ``warm_start``: start each
-    sample from the previous solution with its multipliers; ``compile``: generate the NLP's
-    functions as C and compile them (gcc ``-O1``, :func:`compiled_nlp`); ``mu_init``: the barrier parameter a warm start begins with (Ipopt).
+    sample from the previous solution with its multipliers (``warm_start_init_point``; False: from the
+    previous primal solution only, Ipopt estimating the multipliers); ``compile``: generate the NLP's
+    functions as C and compile them (gcc ``-O1``, :func:`compiled_nlp`); ``mu_init``: the barrier parameter
+    Ipopt begins with; ``expand``: the NLP's functions as SX (scalar) graphs, expanded from the MX
+    build (in the virtual machine 5.7 times faster per sample on the single SMA-spring; the generated
+    C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs.
+    :func:`system_settings` has each system's measured best.
     """
 
     method: str = "ipopt"
@@ -38,6 +43,8 @@ class ConvergedSettings:
     warm_start: bool = True
     compile: bool = True
     mu_init: float = 1e-4
+    expand: bool = True
+    ipopt_options: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
         if self.method not in ("ipopt", "sqp1"):
@@ -48,6 +55,19 @@ class ConvergedSettings:
             raise MpcError(f"ConvergedSettings.max_iter must be an integer in [1, 10000], got {self.max_iter!r}")
         if not 1e-12 <= self.mu_init <= 1.0:
             raise MpcError(f"ConvergedSettings.mu_init must lie in [1e-12, 1], got {self.mu_init}")
+
+
+def system_settings(system: str, **changes) -> ConvergedSettings:
+    """The converged NMPC's settings of ``system`` at their measured best (docs/mpc.md, "The converged NMPC").
+
+    The single SMA-spring (and the nozzle, not measured) warm-start with multipliers: 5 Ipopt iterations
+    per sample (median) against 10 to 40 from the primal solution alone. On the opposing pair the
+    multiplier warm start costs 30 or more iterations per sample and a third of the samples hit the
+    iteration limit; from the previous primal solution with Ipopt's own multipliers and ``mu_init``
+    1e-3 it converges in 11 to 13.
+    """
+    base = ConvergedSettings(warm_start=False, mu_init=1e-3) if system == "opposing" else ConvergedSettings()
+    return replace(base, **changes)
 
 
 def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> str:
@@ -101,7 +121,7 @@ class ConvergedMPC:
 
     def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
                  settings: MpcSettings | None = None, solver: ConvergedSettings | None = None) -> None:
-        from sma_opt.identify.models import model_class
+        from sma_opt.statespace.locked import model_class
 
         self.settings = settings or default_settings(system)
         self.solver_settings = solver or ConvergedSettings()
@@ -145,11 +165,12 @@ class ConvergedMPC:
         if c.method == "ipopt":
             options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": c.tolerance,
                        "ipopt.acceptable_tol": 10 * c.tolerance, "ipopt.max_iter": c.max_iter}
+            options["ipopt.mu_init"] = c.mu_init
             if c.warm_start:
                 options.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
                                 "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_frac": 1e-9,
-                                "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
-                                "ipopt.mu_init": c.mu_init})
+                                "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9})
+            options.update({f"ipopt.{k}": v for k, v in c.ipopt_options})
         else:
             options = {"max_iter": 1, "qpsol": "qrqp", "convexify_strategy": "regularize", "print_time": False,
                        "print_header": False, "print_iteration": False, "print_status": False, "error_on_fail": False,
@@ -157,7 +178,7 @@ class ConvergedMPC:
                                          "error_on_fail": False}}
         plugin = "ipopt" if c.method == "ipopt" else "sqpmethod"
         self._solver = ca.nlpsol("nmpc_" + c.method, plugin, {"x": w, "f": objective, "g": ca.vertcat(*g), "p": p},
-                                 options)
+                                 {**options, "expand": c.expand})
         self.compiled = False
         if c.compile:
             library = compiled_nlp(self._solver)

@@ -208,7 +208,7 @@ def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, dur
 
 def model_controllers(task: Task, kinds=("rti", "converged")) -> dict:
     """The NMPCs on the nominal constants and lock, within the task's limits (built once per system)."""
-    from mpc.converged import ConvergedMPC
+    from mpc.converged import ConvergedMPC, system_settings
     from mpc.nmpc import NonlinearMPC
 
     params, meta = load_parameters(NOMINAL_SETS[task.system]), nominal_lock(task.system)
@@ -216,7 +216,8 @@ def model_controllers(task: Task, kinds=("rti", "converged")) -> dict:
     if "rti" in kinds:
         out["rti"] = NonlinearMPC(params, task.system, meta, list(task.limits))
     if "converged" in kinds:
-        out["converged"] = ConvergedMPC(params, task.system, meta, list(task.limits))
+        out["converged"] = ConvergedMPC(params, task.system, meta, list(task.limits),
+                                        solver=system_settings(task.system))
     return out
 
 

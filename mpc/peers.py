@@ -86,7 +86,7 @@ def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | Non
     ``compile_nlp=False`` runs our converged NMPC and the sqpmethod peer in CasADi's virtual machine (the
     quick run: compiling a new exact-Hessian NLP takes minutes); ``*_compiled`` in the row says which.
     """
-    from mpc.converged import ConvergedMPC, ConvergedSettings
+    from mpc.converged import ConvergedMPC, system_settings
     from mpc.dompc_baseline import DoMpcController
     from mpc.nmpc import NonlinearMPC, preview_references
 
@@ -121,7 +121,7 @@ def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | Non
             def build():
                 begin = time.perf_counter()
                 controller = ConvergedMPC(plant.system.params, system, meta, limits,
-                                          solver=ConvergedSettings(method=method, compile=compile_nlp))
+                                          solver=system_settings(system, method=method, compile=compile_nlp))
                 built[method] = {"build_s": time.perf_counter() - begin, "compiled": controller.compiled}
                 return fresh(controller)
             return build

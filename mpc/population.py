@@ -25,9 +25,16 @@ The draws are reproducible: wire ``i`` of ``draw(system, n, seed)`` depends only
 and ``i`` (numpy's SeedSequence with spawn key ``i``), so a training set (one seed) and a test set
 (another) never share a wire, and a larger draw extends a smaller one.
 
-Hook, not yet available: :attr:`WireSpread.polycrystal_stress_spread`, the spread of the
-transformation stress across the grains of a polycrystalline plant (sub-populations), for when the
-polycrystalline wire law lands in :mod:`sma_opt.model`; it must stay None until then.
+Polycrystalline plants: with :attr:`WireSpread.polycrystal_stress_spread` set (default
+:data:`POLYCRYSTAL_STRESS_SPREAD`), every plant is a polycrystal of :mod:`sma_opt.model.polycrystal`:
+``polycrystal_grain_count`` sub-populations (default 8) whose transformation stresses are offset by a
+normal distribution (no skew, normal tails) of scale ``transformation_stress_spread = spread x`` the
+wire's (drawn) hysteresis width. The default 0.2 gives the interquartile range of the offsets
+(1.349 x 0.2 = 0.27 hysteresis widths) about that of the committed Flexinol fit
+(reports/identify/flexinol/flexinol_polycrystal.json: 0.30 hysteresis widths between its quartiles);
+the fit's heavy, skewed tails (tail 0.20, skew 0.38, its verdict "questionable") are not carried over:
+8 nodes cannot represent them and they would put single grains hundreds of MPa away. The controller
+and observer keep the nominal single crystal. ``None``: single-crystal plants (the controller's law).
 """
 
 from __future__ import annotations
@@ -43,6 +50,11 @@ from sma_opt.parameters import ParameterSet, load_parameters
 #: The controller's (and the observer's) nominal parameter set per system.
 NOMINAL_SETS = {"single_spring": "furst2012_single_spring", "opposing": "furst2012_opposing",
                 "nozzle": "furst2012_nozzle"}
+#: The default relative spread of the grains' transformation stress (times the hysteresis width; see above).
+POLYCRYSTAL_STRESS_SPREAD = 0.2
+#: The default number of sub-populations of a polycrystalline plant (speed: 2 states per grain and wire).
+POLYCRYSTAL_GRAIN_COUNT = 8
+
 #: The parameters each relative spread of :class:`WireSpread` perturbs (those present in the set).
 SPREAD_PARAMETERS = {
     "resistivity": ("resistivity_austenite", "resistivity_martensite"),
@@ -63,8 +75,9 @@ class WireSpread:
     ``1 + U(-w, w)``; ``contact_offset_ohm`` and ``drift_ohm_per_s`` are absolute half-widths per
     wire (ohm, ohm/s); ``noise_ohm`` (standard deviation), ``quantisation_ohm`` and ``delay_steps``
     are the sensor's, the same for every wire; ``compute_delay`` asks the harness to delay the powers
-    by the measured computation time. ``polycrystal_stress_spread``: hook for a polycrystalline plant
-    (relative spread of the grains' transformation stress); not available yet, must be None.
+    by the measured computation time. ``polycrystal_stress_spread``: the polycrystalline plant's
+    ``transformation_stress_spread`` as a fraction of its hysteresis width (None: a single-crystal plant),
+    over ``polycrystal_grain_count`` sub-populations.
     """
 
     resistivity: float = 0.02
@@ -80,7 +93,8 @@ class WireSpread:
     quantisation_ohm: float = 5e-3
     delay_steps: int = 1
     compute_delay: bool = True
-    polycrystal_stress_spread: float | None = None
+    polycrystal_stress_spread: float | None = POLYCRYSTAL_STRESS_SPREAD
+    polycrystal_grain_count: int = POLYCRYSTAL_GRAIN_COUNT
 
     def __post_init__(self) -> None:
         for name in SPREAD_PARAMETERS:
@@ -94,9 +108,13 @@ class WireSpread:
                 raise ValueError(f"WireSpread.{name} must lie in [0, {hi:g}], got {value!r}")
         if not (isinstance(self.delay_steps, int) and 0 <= self.delay_steps <= 100):
             raise ValueError(f"WireSpread.delay_steps must be an integer in [0, 100], got {self.delay_steps!r}")
-        if self.polycrystal_stress_spread is not None:
-            raise ValueError("WireSpread.polycrystal_stress_spread must be None: a polycrystalline plant needs the "
-                             "polycrystalline wire law, which sma_opt.model does not have yet")
+        spread = self.polycrystal_stress_spread
+        if spread is not None and not (isinstance(spread, (int, float)) and 0.0 < spread <= 2.0):
+            raise ValueError(f"WireSpread.polycrystal_stress_spread must be None (single crystal) or in (0, 2] "
+                             f"(hysteresis widths), got {spread!r}")
+        if not (isinstance(self.polycrystal_grain_count, int) and 1 <= self.polycrystal_grain_count <= 128):
+            raise ValueError(f"WireSpread.polycrystal_grain_count must be an integer in [1, 128], got "
+                             f"{self.polycrystal_grain_count!r}")
 
     def draw(self, system: str, n: int, seed: int, nominal: ParameterSet | None = None) -> list[Wire]:
         """``n`` wires of ``system`` around ``nominal`` (default :data:`NOMINAL_SETS`); see :func:`draw`."""
@@ -173,8 +191,12 @@ def draw(system: str, n: int, seed: int, spread: WireSpread | None = None,
         sensor = SensorOptions(noise_ohm=spread.noise_ohm, quantisation_ohm=spread.quantisation_ohm,
                                drift_ohm_per_s=tuple(map(float, drifts)), delay_steps=spread.delay_steps,
                                seed=int(rng.integers(2 ** 31)), offset_ohm=tuple(map(float, offsets)))
-        params = nominal.with_values(source=f"wire population, seed {seed}, wire {i}",
-                                     **{k: nominal[k] * f for k, f in factors.items()})
+        values = {k: nominal[k] * f for k, f in factors.items()}
+        if spread.polycrystal_stress_spread is not None:
+            values.update(transformation_stress_spread=spread.polycrystal_stress_spread * values["hysteresis_width"],
+                          grain_count=float(spread.polycrystal_grain_count), transformation_stress_skew=0.0,
+                          transformation_stress_tail=1.0)
+        params = nominal.with_values(source=f"wire population, seed {seed}, wire {i}", **values)
         wires.append(Wire(system, i, seed, params, sensor, factors, spread.compute_delay))
     return wires
 

@@ -59,10 +59,11 @@ def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_pat
                            "observer": {"kp": 3.0, "ki": 4.0, "kd": 0.0, "cost": 0.2, "evaluations": 4, "grid": {}}}}
     monkeypatch.setattr(bench_mpc, "closed_loop_rows", lambda *a, **k: (rows, tuning))
     monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
-    result = bench_mpc.run(quick=False, report_dir=tmp_path, progress=False)
+    plan = {**bench_mpc.FULL, "peer_systems": ("single_spring", "opposing")}
+    result = bench_mpc.run(quick=False, report_dir=tmp_path, progress=False, plan=plan)
     data = json.loads(json.dumps(result.to_dict()))
     quick = bench_mpc.run(quick=True, report_dir=tmp_path / "quick", progress=False)
-    assert json.loads(json.dumps(quick.to_dict()))["details"]["plan"]["skip"]  # the quick plan serialises too
+    assert json.loads(json.dumps(quick.to_dict()))["details"]["reductions"]  # the quick plan serialises too
     assert {"name", "ours_s", "baseline", "baseline_s", "speedup", "agreement", "rows", "details", "peers"} <= set(data)
     for row in data["rows"]:
         assert ROW_KEYS <= set(row)
@@ -80,6 +81,10 @@ def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_pat
     assert report.count("| opposing | ") == len(rows) + 1  # every row, and the peers' line
     assert "| opposing | 1.0 Hz | observer | converged | 2 | 0.250 / 0.290 |" in report
     assert json.loads((tmp_path / "mpc.json").read_text())["rows"][0]["wires"] == 2
+    assert "## Reductions against the specified benchmark" in report and plan["reductions"][0] in report
+    assert data["details"]["reductions"] == list(plan["reductions"])
+    alone = bench_mpc.run(quick=False, report_dir=tmp_path / "alone", progress=False)  # FULL: no peers
+    assert alone.peers == {} and alone.ours_s == pytest.approx(1.5e-3)  # the rows' RTI median (1 and 2 ms)
 
 
 @pytest.mark.slow

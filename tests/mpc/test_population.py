@@ -48,13 +48,15 @@ def test_spread_matches_the_stated_uniform_distributions(system):
     assert len({w.sensor.seed for w in wires}) == 400 and all(w.compute_delay for w in wires)
 
 
-def test_spread_settings_are_checked_and_the_polycrystal_hook_is_closed():
+def test_spread_settings_are_checked():
     with pytest.raises(ValueError, match=r"WireSpread.convection must lie in \[0, 1\)"):
         WireSpread(convection=1.5)
     with pytest.raises(ValueError, match=r"WireSpread.delay_steps must be an integer in \[0, 100\]"):
         WireSpread(delay_steps=-1)
-    with pytest.raises(ValueError, match="WireSpread.polycrystal_stress_spread must be None"):
-        WireSpread(polycrystal_stress_spread=0.05)
+    with pytest.raises(ValueError, match=r"WireSpread.polycrystal_stress_spread must be None \(single crystal\)"):
+        WireSpread(polycrystal_stress_spread=-0.05)
+    with pytest.raises(ValueError, match=r"WireSpread.polycrystal_grain_count must be an integer"):
+        WireSpread(polycrystal_grain_count=0)
     with pytest.raises(ValueError, match="system must be one of single_spring, opposing, nozzle"):
         draw("bat", 3, 0)
     with pytest.raises(ValueError, match=r"n must be an integer in \[1, 10000\]"):
@@ -79,4 +81,31 @@ def test_a_wire_plant_is_not_the_controllers_twin():
         for _ in range(400):
             rig.step([0.3])
     moved = [rig.truth()["displacement_m"] - rig.origin_m for rig in (plant, reference)]
+    assert abs(moved[0] - moved[1]) > 0.02 * abs(moved[1])
+
+
+def test_the_default_plant_is_a_polycrystal_and_the_controllers_model_a_single_crystal():
+    """Default wires carry the polycrystal's keys (spread 0.2 hysteresis widths, 8 grains, symmetric, normal
+    tails); the plant's state has 2 x 8 + 1 values per wire against the nominal single crystal's 3; heated alike,
+    it moves otherwise than the same wire as a single crystal (the grains transform at spread stresses)."""
+    from mpc.population import POLYCRYSTAL_GRAIN_COUNT, POLYCRYSTAL_STRESS_SPREAD, build_plant
+    from sma_opt.model.polycrystal import is_polycrystal
+
+    quiet = {"noise_ohm": 0.0, "quantisation_ohm": 0.0, "delay_steps": 0}
+    (poly,) = draw("single_spring", 1, seed=7, spread=WireSpread(**quiet))
+    (single,) = draw("single_spring", 1, seed=7, spread=WireSpread(polycrystal_stress_spread=None, **quiet))
+    assert (POLYCRYSTAL_STRESS_SPREAD, POLYCRYSTAL_GRAIN_COUNT) == (0.2, 8)
+    assert poly.factors == single.factors  # the same draw: only the law differs
+    assert is_polycrystal(poly.params) and not is_polycrystal(single.params)
+    assert poly.params["transformation_stress_spread"] == pytest.approx(0.2 * poly.params["hysteresis_width"])
+    assert poly.params["grain_count"] == 8 and poly.params["transformation_stress_tail"] == 1.0
+    plants = [wire_plant(w) for w in (poly, single)]
+    assert [p.state.size for p in plants] == [17, 3]
+    assert build_plant("single_spring").state.size == 3  # the controller's and observer's nominal law
+    (opposing,) = draw("opposing", 1, seed=7)
+    assert opposing.params["grain_count"] == 8 and wire_plant(opposing).state.size == 34
+    for rig in plants:  # 1 s at 0.3 W from the lock: well into the transformation
+        for _ in range(400):
+            rig.step([0.3])
+    moved = [rig.truth()["displacement_m"] - rig.origin_m for rig in plants]
     assert abs(moved[0] - moved[1]) > 0.02 * abs(moved[1])
