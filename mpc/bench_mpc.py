@@ -16,12 +16,16 @@ Peers (:mod:`mpc.peers`): state feedback on the nominal rigs, our RTI and conver
 sqpmethod with one iteration, do-mpc as configured and at its best settings; time per sample and
 the closed-loop cost and true error of the whole run.
 
-``--quick`` (the first run compiles the converged NMPC's NLPs, minutes each; then cached): single
-SMA-spring and opposing pair (the opposing pair's converged NMPC row skipped, too slow; peers on the
-single SMA-spring only), the 1.0 Hz set point, 2 test wires and 1 training wire, 2
-calibration cycles, 1 s runs, a 4-point gain grid without refinement, 100 peer samples, the peers'
-NLPs (ours converged, sqpmethod, do-mpc) not compiled (the rows' converged NMPC is, from the cache).
-Its numbers show the machinery works; they are not the tables.
+``--quick``: single SMA-spring and opposing pair, the 1.0 Hz set point, 2 test wires and 1
+training wire, 2 calibration cycles, 1 s runs, a 4-point gain grid without refinement; the
+converged NMPC on the single SMA-spring only, in CasADi's virtual machine (nothing to compile: a
+cold cache costs no more than a warm one); peers on the single SMA-spring, 100 samples, their NLPs
+not compiled. Its numbers show the machinery works; they are not the tables.
+
+The full run (:data:`FULL`) is :data:`SPECIFIED` (the issue's benchmark) reduced to fit about an
+hour of one shared core; ``FULL["reductions"]`` names every reduction, and goes into the JSON's
+``details`` and the reports. ``python -m mpc.mc_report`` writes the tables of reports/mpc,
+reports/closed_loop and docs/mpc.md from the JSON.
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ FULL = {"systems": ("single_spring", "opposing"), "test_wires": 30, "train_wires
         "tuning_scenarios": ("1.0 Hz",), "refine_evaluations": 0, "grids": "full", "polycrystal": False,
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",)},
+        "converged_compile": {"opposing": False},
         "reductions": (
             "nozzle not run: its calibration (2 x 3 channels of erase + triangles) alone costs about 200 s per wire "
             "on this machine, over 100 minutes for 31 wires",
@@ -58,14 +63,19 @@ FULL = {"systems": ("single_spring", "opposing"), "test_wires": 30, "train_wires
             "2 s per set point (the issue: 10 s; RMS over its last 1.5 s, less than one period of the 0.2 Hz sinusoid)",
             "2 calibration cycles per wire (the text: 5)",
             "2 training wires, gains tuned on the 1.0 Hz sinusoid only, the full grid without Nelder-Mead refinement",
-            "converged NMPC on the 1.0 Hz sinusoid only (its other rows skipped)",
+            "converged NMPC on the 1.0 Hz sinusoid only (its other rows skipped), run last; on the opposing pair "
+            "its NLP in CasADi's virtual machine (expanded, not compiled: gcc -O1 had not finished the expanded "
+            "opposing NLP after 10 CPU minutes and was stopped)",
             "peers not run in this campaign (reports/bench/mpc_quick.json has the single spring's)")}
 QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires": 1, "peer_steps": 100,
          "compile_dompc": False, "compile_peers": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0,
          "calibration_cycles": 2, "tuning_scenarios": ("1.0 Hz",), "refine_evaluations": 0, "grids": "quick",
          "polycrystal": False, "peer_systems": ("single_spring",),
          "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ()},
-         "reductions": ("quick: the machinery only, not the tables",)}
+         "converged_compile": {"single_spring": False, "opposing": False},
+         "reductions": ("quick: the machinery only, not the tables",
+                        "the converged NMPC on the single SMA-spring only, its NLP in the virtual machine (no compile "
+                        "on a cold cache); on the opposing pair skipped")}
 
 
 @dataclass(frozen=True)
@@ -129,41 +139,59 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         tuning[system] = {k: v.to_dict() for k, v in gains.items()}
         if progress:
             _say(f"{system}: building the NMPCs")
-        mpcs = mc.model_controllers(task, ("rti", "converged") if converged_scenarios else ("rti",))
-        for number, scenario in enumerate(scenarios):
-            if progress:
-                _say(f"{system}: set point {number + 1}/{len(scenarios)}: {scenario}")
-            for estimator, controller in mc.CONFIGS:
-                if controller == "converged" and scenario not in converged_scenarios:
-                    rows.append({"system": system, "scenario": scenario, "estimator": estimator,
-                                 "controller": controller, "wires": 0,
-                                 "skipped": "not in this plan (converged NMPC on "
-                                            f"{', '.join(converged_scenarios) or 'no set point'} only)"})
-                    continue
-                begin = time.perf_counter()
-                results = []
-                failures_before = 0 if controller == "pid" else mpcs[controller].failures
-                for rig in test:
-                    if controller == "pid":
-                        control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
-                    else:
-                        control = mpcs[controller]
-                    results.append(mc.run_one(rig, task, estimator, control, scenario, duration, True))
-                row = {"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
-                       **mc.summarise(results), "wall_s": time.perf_counter() - begin}
-                if controller == "pid":
-                    row["gains"] = list(gains[estimator].gains)
-                else:
-                    row["failures"] = int(mpcs[controller].failures - failures_before)  # this row's samples
-                rows.append(row)
+        mpcs = mc.model_controllers(task, ("rti",))
+        # the converged NMPC's rows last (the slowest: a cut run keeps every other row)
+        passes = [[c for c in mc.CONFIGS if c[1] != "converged"], [c for c in mc.CONFIGS if c[1] == "converged"]]
+        for configs in passes:
+            if configs == passes[1] and converged_scenarios:
+                from mpc.converged import ConvergedMPC, system_settings
+                from mpc.population import nominal_lock
+                from sma_opt.parameters import load_parameters
+
+                compile_nlp = plan.get("converged_compile", {}).get(system, True)
+                mpcs["converged"] = ConvergedMPC(load_parameters(mc.NOMINAL_SETS[system]), system,
+                                                 nominal_lock(system), list(task.limits),
+                                                 solver=system_settings(system, compile=compile_nlp))
+            for number, scenario in enumerate(scenarios):
                 if progress:
-                    _say(f"{system}: {scenario}, {controller} on the {estimator}: true tracking median "
-                         f"{row['true_tracking_rms_mm']['median']:.3f} mm over {row['wires']} wires, "
-                         f"{row['wall_s']:.0f} s")
-                if on_row is not None:
-                    on_row(rows, tuning)
+                    _say(f"{system}: set point {number + 1}/{len(scenarios)}: {scenario} "
+                         f"({', '.join(c for _, c in configs)})")
+                for estimator, controller in configs:
+                    if controller == "converged" and scenario not in converged_scenarios:
+                        rows.append({"system": system, "scenario": scenario, "estimator": estimator,
+                                     "controller": controller, "wires": 0,
+                                     "skipped": "not in this plan (converged NMPC on "
+                                                f"{', '.join(converged_scenarios) or 'no set point'} only)"})
+                        continue
+                    begin = time.perf_counter()
+                    results = []
+                    failures_before = 0 if controller == "pid" else mpcs[controller].failures
+                    for rig in test:
+                        if controller == "pid":
+                            control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
+                        else:
+                            control = mpcs[controller]
+                        results.append(mc.run_one(rig, task, estimator, control, scenario, duration, True))
+                    row = {"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
+                           **mc.summarise(results), "wall_s": time.perf_counter() - begin}
+                    if controller == "pid":
+                        row["gains"] = list(gains[estimator].gains)
+                    else:
+                        row["failures"] = int(mpcs[controller].failures - failures_before)  # this row's samples
+                        if controller == "converged":
+                            row["compiled"] = bool(mpcs[controller].compiled)
+                    rows.append(row)
+                    if progress:
+                        _say(f"{system}: {scenario}, {controller} on the {estimator}: true tracking median "
+                             f"{row['true_tracking_rms_mm']['median']:.3f} mm over {row['wires']} wires, "
+                             f"{row['wall_s']:.0f} s")
+                    if on_row is not None:
+                        on_row(rows, tuning)
         if progress:
             _say(f"{system}: done in {time.perf_counter() - started:.0f} s")
+    order = {(s, sc, c): (i, j, k) for i, s in enumerate(systems) for j, sc in enumerate(mc.SCENARIOS[s])
+             for k, c in enumerate(mc.CONFIGS)}
+    rows.sort(key=lambda r: order[(r["system"], r["scenario"], (r["estimator"], r["controller"]))])
     return rows, tuning
 
 

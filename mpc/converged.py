@@ -33,7 +33,9 @@ class ConvergedSettings:
     functions as C and compile them (gcc ``-O1``, :func:`compiled_nlp`); ``mu_init``: the barrier parameter
     Ipopt begins with; ``expand``: the NLP's functions as SX (scalar) graphs, expanded from the MX
     build (in the virtual machine 5.7 times faster per sample on the single SMA-spring; the generated
-    C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs.
+    C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs;
+    ``compile_missing=False``: use a compiled library only if the cache has it (else the virtual machine;
+    ``compiled`` says which).
     :func:`system_settings` has each system's measured best.
     """
 
@@ -45,6 +47,7 @@ class ConvergedSettings:
     mu_init: float = 1e-4
     expand: bool = True
     ipopt_options: tuple[tuple[str, object], ...] = ()
+    compile_missing: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in ("ipopt", "sqp1"):
@@ -70,11 +73,11 @@ def system_settings(system: str, **changes) -> ConvergedSettings:
     return replace(base, **changes)
 
 
-def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> str:
+def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",), build: bool = True) -> str | None:
     """The C code of ``solver``'s NLP functions compiled to a shared library (path), kept in the codegen cache.
 
     The library's name holds a hash of the generated code: an unchanged problem compiles once per machine
-    (gcc ``-O1`` on the exact-Hessian code takes minutes).
+    (gcc ``-O1`` on the exact-Hessian code takes minutes). ``build=False``: the cached library or None.
     """
     import hashlib
     import os
@@ -101,6 +104,8 @@ def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> str:
         digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
         library = folder / f"nlp_{digest}.so"  # by the code alone: the same NLP under another solver shares it
         if not library.exists():
+            if not build:
+                return None
             partial = library.with_suffix(f".{os.getpid()}.tmp")
             done = subprocess.run([compiler, *flags, "-shared", "-fPIC", str(source), "-o", str(partial), "-lm"],
                                   capture_output=True, text=True)
@@ -180,8 +185,8 @@ class ConvergedMPC:
         self._solver = ca.nlpsol("nmpc_" + c.method, plugin, {"x": w, "f": objective, "g": ca.vertcat(*g), "p": p},
                                  {**options, "expand": c.expand})
         self.compiled = False
-        if c.compile:
-            library = compiled_nlp(self._solver)
+        library = compiled_nlp(self._solver, build=c.compile_missing) if c.compile else None
+        if library is not None:
             self._solver = ca.nlpsol("nmpc_" + c.method, plugin, library, options)
             self.compiled = True
         self._n_x, self._n_z = ns * (N + 1), ns * d * N

@@ -138,6 +138,29 @@ class Wire:
         return f"{self.system} wire {self.index} (seed {self.seed})"
 
 
+def flexinol_interquartile_width(path: str = "reports/identify/flexinol/flexinol_polycrystal.json") -> float:
+    """The interquartile range of the committed Flexinol fit's transformation-stress offsets, in hysteresis widths.
+
+    The offsets' distribution of :mod:`sma_opt.model.polycrystal` (sinh-arcsinh of a standard normal) with the
+    fit's spread, skew and tail, at its quartiles, over the fit's hysteresis width: what
+    :data:`POLYCRYSTAL_STRESS_SPREAD` is matched to (a normal distribution's interquartile range is 1.349 times
+    its scale).
+    """
+    import json
+    from pathlib import Path
+    from statistics import NormalDist
+
+    values = {k: v["value"] for k, v in json.loads(Path(path).read_text())["parameters"].items()}
+    eta, eps, tau = (values["transformation_stress_spread"], values["transformation_stress_skew"],
+                     values["transformation_stress_tail"])
+
+    def offset(p):
+        z = NormalDist().inv_cdf(p)
+        return eta * (np.sinh((np.arcsinh(z) + eps) / tau) - np.sinh(eps / tau))
+
+    return float((offset(0.75) - offset(0.25)) / values["hysteresis_width"])
+
+
 def _wires_of(system: str) -> int:
     return {"single_spring": 1, "opposing": 2, "nozzle": 3}[system]
 

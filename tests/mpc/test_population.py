@@ -109,3 +109,13 @@ def test_the_default_plant_is_a_polycrystal_and_the_controllers_model_a_single_c
             rig.step([0.3])
     moved = [rig.truth()["displacement_m"] - rig.origin_m for rig in plants]
     assert abs(moved[0] - moved[1]) > 0.02 * abs(moved[1])
+
+
+def test_the_default_spread_matches_the_flexinol_fits_interquartile_range():
+    """docs/mpc.md: the default 0.2 hysteresis widths (a normal scale) gives the interquartile range of the
+    committed Flexinol fit's offsets to within 15 %."""
+    from mpc.population import POLYCRYSTAL_STRESS_SPREAD, flexinol_interquartile_width
+
+    fitted = flexinol_interquartile_width()
+    assert 0.2 < fitted < 0.4
+    assert 1.349 * POLYCRYSTAL_STRESS_SPREAD == pytest.approx(fitted, rel=0.15)
