@@ -290,3 +290,28 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                     f"time per sample against the RTI's (no peers in this plan)")
     return MpcBenchResult(name="mpc", ours_s=ours_s, baseline=baseline, baseline_s=baseline_s, agreement=agreement,
                           rows=rows, details=details, peers=peers)
+
+
+def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400, compile_nlp: bool = False,
+              progress: bool = True) -> dict:
+    """Run the peers of ``systems`` and merge them into a benchmark JSON (``peers``, ``details.peers_added``).
+
+    For a campaign whose plan left the peers out; ``compile_nlp=False`` runs every peer's NLP (ours converged,
+    sqpmethod, do-mpc best) in CasADi's virtual machine, which each row's ``*_compiled`` says.
+    """
+    import json
+
+    from mpc.peers import peer_rows
+    from sma_opt.atomic import write_json_atomic
+
+    path = Path(json_path)
+    data = json.loads(path.read_text())
+    began = time.perf_counter()
+    peers = peer_rows(systems, steps, compile_dompc=compile_nlp, compile_nlp=compile_nlp,
+                      progress=_say if progress else None)
+    data.setdefault("peers", {}).update(peers)
+    data["details"].setdefault("peers_added", []).append(
+        {"systems": list(systems), "steps": steps, "compiled": compile_nlp, "runtime_s": time.perf_counter() - began,
+         "machine": machine_info()})
+    write_json_atomic(data, path)
+    return data

@@ -5,8 +5,9 @@ same state with the true state fed back (no estimator: this compares the optimis
 sinusoid (the nozzle: a 0.1 Hz circle), by
 
 - ``ours_rti``: :class:`mpc.nmpc.NonlinearMPC`, one Gauss-Newton iteration per sample (compiled QP data, daqp);
-- ``ours_converged``: :class:`mpc.converged.ConvergedMPC`, Ipopt to 1e-6, warm-started with multipliers,
-  compiled NLP;
+- ``ours_converged``: :class:`mpc.converged.ConvergedMPC`, Ipopt to 1e-6, the system's warm start
+  (:func:`mpc.converged.system_settings`: with multipliers, or from the primal solution on the opposing
+  pair), NLP expanded to SX and compiled (``compile_nlp``);
 - ``casadi_sqp1``: the same NLP in CasADi's ``sqpmethod``, one iteration per sample, qrqp, compiled
   (exact Hessian, regularised: sqpmethod has no Gauss-Newton option), warm-started with multipliers;
 - ``dompc_default``: the same problem in do-mpc as it configures itself (:mod:`mpc.dompc_baseline`);

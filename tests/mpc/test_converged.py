@@ -1,0 +1,64 @@
+"""The converged NMPC: its NLP expanded to SX, the per-system warm start, the compile cache."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpc.converged import ConvergedMPC, ConvergedSettings, compiled_nlp, system_settings
+from mpc.peers import nominal_rig
+
+
+@pytest.fixture(scope="module")
+def spring():
+    plant, meta, limits, warm, reference = nominal_rig("single_spring")
+    for _ in range(200):
+        plant.step(warm)
+    return plant, meta, limits, warm, reference
+
+
+def _first_powers(spring, **settings):
+    plant, meta, limits, warm, reference = spring
+    controller = ConvergedMPC(plant.system.params, "single_spring", meta, limits,
+                              solver=ConvergedSettings(compile=False, **settings))
+    controller.reset(plant.state, warm)
+    controller.set_preview(lambda ahead: reference(ahead))
+    return controller, controller.control(plant.state.copy(), reference(0.0))
+
+
+def test_the_nlp_is_expanded_to_sx_by_default_and_solves_the_same_problem_as_the_mx_graph(spring):
+    expanded, u_sx = _first_powers(spring)
+    graph, u_mx = _first_powers(spring, expand=False)
+    assert expanded._solver.get_function("nlp_hess_l").class_name() == "SXFunction"
+    assert graph._solver.get_function("nlp_hess_l").class_name() == "MXFunction"
+    assert expanded.failures == graph.failures == 0
+    np.testing.assert_allclose(u_sx, u_mx, atol=1e-5)
+    np.testing.assert_allclose(expanded.plan()["U"], graph.plan()["U"], atol=1e-4)
+
+
+def test_each_system_has_its_measured_warm_start():
+    assert system_settings("single_spring").warm_start and system_settings("nozzle").warm_start
+    opposing = system_settings("opposing")
+    assert not opposing.warm_start and opposing.mu_init == 1e-3 and opposing.expand
+    assert system_settings("opposing", compile=False).compile is False
+
+
+def test_without_the_multiplier_warm_start_no_multipliers_are_passed(spring, monkeypatch):
+    controller, _ = _first_powers(spring, warm_start=False)
+    seen = []
+    solver = controller._solver
+    monkeypatch.setattr(controller, "_solver", lambda **args: seen.append(set(args)) or solver(**args))
+    controller._solver.stats = solver.stats
+    plant, _, _, _, reference = spring
+    controller.control(plant.state.copy(), reference(0.0))
+    assert "lam_x0" not in seen[0] and "lam_g0" not in seen[0]
+
+
+def test_a_missing_library_is_not_built_when_asked_not_to(spring, monkeypatch, tmp_path):
+    monkeypatch.setattr("tempfile.gettempdir", lambda: str(tmp_path))
+    controller, _ = _first_powers(spring)
+    assert compiled_nlp(controller._solver, build=False) is None
+    plant, meta, limits, _, _ = spring
+    cached_only = ConvergedMPC(plant.system.params, "single_spring", meta, limits,
+                               solver=ConvergedSettings(compile=True, compile_missing=False))
+    assert not cached_only.compiled and not list(tmp_path.glob("sma_opt_codegen/*.so"))
