@@ -315,3 +315,39 @@ def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400,
          "machine": machine_info()})
     write_json_atomic(data, path)
     return data
+
+
+def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -> MpcBenchResult:
+    """A stopped full run's benchmark JSON from its partial rows (``report_dir``/mpc.json): rows not reached written
+    as skipped with ``note``, which also goes into ``details.reductions``; ``details.partial`` stays true."""
+    import json
+
+    from mpc import montecarlo as mc
+    from sma_opt.atomic import write_json_atomic
+
+    data = json.loads(Path(partial_json).read_text())
+    rows, details = data["rows"], data["details"]
+    done = {(r["system"], r["scenario"], r["estimator"], r["controller"]) for r in rows}
+    for system in details["plan"]["systems"]:
+        for scenario in mc.SCENARIOS[system]:
+            for estimator, controller in mc.CONFIGS:
+                if (system, scenario, estimator, controller) not in done:
+                    rows.append({"system": system, "scenario": scenario, "estimator": estimator,
+                                 "controller": controller, "wires": 0, "skipped": note})
+    order = {(s, sc, c): (i, j, k) for i, s in enumerate(details["plan"]["systems"])
+             for j, sc in enumerate(mc.SCENARIOS[s]) for k, c in enumerate(mc.CONFIGS)}
+    rows.sort(key=lambda r: order[(r["system"], r["scenario"], (r["estimator"], r["controller"]))])
+    details["reductions"] = list(details.get("reductions", ())) + [note]
+    measured = [r for r in rows if "skipped" not in r]
+    timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == "1.0 Hz"}
+    system = "opposing" if ("opposing", "converged") in timed else "single_spring"
+    result = MpcBenchResult(
+        name="mpc", ours_s=timed[(system, "rti")] * 1e-3,
+        baseline=f"our converged NMPC (Ipopt), {system}, 1.0 Hz rows: median estimator plus controller time per "
+                 f"sample against the RTI's (no peers in this plan)",
+        baseline_s=timed.get((system, "converged"), float("nan")) * 1e-3,
+        agreement={"max_time_beyond_power_limit_s": float(max(r["time_beyond_power_limit_s"] for r in measured)),
+                   "max_over_period_share": float(max(r["over_period_share"] for r in measured))},
+        rows=rows, details=details, peers=data.get("peers", {}))
+    write_json_atomic(result.to_dict(), json_path)
+    return result
