@@ -236,6 +236,16 @@ def _write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict,
                       Path(report_dir) / "mpc.json")
 
 
+def peer_agreement(peers: dict) -> dict:
+    """The peers' closed-loop cost ratios per system (the benchmark's agreement figures)."""
+    agreement = {}
+    for system, p in peers.items():
+        agreement[f"{system}: rti_cost_over_converged"] = p["ours_rti_cost"] / p["ours_converged_cost"]
+        agreement[f"{system}: sqp1_cost_over_rti"] = p["casadi_sqp1_cost"] / p["ours_rti_cost"]
+        agreement[f"{system}: dompc_best_cost_over_converged"] = p["dompc_best_cost"] / p["ours_converged_cost"]
+    return agreement
+
+
 def _details(plan: dict, quick: bool, tuning: dict, began: float) -> dict:
     return {"quick": quick, "train_seed": TRAIN_SEED, "test_seed": TEST_SEED, "tuning": tuning,
             "plan": {k: v for k, v in plan.items() if k != "reductions"},
@@ -267,11 +277,7 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
     details = _details(plan, quick, tuning, began)
     if not quick:
         _write_report(Path(report_dir), rows, peers, tuning, details)
-    agreement = {}
-    for system, p in peers.items():
-        agreement[f"{system}: rti_cost_over_converged"] = p["ours_rti_cost"] / p["ours_converged_cost"]
-        agreement[f"{system}: sqp1_cost_over_rti"] = p["casadi_sqp1_cost"] / p["ours_rti_cost"]
-        agreement[f"{system}: dompc_best_cost_over_converged"] = p["dompc_best_cost"] / p["ours_converged_cost"]
+    agreement = peer_agreement(peers)
     measured = [r for r in rows if "skipped" not in r]
     agreement["max_time_beyond_power_limit_s"] = float(max(r["time_beyond_power_limit_s"] for r in measured))
     agreement["max_over_period_share"] = float(max(r["over_period_share"] for r in measured))
@@ -310,6 +316,7 @@ def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400,
     peers = peer_rows(systems, steps, compile_dompc=compile_nlp, compile_nlp=compile_nlp,
                       progress=_say if progress else None)
     data.setdefault("peers", {}).update(peers)
+    data.setdefault("agreement", {}).update(peer_agreement(peers))
     data["details"].setdefault("peers_added", []).append(
         {"systems": list(systems), "steps": steps, "compiled": compile_nlp, "runtime_s": time.perf_counter() - began,
          "machine": machine_info()})
