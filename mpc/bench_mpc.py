@@ -347,7 +347,9 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
     details["reductions"] = list(details.get("reductions", ())) + [note]
     measured = [r for r in rows if "skipped" not in r]
     timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == "1.0 Hz"}
-    system = "opposing" if ("opposing", "converged") in timed else "single_spring"
+    with_rti = [s for s, c in timed if c == "rti"]
+    system = "opposing" if ("opposing", "converged") in timed else (
+        "single_spring" if ("single_spring", "converged") in timed else with_rti[0])
     result = MpcBenchResult(
         name="mpc", ours_s=timed[(system, "rti")] * 1e-3,
         baseline=f"our converged NMPC (Ipopt), {system}, 1.0 Hz rows: median estimator plus controller time per "

@@ -100,3 +100,24 @@ def test_quick_benchmark_runs_and_fills_every_field(tmp_path):
         assert np.isfinite(row["true_tracking_rms_mm"]["median"]) and row["step_ms"]["p99"] > 0
     for peers in data["peers"].values():
         assert all(np.isfinite(peers[f"{name}_ms"]) and np.isfinite(peers[f"{name}_cost"]) for name in PEERS)
+
+
+def test_a_stopped_run_is_finished_with_its_missing_rows_named_and_peers_merged(monkeypatch, tmp_path):
+    rows = [{"system": "opposing", "scenario": "1.0 Hz", "estimator": e, "controller": c,
+             **mc.summarise([_result(2e-4, 1e-3 * (k + 1))])} for k, (e, c) in enumerate(mc.CONFIGS[:3])]
+    partial = tmp_path / "partial.json"
+    partial.write_text(json.dumps({"rows": rows, "tuning": {}, "details": {
+        "plan": {"systems": ["opposing"]}, "reductions": ["fewer wires"], "partial": True}}))
+    out = tmp_path / "mpc.json"
+    result = bench_mpc.finish_partial(partial, out, "stopped at the deadline")
+    data = json.loads(out.read_text())
+    missing = [r for r in data["rows"] if "skipped" in r]
+    assert len(data["rows"]) == 4 * len(mc.CONFIGS) and len(missing) == 4 * len(mc.CONFIGS) - 3
+    assert all(r["skipped"] == "stopped at the deadline" for r in missing)
+    assert data["details"]["reductions"] == ["fewer wires", "stopped at the deadline"] and data["details"]["partial"]
+    assert result.ours_s == pytest.approx(3e-3)  # the RTI's median time on the 1.0 Hz row
+    monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
+    merged = bench_mpc.add_peers(out, ("opposing",), progress=False)
+    assert set(merged["peers"]) == {"single_spring", "opposing"} and merged["details"]["peers_added"][0]["systems"] == [
+        "opposing"]
+    assert merged["agreement"]["opposing: rti_cost_over_converged"] == pytest.approx(10.0 / 11.0)
