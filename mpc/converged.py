@@ -11,7 +11,7 @@ of the code; ``compile=True``) or run in CasADi's virtual machine (``compile=Fal
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -28,8 +28,15 @@ class ConvergedSettings:
     per sample with the exact Hessian, regularised convex, and its ``qrqp`` QP solver: the peer of the
     real-time iteration; CasADi's sqpmethod has no Gauss-Newton Hessian). ``tolerance``: Ipopt's ``tol``
     (and ``acceptable_tol`` ten times it); ``max_iter`` per sample (Ipopt); ``warm_start``: start each
-    sample from the previous solution with its multipliers; ``compile``: generate the NLP's
-    functions as C and compile them (gcc ``-O1``, :func:`compiled_nlp`); ``mu_init``: the barrier parameter a warm start begins with (Ipopt).
+    sample from the previous solution with its multipliers (``warm_start_init_point``; False: from the
+    previous primal solution only, Ipopt estimating the multipliers); ``compile``: generate the NLP's
+    functions as C and compile them (gcc ``-O1``, :func:`compiled_nlp`); ``mu_init``: the barrier parameter
+    Ipopt begins with; ``expand``: the NLP's functions as SX (scalar) graphs, expanded from the MX
+    build (in the virtual machine 5.7 times faster per sample on the single SMA-spring; the generated
+    C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs;
+    ``compile_missing=False``: use a compiled library only if the cache has it (else the virtual machine;
+    ``compiled`` says which).
+    :func:`system_settings` has each system's measured best.
     """
 
     method: str = "ipopt"
@@ -38,6 +45,9 @@ class ConvergedSettings:
     warm_start: bool = True
     compile: bool = True
     mu_init: float = 1e-4
+    expand: bool = True
+    ipopt_options: tuple[tuple[str, object], ...] = ()
+    compile_missing: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in ("ipopt", "sqp1"):
@@ -50,11 +60,24 @@ class ConvergedSettings:
             raise MpcError(f"ConvergedSettings.mu_init must lie in [1e-12, 1], got {self.mu_init}")
 
 
-def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> str:
+def system_settings(system: str, **changes) -> ConvergedSettings:
+    """The converged NMPC's settings of ``system`` at their measured best (docs/mpc.md, "The converged NMPC").
+
+    The single SMA-spring (and the nozzle, not measured) warm-start with multipliers: 5 Ipopt iterations
+    per sample (median) against 10 to 40 from the primal solution alone. On the opposing pair the
+    multiplier warm start costs 30 or more iterations per sample and a third of the samples hit the
+    iteration limit; from the previous primal solution with Ipopt's own multipliers and ``mu_init``
+    1e-3 it converges in 11 to 13.
+    """
+    base = ConvergedSettings(warm_start=False, mu_init=1e-3) if system == "opposing" else ConvergedSettings()
+    return replace(base, **changes)
+
+
+def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",), build: bool = True) -> str | None:
     """The C code of ``solver``'s NLP functions compiled to a shared library (path), kept in the codegen cache.
 
     The library's name holds a hash of the generated code: an unchanged problem compiles once per machine
-    (gcc ``-O1`` on the exact-Hessian code takes minutes).
+    (gcc ``-O1`` on the exact-Hessian code takes minutes). ``build=False``: the cached library or None.
     """
     import hashlib
     import os
@@ -81,6 +104,8 @@ def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",)) -> str:
         digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
         library = folder / f"nlp_{digest}.so"  # by the code alone: the same NLP under another solver shares it
         if not library.exists():
+            if not build:
+                return None
             partial = library.with_suffix(f".{os.getpid()}.tmp")
             done = subprocess.run([compiler, *flags, "-shared", "-fPIC", str(source), "-o", str(partial), "-lm"],
                                   capture_output=True, text=True)
@@ -101,7 +126,7 @@ class ConvergedMPC:
 
     def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
                  settings: MpcSettings | None = None, solver: ConvergedSettings | None = None) -> None:
-        from sma_opt.identify.models import model_class
+        from sma_opt.statespace.locked import model_class
 
         self.settings = settings or default_settings(system)
         self.solver_settings = solver or ConvergedSettings()
@@ -145,11 +170,12 @@ class ConvergedMPC:
         if c.method == "ipopt":
             options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": c.tolerance,
                        "ipopt.acceptable_tol": 10 * c.tolerance, "ipopt.max_iter": c.max_iter}
+            options["ipopt.mu_init"] = c.mu_init
             if c.warm_start:
                 options.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
                                 "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_frac": 1e-9,
-                                "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
-                                "ipopt.mu_init": c.mu_init})
+                                "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9})
+            options.update({f"ipopt.{k}": v for k, v in c.ipopt_options})
         else:
             options = {"max_iter": 1, "qpsol": "qrqp", "convexify_strategy": "regularize", "print_time": False,
                        "print_header": False, "print_iteration": False, "print_status": False, "error_on_fail": False,
@@ -157,10 +183,10 @@ class ConvergedMPC:
                                          "error_on_fail": False}}
         plugin = "ipopt" if c.method == "ipopt" else "sqpmethod"
         self._solver = ca.nlpsol("nmpc_" + c.method, plugin, {"x": w, "f": objective, "g": ca.vertcat(*g), "p": p},
-                                 options)
+                                 {**options, "expand": c.expand})
         self.compiled = False
-        if c.compile:
-            library = compiled_nlp(self._solver)
+        library = compiled_nlp(self._solver, build=c.compile_missing) if c.compile else None
+        if library is not None:
             self._solver = ca.nlpsol("nmpc_" + c.method, plugin, library, options)
             self.compiled = True
         self._n_x, self._n_z = ns * (N + 1), ns * d * N

@@ -5,8 +5,9 @@ same state with the true state fed back (no estimator: this compares the optimis
 sinusoid (the nozzle: a 0.1 Hz circle), by
 
 - ``ours_rti``: :class:`mpc.nmpc.NonlinearMPC`, one Gauss-Newton iteration per sample (compiled QP data, daqp);
-- ``ours_converged``: :class:`mpc.converged.ConvergedMPC`, Ipopt to 1e-6, warm-started with multipliers,
-  compiled NLP;
+- ``ours_converged``: :class:`mpc.converged.ConvergedMPC`, Ipopt to 1e-6, the system's warm start
+  (:func:`mpc.converged.system_settings`: with multipliers, or from the primal solution on the opposing
+  pair), NLP expanded to SX and compiled (``compile_nlp``);
 - ``casadi_sqp1``: the same NLP in CasADi's ``sqpmethod``, one iteration per sample, qrqp, compiled
   (exact Hessian, regularised: sqpmethod has no Gauss-Newton option), warm-started with multipliers;
 - ``dompc_default``: the same problem in do-mpc as it configures itself (:mod:`mpc.dompc_baseline`);
@@ -86,7 +87,7 @@ def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | Non
     ``compile_nlp=False`` runs our converged NMPC and the sqpmethod peer in CasADi's virtual machine (the
     quick run: compiling a new exact-Hessian NLP takes minutes); ``*_compiled`` in the row says which.
     """
-    from mpc.converged import ConvergedMPC, ConvergedSettings
+    from mpc.converged import ConvergedMPC, system_settings
     from mpc.dompc_baseline import DoMpcController
     from mpc.nmpc import NonlinearMPC, preview_references
 
@@ -121,7 +122,7 @@ def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | Non
             def build():
                 begin = time.perf_counter()
                 controller = ConvergedMPC(plant.system.params, system, meta, limits,
-                                          solver=ConvergedSettings(method=method, compile=compile_nlp))
+                                          solver=system_settings(system, method=method, compile=compile_nlp))
                 built[method] = {"build_s": time.perf_counter() - begin, "compiled": controller.compiled}
                 return fresh(controller)
             return build

@@ -59,10 +59,11 @@ def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_pat
                            "observer": {"kp": 3.0, "ki": 4.0, "kd": 0.0, "cost": 0.2, "evaluations": 4, "grid": {}}}}
     monkeypatch.setattr(bench_mpc, "closed_loop_rows", lambda *a, **k: (rows, tuning))
     monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
-    result = bench_mpc.run(quick=False, report_dir=tmp_path, progress=False)
+    plan = {**bench_mpc.FULL, "peer_systems": ("single_spring", "opposing")}
+    result = bench_mpc.run(quick=False, report_dir=tmp_path, progress=False, plan=plan)
     data = json.loads(json.dumps(result.to_dict()))
     quick = bench_mpc.run(quick=True, report_dir=tmp_path / "quick", progress=False)
-    assert json.loads(json.dumps(quick.to_dict()))["details"]["plan"]["skip"]  # the quick plan serialises too
+    assert json.loads(json.dumps(quick.to_dict()))["details"]["reductions"]  # the quick plan serialises too
     assert {"name", "ours_s", "baseline", "baseline_s", "speedup", "agreement", "rows", "details", "peers"} <= set(data)
     for row in data["rows"]:
         assert ROW_KEYS <= set(row)
@@ -80,6 +81,10 @@ def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_pat
     assert report.count("| opposing | ") == len(rows) + 1  # every row, and the peers' line
     assert "| opposing | 1.0 Hz | observer | converged | 2 | 0.250 / 0.290 |" in report
     assert json.loads((tmp_path / "mpc.json").read_text())["rows"][0]["wires"] == 2
+    assert "## Reductions against the specified benchmark" in report and plan["reductions"][0] in report
+    assert data["details"]["reductions"] == list(plan["reductions"])
+    alone = bench_mpc.run(quick=False, report_dir=tmp_path / "alone", progress=False)  # FULL: no peers
+    assert alone.peers == {} and alone.ours_s == pytest.approx(1.5e-3)  # the rows' RTI median (1 and 2 ms)
 
 
 @pytest.mark.slow
@@ -95,3 +100,24 @@ def test_quick_benchmark_runs_and_fills_every_field(tmp_path):
         assert np.isfinite(row["true_tracking_rms_mm"]["median"]) and row["step_ms"]["p99"] > 0
     for peers in data["peers"].values():
         assert all(np.isfinite(peers[f"{name}_ms"]) and np.isfinite(peers[f"{name}_cost"]) for name in PEERS)
+
+
+def test_a_stopped_run_is_finished_with_its_missing_rows_named_and_peers_merged(monkeypatch, tmp_path):
+    rows = [{"system": "opposing", "scenario": "1.0 Hz", "estimator": e, "controller": c,
+             **mc.summarise([_result(2e-4, 1e-3 * (k + 1))])} for k, (e, c) in enumerate(mc.CONFIGS[:3])]
+    partial = tmp_path / "partial.json"
+    partial.write_text(json.dumps({"rows": rows, "tuning": {}, "details": {
+        "plan": {"systems": ["opposing"]}, "reductions": ["fewer wires"], "partial": True}}))
+    out = tmp_path / "mpc.json"
+    result = bench_mpc.finish_partial(partial, out, "stopped at the deadline")
+    data = json.loads(out.read_text())
+    missing = [r for r in data["rows"] if "skipped" in r]
+    assert len(data["rows"]) == 4 * len(mc.CONFIGS) and len(missing) == 4 * len(mc.CONFIGS) - 3
+    assert all(r["skipped"] == "stopped at the deadline" for r in missing)
+    assert data["details"]["reductions"] == ["fewer wires", "stopped at the deadline"] and data["details"]["partial"]
+    assert result.ours_s == pytest.approx(3e-3)  # the RTI's median time on the 1.0 Hz row
+    monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
+    merged = bench_mpc.add_peers(out, ("opposing",), progress=False)
+    assert set(merged["peers"]) == {"single_spring", "opposing"} and merged["details"]["peers_added"][0]["systems"] == [
+        "opposing"]
+    assert merged["agreement"]["opposing: rti_cost_over_converged"] == pytest.approx(10.0 / 11.0)
