@@ -39,6 +39,7 @@ import numpy as np
 
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.identify.fit import FitSettings, fit, predict
+from sma_opt.identify.result import FitError
 from sma_opt.identify.initial import estimate_constant_stress
 from sma_opt.identify.logs import read_flexinol_constant_stress
 from sma_opt.identify.reference import constant_stress_strain
@@ -94,8 +95,14 @@ def fit_polycrystal(logs, counts):
     """The continuation over ``counts`` (the first stage from each of :data:`TAIL_STARTS`, the cheapest kept)."""
     start = start_values(logs).with_values(source="distribution start", activation_volume=ACTIVATION_VOLUME,
                                            **DISTRIBUTION_START)
-    tries = [_stage(logs, start.with_values(source="tail start", transformation_stress_tail=tail), counts[0])
-             for tail in TAIL_STARTS]
+    tries = []
+    for tail in TAIL_STARTS:
+        try:
+            tries.append(_stage(logs, start.with_values(source="tail start", transformation_stress_tail=tail), counts[0]))
+        except FitError as error:  # a start that does not converge within the budget is dropped, and said so
+            print(f"  {', '.join(log.name for log in logs)}: tail start {tail} dropped: {error}", flush=True)
+    if not tries:
+        raise FitError(f"none of the tail starts {TAIL_STARTS} converged")
     result = min(tries, key=lambda r: r.cost)
     for count in counts[1:]:
         result = _stage(logs, result.parameters, count)

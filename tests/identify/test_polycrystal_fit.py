@@ -26,9 +26,10 @@ def _cycle(stress_Pa: float) -> LoggedTest:
     """A thermal cycle 300 -> 410 -> 300 K at 0.1 K/s, one sample per kelvin, strain by scipy's Radau."""
     temperature = np.concatenate([np.linspace(300.0, 410.0, 111), np.linspace(409.0, 300.0, 110)])
     time = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(temperature)) / 0.1)])
-    # the first strain that both the reference and the fit read as all M+ (x+ = 1), so that they start alike
-    fully_martensite = TRUTH["transformation_strain"] + stress_Pa * (1 / TRUTH["modulus_martensite"]
-                                                                     - 1 / TRUTH["modulus_austenite"])
+    # the first strain that both the reference and the fit read as x+ = 0.999 (all but 0.1 % in M+; exactly 1 makes
+    # scipy's Radau crawl at 50 MPa), so that they start alike
+    fully_martensite = 0.999 * TRUTH["transformation_strain"] + stress_Pa * (1 / TRUTH["modulus_martensite"]
+                                                                             - 1 / TRUTH["modulus_austenite"])
     shell = LoggedTest("cycle.csv", {"time_s": time, "temperature_K": temperature,
                                      "strain": np.full(time.size, fully_martensite)}, {"stress_Pa": stress_Pa})
     strain = constant_stress_strain(shell, TRUTH, rtol=1e-10, atol=1e-12)
@@ -47,15 +48,16 @@ def _start():
 
 
 def test_centre_width_and_shape_recovered_from_30_percent_off(logs):
-    result = fit(logs, "constant_stress", _start(), DISTRIBUTION, settings=FitSettings())
-    # The fit's 10 s Radau steps against scipy's adaptive steps: measured relative errors 2.9e-7 (sigma_AL), 3.0e-4
-    # (spread), 3.5e-4 (skew), 1.6e-4 (tail), residual RMS 6.1e-5 strain at 150 MPa; tolerances 1.5x those.
-    for name, tolerance in zip(DISTRIBUTION, (5e-7, 4.5e-4, 5.3e-4, 2.4e-4)):
-        assert result.values[name] == pytest.approx(TRUTH[name], rel=tolerance), name
-    assert max(channels["strain"] for channels in result.rms.values()) < 9e-5
+    # Radau IIA of degree 5 (order 9) between the 10 s samples, so that the fit's discretisation error is below the
+    # issue's 1e-4: measured relative errors 2.9e-7 (sigma_AL), 8.7e-6 (spread), 1.7e-5 (skew), 2.8e-6 (tail),
+    # residual RMS 9.3e-7 strain (degree 3 gives 2.5e-4 on spread and skew).
+    result = fit(logs, "constant_stress", _start(), DISTRIBUTION, settings=FitSettings(degree=5))
+    for name in DISTRIBUTION:
+        assert result.values[name] == pytest.approx(TRUTH[name], rel=1e-4), name
+    assert max(channels["strain"] for channels in result.rms.values()) < 2e-6
     assert result.verdict.grade == "good", result.verdict.describe()
     # predict takes the same path: the fitted set reproduces the fit's residual
-    again = predict(logs[1], "constant_stress", result.parameters)["rms"][logs[1].name]["strain"]
+    again = predict(logs[1], "constant_stress", result.parameters, FitSettings(degree=5))["rms"][logs[1].name]["strain"]
     assert again == pytest.approx(result.rms[logs[1].name]["strain"], rel=1e-6)
 
 
