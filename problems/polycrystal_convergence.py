@@ -2,14 +2,17 @@
 
 The Flexinol 100 MPa thermal cycle (every 2nd sample) is run with the fitted polycrystal's
 constants (reports/identify/flexinol/flexinol_polycrystal.json) at 4, 8, ..., 128
-sub-populations, each by scipy's Radau (:mod:`sma_opt.identify.reference`, independent of the
-fit's discretisation). For each count the change when it is doubled is reported: RMS and largest
+sub-populations, each by the fit's own Radau IIA steps of degree 5 between the samples
+(:func:`sma_opt.identify.fit.predict`; the fit uses degree 3, so the changes below are the
+quadrature's, not the steps'; tests/model/test_polycrystal_convergence.py reruns it at degree 3).
+scipy's adaptive Radau (:mod:`sma_opt.identify.reference`) agreed with it to a few parts in 1e9
+on the earlier fitted set but crawls where every sub-population starts fully in M+, as here. For each count the change when it is doubled is reported: RMS and largest
 strain change, and both relative to the stroke. Each sub-population's front is sharp, so the
 largest change halves with each doubling (about one sub-population's share of the stroke); the
 RMS falls faster. The default count (:data:`sma_opt.model.polycrystal.DEFAULT_GRAIN_COUNT`) is
 read off this table.
 
-Run: ``python problems/polycrystal_convergence.py`` (about 10 minutes on two cores).
+Run: ``python problems/polycrystal_convergence.py`` (under a minute).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.identify.logs import read_flexinol_constant_stress
-from sma_opt.identify.reference import constant_stress_strain
+from sma_opt.identify.fit import FitSettings, predict
 from sma_opt.model.polycrystal import DEFAULT_GRAIN_COUNT
 from sma_opt.parameters import load_parameters
 
@@ -32,6 +35,8 @@ DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in Path(__
              if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), Path("shared/data/flexinol_constant_stress"))
 REPORT = ROOT / "reports" / "model"
 COUNTS = (4, 8, 16, 32, 64, 128)
+#: Radau IIA degree of the study's steps (order 2 * degree - 1).
+STUDY_DEGREE = 5
 
 
 def main() -> int:
@@ -40,7 +45,8 @@ def main() -> int:
     strains, seconds = {}, {}
     for count in COUNTS:
         begin = time.perf_counter()
-        strains[count] = constant_stress_strain(log, params.with_values(source="convergence study", grain_count=count))
+        strains[count] = predict(log, "constant_stress", params.with_values(source="convergence study", grain_count=count),
+                                 FitSettings(degree=STUDY_DEGREE))["signals"]["predicted_strain"]
         seconds[count] = time.perf_counter() - begin
         print(f"{count} sub-populations: {seconds[count]:.1f} s", flush=True)
     stroke = float(np.ptp(strains[COUNTS[-1]]))
@@ -52,7 +58,7 @@ def main() -> int:
     write_json_atomic({"log": log.name, "parameters": str(FITTED.relative_to(ROOT)), "rows": rows,
                        "default_count": DEFAULT_GRAIN_COUNT}, REPORT / "polycrystal_convergence.json")
     lines = ["# Polycrystal: convergence in the number of sub-populations", "",
-             f"Flexinol {log.name} cycle with the fitted polycrystal's constants, strain by scipy's Radau, each count "
+             f"Flexinol {log.name} cycle with the fitted polycrystal's constants, strain by the fit's Radau IIA steps of degree 5, each count "
              "against twice as many. Regenerate with `python problems/polycrystal_convergence.py`.", "",
              "| sub-populations | RMS change (strain %) | largest change (strain %) | RMS / stroke | largest / stroke | run (s) |",
              "|---|---|---|---|---|---|"]

@@ -1,9 +1,9 @@
 """Quadrature convergence of the polycrystal: doubling the sub-populations changes a whole protocol by little.
 
 The protocol is the Flexinol 100 MPa thermal cycle with the committed fitted set (the study of
-reports/model/polycrystal_convergence, made there by scipy's Radau); here the fit's own Radau steps
-(:func:`sma_opt.identify.fit.predict`) rerun it at 16, 32 and 64 sub-populations, which also checks the
-committed study's numbers with a second integrator.
+reports/model/polycrystal_convergence, made there with Radau IIA steps of degree 5); here the fit's default
+degree-3 steps (:func:`sma_opt.identify.fit.predict`) rerun it at 16, 32 and 64 sub-populations, which also
+checks that the committed study's changes are the quadrature's and not the steps'.
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 STUDY = ROOT / "reports" / "model" / "polycrystal_convergence.json"
 DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in ROOT.parents
              if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), None)
-#: The stated tolerance: at the default count, doubling changes the cycle's strain by at most this RMS (strain).
+#: The stated tolerance: at the default count, doubling changes the cycle's strain by at most this RMS (strain;
+#: measured 3.8e-4 on the committed set).
 RMS_CHANGE_AT_DEFAULT = 6e-4
 
 pytestmark = pytest.mark.skipif(DATA is None, reason="shared/data/flexinol_constant_stress is not next to the repository")
@@ -54,5 +55,5 @@ def test_the_committed_study_is_reproduced_by_the_fit_s_own_steps(strains):
     study, s = strains
     rows = {row["count"]: row for row in study["rows"]}
     for count in (16, 32):
-        # scipy's adaptive Radau (the study) against the fit's Radau IIA steps (here): measured within 0.5 %
+        # degree 5 (the study) against degree 3 (here): the change on doubling is the quadrature's, within 2 %
         assert _rms(s[2 * count], s[count]) == pytest.approx(rows[count]["rms_change"], rel=0.02), count
