@@ -195,7 +195,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     return rows, tuning
 
 
-def _write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, details: dict) -> None:
+def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, details: dict) -> None:
     from sma_opt.atomic import write_json_atomic, write_text_atomic
 
     lines = ["# Model predictive control of the wire systems: Monte-Carlo tables", "",
@@ -276,7 +276,7 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                       compile_nlp=plan["compile_peers"], progress=_say if progress else None) if peer_systems else {}
     details = _details(plan, quick, tuning, began)
     if not quick:
-        _write_report(Path(report_dir), rows, peers, tuning, details)
+        write_report(Path(report_dir), rows, peers, tuning, details)
     agreement = peer_agreement(peers)
     measured = [r for r in rows if "skipped" not in r]
     agreement["max_time_beyond_power_limit_s"] = float(max(r["time_beyond_power_limit_s"] for r in measured))

@@ -3,7 +3,7 @@
 ``python -m mpc.mc_report [reports/bench/mpc.json]`` regenerates, from the benchmark's JSON alone
 (no run):
 
-- reports/mpc/mpc.md (the benchmark's own report, :func:`mpc.bench_mpc._write_report`);
+- reports/mpc/mpc.md (the benchmark's own report, :func:`mpc.bench_mpc.write_report`);
 - reports/closed_loop/monte_carlo.md: per system, the set points against the four configurations
   (true tracking error and measurement error, median / 90th percentile over the test wires), and
   the time per sample;
@@ -125,13 +125,13 @@ def mark_superseded(folder: Path) -> None:
 
 def write_all(json_path: str | Path = "reports/bench/mpc.json", root: str | Path = ".") -> None:
     """Regenerate every file of the module docstring from ``json_path`` under ``root``."""
-    from mpc.bench_mpc import _write_report
+    from mpc.bench_mpc import write_report
     from sma_opt.atomic import write_text_atomic
 
     root = Path(root)
     data = json.loads(Path(json_path).read_text())
     data.setdefault("details", {})["source"] = str(json_path)
-    _write_report(root / "reports" / "mpc", data["rows"], data.get("peers", {}), data["details"].get("tuning", {}),
+    write_report(root / "reports" / "mpc", data["rows"], data.get("peers", {}), data["details"].get("tuning", {}),
                   data["details"])
     body = tables(data)
     write_text_atomic("# Closed-loop Monte-Carlo tables (issue 16)\n\n" + body.replace("#### ", "## "),

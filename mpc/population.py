@@ -29,11 +29,11 @@ Polycrystalline plants: with :attr:`WireSpread.polycrystal_stress_spread` set (d
 :data:`POLYCRYSTAL_STRESS_SPREAD`), every plant is a polycrystal of :mod:`sma_opt.model.polycrystal`:
 ``polycrystal_grain_count`` sub-populations (default 8) whose transformation stresses are offset by a
 normal distribution (no skew, normal tails) of scale ``transformation_stress_spread = spread x`` the
-wire's (drawn) hysteresis width. The default 0.2 gives the interquartile range of the offsets
-(1.349 x 0.2 = 0.27 hysteresis widths) about that of the committed Flexinol fit
-(reports/identify/flexinol/flexinol_polycrystal.json: 0.30 hysteresis widths between its quartiles);
-the fit's heavy, skewed tails (tail 0.20, skew 0.38, its verdict "questionable") are not carried over:
-8 nodes cannot represent them and they would put single grains hundreds of MPa away. The controller
+wire's (drawn) hysteresis width. The default is matched to the interquartile range of the offsets of the
+committed Flexinol fit (reports/identify/flexinol/flexinol_polycrystal.json; a normal distribution's
+interquartile range is 1.349 times its scale; :func:`flexinol_interquartile_width` and its test keep the two
+within 15 %); the fit's heavy tails (its tail constant below 1) are not carried over: 8 nodes cannot
+represent them and they would put single grains far from the rest. The controller
 and observer keep the nominal single crystal. ``None``: single-crystal plants (the controller's law).
 """
 
@@ -51,7 +51,7 @@ from sma_opt.parameters import ParameterSet, load_parameters
 NOMINAL_SETS = {"single_spring": "furst2012_single_spring", "opposing": "furst2012_opposing",
                 "nozzle": "furst2012_nozzle"}
 #: The default relative spread of the grains' transformation stress (times the hysteresis width; see above).
-POLYCRYSTAL_STRESS_SPREAD = 0.2
+POLYCRYSTAL_STRESS_SPREAD = 0.135
 #: The default number of sub-populations of a polycrystalline plant (speed: 2 states per grain and wire).
 POLYCRYSTAL_GRAIN_COUNT = 8
 

@@ -116,6 +116,12 @@ class LockedModel:
         return np.vstack([log[c] for c in self.input_columns])
 
 
+#: Largest start fraction x+ read from a first strain: a start at exactly x+ = 1 (no austenite, no M-) makes scipy's
+#: adaptive Radau crawl (measured: minutes instead of 2 s on a Flexinol cycle); 1e-6 below it changes the strain by
+#: 1e-6 eps_T.
+FULL_MARTENSITE_START = 1.0 - 1e-6
+
+
 class ConstantStressModel(LockedModel):
     name = "constant_stress"
     input_columns = ("temperature_K",)
@@ -148,7 +154,7 @@ class ConstantStressModel(LockedModel):
         return np.tile([float(self.martensite_fraction_at_start(log, p)), 0.0], copies)
 
     def martensite_fraction_at_start(self, log, params=None):
-        """x+ that the log's first strain means with all martensite in M+, clipped to [0, 1]: a number for numeric
+        """x+ that the log's first strain means with all martensite in M+, clipped to [0, FULL_MARTENSITE_START]: a number for numeric
         ``params`` (default: this model's), a CasADi expression where the constants are symbols (a fit in which the
         start state follows the fitted eps_T and moduli, as the reference integration's does)."""
         p = self.params if params is None else params
@@ -156,8 +162,8 @@ class ConstantStressModel(LockedModel):
         x_plus = (float(log["strain"][0]) - sigma * (1 / p["modulus_martensite"] - 1 / p["modulus_austenite"])) \
             / p["transformation_strain"]
         if isinstance(x_plus, (ca.SX, ca.MX)):
-            return ca.fmin(ca.fmax(x_plus, 0.0), 1.0)
-        return min(max(float(x_plus), 0.0), 1.0)
+            return ca.fmin(ca.fmax(x_plus, 0.0), FULL_MARTENSITE_START)
+        return min(max(float(x_plus), 0.0), FULL_MARTENSITE_START)
 
 
 class _LockedSystemModel(LockedModel):

@@ -85,7 +85,7 @@ def test_a_wire_plant_is_not_the_controllers_twin():
 
 
 def test_the_default_plant_is_a_polycrystal_and_the_controllers_model_a_single_crystal():
-    """Default wires carry the polycrystal's keys (spread 0.2 hysteresis widths, 8 grains, symmetric, normal
+    """Default wires carry the polycrystal's keys (spread 0.135 hysteresis widths, 8 grains, symmetric, normal
     tails); the plant's state has 2 x 8 + 1 values per wire against the nominal single crystal's 3; heated alike,
     it moves otherwise than the same wire as a single crystal (the grains transform at spread stresses)."""
     from mpc.population import POLYCRYSTAL_GRAIN_COUNT, POLYCRYSTAL_STRESS_SPREAD, build_plant
@@ -94,10 +94,10 @@ def test_the_default_plant_is_a_polycrystal_and_the_controllers_model_a_single_c
     quiet = {"noise_ohm": 0.0, "quantisation_ohm": 0.0, "delay_steps": 0}
     (poly,) = draw("single_spring", 1, seed=7, spread=WireSpread(**quiet))
     (single,) = draw("single_spring", 1, seed=7, spread=WireSpread(polycrystal_stress_spread=None, **quiet))
-    assert (POLYCRYSTAL_STRESS_SPREAD, POLYCRYSTAL_GRAIN_COUNT) == (0.2, 8)
+    assert (POLYCRYSTAL_STRESS_SPREAD, POLYCRYSTAL_GRAIN_COUNT) == (0.135, 8)
     assert poly.factors == single.factors  # the same draw: only the law differs
     assert is_polycrystal(poly.params) and not is_polycrystal(single.params)
-    assert poly.params["transformation_stress_spread"] == pytest.approx(0.2 * poly.params["hysteresis_width"])
+    assert poly.params["transformation_stress_spread"] == pytest.approx(0.135 * poly.params["hysteresis_width"])
     assert poly.params["grain_count"] == 8 and poly.params["transformation_stress_tail"] == 1.0
     plants = [wire_plant(w) for w in (poly, single)]
     assert [p.state.size for p in plants] == [17, 3]
@@ -112,10 +112,10 @@ def test_the_default_plant_is_a_polycrystal_and_the_controllers_model_a_single_c
 
 
 def test_the_default_spread_matches_the_flexinol_fits_interquartile_range():
-    """docs/mpc.md: the default 0.2 hysteresis widths (a normal scale) gives the interquartile range of the
+    """docs/mpc.md: the default 0.135 hysteresis widths (a normal scale) gives the interquartile range of the
     committed Flexinol fit's offsets to within 15 %."""
     from mpc.population import POLYCRYSTAL_STRESS_SPREAD, flexinol_interquartile_width
 
     fitted = flexinol_interquartile_width()
-    assert 0.2 < fitted < 0.4
+    assert 0.1 < fitted < 0.4
     assert 1.349 * POLYCRYSTAL_STRESS_SPREAD == pytest.approx(fitted, rel=0.15)
