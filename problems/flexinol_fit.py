@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sma_opt.data import FLEXINOL_CONSTANT_STRESS
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.identify.fit import FitSettings, fit, predict
 from sma_opt.identify.result import FitError
@@ -45,8 +46,7 @@ from sma_opt.identify.logs import read_flexinol_constant_stress
 from sma_opt.identify.reference import constant_stress_strain
 from sma_opt.parameters import SPECS, ParameterSet, load_parameters
 
-DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in Path(__file__).resolve().parents
-             if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), Path("shared/data/flexinol_constant_stress"))
+DATA = FLEXINOL_CONSTANT_STRESS
 REPORT_DIR = Path(__file__).resolve().parents[1] / "reports" / "identify" / "flexinol"
 STRESSES = (50, 100, 150)
 BASE = "furst2012_tensile_100um"

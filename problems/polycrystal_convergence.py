@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sma_opt.data import FLEXINOL_CONSTANT_STRESS
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.identify.logs import read_flexinol_constant_stress
 from sma_opt.identify.fit import FitSettings, predict
@@ -31,8 +32,7 @@ from sma_opt.parameters import load_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 FITTED = ROOT / "reports" / "identify" / "flexinol" / "flexinol_polycrystal.json"
-DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in Path(__file__).resolve().parents
-             if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), Path("shared/data/flexinol_constant_stress"))
+DATA = FLEXINOL_CONSTANT_STRESS
 REPORT = ROOT / "reports" / "model"
 COUNTS = (4, 8, 16, 32, 64, 128)
 #: Radau IIA degree of the study's steps (order 2 * degree - 1).

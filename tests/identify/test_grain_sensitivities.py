@@ -15,16 +15,15 @@ from sma_opt.identify.fit import FitSettings
 from sma_opt.identify.grains import GrainProblem
 from sma_opt.identify.logs import LoggedTest, read_flexinol_constant_stress
 from sma_opt.identify.result import scaled_bounds
+from sma_opt.data import FLEXINOL_CONSTANT_STRESS
 from sma_opt.parameters import load_parameters
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in ROOT.parents
-             if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), None)
+DATA = FLEXINOL_CONSTANT_STRESS
 FITTED = ROOT / "reports" / "identify" / "flexinol" / "flexinol_polycrystal.json"
 NAMES = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain",
          "transformation_stress_spread", "transformation_stress_skew", "transformation_stress_tail"]
 
-pytestmark = pytest.mark.skipif(DATA is None, reason="shared/data/flexinol_constant_stress is not next to the repository")
 
 
 def _problem(logs, names=NAMES):

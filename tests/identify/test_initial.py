@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+from sma_opt.data import FLEXINOL_CONSTANT_STRESS
 
 from sma_opt.identify.initial import (CLIP_MARGIN, EstimateError, EstimateWarning, estimate_constant_stress,
                                       estimated_start)
@@ -14,8 +15,7 @@ from sma_opt.parameters import SPECS, load_parameters
 
 TRUTH = load_parameters("furst2012_tensile_100um")
 LINE = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_width", "transformation_strain"]
-DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in Path(__file__).resolve().parents
-             if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), None)
+DATA = FLEXINOL_CONSTANT_STRESS
 
 
 def cycle(params, stress: float):
@@ -96,7 +96,6 @@ def test_the_start_moves_t_l_with_sigma_al_and_says_so():
     assert note.startswith(f"estimate: T_L (low_temperature) moved from 311 K to {start['low_temperature']:g} K")
 
 
-@pytest.mark.skipif(DATA is None, reason="shared/data/flexinol_constant_stress is not beside the repository")
 def test_flexinol_estimate_is_positive_at_its_t_l():
     """The README's example: with T_L = 311 K the line gives sigma_AL = -145 MPa; the estimate moves T_L instead."""
     from sma_opt.identify.logs import read_flexinol_constant_stress

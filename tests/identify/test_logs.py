@@ -11,13 +11,11 @@ import pytest
 from sma_opt.identify.logs import LoggedTest, LogError, read_flexinol_constant_stress, read_log, write_log
 
 
-def _find_data() -> Path | None:
-    """shared/ sits beside the repository (also in CI); look upwards for it."""
-    for parent in Path(__file__).resolve().parents:
-        candidate = parent / "shared" / "data" / "flexinol_constant_stress"
-        if candidate.is_dir():
-            return candidate
-    return None
+def _find_data() -> Path:
+    """The Flexinol cycles shipped in the package (a copy of shared/data/flexinol_constant_stress)."""
+    from sma_opt.data import FLEXINOL_CONSTANT_STRESS
+
+    return FLEXINOL_CONSTANT_STRESS
 
 
 DATA = _find_data()

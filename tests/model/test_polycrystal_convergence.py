@@ -17,17 +17,16 @@ import pytest
 from sma_opt.identify.fit import predict
 from sma_opt.identify.logs import read_flexinol_constant_stress
 from sma_opt.model.polycrystal import DEFAULT_GRAIN_COUNT
+from sma_opt.data import FLEXINOL_CONSTANT_STRESS
 from sma_opt.parameters import load_parameters
 
 ROOT = Path(__file__).resolve().parents[2]
 STUDY = ROOT / "reports" / "model" / "polycrystal_convergence.json"
-DATA = next((p / "shared" / "data" / "flexinol_constant_stress" for p in ROOT.parents
-             if (p / "shared" / "data" / "flexinol_constant_stress").is_dir()), None)
+DATA = FLEXINOL_CONSTANT_STRESS
 #: The stated tolerance: at the default count, doubling changes the cycle's strain by at most this RMS (strain;
 #: measured 3.8e-4 on the committed set).
 RMS_CHANGE_AT_DEFAULT = 6e-4
 
-pytestmark = pytest.mark.skipif(DATA is None, reason="shared/data/flexinol_constant_stress is not next to the repository")
 
 
 @pytest.fixture(scope="module")
