@@ -98,6 +98,12 @@ def temperature_at(t: float, times: np.ndarray, temperature: np.ndarray) -> floa
     return float(np.interp(t, times, temperature))
 
 
+#: Radau IIA degree of ours between the samples: at the fit's default 3 the sharper fronts of the Flexinol set put
+#: our optimum about 4 standard errors from the ODE's, at 5 one, at 7 within one (the tiny case of
+#: tests/bench/test_fit_polycrystal_bench.py), so the bench compares converged with converged at 7.
+OURS_DEGREE = 7
+
+
 class ScipyPolycrystal:
     """Weighted strain residuals of constant-stress logs of a polycrystal by solve_ivp (the baseline).
 
@@ -278,7 +284,7 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
     load_before = os.getloadavg()
     case = case_problem(every, count, names, perturbation)
     pipeline, logs, start, names, bounds = case["pipeline"], case["logs"], case["start"], case["names"], case["bounds"]
-    settings = FitSettings(max_iter=400)
+    settings = FitSettings(max_iter=400, degree=OURS_DEGREE)
     result, ours_s, ours_times = _timed(lambda: fit(logs, "constant_stress", start, names, bounds, settings), repeats)
     scales, lower, upper = scaled_bounds(start, names, bounds)
     baseline = ScipyPolycrystal(logs, start, names, scales, settings)
