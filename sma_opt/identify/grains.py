@@ -114,7 +114,7 @@ class GrainProblem:
         r = ca.vertcat(*residuals)
         self._residuals = ca.Function("grain_residuals", [q], [r])
         self._jacobian = ca.Function("grain_jacobian", [q], [ca.vertcat(*jacobians)]) if names else None
-        self._ad_jacobian = ca.Function("grain_ad_jacobian", [q], [ca.jacobian(r, q)]) if names else None
+        self._q, self._r, self._ad_jacobian = q, r, None  # the AD check is built when first asked for
 
     def residuals(self, q: np.ndarray) -> np.ndarray:
         """Weighted residuals at ``q``; NaN where a step's Newton solve fails."""
@@ -131,6 +131,8 @@ class GrainProblem:
     def ad_jacobian(self, q: np.ndarray) -> np.ndarray:
         """The same by CasADi's automatic differentiation through the Newton solves (several times slower; the
         check of :meth:`jacobian`)."""
+        if self._ad_jacobian is None:
+            self._ad_jacobian = ca.Function("grain_ad_jacobian", [self._q], [ca.jacobian(self._r, self._q)])
         return np.array(self._ad_jacobian(q))
 
 

@@ -12,12 +12,12 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from sma_opt.statespace.locked import FULL_MARTENSITE_START
 from sma_opt.identify.logs import LoggedTest
 from sma_opt.model.law import wire_law
 from sma_opt.model.polycrystal import is_polycrystal
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.parameters import ParameterSet
+from sma_opt.statespace.locked import ConstantStressModel
 
 
 class ReferenceError(RuntimeError):
@@ -41,9 +41,9 @@ def constant_stress_strain(log: LoggedTest, params: ParameterSet, smoothing: Rat
     weights = law.weights if poly else [1.0]
     sigma = float(log.metadata["stress_Pa"])
     times, path = log.time, log["temperature_K"]
-    e_a, e_m = params["modulus_austenite"], params["modulus_martensite"]
-    x_plus = (float(log["strain"][0]) - sigma * (1 / e_m - 1 / e_a)) / params["transformation_strain"]
-    x0 = np.array([min(max(x_plus, 0.0), FULL_MARTENSITE_START), 0.0])  # as the fit model starts
+    e_a = params["modulus_austenite"]
+    x_plus = ConstantStressModel(params, smoothing, dict(log.metadata)).martensite_fraction_at_start(log)
+    x0 = np.array([x_plus, 0.0])  # as the fit model starts
     x, temperature = ca.SX.sym("x", 2 * len(weights)), ca.SX.sym("T")
     crystal = law.crystal if poly else law  # every sub-population's strain relation is the crystal's
     pairs = [x[2 * k:2 * k + 2] for k in range(len(weights))]
