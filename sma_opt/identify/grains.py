@@ -6,13 +6,14 @@ single crystal whose transformation-stress line is shifted by its offset ``d_k``
 measured strain is their weighted mean. So the ``2 n``-state problem splits into ``n``
 two-state problems that share every constant but one. Each is stepped through the same Radau
 IIA interval equations as every other fit (the single crystal's ``constant_stress`` model,
-:class:`sma_opt.statespace.radau.RadauProblem`), solved per interval by CasADi's Newton rootfinder
-inside a ``mapaccum`` over the samples; the Jacobian of the residuals comes by automatic
-differentiation through the rootfinder (implicit-function theorem). Coupling all ``2 n``
-states in one dense step, as the general shooting kernel does, would cost ``n^3`` per Newton
-iteration and a compile measured in minutes at ``n = 32``.
+:class:`sma_opt.statespace.radau.RadauProblem`); a log's ``n`` sub-populations are solved together,
+interval by interval, by one compiled batch kernel (:mod:`sma_opt.statespace.batch_step`: the step
+kernel's damped Newton, vectorised over the sub-populations), and the Jacobian of the residuals
+comes by forward sensitivities through the converged intervals (implicit-function theorem).
+Coupling all ``2 n`` states in one dense step, as the general shooting kernel does, would cost
+``n^3`` per Newton iteration and a compile measured in minutes at ``n = 32``.
 
-A step whose Newton solve does not converge raises inside CasADi; at a trial point the residuals
+A step whose Newton solve does not converge raises StepFailure; at a trial point the residuals
 are then NaN, which makes the trust-region solver shrink its step (as the shooting fit does).
 """
 
@@ -30,10 +31,13 @@ from sma_opt.model.wire import WireModel
 from sma_opt.model.polycrystal import DISTRIBUTION_KEYS, POLYCRYSTAL_KEYS, is_polycrystal, polycrystal_value, quadrature_nodes, stress_offsets
 from sma_opt.parameters import ParameterSet, ParameterView
 from sma_opt.statespace.locked import ConstantStressModel
+from sma_opt.statespace.batch_step import BatchStepKernel, BatchTrajectory, batch_sensitivities, integrate_batch
 from sma_opt.statespace.radau import RadauProblem
+from sma_opt.statespace.step import NEWTON_TOLERANCE, StepFailure
 
-#: Newton tolerance of each interval's collocation equations (fractions, dimensionless).
-STEP_TOLERANCE = 1e-12
+#: Newton tolerance of each interval's collocation equations (fractions, dimensionless): the step kernel's. 1e-12
+#: stalls at the rounding floor on the long (40 s) intervals of the Flexinol logs, where ``h f`` is large.
+STEP_TOLERANCE = NEWTON_TOLERANCE
 
 
 class SubPopulationModel(ConstantStressModel):
@@ -64,15 +68,18 @@ class GrainProblem:
 
     ``q`` holds the fitted constants divided by their scales (``scales``); :meth:`residuals`
     and :meth:`jacobian` evaluate ``(model - measured) / noise`` (log by log, sample by sample)
-    and its exact derivative. ``names`` may be empty (a prediction).
+    and its exact derivative. ``names`` may be empty (a prediction). Each log's sub-populations are
+    stepped together by one compiled :class:`~sma_opt.statespace.batch_step.BatchStepKernel`;
+    :meth:`residuals` keeps the converged intervals of its last point, so :meth:`jacobian` at that
+    point (where scipy asks for it) only propagates the sensitivities.
     """
 
-    def __init__(self, logs: list[LoggedTest], start: ParameterSet, names: list[str], scales: np.ndarray, settings):
-
+    def __init__(self, logs: list[LoggedTest], start: ParameterSet, names: list[str], scales: np.ndarray, settings,
+                 compile: bool = True):
         if "grain_count" in names:
             raise FitError("grain_count fixes the model's size and cannot be fitted; set it in the start values")
         self.logs, self.names = list(logs), list(names)
-        q = ca.MX.sym("q", len(names))
+        q = ca.SX.sym("q", len(names))
         value = {name: q[i] * float(scales[i]) for i, name in enumerate(names)}
 
         def current(key):
@@ -88,9 +95,13 @@ class GrainProblem:
         own = ca.SX.sym("own", 1 + len(crystal))
         view = ParameterView(start, {"transformation_stress_low": own[0], **{n: own[1 + i] for i, n in enumerate(crystal)}})
         shared = [current(n) for n in crystal]
-        sigma_low = current("transformation_stress_low")
+        constants = ca.horzcat(*[ca.vertcat(current("transformation_stress_low") + d, *shared) for d in offsets])
+        # q -> every sub-population's constants (m, count) and their derivative (m count, nq), column-major
+        self._constants = ca.Function("grain_constants", [q], [ca.densify(constants),
+                                                                ca.densify(ca.jacobian(ca.vec(constants), q))])
+        self.count, self.m, self.weights = count, own.numel(), np.asarray(weights, float)
         self.noise = float(settings.noise.get("strain", 1.0))
-        residuals, jacobians, self.sizes = [], [], []
+        self._logs, self.sizes = [], []
         for log in self.logs:
             if not log.has("temperature_K") or not log.has("strain"):
                 raise FitError(f"{log.path}: the constant_stress model needs the columns temperature_K and strain")
@@ -98,105 +109,98 @@ class GrainProblem:
                 raise FitError(f"{log.path}: a log needs at least two samples to fit")
             model = SubPopulationModel(view, settings.smoothing, dict(log.metadata))
             problem = RadauProblem(model, own, settings.degree)
-            steps = _LogSteps(problem, model, log, own, f"{len(residuals)}")
-            strain, strain_jacobian = 0, 0
-            for weight, offset in zip(weights, offsets):
-                constants_k = ca.vertcat(sigma_low + offset, *shared)
-                states, sensitivities = steps.states(constants_k, with_sensitivities=bool(names))
-                strain = strain + weight * steps.strain(states, constants_k)
-                if names:  # d strain / d q = (d strain / d c_k) (d c_k / d q): the chain through the sub-population
-                    strain_jacobian = strain_jacobian + weight * ca.mtimes(
-                        steps.strain_by_constants(states, sensitivities, constants_k), ca.jacobian(constants_k, q))
-            residuals.append(((strain - log["strain"][None, :]) / self.noise).T)
-            if names:
-                jacobians.append(strain_jacobian / self.noise)
+            self._logs.append(_LogGrains(problem, model, log, own, count, compile))
             self.sizes.append(log.time.size)
-        r = ca.vertcat(*residuals)
-        self._residuals = ca.Function("grain_residuals", [q], [r])
-        self._jacobian = ca.Function("grain_jacobian", [q], [ca.vertcat(*jacobians)]) if names else None
-        self._q, self._r, self._ad_jacobian = q, r, None  # the AD check is built when first asked for
+        self._last: tuple[bytes | None, list | None, np.ndarray | None] = (None, None, None)
+        #: Why the last integration failed (the interval and the sub-populations), None if it did not.
+        self.last_failure: str | None = None
+
+    def _integrate(self, q: np.ndarray) -> list | None:
+        """Every log's batch trajectory at ``q`` (kept for :meth:`jacobian`); None if a step fails."""
+        q = np.asarray(q, dtype=float)
+        key = q.tobytes()
+        if self._last[0] == key:
+            return self._last[1]
+        constants = np.array(self._constants(q)[0])
+        self.last_failure = None
+        try:
+            trajectories = [steps.integrate(constants) for steps in self._logs]
+        except StepFailure as failure:
+            trajectories, self.last_failure = None, str(failure)
+        self._last = (key, trajectories, constants)
+        return trajectories
 
     def residuals(self, q: np.ndarray) -> np.ndarray:
         """Weighted residuals at ``q``; NaN where a step's Newton solve fails."""
-        try:
-            return np.array(self._residuals(q)).ravel()
-        except RuntimeError:
+        trajectories = self._integrate(q)
+        if trajectories is None:
             return np.full(sum(self.sizes), np.nan)
+        constants = self._last[2]
+        blocks = [(steps.strain(trajectory, constants) @ self.weights - log["strain"]) / self.noise
+                  for steps, trajectory, log in zip(self._logs, trajectories, self.logs)]
+        return np.concatenate(blocks)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Exact ``d residuals / d q`` by forward sensitivities of the steps (only asked for where the residuals
         converged)."""
-        return np.array(self._jacobian(q))
+        trajectories = self._integrate(q)
+        if trajectories is None:
+            raise FitError("the polycrystal Jacobian was asked for where a Radau step fails")
+        constants = self._last[2]
+        by_q = np.array(self._constants(q)[1]).reshape(self.count, self.m, -1).transpose(1, 0, 2)  # (m, count, nq)
+        blocks = []
+        for steps, trajectory in zip(self._logs, trajectories):
+            by_constants = steps.strain_by_constants(trajectory, constants)  # (n, count, m)
+            blocks.append(np.einsum("b,nbm,mbq->nq", self.weights, by_constants, by_q) / self.noise)
+        return np.vstack(blocks)
 
-    def ad_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """The same by CasADi's automatic differentiation through the Newton solves (several times slower; the
-        check of :meth:`jacobian`)."""
-        if self._ad_jacobian is None:
-            self._ad_jacobian = ca.Function("grain_ad_jacobian", [self._q], [ca.jacobian(self._r, self._q)])
-        return np.array(self._ad_jacobian(q))
 
+class _LogGrains:
+    """One log's sub-populations stepped together, their strain and its derivative by their own constants."""
 
-class _LogSteps:
-    """One log's Radau IIA steps of a sub-population, with forward sensitivities to its own constants.
+    def __init__(self, problem: RadauProblem, model: SubPopulationModel, log: LoggedTest, own: ca.SX, count: int,
+                 compile: bool):
+        self.kernel = BatchStepKernel(problem, count, compile=compile, tolerance=STEP_TOLERANCE)
+        n, ns = log.time.size, problem.ns
+        self.times, self.temperature = log.time, log["temperature_K"][None, :]
+        x0 = start_state_function(model, log, own)(own)
+        self._start = ca.Function("grain_start_batch", [own], [x0, ca.densify(ca.jacobian(x0, own))]).map(count)
+        x, u = ca.SX.sym("x", ns), ca.SX.sym("u", 1)
+        y = problem.output(x, u, own)
+        output = ca.Function("grain_strain", [x, u, own], [y, ca.densify(ca.jacobian(y, x)),
+                                                          ca.densify(ca.jacobian(y, own))])
+        self._output = output.map(n * count)
+        self.n, self.ns, self.count = n, ns, count
 
-    The state after a step solves the collocation equations ``g(z, p) = 0`` (Newton, CasADi's rootfinder); by the
-    implicit-function theorem ``dz/dp = -g_z^-1 g_p``, so the sensitivities ``X = dx/dc`` step as
-    ``X' = (dx'/dx) X + dx'/dc`` with both blocks from one small compiled function at the converged stages:
-    one Newton solve and one compiled evaluation per step instead of differentiating through the solver.
-    """
+    def integrate(self, constants: np.ndarray) -> tuple[BatchTrajectory, np.ndarray]:
+        """The batch trajectory for the sub-populations' constants ``(m, count)`` and ``d x0 / d c`` ``(count, ns,
+        m)``; StepFailure if a step fails."""
+        x0, start_jacobian = (np.array(v) for v in self._start(constants))
+        trajectory = integrate_batch(self.kernel, self.temperature, self.times, constants, x0)
+        return trajectory, start_jacobian.reshape(self.ns, self.count, -1).transpose(1, 0, 2)
 
-    def __init__(self, problem: RadauProblem, model: SubPopulationModel, log: LoggedTest, own: ca.SX, tag: str):
-        ns, d, n, m = problem.ns, problem.degree, log.time.size, own.numel()
-        self.ns, self.m, self.n = ns, m, n
-        equations = problem.step_equations()
-        solver = ca.rootfinder(f"grain_step_{tag}", "newton", equations,
-                               {"abstol": STEP_TOLERANCE, "max_iter": 60, "error_on_fail": True})
-        z, p = ca.SX.sym("z", ns * d), ca.SX.sym("p", equations.size1_in(1))
-        g = equations(z, p)
-        sensitivity = -ca.solve(ca.jacobian(g, z), ca.jacobian(g, p))[ns * (d - 1):, :]
-        start_x, start_c = 0, ns + 3  # p = [x (ns), T0, T1, h, constants (m)]
-        blocks = ca.Function(f"grain_step_sensitivity_{tag}", [z, p],
-                             [sensitivity[:, start_x:start_x + ns], sensitivity[:, start_c:start_c + m]])
-        x, interval, c = ca.MX.sym("x", ns), ca.MX.sym("interval", 3), ca.MX.sym("c", m)
-        sens = ca.MX.sym("X", ns * m)
-        p_mx = ca.vertcat(x, interval, c)
-        stages = solver(ca.repmat(x, d, 1), p_mx)
-        end = stages[ns * (d - 1):]
-        self._stepper = ca.Function("grain_step", [x, interval, c], [end]).mapaccum("grain_steps", n - 1)
-        by_state, by_constants = blocks(stages, p_mx)
-        next_sens = ca.mtimes(by_state, ca.reshape(sens, ns, m)) + by_constants
-        augmented = ca.Function("grain_step_with_sensitivities", [ca.vertcat(x, sens), interval, c],
-                                [ca.vertcat(end, ca.vec(next_sens))])
-        self._sens_stepper = augmented.mapaccum("grain_steps_with_sensitivities", n - 1)
-        temperature = log["temperature_K"]
-        self._temperature = temperature[None, :]
-        self._intervals = np.vstack([temperature[:-1], temperature[1:], np.diff(log.time)])
-        self._output = problem.output.map(n)
-        start = start_state_function(model, log, own)
-        self._start = start
-        self._start_jacobian = ca.Function("grain_start_jacobian", [own], [ca.jacobian(start(own), own)])
-        xs, us, xsens = ca.SX.sym("xs", ns), ca.SX.sym("us", 1), ca.SX.sym("xsens", ns * m)
-        strain = problem.output(xs, us, own)
-        total = ca.mtimes(ca.jacobian(strain, xs), ca.reshape(xsens, ns, m)) + ca.jacobian(strain, own)
-        self._strain_by_constants = ca.Function("grain_strain_by_constants", [xs, us, own, xsens], [total.T]).map(n)
+    def _outputs(self, trajectory: tuple[BatchTrajectory, np.ndarray], constants: np.ndarray) -> list[np.ndarray]:
+        n, count = self.n, self.count
+        states = trajectory[0].states.transpose(1, 0, 2).reshape(self.ns, n * count)  # column n_i count + b
+        temperature = np.repeat(self.temperature, count, axis=1)
+        return [np.array(v) for v in self._output(states, temperature, np.tile(constants, (1, n)))]
 
-    def states(self, c: ca.MX, with_sensitivities: bool) -> tuple[ca.MX, ca.MX | None]:
-        """States ``(ns, n)`` at the samples and, if asked, the sensitivities ``dx/dc`` (``(ns m, n)``, column-major)."""
-        x0 = self._start(c)
-        repeated = ca.repmat(c, 1, self.n - 1)
-        if not with_sensitivities:
-            return ca.horzcat(x0, self._stepper(x0, self._intervals, repeated)), None
-        sens0 = ca.vec(self._start_jacobian(c))
-        both = ca.horzcat(ca.vertcat(x0, sens0), self._sens_stepper(ca.vertcat(x0, sens0), self._intervals, repeated))
-        return both[:self.ns, :], both[self.ns:, :]
+    def strain(self, trajectory: tuple[BatchTrajectory, np.ndarray], constants: np.ndarray) -> np.ndarray:
+        """Each sub-population's strain at the samples, ``(n, count)``."""
+        return self._outputs(trajectory, constants)[0].reshape(self.n, self.count)
 
-    def strain(self, states: ca.MX, c: ca.MX) -> ca.MX:
-        """The sub-population's strain at the samples (a row)."""
-        return self._output(states, self._temperature, ca.repmat(c, 1, self.n))
-
-    def strain_by_constants(self, states: ca.MX, sensitivities: ca.MX, c: ca.MX) -> ca.MX:
-        """``d strain / d c`` at the samples, ``(n, m)``: the output's partials through the state sensitivities."""
-        return self._strain_by_constants(states, self._temperature, ca.repmat(c, 1, self.n), sensitivities).T
+    def strain_by_constants(self, trajectory: tuple[BatchTrajectory, np.ndarray], constants: np.ndarray) -> np.ndarray:
+        """``d strain / d c`` of each sub-population at the samples, ``(n, count, m)``: the output's partials through
+        the state sensitivities (the start state's dependence on ``c`` included)."""
+        n, count, ns = self.n, self.count, self.ns
+        _, by_x, by_c = self._outputs(trajectory, constants)
+        m = by_c.shape[1] // (n * count)
+        dstates = batch_sensitivities(self.kernel, trajectory[0])  # (n, count, ns, m + ns)
+        start = trajectory[1]  # (count, ns, m)
+        dx_dc = dstates[..., :m] + dstates[..., m:] @ start[None]
+        by_x = by_x.reshape(n, count, ns)
+        by_c = by_c.reshape(n, count, m)
+        return np.einsum("nbs,nbsm->nbm", by_x, dx_dc) + by_c
 
 
 def _blocks(problem: GrainProblem, residual: np.ndarray) -> list[dict]:
@@ -222,7 +226,7 @@ def fit_grains(logs: list[LoggedTest], start: ParameterSet, names: list[str],
     q0 = np.ones(len(names))
     q0 = np.where(np.array([start[n] for n in names]) < 0, -1.0, q0)
     if not np.all(np.isfinite(problem.residuals(q0))):
-        raise FitError("simulating the logs with the start values failed (a Newton step did not converge)")
+        raise FitError(f"simulating the logs with the start values failed: {problem.last_failure}")
     bar = None
     if settings.progress:
         from tqdm import tqdm
@@ -257,7 +261,7 @@ def predict_grains(log: LoggedTest, params: ParameterSet, settings) -> dict:
     problem = GrainProblem([log], params, [], np.zeros(0), settings)
     weighted = problem.residuals(np.zeros(0))
     if not np.all(np.isfinite(weighted)):
-        raise FitError(f"{log.path}: simulating the log failed (a Newton step did not converge)")
+        raise FitError(f"{log.path}: simulating the log failed: {problem.last_failure}")
     model_strain = log["strain"] + weighted * problem.noise
     rms = float(np.sqrt(np.mean((model_strain - log["strain"]) ** 2)))
     return {"rms": {log.name: {"strain": rms}},

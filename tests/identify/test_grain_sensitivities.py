@@ -1,7 +1,7 @@
-"""The polycrystal fit's Jacobian by forward step sensitivities (sma_opt.identify.grains) against CasADi's AD.
+"""The polycrystal fit's Jacobian by forward step sensitivities (sma_opt.identify.grains) against finite differences.
 
-The fit's Jacobian propagates dx/dc through each Radau step by the implicit-function theorem; CasADi's automatic
-differentiation through the Newton solves is the independent check (several times slower, so not the default).
+The fit's Jacobian propagates dx/dc through each Radau step by the implicit-function theorem; central differences
+of the residuals (every step re-solved by Newton to 1e-12) are the independent check.
 """
 
 from __future__ import annotations
@@ -26,6 +26,17 @@ NAMES = ["transformation_stress_low", "stress_temperature_slope", "hysteresis_wi
 
 
 
+def central_differences(problem, q, step=1e-6):
+    """d residuals / d q by central differences of step ``step`` in the scaled constants (truncation ~step^2; smaller
+    steps meet the Newton tolerance's noise)."""
+    columns = []
+    for i in range(q.size):
+        e = np.zeros(q.size)
+        e[i] = step
+        columns.append((problem.residuals(q + e) - problem.residuals(q - e)) / (2 * step))
+    return np.column_stack(columns)
+
+
 def _problem(logs, names=NAMES):
     start = load_parameters(FITTED).with_values(source="sensitivity test", grain_count=4)
     scales, _, _ = scaled_bounds(start, names, None)
@@ -37,16 +48,22 @@ def logs():
     return [read_flexinol_constant_stress(DATA / f"filtered_data_{s}MPa.txt").every(8) for s in (50, 150)]
 
 
-def test_step_sensitivities_equal_automatic_differentiation(logs):
+def test_step_sensitivities_equal_finite_differences(logs):
     problem = _problem(logs)
     q = np.linspace(0.98, 1.02, len(NAMES))  # off the fitted point, every constant moved
     assert np.all(np.isfinite(problem.residuals(q)))
-    ours, ad = problem.jacobian(q), problem.ad_jacobian(q)
+    ours = problem.jacobian(q)
+    fd = central_differences(problem, q)
     assert ours.shape == (sum(log.time.size for log in logs), len(NAMES))
-    # every column matters (each constant moves the strain) and agrees to rounding: measured 3e-14 of the column
-    scale = np.max(np.abs(ad), axis=0)
+    # every column matters (each constant moves the strain) and agrees to the differences' error: measured 1e-8 of
+    # the column at the Flexinol bench's size
+    scale = np.max(np.abs(fd), axis=0)
     assert np.all(scale > 0)
-    np.testing.assert_array_less(np.max(np.abs(ours - ad), axis=0) / scale, 1e-10)
+    np.testing.assert_array_less(np.max(np.abs(ours - fd), axis=0) / scale, 1e-6)
+    # the Jacobian asked for at the residuals' point reuses its intervals; asked for elsewhere it integrates anew
+    other = problem.jacobian(np.ones(len(NAMES)))
+    np.testing.assert_allclose(problem.jacobian(q), ours, rtol=1e-12, atol=0)
+    assert np.max(np.abs(other - ours)) > 1e-3 * np.max(np.abs(ours))
 
 
 def test_the_start_state_follows_eps_T_and_its_sensitivity_is_kept():
@@ -55,9 +72,10 @@ def test_the_start_state_follows_eps_T_and_its_sensitivity_is_kept():
     raw = read_flexinol_constant_stress(DATA / "filtered_data_100MPa.txt").every(8)
     low = LoggedTest(raw.path, {**raw.columns, "strain": raw["strain"] * 0.8}, dict(raw.metadata))
     problem = _problem([low], ["transformation_strain"])
-    ours, ad = problem.jacobian(np.ones(1)), problem.ad_jacobian(np.ones(1))
-    assert abs(ad[0, 0]) == 0.0 or np.isclose(ours[0, 0], ad[0, 0], rtol=1e-10)
-    np.testing.assert_allclose(ours, ad, rtol=1e-9, atol=1e-12 * np.max(np.abs(ad)))
+    # a single, weakly nonlinear constant: a larger step keeps the Newton tolerance's noise out of the differences
+    ours, fd = problem.jacobian(np.ones(1)), central_differences(problem, np.ones(1), step=1e-4)
+    assert abs(fd[0, 0]) > 0  # the first sample moves with eps_T through the start state alone
+    np.testing.assert_allclose(ours, fd, rtol=1e-6, atol=1e-8 * np.max(np.abs(fd)))
     # the cost does not depend on the start values: the same constants from another start give the same residuals
     start = load_parameters(FITTED).with_values(source="a", grain_count=4)
     other = start.with_values(source="b", transformation_strain=1.2 * start["transformation_strain"])
