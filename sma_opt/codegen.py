@@ -23,6 +23,16 @@ class CodegenError(SmaOptError, RuntimeError):
 DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fno-math-errno")
 
 
+#: Environment variable naming the folder of compiled libraries (default: ``sma_opt_codegen`` in the temp folder).
+CACHE_ENV = "SMA_OPT_CODEGEN_DIR"
+
+
+def cache_folder() -> Path:
+    """Where compiled libraries are kept: ``$SMA_OPT_CODEGEN_DIR`` if set, else ``<temp>/sma_opt_codegen``."""
+    chosen = os.environ.get(CACHE_ENV)
+    return Path(chosen) if chosen else Path(tempfile.gettempdir()) / "sma_opt_codegen"
+
+
 def compile_function(function: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, cache_dir: str | os.PathLike[str] | None = None) -> ca.Function:
     """Generate C for ``function``, compile it to a shared library, and load it.
 
@@ -35,7 +45,7 @@ def compile_function(function: ca.Function, flags: tuple[str, ...] = DEFAULT_FLA
     cache_dir : path, optional
         Where the library is kept; by default a per-user temporary folder. The
         file name includes a hash of the generated code, so an unchanged
-        Function is compiled once.
+        Function is compiled once (default: :func:`cache_folder`).
 
     Returns
     -------
@@ -51,7 +61,7 @@ def compile_functions(functions: list[ca.Function], flags: tuple[str, ...] = DEF
     compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
     if compiler is None:
         raise CodegenError("no C compiler found (set CC or install gcc) to compile CasADi code")
-    folder = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "sma_opt_codegen"
+    folder = Path(cache_dir) if cache_dir else cache_folder()
     folder.mkdir(parents=True, exist_ok=True)
     stem = functions[0].name()
     with tempfile.TemporaryDirectory() as scratch:

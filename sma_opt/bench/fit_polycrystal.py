@@ -13,20 +13,30 @@ sub-population optimum) at 16 sub-populations, each fitted constant then moved b
 :data:`PERTURBATION` (alternately up and down). The same start, bounds, scaling (scaled
 constants ``q = theta / start``, ``x_scale="jac"``) and stopping tolerances on both sides.
 
-Ours: :func:`sma_opt.identify.fit.fit` (method "auto" -> "grains": every sub-population stepped
-on its own by Radau IIA between the samples, exact Jacobian by automatic differentiation through
-the Newton solves, scipy's trust-region least squares).
+Ours: :func:`sma_opt.identify.fit.fit` (method "auto" -> "grains": a log's sub-populations stepped
+together by Radau IIA between the samples in a compiled batch kernel, exact Jacobian by forward
+sensitivities through the converged steps, scipy's trust-region least squares). Its kernels are
+compiled C, cached on disk: the first fit in a fresh cache (``details.ours_first_fit_cold_cache_s``,
+timed with an empty :data:`sma_opt.codegen.CACHE_ENV` folder) pays the compile, the timed fits
+(as a user's second run) do not; the baseline's compiled right-hand side is built before its
+timing too.
 
 Baseline, what a competent scipy user writes: ``least_squares`` (trf, same bounds, 2-point
-finite differences with :data:`BASELINE_DIFF_STEP`) whose residual function integrates, for every
+finite differences, the step chosen from :data:`BASELINE_DIFF_STEPS` by a search recorded in
+``details.baseline_diff_step_search``: the lowest final cost, then the fastest) whose residual function integrates, for every
 test and every sub-population on its own (they decouple at a prescribed temperature, as ours
 exploits), the sub-population's two-state ODE with ``solve_ivp`` (:data:`BASELINE_METHOD`, the
 compiled exact state Jacobian, rtol :data:`BASELINE_RTOL`, atol :data:`BASELINE_ATOL`, the
-temperature linear between samples as in ours) through the same compiled CasADi right-hand side
+temperature linear between samples as in ours, ``max_step`` the log's shortest sample interval) through the same
+compiled CasADi right-hand side
 and strain output (:class:`~sma_opt.identify.grains.SubPopulationModel`, compiled by
 :mod:`sma_opt.codegen`), and returns the same weighted residuals ``(strain - measured) / noise``.
-LSODA (ODEPACK's stiff BDF in Fortran) is chosen because it is the fastest of solve_ivp's stiff
-methods on this problem: with ``survey=True`` the run times one residual evaluation with each of
+Why ``max_step``: without it the adaptive integrators step over a narrow sub-population's front
+in a long quiet stretch and miss its transformation; at a fitted point LSODA then put the 150 MPa
+cycle's cost at 1.9 times what Radau at rtol 1e-10 and our steps give, BDF the 50 MPa cycle's, and
+the least-squares run followed those jumps. One sample interval per step at most also keeps every
+step within one linear piece of the temperature. LSODA (ODEPACK's stiff BDF in Fortran) is chosen
+because it is the fastest of solve_ivp's stiff methods on this problem: with ``survey=True`` the run times one residual evaluation with each of
 BDF, Radau and LSODA and records it (``details.integrator_survey``), and also with scipy's older
 ``odeint`` (the same LSODA, stepping in Fortran rather than in solve_ivp's Python loop), which is
 not solve_ivp but shows what that loop costs.
@@ -38,9 +48,11 @@ standard errors, with each optimum's cost in both models.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -52,7 +64,7 @@ import numpy as np
 from scipy.integrate import odeint, solve_ivp
 from scipy.optimize import least_squares
 
-from sma_opt.codegen import BufferedFunction, compile_functions
+from sma_opt.codegen import CACHE_ENV, BufferedFunction, compile_functions
 from sma_opt.identify.fit import FitSettings, fit
 from sma_opt.identify.grains import STEP_TOLERANCE, GrainProblem, SubPopulationModel, start_state_function
 from sma_opt.identify.logs import LoggedTest
@@ -65,7 +77,12 @@ PIPELINE = Path(__file__).resolve().parents[2] / "problems" / "flexinol_fit.py"
 GRAIN_COUNT = 16
 #: Relative move of every fitted constant from the committed set, alternately up and down.
 PERTURBATION = 0.05
-BASELINE_METHOD, BASELINE_RTOL, BASELINE_ATOL, BASELINE_DIFF_STEP = "LSODA", 1e-8, 1e-10, 1e-5
+BASELINE_METHOD, BASELINE_RTOL, BASELINE_ATOL = "LSODA", 1e-8, 1e-10
+#: The baseline's finite-difference steps searched (relative, scipy's ``diff_step``): with residuals good to about
+#: rtol 1e-8 the best 2-point step is near its square root, so the search brackets 1e-4.
+BASELINE_DIFF_STEPS = (1e-3, 1e-4, 1e-5, 1e-6)
+#: Final costs within this relative margin count as equal in the search (then the fastest step is taken).
+SEARCH_COST_TIE = 1e-7
 #: Stopping tolerances of both least-squares runs (those of :func:`sma_opt.identify.grains.fit_grains`).
 FTOL, XTOL = 1e-8, 1e-8
 #: Integrators timed by the survey: solve_ivp's stiff methods, and odeint (the same LSODA, its loop in Fortran).
@@ -91,6 +108,20 @@ def perturbed_start(fitted: ParameterSet, names: list[str], count: int, perturba
     moved = {n: fitted[n] * (1 + perturbation if i % 2 == 0 else 1 - perturbation) for i, n in enumerate(names)}
     return fitted.with_values(source=f"committed set, {count} sub-populations, {perturbation:g} off", grain_count=count,
                               **moved)
+
+
+@contextlib.contextmanager
+def _environment(name: str, value: str):
+    """The environment variable ``name`` set to ``value`` inside the block, restored after."""
+    before = os.environ.get(name)
+    os.environ[name] = value
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ[name]
+        else:
+            os.environ[name] = before
 
 
 def temperature_at(t: float, times: np.ndarray, temperature: np.ndarray) -> float:
@@ -163,12 +194,13 @@ class ScipyPolycrystal:
         def dfdy(t, y):
             return jac(y, temperature_at(t, times, path), c)[0].copy()
 
+        longest = float(np.min(np.diff(times)))  # see the module docstring: no step over a front
         if self.method == "odeint":  # for the survey only: LSODA without solve_ivp's per-step Python loop
             y, info = odeint(f, self._start(i, c), times, Dfun=dfdy, tfirst=True, rtol=BASELINE_RTOL, atol=BASELINE_ATOL,
-                             mxstep=100000, full_output=True)
+                             mxstep=100000, hmax=longest, full_output=True)
             return y.T if info["message"] == "Integration successful." else None
         solution = solve_ivp(f, (times[0], times[-1]), self._start(i, c), method=self.method, t_eval=times, jac=dfdy,
-                             rtol=BASELINE_RTOL, atol=BASELINE_ATOL)
+                             rtol=BASELINE_RTOL, atol=BASELINE_ATOL, max_step=longest)
         return solution.y if solution.status == 0 else None
 
     def log_strain(self, i: int, constants: np.ndarray) -> np.ndarray | None:
@@ -211,7 +243,8 @@ def integrator_survey(baseline: ScipyPolycrystal, q: np.ndarray) -> dict[str, di
 
 
 def evaluation_costs(ours: GrainProblem, baseline: ScipyPolycrystal, q: np.ndarray) -> dict[str, float]:
-    """Wall time (s) at ``q`` of ours' residuals, ours' exact Jacobian and the baseline's residuals (one call each).
+    """Wall time (s) at ``q`` of ours' residuals, ours' exact Jacobian there (reusing the residuals' steps, as in a
+    fit) and the baseline's residuals (one call each).
 
     Where the time goes: the baseline's finite differences cost ``1 + len(q)`` residual
     evaluations per Jacobian, ours one Jacobian evaluation.
@@ -273,7 +306,8 @@ def agreement_figures(result, reference, names: list[str], scales: np.ndarray, b
 
 
 def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = None, count: int = GRAIN_COUNT,
-             names: list[str] | None = None, perturbation: float = PERTURBATION, survey: bool = True) -> dict:
+             names: list[str] | None = None, perturbation: float = PERTURBATION, survey: bool = True,
+             diff_steps: tuple[float, ...] = BASELINE_DIFF_STEPS) -> dict:
     """The polycrystal case as a dict (name, ours_s, baseline, baseline_s, speedup, agreement, rows, details).
 
     ``every`` (default: the pipeline's), ``count`` and ``names`` (default: the pipeline's constants)
@@ -285,22 +319,43 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
     case = case_problem(every, count, names, perturbation)
     pipeline, logs, start, names, bounds = case["pipeline"], case["logs"], case["start"], case["names"], case["bounds"]
     settings = FitSettings(max_iter=400, degree=OURS_DEGREE)
-    result, ours_s, ours_times = _timed(lambda: fit(logs, "constant_stress", start, names, bounds, settings), repeats)
+    with tempfile.TemporaryDirectory() as cache, _environment(CACHE_ENV, cache):
+        begin = time.perf_counter()
+        fit(logs, "constant_stress", start, names, bounds, settings)  # an empty cache: the kernels compile
+        cold_s = time.perf_counter() - begin
+        result, ours_s, ours_times = _timed(lambda: fit(logs, "constant_stress", start, names, bounds, settings),
+                                            repeats)
     scales, lower, upper = scaled_bounds(start, names, bounds)
     baseline = ScipyPolycrystal(logs, start, names, scales, settings)
     q0 = np.ones(len(names))
     surveyed = integrator_survey(baseline, q0) if survey else {}
     baseline.solves = 0
 
-    def scipy_fit():
+    def scipy_fit(diff_step: float):
         return least_squares(baseline.residuals, q0, bounds=(lower, upper), method="trf", x_scale="jac",
-                             diff_step=BASELINE_DIFF_STEP, ftol=FTOL, xtol=XTOL, gtol=settings.tol,
-                             max_nfev=settings.max_iter)
+                             diff_step=diff_step, ftol=FTOL, xtol=XTOL, gtol=settings.tol, max_nfev=settings.max_iter)
 
-    reference, baseline_s, baseline_times = _timed(scipy_fit, baseline_repeats)
-    solves = baseline.solves // baseline_repeats
-    if reference.status <= 0 or not np.all(np.isfinite(reference.fun)):
-        raise RuntimeError(f"the scipy polycrystal baseline did not converge: {reference.message}")
+    search, fits = [], {}
+    for diff_step in diff_steps:  # the baseline at its best: the step whose fit ends lowest (then the fastest)
+        baseline.solves = 0
+        begin = time.perf_counter()
+        candidate = scipy_fit(diff_step)
+        elapsed = time.perf_counter() - begin
+        usable = candidate.status > 0 and bool(np.all(np.isfinite(candidate.fun)))
+        fits[diff_step] = (candidate, elapsed)
+        search.append({"diff_step": diff_step, "s": elapsed, "cost": float(candidate.cost) if usable else None,
+                       "residual_evaluations": baseline.solves, "status": int(candidate.status),
+                       "message": str(candidate.message)})
+    usable = [row for row in search if row["cost"] is not None]
+    if not usable:
+        raise RuntimeError(f"the scipy polycrystal baseline did not converge at any diff_step of {diff_steps}")
+    lowest = min(row["cost"] for row in usable)
+    chosen = min((row for row in usable if row["cost"] <= lowest * (1 + SEARCH_COST_TIE)), key=lambda row: row["s"])
+    diff_step = chosen["diff_step"]
+    reference, first_s = fits[diff_step]
+    solves = chosen["residual_evaluations"]
+    baseline_times = [first_s] + [_timed(lambda: scipy_fit(diff_step), 1)[1] for _ in range(baseline_repeats - 1)]
+    baseline_s = statistics.median(baseline_times)
     ours_model = GrainProblem(logs, start, names, scales, settings)
     agreement = agreement_figures(result, reference, names, scales, baseline, ours_model)
     stderr = np.array([result.stderr[n] for n in names])
@@ -312,7 +367,8 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
     return {
         "name": "fit_polycrystal_flexinol",
         "ours_s": ours_s,
-        "baseline": f"scipy least_squares (trf, 2-point finite differences, diff_step {BASELINE_DIFF_STEP:g}) driving "
+        "baseline": f"scipy least_squares (trf, 2-point finite differences, diff_step {diff_step:g} of "
+                    f"{', '.join(f'{d:g}' for d in diff_steps)}: the lowest final cost) driving "
                     f"solve_ivp ({BASELINE_METHOD}, exact state Jacobian, rtol {BASELINE_RTOL:g}, atol {BASELINE_ATOL:g}) "
                     "per sub-population, same compiled right-hand side and strain, same weighted residuals",
         "baseline_s": baseline_s,
@@ -329,10 +385,11 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
             "baseline_values": dict(zip(names, baseline_values.tolist())),
             "diff_in_stderr": dict(zip(names, (np.abs(ours_values - baseline_values) / stderr).tolist())),
             "ours_warnings": list(result.warnings), "ours_evaluations": int(result.iterations),
+            "ours_first_fit_cold_cache_s": cold_s, "speedup_with_ours_compile": baseline_s / cold_s,
             "repeats": repeats, "baseline_repeats": baseline_repeats, "ours_times_s": ours_times,
             "baseline_times_s": baseline_times, "baseline_residual_evaluations_per_fit": solves,
             "baseline_method": BASELINE_METHOD, "baseline_rtol": BASELINE_RTOL, "baseline_atol": BASELINE_ATOL,
-            "baseline_diff_step": BASELINE_DIFF_STEP, "ftol": FTOL, "xtol": XTOL, "gtol": settings.tol,
+            "baseline_diff_step": diff_step, "baseline_diff_step_search": search, "ftol": FTOL, "xtol": XTOL, "gtol": settings.tol,
             "ours_step_tolerance": STEP_TOLERANCE, "integrator_survey": surveyed,
             "evaluation_costs_at_start_s": evaluation_costs(ours_model, baseline, q0),
             "targets": {"speedup_at_least": 10.0},

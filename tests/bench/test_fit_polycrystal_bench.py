@@ -16,7 +16,8 @@ from sma_opt.bench import run_benchmark
 from sma_opt.bench import fit_polycrystal
 
 TINY = {"every": 4, "count": 4, "names": ["transformation_stress_low", "stress_temperature_slope",
-                                           "transformation_strain", "transformation_stress_spread"], "survey": False}
+                                           "transformation_strain", "transformation_stress_spread"], "survey": False,
+        "diff_steps": (1e-4, 1e-5)}
 #: Agreement required of the tiny case (in our standard errors): the two discretisations differ by less.
 AGREEMENT = 1.0
 
@@ -56,6 +57,12 @@ def test_fit_bench_json_has_both_cases(tmp_path):
     costs = [entry["cost"] for entry in survey.values()]
     assert max(costs) == pytest.approx(min(costs), rel=1e-5)
     assert "fit_polycrystal_flexinol" in result.table()
+    # the baseline's documented step search: every step tried, the reported one ends lowest
+    search = poly["details"]["baseline_diff_step_search"]
+    assert [row["diff_step"] for row in search] == list(TINY["diff_steps"])
+    costs = {row["diff_step"]: row["cost"] for row in search}
+    assert costs[poly["details"]["baseline_diff_step"]] <= min(costs.values()) * (1 + fit_polycrystal.SEARCH_COST_TIE)
+    assert poly["agreement"]["cost_baseline"] == costs[poly["details"]["baseline_diff_step"]]
 
 
 def test_a_baseline_that_weights_one_test_twice_fails_the_agreement(monkeypatch):
