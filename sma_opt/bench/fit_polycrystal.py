@@ -79,8 +79,9 @@ GRAIN_COUNT = 16
 PERTURBATION = 0.05
 BASELINE_METHOD, BASELINE_RTOL, BASELINE_ATOL = "LSODA", 1e-8, 1e-10
 #: The baseline's finite-difference steps searched (relative, scipy's ``diff_step``): with residuals good to about
-#: rtol 1e-8 the best 2-point step is near its square root, so the search brackets 1e-4.
-BASELINE_DIFF_STEPS = (1e-3, 1e-4, 1e-5, 1e-6)
+#: rtol 1e-8 the best 2-point step would be near its square root; measured, the lowest costs came at 1e-6, so the
+#: search runs a decade past it.
+BASELINE_DIFF_STEPS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 #: Final costs within this relative margin count as equal in the search (then the fastest step is taken).
 SEARCH_COST_TIE = 1e-7
 #: Stopping tolerances of both least-squares runs (those of :func:`sma_opt.identify.grains.fit_grains`).
