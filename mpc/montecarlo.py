@@ -130,9 +130,12 @@ def nominal_task(system: str, cycles: int = 5) -> Task:
     return Task(system, tuple((c.power_min_W, c.power_max_W) for c in mapping.channels), 0.0, 4e-3)
 
 
-def prepare_rig(system: str, wire: Wire | None, cycles: int = 5) -> Rig:
-    """Build the wire's plant (``None``: the nominal rig), start its observer at the nominal lock, calibrate."""
-    plant = wire_plant(wire) if wire is not None else build_plant(system)
+def prepare_rig(system: str, wire: Wire | None, cycles: int = 5, compiled: bool = True) -> Rig:
+    """Build the wire's plant (``None``: the nominal rig), start its observer at the nominal lock, calibrate.
+
+    ``compiled``: the population's plants share one compiled integrator (:class:`mpc.plant.Plant`), 3x (single
+    crystal) to 10x (polycrystal) faster per step after a compile once per process."""
+    plant = wire_plant(wire, compiled=compiled) if wire is not None else build_plant(system)
     observer = _observer(system, plant)
     mapping = _calibrate(system, plant, observer, cycles)
     return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire)

@@ -11,13 +11,13 @@ eq. 2.46).
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
 
 from sma_opt.codegen import BufferedFunction
-from sma_opt.parameters import ParameterSet, load_parameters
+from sma_opt.parameters import ParameterSet, ParameterView, load_parameters
 from sma_opt.protocols import PreStress, PreTreatment, Protocol, Rest, per_length
 from sma_opt.simulate import SimulationSettings, cvodes_options, equilibrium, simulate
 from sma_opt.systems import WireSystem, system_class
@@ -64,19 +64,34 @@ class Plant:
     rate_hz: float
     sensor: SensorOptions = field(default_factory=SensorOptions)
     time_s: float = 0.0
+    #: Compile the integrators' right-hand sides (CasADi JIT, gcc): 3x (single crystal) to 10x (8 sub-populations)
+    #: faster per step, a compile of seconds to a minute per structure and process.
+    compiled: bool = False
+    #: Parameter keys the integrators take as inputs instead of constants: plants that differ only in these share
+    #: one built (and compiled) integrator in a process (a wire population's spread keys).
+    shared_keys: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
             raise ValueError(f"Plant.rate_hz must be positive, got {self.rate_hz}")
+        params = self.system.params
+        unknown = [k for k in self.shared_keys if k not in params]
+        if unknown:
+            raise ValueError(f"Plant.shared_keys {unknown} are not keys of the parameter set '{params.name}'")
+        self._shared = np.array([float(params[k]) for k in self.shared_keys])
+        c = ca.SX.sym("c", len(self.shared_keys))
+        system = replace(self.system, params=ParameterView(params, {k: c[i] for i, k in enumerate(self.shared_keys)})) \
+            if self.shared_keys else self.system
         n, nl = self.system.n_wires, len(self.lock)
         x, p = ca.SX.sym("x", self.system.n_states), ca.SX.sym("p", n + nl)
-        stresses = self.system.stresses(x, "coupled", 0.0, [p[n + i] for i in range(nl)])
-        ode = self.system.rhs(x, stresses, [p[i] for i in range(n)])
-        self._step = BufferedFunction(ca.integrator("plant_step", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0,
-                                                    1.0 / self.rate_hz, cvodes_options(SimulationSettings())))
-        outputs = self.system.outputs(x, stresses, "coupled", [p[n + i] for i in range(nl)])
+        lock = [p[n + i] for i in range(nl)]
+        stresses = system.stresses(x, "coupled", 0.0, lock)
+        self._ode = (x, ca.vertcat(p, c), system.rhs(x, stresses, [p[i] for i in range(n)]))
+        self._step = _integrator("plant_step", self._ode, 1.0 / self.rate_hz, self.compiled, False)
+        outputs = system.outputs(x, stresses, "coupled", lock)
         self.output_names = list(outputs)
-        self._outputs = BufferedFunction(ca.Function("plant_outputs", [x, p], [ca.vertcat(*outputs.values())]))
+        self._outputs = BufferedFunction(ca.Function("plant_outputs", [x, ca.vertcat(p, c)],
+                                                     [ca.vertcat(*outputs.values())]))
         self._rng = np.random.default_rng(self.sensor.seed)
         self._pending: deque = deque()
         self._powers = np.zeros(n)
@@ -84,7 +99,7 @@ class Plant:
         self.origin_m = self.truth()["displacement_m"]
 
     def _parameters(self, powers: np.ndarray) -> np.ndarray:
-        return np.concatenate([powers, np.asarray(self.lock, dtype=float)])
+        return np.concatenate([powers, np.asarray(self.lock, dtype=float), self._shared])
 
     def truth(self) -> dict[str, float]:
         """Every output of the system at the current state (SI)."""
@@ -142,14 +157,29 @@ class Plant:
     def _hold_integrator(self) -> BufferedFunction:
         """CVODES over a duration given as the last parameter (the time-scaled ODE on [0, 1]); built once."""
         if getattr(self, "_hold", None) is None:
-            n, nl = self.system.n_wires, len(self.lock)
-            x, p = ca.SX.sym("x", self.system.n_states), ca.SX.sym("p", n + nl + 1)
-            stresses = self.system.stresses(x, "coupled", 0.0, [p[n + i] for i in range(nl)])
-            ode = p[n + nl] * self.system.rhs(x, stresses, [p[i] for i in range(n)])
-            options = {"abstol": 1e-9, "reltol": 1e-7, "linear_solver": "lapacklu", "max_num_steps": 100000}
-            self._hold = BufferedFunction(ca.integrator("plant_hold", "cvodes", {"x": x, "p": p, "ode": ode}, 0.0, 1.0,
-                                                        options))
+            self._hold = _integrator("plant_hold", self._ode, 1.0, self.compiled, True)
         return self._hold
+
+
+#: Integrators built in this process, by the text of their ODE, horizon, kind and compilation (see Plant.shared_keys).
+_INTEGRATORS: dict[tuple, BufferedFunction] = {}
+
+
+def _integrator(name: str, ode: tuple, horizon_s: float, compiled: bool, timed: bool) -> BufferedFunction:
+    """CVODES over ``horizon_s`` of ``dx/dt = f(x, p)`` (``ode = (x, p, f)``), or with ``timed`` over a duration
+    given as one more last parameter (the ODE scaled to [0, 1]); the same ODE text gives the same integrator."""
+    x, p, f = ode
+    if timed:
+        duration = ca.SX.sym("duration")
+        p, f = ca.vertcat(p, duration), duration * f
+    key = (name, horizon_s, compiled, ca.Function("plant_ode", [x, p], [f]).serialize())
+    if key not in _INTEGRATORS:
+        options = cvodes_options(SimulationSettings(jit=compiled))
+        if timed:  # the hold's own tolerances (a segment of a period, from the powers before the change)
+            options.update({"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 100000})
+        _INTEGRATORS[key] = BufferedFunction(ca.integrator(name, "cvodes", {"x": x, "p": p, "ode": f}, 0.0, horizon_s,
+                                                           options))
+    return _INTEGRATORS[key]
 
 
 def _per_wire(value, n: int, name: str) -> np.ndarray:
@@ -169,44 +199,48 @@ def prepared_state(system: WireSystem, protocol: Protocol) -> tuple[np.ndarray, 
 
 
 def _locked_plant(system_name: str, params: ParameterSet | str, preparation, rate_hz: float,
-                  sensor: SensorOptions | None) -> Plant:
+                  sensor: SensorOptions | None, compiled: bool = False, shared_keys: tuple[str, ...] = ()) -> Plant:
     """The ``system_name`` rig on ``params`` (a set or its name), prepared by ``preparation(params)`` (protocol
-    steps) and locked."""
+    steps) and locked; ``compiled`` and ``shared_keys`` as :class:`Plant` takes them."""
     params = load_parameters(params) if isinstance(params, str) else params
     system = system_class(system_name)(params)
     state, lock = prepared_state(system, Protocol(tuple(preparation(params))))
-    return Plant(system, state, lock, rate_hz, sensor or SensorOptions())
+    return Plant(system, state, lock, rate_hz, sensor or SensorOptions(), compiled=compiled,
+                 shared_keys=tuple(shared_keys))
 
 
 def single_spring_plant(params: ParameterSet | str = "furst2012_single_spring", pre_stress_Pa: float = 150e6,
-                        rate_hz: float = 400.0, sensor: SensorOptions | None = None) -> Plant:
-    """The 2.2.1 rig: single SMA-spring pretreated (0.012 W/mm), pre-stressed (150 MPa) and locked."""
+                        rate_hz: float = 400.0, sensor: SensorOptions | None = None, **options) -> Plant:
+    """The 2.2.1 rig: single SMA-spring pretreated (0.012 W/mm), pre-stressed (150 MPa) and locked (``options``:
+    :class:`Plant`'s ``compiled`` and ``shared_keys``)."""
     def preparation(p):
         return PreTreatment(per_length(0.012, p["wire_length"]), 10.0, 10.0), PreStress(pre_stress_Pa, 10.0), Rest(2.0)
 
-    return _locked_plant("single_spring", params, preparation, rate_hz, sensor)
+    return _locked_plant("single_spring", params, preparation, rate_hz, sensor, **options)
 
 
 def opposing_plant(params: ParameterSet | str = "furst2012_opposing", pre_strain: float | None = 0.0347,
                    pre_stress_Pa: float | None = None, rate_hz: float = 400.0,
-                   sensor: SensorOptions | None = None) -> Plant:
-    """The 2.2.2 rig: opposing pair pretreated (0.3 W stress-free), pre-strained (3.47 %) or pre-stressed, locked."""
+                   sensor: SensorOptions | None = None, **options) -> Plant:
+    """The 2.2.2 rig: opposing pair pretreated (0.3 W stress-free), pre-strained (3.47 %) or pre-stressed, locked
+    (``options``: :class:`Plant`'s ``compiled`` and ``shared_keys``)."""
     from sma_opt.protocols import PreStrain
 
     if (pre_strain is None) == (pre_stress_Pa is None):
         raise ValueError("give exactly one of pre_strain and pre_stress_Pa")
     prepare = PreStrain(pre_strain) if pre_strain is not None else PreStress(pre_stress_Pa, 10.0)
     return _locked_plant("opposing", params, lambda p: (PreTreatment(0.3, 10.0, 10.0), prepare, Rest(2.0)), rate_hz,
-                         sensor)
+                         sensor, **options)
 
 
 def nozzle_plant(params: ParameterSet | str = "furst2012_nozzle", pre_stress_Pa: float = 160e6, rate_hz: float = 400.0,
-                 sensor: SensorOptions | None = None) -> Plant:
-    """The 2.2.3 rig: nozzle joint wires prepared (0.0015 W/mm stress-free, twinned), pre-stressed, locked.
+                 sensor: SensorOptions | None = None, **options) -> Plant:
+    """The 2.2.3 rig: nozzle joint wires prepared (0.0015 W/mm stress-free, twinned), pre-stressed, locked
+    (``options``: :class:`Plant`'s ``compiled`` and ``shared_keys``).
 
     The same preparation as the nozzle characterisation preset (160 MPa: see docs/corrections.md).
     """
     def preparation(p):
         return PreTreatment(per_length(0.0015, p["wire_length"]), 10.0, 10.0), PreStress(pre_stress_Pa, 10.0), Rest(2.0)
 
-    return _locked_plant("nozzle", params, preparation, rate_hz, sensor)
+    return _locked_plant("nozzle", params, preparation, rate_hz, sensor, **options)

@@ -225,20 +225,27 @@ def draw(system: str, n: int, seed: int, spread: WireSpread | None = None,
 
 
 def build_plant(system: str, params: ParameterSet | str | None = None, sensor: SensorOptions | None = None,
-                rate_hz: float = 400.0) -> Plant:
-    """The system's rig (prepared and locked as in :mod:`mpc.plant`; the opposing pair pre-strained 3.47 %)."""
+                rate_hz: float = 400.0, **options) -> Plant:
+    """The system's rig (prepared and locked as in :mod:`mpc.plant`; the opposing pair pre-strained 3.47 %;
+    ``options``: :class:`~mpc.plant.Plant`'s ``compiled`` and ``shared_keys``)."""
     from mpc.plant import nozzle_plant, opposing_plant, single_spring_plant
 
     if system not in NOMINAL_SETS:
         raise ValueError(f"system must be one of {', '.join(NOMINAL_SETS)}, got '{system}'")
     params = params or NOMINAL_SETS[system]
     builder = {"single_spring": single_spring_plant, "opposing": opposing_plant, "nozzle": nozzle_plant}[system]
-    return builder(params, rate_hz=rate_hz, sensor=sensor)
+    return builder(params, rate_hz=rate_hz, sensor=sensor, **options)
 
 
-def wire_plant(wire: Wire, rate_hz: float = 400.0) -> Plant:
-    """The plant of a drawn wire: its constants, its sensor."""
-    return build_plant(wire.system, wire.params, wire.sensor, rate_hz)
+#: The polycrystal keys a population's plants may differ in (with a spread set).
+POLYCRYSTAL_SHARED_KEYS = ("transformation_stress_spread",)
+
+
+def wire_plant(wire: Wire, rate_hz: float = 400.0, compiled: bool = False) -> Plant:
+    """The plant of a drawn wire: its constants, its sensor. Its integrators take the drawn constants as inputs, so
+    the plants of one population share them (built, with ``compiled`` also compiled, once per process)."""
+    shared = tuple(wire.factors) + tuple(k for k in POLYCRYSTAL_SHARED_KEYS if k in wire.params.entries)
+    return build_plant(wire.system, wire.params, wire.sensor, rate_hz, compiled=compiled, shared_keys=shared)
 
 
 @lru_cache(maxsize=8)
