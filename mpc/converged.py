@@ -7,6 +7,18 @@ parametric NLP in the estimate, the set points and the last powers; each sample 
 the previous sample's primal solution and bound and constraint multipliers
 (``warm_start_init_point``), its functions generated as C and compiled (gcc -O1, cached by a hash
 of the code; ``compile=True``) or run in CasADi's virtual machine (``compile=False``).
+
+The NLP is not convex and has poor local minima where the plan leaves the wires inside their
+hysteresis loops: the position does not respond to the powers there, and the optimum only trades
+the power terms (measured on the opposing pair's peers run: from the constant start Ipopt, sqpmethod
+and do-mpc converge to a plan of cost 1601 that never moves the junction, while Ipopt started from
+the real-time iteration's plan of the same problem reaches 334). The real-time iteration escapes
+such points (its Gauss-Newton step ignores the curvature that holds them and overshoots) and has its
+stall search besides; Ipopt does not. So :class:`ConvergedMPC` keeps the same stall search
+(``MpcSettings.recover_stalls``, :meth:`ConvergedMPC._recover_stall`): when the solution predicts an
+error above ``stall_error_m`` at the end of the horizon, constant-power candidate plans are rolled
+out and priced by the NLP's objective, and the NLP is solved again from the cheapest; the better of
+the two solutions is kept.
 """
 
 from __future__ import annotations
@@ -16,8 +28,8 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from mpc.nmpc import SLACK_LINEAR, SLACK_QUADRATIC, MpcError, MpcSettings, OcpData, preview_references, \
-    checked_state, default_settings
+from mpc.nmpc import SLACK_LINEAR, SLACK_QUADRATIC, STALL_CHECK_EVERY, MpcError, MpcSettings, OcpData, \
+    candidate_plans, checked_state, default_settings, preview_references
 
 
 @dataclass(frozen=True)
@@ -35,7 +47,8 @@ class ConvergedSettings:
     build (in the virtual machine 5.7 times faster per sample on the single SMA-spring; the generated
     C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs;
     ``compile_missing=False``: use a compiled library only if the cache has it (else the virtual machine;
-    ``compiled`` says which).
+    ``compiled`` says which); ``rti_start``: each sample also solve from the plan of a real-time iteration
+    run alongside when that plan is cheaper, keeping the better solution (:meth:`ConvergedMPC._from_rti`).
     :func:`system_settings` has each system's measured best.
     """
 
@@ -48,6 +61,7 @@ class ConvergedSettings:
     expand: bool = True
     ipopt_options: tuple[tuple[str, object], ...] = ()
     compile_missing: bool = True
+    rti_start: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in ("ipopt", "sqp1"):
@@ -121,7 +135,8 @@ class ConvergedMPC:
     Parameters as :class:`mpc.nmpc.NonlinearMPC` (``params``, ``system``, ``metadata``,
     ``power_limits_W``, ``observer``, ``settings``), plus ``solver`` (:class:`ConvergedSettings`).
     ``iterations`` and ``failures`` count Ipopt's iterations and the samples it did not solve (the
-    minimum powers are applied then, and the next sample starts cold).
+    minimum powers are applied then, and the next sample starts cold); ``reseeds`` the samples whose
+    solution came from a stall search's restart (:meth:`_recover_stall`).
     """
 
     def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
@@ -137,6 +152,14 @@ class ConvergedMPC:
         self.failures = 0
         self.steps = 0
         self.iterations: list[int] = []
+        self.params, self.system, self.metadata = params, system, dict(metadata)
+        self.reseeds = 0
+        self.rti_restarts = 0
+        self._rti = None  # the real-time iteration alongside (rti_start), built on the first sample
+        self._sample_iterations = 0
+        self._since_stall_check = STALL_CHECK_EVERY
+        self._candidates = candidate_plans(self.data)
+        self._rollout = None  # built on the first stall search (compiled as the RTI's, cached by its code)
         self._build()
         self.reset(np.asarray(self.model.initial_guess(None), dtype=float))
 
@@ -203,6 +226,8 @@ class ConvergedMPC:
         self._w = np.concatenate([np.tile(state, N + 1), np.tile(state, d * N), np.tile(u, N), np.zeros(2)])
         self._lam_x = self._lam_g = None
         self.u_prev = u.copy()
+        if getattr(self, "_rti", None) is not None:
+            self._rti.reset(state, u)
 
     def attach(self, observer) -> None:
         """Read the state from ``observer`` from now on and restart at its estimate."""
@@ -213,32 +238,140 @@ class ConvergedMPC:
         self._preview = reference_ahead
 
     def control(self, state: np.ndarray, target) -> np.ndarray:
-        """Solve to convergence from ``state``; the first powers (W), remembered as the last applied."""
+        """Solve to convergence from ``state``; the first powers (W), remembered as the last applied.
+
+        From the previous solution; then, with ``ConvergedSettings.rti_start``, again from the real-time
+        iteration's plan when that is cheaper (:meth:`_from_rti`), and with ``MpcSettings.recover_stalls``
+        from a constant-power plan when the solution is stuck (:meth:`_recover_stall`). The solution of
+        lowest objective is applied and starts the next sample.
+        """
         state = checked_state(state, self.data.ns)
         refs = preview_references(self._preview, target, self.settings)
         p = np.concatenate([state, refs.ravel("F"), self.u_prev])
         args = {"x0": self._w, "p": p, "lbx": self._lbw, "ubx": self._ubw, "lbg": self._lbg, "ubg": self._ubg}
         if self.solver_settings.warm_start and self._lam_x is not None:
             args.update(lam_x0=self._lam_x, lam_g0=self._lam_g)
+        self._sample_iterations = 0
+        solution = self._solve(args)
+        cold = {k: v for k, v in args.items() if k not in ("lam_x0", "lam_g0")}
+        if self.solver_settings.rti_start:
+            solution = self._from_rti(state, target, refs, cold, solution)
+        if self.settings.recover_stalls and solution is not None:
+            solution = self._recover_stall(state, refs, cold, solution)
+        self.steps += 1
+        self.iterations.append(self._sample_iterations)
+        if solution is None:
+            self.failures += 1
+            rti, self._rti = self._rti, None
+            self.reset(state)  # the real-time iteration alongside keeps its plan
+            self._rti = rti
+            powers = self.data.power_min.copy()
+        else:
+            self._w, self._lam_x, self._lam_g, _ = solution
+            nu = self.data.nu
+            first = self._n_x + self._n_z
+            powers = np.clip(self._w[first:first + nu], self.data.power_min, self.data.power_max)
+        self.u_prev = powers.copy()
+        return powers
+
+    def _solve(self, args: dict):
+        """One call of the NLP solver: ``(w, lam_x, lam_g, objective)``, or None if it did not solve."""
         sol = self._solver(**args)
         stats = self._solver.stats()
-        self.steps += 1
-        self.iterations.append(int(stats["iter_count"]))
+        self._sample_iterations += int(stats["iter_count"])
         w = np.array(sol["x"]).ravel()
         solved = stats["success"] or (self.solver_settings.method == "sqp1"
                                       and stats.get("return_status") == "Maximum_Iterations_Exceeded")
         if not solved or not np.all(np.isfinite(w)):
-            self.failures += 1
-            self.reset(state)
-            powers = self.data.power_min.copy()
-        else:
-            self._w = w
-            self._lam_x, self._lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
-            nu = self.data.nu
-            first = self._n_x + self._n_z
-            powers = np.clip(w[first:first + nu], self.data.power_min, self.data.power_max)
-        self.u_prev = powers.copy()
-        return powers
+            return None
+        return w, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel(), float(sol["f"])
+
+    def _from_rti(self, state, target, refs, args: dict, solution):
+        """The better of ``solution`` (None: not solved) and a solve from the real-time iteration's plan.
+
+        A :class:`mpc.nmpc.NonlinearMPC` on the same problem runs alongside (one Gauss-Newton step per
+        sample from its own plan, with its stall search, told the powers this controller applied). Its
+        plan's powers are rolled out from ``state`` and priced by the NLP's objective; if that is below
+        the solution's (by 0.1 % plus 1e-3, the rollout's accuracy) or the solve from the previous
+        solution failed, the NLP is solved again from the rollout and the lower objective is kept
+        (``rti_restarts`` counts the restarts kept).
+        """
+        from mpc.nmpc import NonlinearMPC
+
+        if self._rti is None:
+            self._rti = NonlinearMPC(self.params, self.system, self.metadata,
+                                     np.column_stack([self.data.power_min, self.data.power_max]),
+                                     settings=self.settings)
+            self._rti.reset(self._w[:self.data.ns], self.u_prev)
+        rti = self._rti
+        rti.u_prev = self.u_prev.copy()
+        rti.set_preview(self._preview)
+        rti.iterate(state, target)
+        start, objective = self._priced_rollout(state, rti.U, refs)
+        current = np.inf if solution is None else solution[3]
+        if start is None or not (solution is None or objective < current - 1e-3 * (abs(current) + 1.0)):
+            return solution
+        candidate = self._solve({**args, "x0": start})
+        if candidate is None or not candidate[3] < current:
+            return solution
+        self.rti_restarts += 1
+        return candidate
+
+    def _priced_rollout(self, state, U, refs):
+        """The plan holding ``U`` from ``state``: ``(start w, objective)``, the NLP's objective with the slacks
+        its stress and temperature limits need (inf if the rollout is not finite)."""
+        from sma_opt.codegen import BufferedFunction, compile_function
+
+        from mpc.nmpc import _rollout_function
+
+        data, s = self.data, self.settings
+        if self._rollout is None:
+            rollout = _rollout_function(data)
+            self._rollout = BufferedFunction(compile_function(rollout, ("-O2",)) if s.compile else rollout)
+        X, Z, cost = self._rollout(state, U, refs, self.u_prev)
+        X, Z, cost = np.array(X), np.array(Z), float(np.ravel(cost)[0])
+        if not (np.isfinite(cost) and np.all(np.isfinite(X)) and np.all(np.isfinite(Z))):
+            return None, np.inf
+        N = s.horizon
+        sigma = np.column_stack([np.array(data.state_outputs(X[:, k + 1])[2]).ravel() for k in range(N)])
+        heat = X[data.temperature_rows, 1:]
+        slack = np.array([max(0.0, (float(sigma.max()) - s.stress_max_Pa) / 1e8),
+                          max(0.0, (float(heat.max()) - s.temperature_max_K) / 100.0)])
+        objective = cost + SLACK_LINEAR * float(slack.sum()) + 0.5 * SLACK_QUADRATIC * float(slack @ slack)
+        return np.concatenate([X.ravel("F"), Z.ravel("F"), U.ravel("F"), slack]), objective
+
+    def _recover_stall(self, state, refs, args: dict, solution):
+        """The better of ``solution`` and a restart from a constant-power plan, if the solution is stuck.
+
+        Checked at most every STALL_CHECK_EVERY samples (as the RTI's search): when the solution's plan
+        predicts an error above ``stall_error_m`` at the end of the horizon, every candidate of
+        :func:`mpc.nmpc.candidate_plans` is rolled out from ``state`` and priced by the NLP's objective
+        (the tracking cost plus the slacks its limits need: a hot candidate beyond the limits leads
+        Ipopt into a slacked local minimum). If the cheapest is at least 10 % cheaper than the solution,
+        the NLP is solved again from it (without multipliers) and the lower objective is kept
+        (``reseeds`` counts the restarts kept). All in one sample: this controller is a reference, not
+        bounded by the period.
+        """
+        self._since_stall_check += 1
+        if self._since_stall_check < STALL_CHECK_EVERY:
+            return solution
+        data, N, ns = self.data, self.settings.horizon, self.data.ns
+        end = np.array(data.state_outputs(solution[0][ns * N: ns * (N + 1)])[0]).ravel()
+        if float(np.linalg.norm(end - refs[:, -1])) <= self.settings.stall_error_m:
+            return solution
+        self._since_stall_check = 0
+        best, best_objective = None, np.inf
+        for U in self._candidates:
+            start, objective = self._priced_rollout(state, U, refs)
+            if objective < best_objective:
+                best, best_objective = start, objective
+        if best is None or not best_objective < 0.9 * solution[3]:
+            return solution
+        candidate = self._solve({**args, "x0": best})
+        if candidate is None or not candidate[3] < solution[3]:
+            return solution
+        self.reseeds += 1
+        return candidate
 
     def plan(self) -> dict[str, np.ndarray]:
         """The last solution: ``X`` (ns x N+1), ``U`` (nu x N)."""

@@ -330,6 +330,18 @@ QP_SOLVERS = ("daqp", "osqp", "qrqp")
 STALL_CHECK_EVERY, STALL_STEP_W = 10, 1e-3
 
 
+def candidate_plans(data: OcpData) -> list[np.ndarray]:
+    """Constant-power plans (``nu x N`` each) for the stall searches: every wire at 0, 25, 50 or 75 % of
+    its range, and every corner of the power box with its upper side at 50, 75 or 100 % of the range
+    (with several wires, any subset heated together: a tip between two wires needs both)."""
+    lo, hi, N = data.power_min, data.power_max, data.settings.horizon
+    fractions = [np.full(data.nu, f) for f in (0.0, 0.25, 0.5, 0.75)]
+    fractions += [f * np.array(corner, dtype=float) for f in (0.5, 0.75, 1.0)
+                  for corner in product((0, 1), repeat=data.nu) if any(corner)]
+    unique = {tuple(np.round(f, 6)): f for f in fractions}
+    return [np.tile((lo + f * (hi - lo))[:, None], (1, N)) for f in unique.values()]
+
+
 def checked_state(state, ns: int) -> np.ndarray:
     """``state`` as a float array, or MpcError unless it is ``ns`` finite values (a controller's state estimate)."""
     state = np.asarray(state, dtype=float)
@@ -453,15 +465,7 @@ class NonlinearMPC:
         return np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
 
     def _candidate_plans(self) -> list[np.ndarray]:
-        """Constant-power plans: every wire at 25, 50 or 75 % of its range, all at the minimum, and every
-        corner of the power box with its upper side at 50, 75 or 100 % of the range (with several
-        wires, any subset heated together: a tip between two wires needs both)."""
-        lo, hi, N = self.data.power_min, self.data.power_max, self.settings.horizon
-        fractions = [np.full(self.data.nu, f) for f in (0.0, 0.25, 0.5, 0.75)]
-        fractions += [f * np.array(corner, dtype=float) for f in (0.5, 0.75, 1.0)
-                      for corner in product((0, 1), repeat=self.data.nu) if any(corner)]
-        unique = {tuple(np.round(f, 6)): f for f in fractions}
-        return [np.tile((lo + f * (hi - lo))[:, None], (1, N)) for f in unique.values()]
+        return candidate_plans(self.data)
 
     def _rollout_cost(self, state: np.ndarray, U: np.ndarray, refs: np.ndarray):
         X, Z, cost = self._rollout(state, U, refs, self.u_prev)
