@@ -7,9 +7,11 @@ sinusoid (the nozzle: a 0.1 Hz circle), by
 - ``ours_rti``: :class:`mpc.nmpc.NonlinearMPC`, one Gauss-Newton iteration per sample (compiled QP data, daqp);
 - ``ours_converged``: :class:`mpc.converged.ConvergedMPC`, Ipopt to 1e-6, the system's warm start
   (:func:`mpc.converged.system_settings`: with multipliers, or from the primal solution on the opposing
-  pair), NLP expanded to SX and compiled (``compile_nlp``);
+  pair), NLP expanded to SX and compiled (``compile_nlp``), with its escapes from poor local minima
+  (a solve from the plan of an RTI run alongside when that is cheaper, and the stall search);
 - ``casadi_sqp1``: the same NLP in CasADi's ``sqpmethod``, one iteration per sample, qrqp, compiled
-  (exact Hessian, regularised: sqpmethod has no Gauss-Newton option), warm-started with multipliers;
+  (exact Hessian, regularised: sqpmethod has no Gauss-Newton option), warm-started with multipliers,
+  without our escapes (no RTI alongside, no stall search);
 - ``dompc_default``: the same problem in do-mpc as it configures itself (:mod:`mpc.dompc_baseline`);
 - ``dompc_best``: do-mpc with Ipopt's warm start from the multipliers, tolerance 1e-6 (matched to
   ours), compiled where it builds (``compile_dompc``).
@@ -24,6 +26,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -121,8 +124,12 @@ def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | Non
         def converged(method):
             def build():
                 begin = time.perf_counter()
+                # the sqpmethod peer as it is: no RTI alongside, no stall search (those are ours)
+                plain = method == "sqp1"
                 controller = ConvergedMPC(plant.system.params, system, meta, limits,
-                                          solver=system_settings(system, method=method, compile=compile_nlp))
+                                          settings=replace(settings, recover_stalls=False) if plain else settings,
+                                          solver=system_settings(system, method=method, compile=compile_nlp,
+                                                                 rti_start=not plain))
                 built[method] = {"build_s": time.perf_counter() - begin, "compiled": controller.compiled}
                 return fresh(controller)
             return build
