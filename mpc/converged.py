@@ -47,7 +47,8 @@ class ConvergedSettings:
     build (in the virtual machine 5.7 times faster per sample on the single SMA-spring; the generated
     C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs;
     ``compile_missing=False``: use a compiled library only if the cache has it (else the virtual machine;
-    ``compiled`` says which); ``rti_start``: each sample also solve from the plan of a real-time iteration
+    ``compiled`` says which; the RTI alongside and the rollouts of the restarts are compiled only with
+    ``compile`` and ``MpcSettings.compile``); ``rti_start``: each sample also solve from the plan of a real-time iteration
     run alongside when that plan is cheaper, keeping the better solution (:meth:`ConvergedMPC._from_rti`).
     :func:`system_settings` has each system's measured best.
     """
@@ -301,7 +302,7 @@ class ConvergedMPC:
         if self._rti is None:
             self._rti = NonlinearMPC(self.params, self.system, self.metadata,
                                      np.column_stack([self.data.power_min, self.data.power_max]),
-                                     settings=self.settings)
+                                     settings=replace(self.settings, compile=self._compile_helpers()))
             self._rti.reset(self._w[:self.data.ns], self.u_prev)
         rti = self._rti
         rti.u_prev = self.u_prev.copy()
@@ -317,6 +318,11 @@ class ConvergedMPC:
         self.rti_restarts += 1
         return candidate
 
+    def _compile_helpers(self) -> bool:
+        """Whether the RTI alongside and the rollout are compiled: as the RTI (``MpcSettings.compile``), and only
+        if this controller compiles at all (``ConvergedSettings.compile``)."""
+        return bool(self.settings.compile and self.solver_settings.compile)
+
     def _priced_rollout(self, state, U, refs):
         """The plan holding ``U`` from ``state``: ``(start w, objective)``, the NLP's objective with the slacks
         its stress and temperature limits need (inf if the rollout is not finite)."""
@@ -327,7 +333,7 @@ class ConvergedMPC:
         data, s = self.data, self.settings
         if self._rollout is None:
             rollout = _rollout_function(data)
-            self._rollout = BufferedFunction(compile_function(rollout, ("-O2",)) if s.compile else rollout)
+            self._rollout = BufferedFunction(compile_function(rollout, ("-O2",)) if self._compile_helpers() else rollout)
         X, Z, cost = self._rollout(state, U, refs, self.u_prev)
         X, Z, cost = np.array(X), np.array(Z), float(np.ravel(cost)[0])
         if not (np.isfinite(cost) and np.all(np.isfinite(X)) and np.all(np.isfinite(Z))):
