@@ -47,8 +47,8 @@ class ConvergedSettings:
     build (in the virtual machine 5.7 times faster per sample on the single SMA-spring; the generated
     C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs;
     ``compile_missing=False``: use a compiled library only if the cache has it (else the virtual machine;
-    ``compiled`` says which; the RTI alongside and the rollouts of the restarts are compiled only with
-    ``compile`` and ``MpcSettings.compile``); ``rti_start``: each sample also solve from the plan of a real-time iteration
+    ``compiled`` says which; the RTI alongside and the rollouts of the restarts are compiled as the RTI's,
+    by ``MpcSettings.compile``); ``rti_start``: each sample also solve from the plan of a real-time iteration
     run alongside when that plan is cheaper, keeping the better solution (:meth:`ConvergedMPC._from_rti`).
     :func:`system_settings` has each system's measured best.
     """
@@ -319,9 +319,10 @@ class ConvergedMPC:
         return candidate
 
     def _compile_helpers(self) -> bool:
-        """Whether the RTI alongside and the rollout are compiled: as the RTI (``MpcSettings.compile``), and only
-        if this controller compiles at all (``ConvergedSettings.compile``)."""
-        return bool(self.settings.compile and self.solver_settings.compile)
+        """Whether the RTI alongside and the rollout are compiled: as the RTI's own (``MpcSettings.compile``, the
+        same code and so the same cached libraries as a :class:`mpc.nmpc.NonlinearMPC` of the problem);
+        ``ConvergedSettings.compile`` is the NLP's."""
+        return bool(self.settings.compile)
 
     def _priced_rollout(self, state, U, refs):
         """The plan holding ``U`` from ``state``: ``(start w, objective)``, the NLP's objective with the slacks

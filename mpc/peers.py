@@ -146,6 +146,7 @@ def peer_rows(systems: tuple[str, ...], steps: int = 400, dompc_steps: int | Non
                 row["ours_rti_qp_failures"] = controller.failures
             else:
                 row[f"{name}_failures"] = controller.failures
+                row[f"{name}_restarts_kept"] = controller.rti_restarts + controller.reseeds
                 row[f"{name}_build_s"] = built["ipopt" if name == "ours_converged" else "sqp1"]["build_s"]
                 row[f"{name}_compiled"] = built["ipopt" if name == "ours_converged" else "sqp1"]["compiled"]
         for name, best in (("dompc_default", False), ("dompc_best", True)):

@@ -61,4 +61,5 @@ def test_a_missing_library_is_not_built_when_asked_not_to(spring, monkeypatch, t
     plant, meta, limits, _, _ = spring
     cached_only = ConvergedMPC(plant.system.params, "single_spring", meta, limits,
                                solver=ConvergedSettings(compile=True, compile_missing=False))
-    assert not cached_only.compiled and not list(tmp_path.glob("sma_opt_codegen/*.so"))
+    # the NLP's library (the RTI alongside may have compiled its own QP data there: MpcSettings.compile)
+    assert not cached_only.compiled and not list(tmp_path.glob("sma_opt_codegen/nlp_*.so"))
