@@ -10,15 +10,17 @@ of the code; ``compile=True``) or run in CasADi's virtual machine (``compile=Fal
 
 The NLP is not convex and has poor local minima where the plan leaves the wires inside their
 hysteresis loops: the position does not respond to the powers there, and the optimum only trades
-the power terms (measured on the opposing pair's peers run: from the constant start Ipopt, sqpmethod
-and do-mpc converge to a plan of cost 1601 that never moves the junction, while Ipopt started from
-the real-time iteration's plan of the same problem reaches 334). The real-time iteration escapes
-such points (its Gauss-Newton step ignores the curvature that holds them and overshoots) and has its
-stall search besides; Ipopt does not. So :class:`ConvergedMPC` keeps the same stall search
-(``MpcSettings.recover_stalls``, :meth:`ConvergedMPC._recover_stall`): when the solution predicts an
-error above ``stall_error_m`` at the end of the horizon, constant-power candidate plans are rolled
-out and priced by the NLP's objective, and the NLP is solved again from the cheapest; the better of
-the two solutions is kept.
+the power terms (reports/mpc/local_minima.md, ``python problems/nmpc_local_minima.py``: on the
+opposing pair's first peers sample Ipopt from the constant plan stops at a plan that never moves the
+junction, several times costlier than its solution from the real-time iteration's plan of the same
+problem; sqpmethod and do-mpc stop there too). The real-time iteration escapes such points (its
+Gauss-Newton step neglects the curvature that holds them and overshoots) and has its stall search
+besides; Ipopt does not. So :class:`ConvergedMPC` also solves from the plan of a real-time iteration
+run alongside when that plan is cheaper (``ConvergedSettings.rti_start``, :meth:`ConvergedMPC._from_rti`)
+and keeps the RTI's stall search (``MpcSettings.recover_stalls``, :meth:`ConvergedMPC._recover_stall`):
+when the solution predicts an error above ``stall_error_m`` at the end of the horizon, constant-power
+candidate plans are rolled out and priced by the NLP's objective, and the NLP is solved again from the
+cheapest. The solution of lowest objective is kept.
 """
 
 from __future__ import annotations
@@ -82,7 +84,9 @@ def system_settings(system: str, **changes) -> ConvergedSettings:
     per sample (median) against 10 to 40 from the primal solution alone. On the opposing pair the
     multiplier warm start costs 30 or more iterations per sample and a third of the samples hit the
     iteration limit; from the previous primal solution with Ipopt's own multipliers and ``mu_init``
-    1e-3 it converges in 11 to 13.
+    1e-3 it converges in 11 to 13. (Measured before the escapes from poor local minima, on a run that sat in
+    one: reports/mpc/converged_timing.md is to be regenerated; with the escapes the opposing pair's run
+    tracks and needs more iterations per sample.)
     """
     base = ConvergedSettings(warm_start=False, mu_init=1e-3) if system == "opposing" else ConvergedSettings()
     return replace(base, **changes)
