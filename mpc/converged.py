@@ -331,9 +331,8 @@ class ConvergedMPC:
     def _priced_rollout(self, state, U, refs):
         """The plan holding ``U`` from ``state``: ``(start w, objective)``, the NLP's objective with the slacks
         its stress and temperature limits need (inf if the rollout is not finite)."""
-        from sma_opt.codegen import BufferedFunction, compile_function
-
         from mpc.nmpc import _rollout_function
+        from sma_opt.codegen import BufferedFunction, compile_function
 
         data, s = self.data, self.settings
         if self._rollout is None:

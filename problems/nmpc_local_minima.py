@@ -87,7 +87,7 @@ def study() -> dict:
     Xs, _ = held_rollout(rti.data.problem, N, s.interval_s, 12)(x0, Us, ca.DM.zeros(0))
     exact = np.array(ca.Function("H", [Us], [ca.hessian(rti.data.cost(Xs, Us, ca.DM(refs), ca.DM(warm)),
                                                         ca.vec(Us))[0]])(U))
-    wy, wdu, wu = rti.data.weights()
+    _, wdu, wu = rti.data.weights()
     D = np.eye(nv) - np.eye(nv, k=-nu)
     power_only = wdu * D.T @ D + wu * np.eye(nv)
     ratio = np.linalg.eigvals(np.linalg.solve(H, 0.5 * (exact + exact.T))).real
@@ -110,8 +110,8 @@ def study() -> dict:
 
 def markdown(out: dict) -> str:
     lines = ["# The converged NMPC's poor local minimum (opposing pair, the peers' first sample)", "",
-             "Written by `python problems/nmpc_local_minima.py` (see docs/mpc.md, \"The converged NMPC's local "
-             "minima\"). One NLP (the converged NMPC's: Ipopt to 1e-9, no escapes), solved from several starts.", "",
+             ("Written by `python problems/nmpc_local_minima.py` (see docs/mpc.md, \"The converged NMPC's local "
+              "minima\"). One NLP (the converged NMPC's: Ipopt to 1e-9, no escapes), solved from several starts."), "",
              "| start | objective of the start | Ipopt: objective | status | iterations | first powers (W) | mean powers (W) |",
              "|---|---|---|---|---|---|---|"]
     for name, r in out["starts"].items():
@@ -120,18 +120,20 @@ def markdown(out: dict) -> str:
                      f"{r['iterations']} | {', '.join(f'{v:.3f}' for v in r['first_powers_W'])} | "
                      f"{', '.join(f'{v:.3f}' for v in r['mean_powers_W'])} |")
     a = out["at_ipopt_point"]
-    lines += ["", "At Ipopt's solution from the constant plan:", "",
-              f"- RTI's condensed QP gradient against the central-difference gradient of the NLP's reduced objective: "
-              f"largest entries {a['qp_gradient_max_abs']:.2e} and {a['fd_gradient_max_abs']:.2e}, largest difference "
-              f"{a['qp_minus_fd_gradient_max_abs']:.2e} (a stationary point of both);",
-              f"- the tracking part of the Gauss-Newton Hessian: {a['gn_hessian_tracking_share_of_trace']:.1e} "
-              f"of its trace (the position does not respond to the powers);",
-              f"- eigenvalues of (Gauss-Newton Hessian)^-1 (exact reduced Hessian): {a['exact_over_gn_hessian_eig_min']:.2f} "
-              f"to {a['exact_over_gn_hessian_eig_max']:.2f}; the Gauss-Newton iteration's error grows by up to "
-              f"{a['gn_iteration_growth_factor']:.2f} per step there (repelled when above 1);",
-              f"- 30 RTI iterations from that point (stall search off): powers moved by up to "
-              f"{a['rti_30_iterations_from_there_max_power_change_W']:.3f} W, rollout objective "
-              f"{a['rti_30_iterations_from_there_rollout_objective']:.1f} against {a['objective']:.1f}.", ""]
+    lines += ["", "At Ipopt's solution from the constant plan:", ""]
+    lines.append("- RTI's condensed QP gradient against the central-difference gradient of the NLP's reduced "
+                 f"objective: largest entries {a['qp_gradient_max_abs']:.2e} and {a['fd_gradient_max_abs']:.2e}, "
+                 f"largest difference {a['qp_minus_fd_gradient_max_abs']:.2e} (a stationary point of both);")
+    lines.append(f"- the tracking part of the Gauss-Newton Hessian: {a['gn_hessian_tracking_share_of_trace']:.1e} "
+                 "of its trace (the position does not respond to the powers);")
+    lines.append("- eigenvalues of (Gauss-Newton Hessian)^-1 (exact reduced Hessian): "
+                 f"{a['exact_over_gn_hessian_eig_min']:.2f} to {a['exact_over_gn_hessian_eig_max']:.2f}; the "
+                 f"Gauss-Newton iteration's error grows by up to {a['gn_iteration_growth_factor']:.2f} per step "
+                 "there (repelled when above 1);")
+    lines.append("- 30 RTI iterations from that point (stall search off): powers moved by up to "
+                 f"{a['rti_30_iterations_from_there_max_power_change_W']:.3f} W, rollout objective "
+                 f"{a['rti_30_iterations_from_there_rollout_objective']:.1f} against {a['objective']:.1f}.")
+    lines.append("")
     return "\n".join(lines)
 
 
