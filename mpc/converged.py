@@ -105,12 +105,12 @@ def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",), build: 
     import tempfile
     from pathlib import Path
 
-    from sma_opt.codegen import CodegenError
+    from sma_opt.codegen import CodegenError, cache_folder
 
     compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
     if compiler is None:
         raise CodegenError("no C compiler found (set CC or install gcc) to compile the NLP")
-    folder = Path(tempfile.gettempdir()) / "sma_opt_codegen"
+    folder = cache_folder()
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as scratch:
         source = Path(scratch) / "nlp.c"
