@@ -41,32 +41,67 @@ from sma_opt.bench import BenchResult, machine_info
 
 REPORT_DIR = Path("reports") / "mpc"
 TRAIN_SEED, TEST_SEED = 1, 2
+#: Wires drawn at most per wire needed (those whose calibration finds no stroke are rejected).
+REJECTION_FACTOR = 3
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
              "compile_dompc": True, "compile_peers": True, "duration_s": 10.0, "calibration_cycles": 5,
              "tuning_scenarios": None, "refine_evaluations": 20, "grids": "full", "polycrystal": True}
-#: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` sized to about 75 minutes on one shared core
-#: (measured costs per closed-loop sample in docs/mpc.md); every reduction is named in ``reductions`` (and goes
-#: into the JSON's details and the report).
-FULL = {"systems": ("single_spring", "opposing"), "test_wires": 30, "train_wires": 2, "peer_steps": 400,
+#: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` reduced to fit a session on this shared 2-core
+#: machine (:func:`run_parts` runs the nozzle beside the other two); every reduction is named in ``reductions`` (and
+#: goes into the JSON's details and the report).
+FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 2, "peer_steps": 400,
         "compile_dompc": True, "compile_peers": True, "duration_s": 2.0, "calibration_cycles": 2,
-        "tuning_scenarios": ("1.0 Hz",), "refine_evaluations": 0, "grids": "full", "polycrystal": False,
+        "tuning_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ("circle",)},
+        "refine_evaluations": 0, "grids": "full",
+        "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
         "peer_systems": (),
-        "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",)},
-        "converged_compile": {"opposing": False},
-        "reductions": (
-            "nozzle not run: its calibration (2 x 3 channels of erase + triangles) alone costs about 200 s per wire "
-            "on this machine, over 100 minutes for 31 wires",
-            "single-crystal plants (WireSpread.polycrystal_stress_spread=None): the polycrystalline plant (8 grains) "
-            "costs 6x (single spring) to 17x (opposing) the single crystal's time per plant step",
-            "2 s per set point (the issue: 10 s; RMS over its last 1.5 s, less than one period of the 0.2 Hz sinusoid)",
-            "2 calibration cycles per wire (the text: 5)",
-            "2 training wires, gains tuned on the 1.0 Hz sinusoid only, the full grid without Nelder-Mead refinement",
-            "converged NMPC on the 1.0 Hz sinusoid only (its other rows skipped), run last; on the opposing pair "
-            "its NLP in CasADi's virtual machine (expanded, not compiled: gcc -O1 had not finished the expanded "
-            "opposing NLP after 10 CPU minutes and was stopped)",
-            "peers not run in this campaign (reports/bench/mpc_quick.json has the single spring's)")}
+        "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ()},
+        "converged_wires": {"opposing": 10},
+        "converged_compile": {"opposing": False}}
+
+
+def _per_system(plan: dict, key: str, system: str, default):
+    """A plan entry that is one value for every system or a dict by system (``default`` where absent)."""
+    value = plan.get(key, default)
+    return value.get(system, default) if isinstance(value, dict) else value
+
+
+def plan_reductions(plan: dict) -> tuple[str, ...]:
+    """What ``plan`` leaves out of :data:`SPECIFIED`, in words, from the plan's own values."""
+    systems = plan["systems"]
+    said = [f"{plan['duration_s']:g} s per set point (the issue: {SPECIFIED['duration_s']:g} s; the nozzle's three "
+            "times as long); the RMS over the last three quarters is less than one period of the 0.2 Hz sinusoid "
+            "and of the nozzle's 10 s circle",
+            f"{plan['calibration_cycles']} calibration cycles per wire (the text: {SPECIFIED['calibration_cycles']})",
+            f"{plan['train_wires']} training wires, the PI/PID gains tuned on "
+            + "; ".join(f"{s}: {', '.join(_per_system(plan, 'tuning_scenarios', s, None) or ('every set point',))}"
+                        for s in systems)
+            + ("" if plan["refine_evaluations"] else ", the full grid without Nelder-Mead refinement")]
+    single = [s for s in systems if not _per_system(plan, "polycrystal", s, False)]
+    if single:
+        said.append(f"single-crystal plants for {', '.join(single)} (the others: polycrystals of "
+                    "mpc.population.POLYCRYSTAL_GRAIN_COUNT sub-populations): the nozzle's calibration, 2 x 3 "
+                    "channels of erase and triangles per wire, with polycrystalline plants did not fit this run")
+    for s in systems:
+        scenarios = plan.get("converged_scenarios", {}).get(s)
+        wires = _per_system(plan, "converged_wires", s, None)
+        if scenarios == ():
+            said.append(f"no converged NMPC on {s}")
+        elif scenarios is not None:
+            said.append(f"{s}: the converged NMPC on {', '.join(scenarios)} only (its other rows skipped)"
+                        + (f", on the first {wires} test wires" if wires else "")
+                        + ("; its NLP in CasADi's virtual machine (expanded, not compiled: gcc -O1 did not finish "
+                           "the expanded NLP within a session's budget)"
+                           if not plan.get("converged_compile", {}).get(s, True) else ""))
+    if not plan.get("peer_systems", systems):
+        said.append("peers not run in this campaign: those of the previous benchmark JSON (state feedback on the "
+                    "nominal rigs, independent of the plants; details.peers_from)")
+    return tuple(said)
+
+
+FULL["reductions"] = plan_reductions(FULL)
 QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires": 1, "peer_steps": 100,
          "compile_dompc": False, "compile_peers": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0,
          "calibration_cycles": 2, "tuning_scenarios": ("1.0 Hz",), "refine_evaluations": 0, "grids": "quick",
@@ -112,23 +147,41 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     test_wires = test_wires or plan["test_wires"]
     train_wires = train_wires or plan["train_wires"]
     cycles, duration = plan["calibration_cycles"], plan["duration_s"]
-    spread = WireSpread() if plan["polycrystal"] else WireSpread(polycrystal_stress_spread=None)
     grids = mc.GRIDS if plan["grids"] == "full" else mc.QUICK_GRIDS
-    rows, tuning = [], {}
+    rows, tuning, rejected = [], {}, {}
     for system in systems:
-        scenarios = plan.get("scenarios") or mc.SCENARIOS[system]
+        polycrystal = _per_system(plan, "polycrystal", system, False)
+        spread = WireSpread() if polycrystal else WireSpread(polycrystal_stress_spread=None)
+        scenarios = _per_system(plan, "scenarios", system, None) or mc.SCENARIOS[system]
         converged_scenarios = plan.get("converged_scenarios", {}).get(system, scenarios)
+        converged_wires = _per_system(plan, "converged_wires", system, None)
         started = time.perf_counter()
         task = mc.nominal_task(system, cycles)
         train, test = [], []
         for group, n, seed in ((train, train_wires, TRAIN_SEED), (test, test_wires, TEST_SEED)):
-            for k, wire in enumerate(draw(system, n, seed, spread)):
-                group.append(mc.prepare_rig(system, wire, cycles))
+            # a wire whose calibration finds no stroke (its preparation left it twinned) is rejected, as at
+            # incoming inspection, and the next one drawn: at most REJECTION_FACTOR times n draws
+            for wire in draw(system, REJECTION_FACTOR * n, seed, spread):
+                if len(group) == n:
+                    break
+                try:
+                    group.append(mc.prepare_rig(system, wire, cycles))
+                except ValueError as error:
+                    rejected.setdefault(system, []).append({"seed": seed, "index": wire.index, "why": str(error)})
+                    if progress:
+                        _say(f"{system}: wire {wire.index} of seed {seed} rejected: {error}")
+                    continue
                 if progress:
-                    _say(f"{system}: calibrated {'training' if seed == TRAIN_SEED else 'test'} wire {k + 1}/{n} "
+                    _say(f"{system}: calibrated {'training' if seed == TRAIN_SEED else 'test'} wire {len(group)}/{n} "
                          f"({time.perf_counter() - started:.0f} s)")
+            if len(group) < n:
+                raise RuntimeError(f"{system}: only {len(group)} of {REJECTION_FACTOR * n} wires of seed {seed} "
+                                   f"calibrated ({n} needed)")
         grid = grids[system]
-        tuning_scenarios = plan.get("tuning_scenarios") or scenarios
+        tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
+        unknown = [sc for sc in (*scenarios, *tuning_scenarios) if sc not in mc.SCENARIOS[system]]
+        if unknown:
+            raise ValueError(f"plan: set points {unknown} are not {system}'s ({', '.join(mc.SCENARIOS[system])})")
         gains = {}
         for estimator in ("mapping", "observer"):
             if progress:
@@ -137,6 +190,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
                                        plan["refine_evaluations"], True)
         tuning[system] = {k: v.to_dict() for k, v in gains.items()}
+        tuning[system]["rejected_wires"] = rejected.get(system, [])
         if progress:
             _say(f"{system}: building the NMPCs")
         mpcs = mc.model_controllers(task, ("rti",))
@@ -166,7 +220,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                     begin = time.perf_counter()
                     results = []
                     failures_before = 0 if controller == "pid" else mpcs[controller].failures
-                    for rig in test:
+                    wires = test[:converged_wires] if controller == "converged" and converged_wires else test
+                    for rig in wires:
                         if controller == "pid":
                             control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
                         else:
@@ -220,8 +275,14 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
               ""]
     for system, by_estimator in tuning.items():
         for estimator, t in by_estimator.items():
+            if estimator == "rejected_wires":  # the wires calibration rejected, listed below
+                continue
             lines.append(f"- {system}, {estimator}: ({t['kp']:.4g}, {t['ki']:.4g}, {t['kd']:.4g}), {t['cost']:.4f} mm "
                          f"after {t['evaluations']} evaluations")
+    rejected = [f"- {system}: wire {w['index']} of seed {w['seed']}: {w['why']}" for system, by in tuning.items()
+                for w in by.get("rejected_wires", [])]
+    lines += ["", "## Wires rejected at calibration (no stroke found; the next wire drawn instead)", ""]
+    lines += rejected or ["- none"]
     lines += ["", "## Peers (state feedback, the nominal rig; median ms per sample; closed-loop cost per sample; "
               "true tracking mm RMS)", "",
               "| system | " + " | ".join(("ours RTI", "ours converged", "CasADi sqpmethod 1 it.", "do-mpc default",
@@ -254,10 +315,13 @@ def _details(plan: dict, quick: bool, tuning: dict, began: float) -> dict:
 
 
 def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_DIR, progress: bool = True,
-        test_wires: int | None = None, plan: dict | None = None) -> MpcBenchResult:
+        test_wires: int | None = None, plan: dict | None = None, systems: tuple[str, ...] | None = None,
+        write: bool = True) -> MpcBenchResult:
     """The benchmark of the module docstring; ``quick`` for the smoke-test size (reports/ untouched then).
 
-    The full run writes ``report_dir``/mpc.json after every row (``details.partial`` true until the end)."""
+    The full run writes ``report_dir``/mpc.json after every row (``details.partial`` true until the end).
+    ``systems``: a part of the plan's systems (:func:`run_parts` runs the parts side by side); ``write=False``
+    leaves the report out (a part's JSON is all it writes)."""
     from mpc.peers import peer_rows
     from sma_opt.atomic import write_json_atomic
 
@@ -270,13 +334,22 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                                "details": {**_details(plan, quick, tuning, began), "partial": True}},
                               Path(report_dir) / "mpc.json")
 
-    rows, tuning = closed_loop_rows(quick, test_wires, progress=progress, plan=plan, on_row=save_partial)
+    rows, tuning = closed_loop_rows(quick, test_wires, systems=systems, progress=progress, plan=plan,
+                                    on_row=save_partial)
     peer_systems = plan.get("peer_systems", plan["systems"])
     peers = peer_rows(peer_systems, plan["peer_steps"], compile_dompc=plan["compile_dompc"],
                       compile_nlp=plan["compile_peers"], progress=_say if progress else None) if peer_systems else {}
     details = _details(plan, quick, tuning, began)
-    if not quick:
+    if not quick and write:
         write_report(Path(report_dir), rows, peers, tuning, details)
+    elif not quick:  # a part: its finished rows (details.partial false), for merge_parts
+        write_json_atomic({"rows": rows, "peers": peers, "tuning": tuning, "details": details},
+                          Path(report_dir) / "mpc.json")
+    return _bench_result(rows, peers, details)
+
+
+def _bench_result(rows: list[dict], peers: dict, details: dict) -> MpcBenchResult:
+    """The benchmark's result from its rows and peers: the headline timing and the agreement figures."""
     agreement = peer_agreement(peers)
     measured = [r for r in rows if "skipped" not in r]
     agreement["max_time_beyond_power_limit_s"] = float(max(r["time_beyond_power_limit_s"] for r in measured))
@@ -289,6 +362,9 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                     f"{p['dompc_best_compiled']}), {headline}, median time per sample against our RTI's")
     else:  # no peers in the plan: our converged NMPC against our RTI, the rows' estimator plus controller time
         timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == "1.0 Hz"}
+        if not timed:  # a part without the 1.0 Hz sinusoid (the nozzle's): its first set point's rows
+            first = measured[0]["scenario"]
+            timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == first}
         system = "opposing" if ("opposing", "converged") in timed else measured[0]["system"]
         ours_s = timed[(system, "rti")] * 1e-3
         baseline_s = timed.get((system, "converged"), float("nan")) * 1e-3
@@ -296,6 +372,64 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                     f"time per sample against the RTI's (no peers in this plan)")
     return MpcBenchResult(name="mpc", ours_s=ours_s, baseline=baseline, baseline_s=baseline_s, agreement=agreement,
                           rows=rows, details=details, peers=peers)
+
+
+def run_parts(parts: tuple[tuple[str, ...], ...], work_dir: str | Path, plan: dict | None = None,
+              peers_from: str | Path | None = None, report_dir: str | Path = REPORT_DIR,
+              json_path: str | Path = Path("reports") / "bench" / "mpc.json") -> MpcBenchResult:
+    """The full plan with its systems split into ``parts`` run as parallel processes (one core each), merged.
+
+    Each part runs ``python -m mpc.bench_mpc part SYSTEM... DIR`` into its own folder under ``work_dir`` (its
+    progress in ``DIR/log.txt``); :func:`merge_parts` then writes ``json_path`` and the report, with the peers
+    of ``peers_from`` (a benchmark JSON: the peers are state feedback on the nominal rigs, independent of the
+    Monte-Carlo plants) if the plan runs none.
+    """
+    import subprocess
+
+    plan = plan or FULL
+    folders, processes = [], []
+    for number, systems in enumerate(parts):
+        folder = Path(work_dir) / f"part{number}"
+        folder.mkdir(parents=True, exist_ok=True)
+        log = open(folder / "log.txt", "w")
+        processes.append(subprocess.Popen([sys.executable, "-m", "mpc.bench_mpc", "part", *systems, str(folder)],
+                                          stdout=log, stderr=subprocess.STDOUT))
+        folders.append(folder)
+    codes = [process.wait() for process in processes]
+    if any(codes):
+        raise RuntimeError(f"parts {[f for f, c in zip(folders, codes) if c]} failed: see their log.txt")
+    return merge_parts([f / "mpc.json" for f in folders], plan, peers_from, report_dir, json_path)
+
+
+def merge_parts(paths: list[Path], plan: dict, peers_from: str | Path | None, report_dir: str | Path,
+                json_path: str | Path) -> MpcBenchResult:
+    """One benchmark JSON and report from the JSONs of parts of ``plan`` (rows and tunings joined, in the plan's
+    order; ``details.parts`` keeps each part's runtime and machine)."""
+    import json
+
+    from mpc import montecarlo as mc
+    from sma_opt.atomic import write_json_atomic
+
+    loaded = [json.loads(Path(p).read_text()) for p in paths]
+    rows = [r for part in loaded for r in part["rows"]]
+    tuning = {k: v for part in loaded for k, v in part["tuning"].items()}
+    order = {(s, sc, c): (i, j, k) for i, s in enumerate(plan["systems"]) for j, sc in enumerate(mc.SCENARIOS[s])
+             for k, c in enumerate(mc.CONFIGS)}
+    rows.sort(key=lambda r: order[(r["system"], r["scenario"], (r["estimator"], r["controller"]))])
+    details = {**_details(plan, False, tuning, time.perf_counter()),
+               "runtime_s": max(part["details"]["runtime_s"] for part in loaded),
+               "parts": [{"systems": sorted({r["system"] for r in part["rows"]}),
+                          "runtime_s": part["details"]["runtime_s"], "machine": part["details"]["machine"],
+                          "partial": bool(part["details"].get("partial", False))} for part in loaded]}
+    peers = {}
+    if peers_from is not None:
+        previous = json.loads(Path(peers_from).read_text())
+        peers = previous.get("peers", {})
+        details["peers_from"] = {"path": str(peers_from), "peers_added": previous["details"].get("peers_added", [])}
+    write_report(Path(report_dir), rows, peers, tuning, details)
+    result = _bench_result(rows, peers, details)
+    write_json_atomic(result.to_dict(), json_path)
+    return result
 
 
 def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400, compile_nlp: bool = False,
@@ -360,3 +494,9 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
         rows=rows, details=details, peers=data.get("peers", {}))
     write_json_atomic(result.to_dict(), json_path)
     return result
+
+
+if __name__ == "__main__":  # python -m mpc.bench_mpc part SYSTEM... DIR: one part of the full plan (run_parts)
+    if len(sys.argv) < 4 or sys.argv[1] != "part":
+        raise SystemExit("usage: python -m mpc.bench_mpc part SYSTEM [SYSTEM...] DIR")
+    run(systems=tuple(sys.argv[2:-1]), report_dir=sys.argv[-1], write=False)

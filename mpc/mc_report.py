@@ -94,6 +94,8 @@ def tables(data: dict) -> str:
         lines += ["Tuned gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires):", ""]
         for system, by_estimator in tuning.items():
             for estimator, t in by_estimator.items():
+                if estimator == "rejected_wires":  # the wires calibration rejected
+                    continue
                 lines.append(f"- {SYSTEM_NAMES[system]}, {estimator}: ({t['kp']:.4g}, {t['ki']:.4g}, {t['kd']:.4g}), "
                              f"{t['cost']:.4f} mm, {t['evaluations']} evaluations")
         lines.append("")
