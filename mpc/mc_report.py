@@ -42,6 +42,15 @@ def _cell(row: dict) -> str:
     return f"{t['median']:.3f} / {t['p90']:.3f}; {m['median']:.4f} / {m['p90']:.4f}"
 
 
+def _plants(plan: dict, systems) -> str:
+    """The plants' wire law in words (the plan's ``polycrystal``: one flag or one per system)."""
+    flag = plan.get("polycrystal")
+    if not isinstance(flag, dict):
+        return f"{'polycrystalline' if flag else 'single-crystal'} wires"
+    return ", ".join(f"{SYSTEM_NAMES[s]}: {'polycrystalline' if flag.get(s) else 'single-crystal'} wires"
+                     for s in systems)
+
+
 def tables(data: dict) -> str:
     """The markdown tables of a benchmark JSON (see the module docstring)."""
     rows, details = data["rows"], data.get("details", {})
@@ -55,8 +64,7 @@ def tables(data: dict) -> str:
               "`python -m mpc.mc_report`. Each cell: true tracking error (set point - plant) median / 90th "
               "percentile; measurement error (plant - estimate) median / 90th percentile; mm RMS over the last three "
               f"quarters of each run, over the test wires (seed {details.get('test_seed')}, none used for tuning). "
-              f"Plants: {'polycrystalline' if plan.get('polycrystal') else 'single-crystal'} wires of "
-              "mpc/population.py; each set point "
+              f"Plants: {_plants(plan, systems)} of mpc/population.py; each set point "
               f"{plan.get('duration_s')} s (the nozzle's three times), {plan.get('calibration_cycles')} calibration "
               "cycles per wire.", ""]
     for system in systems:

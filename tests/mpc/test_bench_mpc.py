@@ -121,3 +121,50 @@ def test_a_stopped_run_is_finished_with_its_missing_rows_named_and_peers_merged(
     assert set(merged["peers"]) == {"single_spring", "opposing"} and merged["details"]["peers_added"][0]["systems"] == [
         "opposing"]
     assert merged["agreement"]["opposing: rti_cost_over_converged"] == pytest.approx(10.0 / 11.0)
+
+
+def _part(system: str, scenario: str, offset_m: float, rejected: list) -> dict:
+    rows = [{"system": system, "scenario": scenario, "estimator": e, "controller": c,
+             **mc.summarise([_result(offset_m, 1e-4)])} for e, c in mc.CONFIGS if c != "converged"]
+    rows.append({"system": system, "scenario": scenario, "estimator": "observer", "controller": "converged",
+                 "wires": 0, "skipped": "not in this plan"})
+    tuning = {system: {"mapping": {"kp": 1.0, "ki": 2.0, "kd": 0.0, "cost": 0.1, "evaluations": 4},
+                       "rejected_wires": rejected}}
+    return {"rows": rows, "peers": {}, "tuning": tuning,
+            "details": {"runtime_s": 10.0 + offset_m, "machine": {}, "partial": False}}
+
+
+def test_parts_merge_in_the_plans_order_with_rejections_and_the_previous_peers(tmp_path):
+    from mpc import bench_mpc
+
+    paths = []
+    for name, part in (("b", _part("nozzle", "circle", 3e-4, [{"seed": 2, "index": 0, "why": "no stroke"}])),
+                       ("a", _part("single_spring", "1.0 Hz", 1e-4, []))):
+        paths.append(tmp_path / f"{name}.json")
+        paths[-1].write_text(json.dumps(part))
+    previous = tmp_path / "previous.json"
+    previous.write_text(json.dumps({"peers": _peers(), "details": {"peers_added": [{"steps": 9}]}}))
+    plan = {**bench_mpc.FULL, "systems": ("single_spring", "nozzle")}
+    out = tmp_path / "bench.json"
+    result = bench_mpc.merge_parts(paths, plan, previous, tmp_path / "report", out)
+    data = json.loads(out.read_text())
+    assert [r["system"] for r in data["rows"]] == ["single_spring"] * 4 + ["nozzle"] * 4  # the plan's order
+    assert data["peers"] == _peers() and data["details"]["peers_from"]["peers_added"] == [{"steps": 9}]
+    assert data["details"]["runtime_s"] == pytest.approx(10.0 + 3e-4)  # the parts ran side by side: the longest
+    assert result.ours_s == pytest.approx(_peers()["opposing"]["ours_rti_ms"] * 1e-3)
+    report = (tmp_path / "report" / "mpc.md").read_text()
+    assert "- nozzle: wire 0 of seed 2: no stroke" in report
+    assert "rejected_wires" not in report  # not a tuned configuration
+
+
+def test_plan_reductions_follow_the_plans_values():
+    from mpc import bench_mpc
+
+    plan = {**bench_mpc.FULL, "duration_s": 3.0, "converged_wires": {"opposing": 4}}
+    said = bench_mpc.plan_reductions(plan)
+    assert said[0].startswith("3 s per set point (the issue: 10 s")
+    assert any("opposing: the converged NMPC on 1.0 Hz only" in s and "first 4 test wires" in s for s in said)
+    assert any(s.startswith("single-crystal plants for nozzle") for s in said)
+    assert any(s == "no converged NMPC on nozzle" for s in said)
+    assert bench_mpc._per_system(plan, "polycrystal", "opposing", False) is True
+    assert bench_mpc._per_system({"polycrystal": False}, "polycrystal", "opposing", True) is False
