@@ -110,13 +110,16 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
 def design(problem: str, json_path: str | None, report_dir: str, starts: int) -> None:
     """Solve a joint design problem with Ipopt and write its report."""
     from sma_opt.atomic import write_json_atomic
-    from sma_opt.design.report import bat_report, nozzle_report
+    from sma_opt.design.report import bat_report, nozzle_report, table3_reproduction
 
     if problem == "bat":
         from sma_opt.design.bat import solve_bat
 
         result = _or_exit(solve_bat, starts=starts).to_dict()
-        report = bat_report(result, report_dir)
+        reproduction = _or_exit(table3_reproduction, starts=starts)
+        report = bat_report(result, report_dir, reproduction)
+        click.echo(f"Table 3 reproduced (joint stress limit only): theta = {reproduction['theta_deg']:.3f} deg, "
+                   f"c = {reproduction['c']:.3f} mm, L0A = {reproduction['L0A']:.1f} mm, R = {reproduction['R_mm']:.3f} mm")
     else:
         from sma_opt.design.nozzle import solve_nozzle
 

@@ -66,6 +66,9 @@ class BatDesignProblem:
     min_theta_deg: float = 1.0  # a "design" bending less than this is reported as an error
     mass: float = 0.0  # kg, moved structure (gravity term, off by default as in Table 3)
     cg_lever: float = 0.0  # m, x_cg of eq. 1.16
+    #: False drops the SMA stress limit (eq. 1.24, g1) and keeps only the joint stress limit (g2): the problem
+    #: whose optimum Table 3 prints (see docs/corrections.md, "Table 3").
+    enforce_sma_stress: bool = True
 
     def __post_init__(self) -> None:
         if not self.sma_stress_limit > 0 or not self.joint_stress_limit > 0:
@@ -153,7 +156,7 @@ class BatDesignNLP:
         upper.append(0.0)
         area = math.pi * v["d_SMA"] ** 2 / 4.0
         scale = problem.sma_stress_limit * math.pi * (0.075e-3) ** 2 / 4.0 * 1e-3  # N m for 1 mm of arm
-        for k in range(1, problem.path_points + 1):
+        for k in range(1, problem.path_points + 1 if problem.enforce_sma_stress else 1):
             theta_k = theta * k / problem.path_points
             moment = joint_moment(theta_k, v["E"], v["B_J"], v["H_J"], v["c"])
             if problem.mass:

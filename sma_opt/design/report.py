@@ -7,7 +7,9 @@ import os
 from pathlib import Path
 
 from sma_opt.atomic import write_json_atomic
-from sma_opt.design.bat import TABLE_3_AS_BUILT, TABLE_3_OPTIMUM, VARIABLES, predict_bending
+from sma_opt.design.bat import (EQ_1_25_FIXED, TABLE_3_AS_BUILT, TABLE_3_OPTIMUM, VARIABLES, BatDesignProblem,
+                                predict_bending, solve_bat)
+from sma_opt.design.forces import joint_peak_stress
 from sma_opt.kinematics.joint import JointGeometry, wire_strain
 from sma_opt.reporting import Comparison, write_report
 
@@ -15,8 +17,10 @@ _BAT_REASONS = {
     "a": "Table 3's wire runs through the joint's fixed end P0 (a = r_B = b = r_H = 0): its moment arm about P0, the "
          "bracket of eq. 1.20, is zero, so no finite wire stress bends the joint and g1 is violated. Moving the fixed "
          "attachment aft along the body gives the wire an arm.",
-    "c": "With the joint stress limit g2 active, R = H_J E / (2 sigma_Y,joint) = 3.75 mm in both; c = R theta follows theta.",
-    "L0A": "The wire length is at its 60 mm bound: more wire, more contraction for the same 2 % strain change.",
+    "c": "With the joint stress limit g2 active, R = H_J E / (2 sigma_Y,joint) in both; c = R theta follows theta "
+         "(Table 3's 7.5 is the joint-stress-only optimum, see the table above).",
+    "L0A": "At its {L0A_max:g} mm bound here and in the joint-stress-only optimum that reproduces Table 3's theta: more wire, more "
+           "contraction for the same strain change. Table 3's 50 is a misprint (see theta).",
     "eps_SMA": "At its 2 % bound in both.",
 }
 
@@ -29,11 +33,37 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def bat_report(result: dict, directory: str | os.PathLike[str]) -> Path:
-    """Write reports/design/bat.{json,md} and the figures; returns the markdown path."""
+def table3_reproduction(starts: int = 16, seed: int = 1) -> dict:
+    """Solve the bat problem with the joint stress limit only (g1 dropped): the problem whose optimum Table 3 prints.
+
+    Returns theta_deg, c, L0A (mm), R_mm, every variable (Table 2 units), the active constraints and Ipopt's status.
+    """
+    variant = solve_bat(BatDesignProblem(enforce_sma_stress=False), starts=starts, seed=seed)
+    v = variant.variables
+    return {"problem": "joint stress limit only (SMA stress limit g1 not enforced), Table 2 bounds, eq. 1.25 fixed values",
+            "theta_deg": variant.theta_deg, "c": v["c"], "L0A": v["L0A"], "R_mm": variant.R_mm, "variables": v,
+            "active_constraints": variant.active_constraints, "status": variant.status,
+            "spread_theta_deg": list(variant.spread_theta_deg), "starts": variant.starts,
+            "feasible_starts": variant.feasible_starts}
+
+
+def bat_report(result: dict, directory: str | os.PathLike[str], reproduction: dict | None = None) -> Path:
+    """Write reports/design/bat.{json,md} and the figures; returns the markdown path.
+
+    ``result``: the faithful optimum (``solve_bat().to_dict()``); ``reproduction``: the joint-stress-only
+    optimum (``table3_reproduction()``, solved here when not given), shown beside Table 3.
+    """
     folder = Path(directory)
     folder.mkdir(parents=True, exist_ok=True)
+    reproduction = reproduction or table3_reproduction()
+    problem = BatDesignProblem()
+    modulus, height = EQ_1_25_FIXED["E"] * 1e6, EQ_1_25_FIXED["H_J"] * 1e-3  # Pa, m
     table3_kinematic = predict_bending(TABLE_3_OPTIMUM)
+    table3_at_60 = dict(TABLE_3_OPTIMUM, L0A=problem.bounds["L0A"][1])
+    table3_at_60_theta = predict_bending(table3_at_60)
+    table3_at_60_stress = float(joint_peak_stress(math.radians(table3_at_60_theta), modulus, height,
+                                                  TABLE_3_OPTIMUM["c"] * 1e-3))
+    limit_of_c75 = math.degrees(2.0 * TABLE_3_OPTIMUM["c"] * 1e-3 * problem.joint_stress_limit / (height * modulus))
     as_built = dict(TABLE_3_AS_BUILT, eps_SMA=0.02)
     as_built_theta = predict_bending(as_built)
     geometry = JointGeometry.from_mm(as_built["a"], as_built["r_B"], as_built["b"], as_built["r_H"], as_built["c"],
@@ -42,28 +72,55 @@ def bat_report(result: dict, directory: str | os.PathLike[str]) -> Path:
     data = dict(result)
     data["table3"] = {"optimum": TABLE_3_OPTIMUM, "as_built": TABLE_3_AS_BUILT,
                       "table3_optimum_theta_by_kinematics_deg": table3_kinematic,
+                      "table3_geometry_at_L0A_60_theta_deg": table3_at_60_theta,
+                      "table3_geometry_at_L0A_60_joint_stress_MPa": table3_at_60_stress / 1e6,
+                      "joint_stress_limit_theta_of_c_7p5_deg": limit_of_c75,
+                      "table3_reproduction": reproduction,
                       "as_built_predicted_theta_deg": as_built_theta, "as_built_measured_theta_deg": 80.0,
                       "as_built_strain_for_80_deg": strain_at_80}
     write_json_atomic(data, folder / "bat.json")
+    rep = reproduction
     rows = []
     for name in VARIABLES:
         ours, theirs = result["variables"][name], TABLE_3_OPTIMUM[name]
         rows.append(Comparison(f"{name} ({'MPa' if name == 'E' else '1' if name.startswith('eps') else 'mm'})",
-                               "Table 3", _fmt(theirs), _fmt(ours), _fmt(ours - theirs), _BAT_REASONS.get(name, "fixed by eq. 1.25" if name in ("d_SMA", "eps_pre", "E", "B_J", "H_J") else "")))
+                               "Table 3", _fmt(theirs), _fmt(ours), _fmt(ours - theirs), _BAT_REASONS.get(name, "fixed by eq. 1.25" if name in ("d_SMA", "eps_pre", "E", "B_J", "H_J") else "")
+                               .format(L0A_max=problem.bounds["L0A"][1])))
     rows.append(Comparison("theta (deg)", "Table 3", "114.9", _fmt(result["theta_deg"]), _fmt(result["theta_deg"] - 114.9),
-                           f"114.9 deg is the joint-stress limit 2 c sigma_Y,joint / (H_J E) of c = 7.5 mm; the Table 3 geometry "
-                           f"reaches only {table3_kinematic:.1f} deg by its own kinematics (L0A = 50 mm, 4 % to 2 %), and "
-                           "violates the SMA stress limit (row a)."))
-    rows.append(Comparison("R (mm)", "Table 3", "3.8", _fmt(result["R_mm"]), _fmt(result["R_mm"] - 3.8), "set by the active joint stress limit"))
+                           f"114.9 deg is the optimum of the problem with the joint stress limit only and L0A at its "
+                           f"{rep['L0A']:.0f} mm bound: {rep['theta_deg']:.3f} deg, c = {rep['c']:.3f} mm, R = "
+                           f"{rep['R_mm']:.3f} mm (table above). It is not the joint-stress limit of c = 7.5 mm, which is "
+                           f"{limit_of_c75:.2f} deg; c = 7.5 mm with L0A = {table3_at_60['L0A']:.0f} mm bends "
+                           f"{table3_at_60_theta:.2f} deg and breaks that limit ({table3_at_60_stress / 1e6:.1f} MPa), and with "
+                           f"Table 3's L0A = 50 mm it reaches only {table3_kinematic:.1f} deg, so 50 is a misprint. With the SMA "
+                           "stress limit enforced (row a) the optimum is ours."))
+    rows.append(Comparison("R (mm)", "Table 3", "3.8", _fmt(result["R_mm"]), _fmt(result["R_mm"] - 3.8),
+                           f"set by the active joint stress limit (joint-stress-only optimum: {rep['R_mm']:.3f} mm)"))
     rows.append(Comparison("as-built bending (deg)", "Table 3 last column, 1.4.2", "80 (measured)", f"{as_built_theta:.1f} (predicted)",
                            f"{as_built_theta - 80:+.1f}", f"as-built geometry with 4 % to 2 % contraction (eps_SMA as built is not given); "
                            f"80 deg needs the wire to reach {100 * strain_at_80:.2f} % in the model"))
     active = "\n".join(f"- {c['constraint']}: multiplier {c['multiplier']:.4g}" for c in result["active_constraints"])
+    rep_active = "; ".join(c["constraint"] for c in rep["active_constraints"])
+    side_by_side = ["| quantity | Table 3 | joint stress limit only (ours) | both limits (ours, faithful) |", "|---|---|---|---|"]
+    for label, key, theirs in (("theta (deg)", "theta_deg", TABLE_3_OPTIMUM["theta_deg"]), ("R (mm)", "R_mm", TABLE_3_OPTIMUM["R_mm"])):
+        side_by_side.append(f"| {label} | {_fmt(theirs)} | {rep[key]:.3f} | {result[key]:.3f} |")
+    for name in ("a", "r_B", "b", "r_H", "c", "L0A", "eps_SMA"):
+        unit = "1" if name.startswith("eps") else "mm"
+        side_by_side.append(f"| {name} ({unit}) | {_fmt(TABLE_3_OPTIMUM[name])} | {_fmt(rep['variables'][name])} | "
+                            f"{_fmt(result['variables'][name])} |")
     intro = (f"Ipopt (exact derivatives through CasADi), {result['starts']} seeded starts, {result['feasible_starts']} feasible, "
              f"all within {result['spread_theta_deg'][0]:.6f}-{result['spread_theta_deg'][1]:.6f} deg; status "
              f"{result['status']}, {result['iterations']} iterations for the best, KKT residual {result['kkt_residual']:.2e}, "
              f"total {result['solve_time_s']:.3f} s. Formulation: `sma_opt/design/bat.py` (path constraint discretised at "
-             f"24 points).\n\nActive constraints and bounds (Ipopt multipliers):\n\n{active}\n")
+             f"{problem.path_points} points).\n\nActive constraints and bounds (Ipopt multipliers):\n\n{active}\n\n"
+             "## Table 3 reproduced: the joint stress limit only\n\n"
+             "Dropping the SMA stress limit g1 (`BatDesignProblem(enforce_sma_stress=False)`) and keeping the joint stress "
+             f"limit gives Table 3's optimum ({rep['feasible_starts']} of {rep['starts']} starts feasible, all within "
+             f"{rep['spread_theta_deg'][0]:.6f}-{rep['spread_theta_deg'][1]:.6f} deg, {rep['status']}; active: {rep_active}). "
+             "Table 3 cannot have enforced g1: with a = r_B = 0 the wire's line passes through the joint's fixed end P0, "
+             "so the wire has no moment arm about P0 and no finite stress bends the joint. The faithful problem (both "
+             "limits) moves the fixed attachment aft (a > 0) to give the wire an arm.\n\n"
+             + "\n".join(side_by_side) + "\n\n## The faithful optimum against Table 3\n")
     _plot_joint(result["variables"], result["theta_deg"], folder / "bat_joint.png", "bat joint at the optimum")
     path = folder / "bat.md"
     write_report(path, "Bat joint design (1.2.5) against Table 3", intro, rows, ["bat_joint.png"])

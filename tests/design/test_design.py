@@ -103,6 +103,46 @@ def test_as_built_prediction_and_table3_kinematics():
     assert predict_bending(TABLE_3_OPTIMUM) == pytest.approx(104.66, abs=0.05)  # not Table 3's 114.9
 
 
+def test_table3_is_the_joint_stress_only_optimum_with_l0a_at_its_bound():
+    """Issue 19: dropping the SMA stress limit (g1) reproduces Table 3: 114.9 deg, c = 7.5 mm, R = 3.8 mm (rounded)."""
+    variant = solve_bat(BatDesignProblem(enforce_sma_stress=False), starts=8, seed=3)
+    assert variant.status == "Solve_Succeeded" and variant.kkt_residual < 1e-6
+    assert variant.theta_deg == pytest.approx(114.9, abs=0.1)  # Table 3, printed to 0.1 deg
+    assert variant.theta_deg == pytest.approx(114.957, abs=1e-3)  # the optimum itself
+    assert variant.variables["c"] == pytest.approx(7.524, abs=1e-3)  # Table 3: 7.5
+    assert variant.R_mm == pytest.approx(3.750, abs=1e-3)  # Table 3: 3.8
+    assert variant.variables["L0A"] == pytest.approx(60.0, abs=1e-6)  # at its bound: Table 3's "50" is a misprint
+    for name in ("a", "r_B", "b", "r_H"):
+        assert variant.variables[name] == pytest.approx(0.0, abs=1e-6)  # the wire runs through P0, as in Table 3
+    names = [c["constraint"] for c in variant.active_constraints]
+    assert "joint stress <= 300 MPa" in names and not any(n.startswith("SMA stress") for n in names)
+
+
+def test_table3_c_is_not_the_joint_limit_of_7p5_mm():
+    from sma_opt.design.bat import TABLE_3_OPTIMUM
+
+    limit = math.degrees(2 * 7.5e-3 * 300e6 / (0.075e-3 * 30e9))
+    assert limit == pytest.approx(114.59, abs=0.01)  # not 114.9
+    theta = predict_bending(dict(TABLE_3_OPTIMUM, L0A=60.0))  # c = 7.5 mm at L0A = 60 mm bends past that limit
+    assert theta == pytest.approx(115.15, abs=0.01)
+    assert float(joint_peak_stress(math.radians(theta), 30e9, 0.075e-3, 7.5e-3)) / 1e6 == pytest.approx(301.5, abs=0.1)
+
+
+def test_bat_report_writes_the_table3_reproduction(bat_result, tmp_path):
+    import json
+
+    from sma_opt.design.report import bat_report
+
+    bat_report(bat_result.to_dict(), tmp_path)
+    reproduction = json.loads((tmp_path / "bat.json").read_text())["table3"]["table3_reproduction"]
+    assert reproduction["theta_deg"] == pytest.approx(114.957, abs=1e-3)
+    assert reproduction["c"] == pytest.approx(7.524, abs=1e-3) and reproduction["L0A"] == pytest.approx(60.0, abs=1e-6)
+    assert reproduction["R_mm"] == pytest.approx(3.750, abs=1e-3)
+    text = (tmp_path / "bat.md").read_text()
+    assert "joint stress limit only" in text and "114.957" in text and "114.59 deg" in text
+    assert "is the joint-stress limit 2 c sigma_Y,joint" not in text  # the old misreading is gone
+
+
 @pytest.mark.parametrize("change, message", [
     ({"bounds": dict(TABLE_2_BOUNDS, c=(10.0, 0.5))}, "bounds of 'c' are empty"),
     ({"bounds": dict(TABLE_2_BOUNDS, a=(-1.0, 5.0))}, "'a' cannot be negative"),
