@@ -163,6 +163,27 @@ class ClampedWire:
         return np.array(integrator(x0=x0)["xf"]).ravel()
 
 
+def isotherm_distance(grid: HalfWireGrid, temperatures: np.ndarray, temperature_K: float,
+                      clamp_temperature_K: float | None = None) -> float:
+    """Distance (m) from the clamp to where the cell temperatures (K, clamp to centre) first reach ``temperature_K``.
+
+    Linear between cell centres; ``clamp_temperature_K`` (an isothermal clamp's temperature) adds the clamp face at
+    x = 0 as a first point. Half the wire's length when the wire never gets that hot. Appendix B's boundary layer
+    is the region below T_As (B.4.1: "the region that is above T_As extends closer to the boundary").
+    """
+    x = np.asarray(grid.centres, dtype=float)
+    t = np.asarray(temperatures, dtype=float)
+    if clamp_temperature_K is not None:
+        x, t = np.concatenate([[0.0], x]), np.concatenate([[clamp_temperature_K], t])
+    above = np.nonzero(t >= temperature_K)[0]
+    if above.size == 0:
+        return 0.5 * grid.length_m
+    k = int(above[0])
+    if k == 0:
+        return float(x[0])
+    return float(x[k - 1] + (temperature_K - t[k - 1]) / (t[k] - t[k - 1]) * (x[k] - x[k - 1]))
+
+
 def boundary_layer_length(grid: HalfWireGrid, state: np.ndarray, threshold: float = 0.5,
                           wire: WireLaw | None = None) -> float:
     """Distance (m) from the clamp to where the austenite fraction first reaches ``threshold`` (linear between cells).
