@@ -331,12 +331,12 @@ class ConvergedMPC:
     def _priced_rollout(self, state, U, refs):
         """The plan holding ``U`` from ``state``: ``(start w, objective)``, the NLP's objective with the slacks
         its stress and temperature limits need (inf if the rollout is not finite)."""
-        from mpc.nmpc import _rollout_function
+        from mpc.nmpc import rollout_function
         from sma_opt.codegen import BufferedFunction, compile_function
 
         data, s = self.data, self.settings
         if self._rollout is None:
-            rollout = _rollout_function(data)
+            rollout = rollout_function(data)
             self._rollout = BufferedFunction(compile_function(rollout, ("-O2",)) if self._compile_helpers() else rollout)
         X, Z, cost = self._rollout(state, U, refs, self.u_prev)
         X, Z, cost = np.array(X), np.array(Z), float(np.ravel(cost)[0])

@@ -234,7 +234,7 @@ def _qp_data_function(data: OcpData) -> ca.Function:
                        ["H", "g", "A", "lba", "uba", "lbx", "ubx", "Phi", "phi", "a", "P", "Q"])
 
 
-def _rollout_function(data: OcpData, newton_iterations: int = 8) -> ca.Function:
+def rollout_function(data: OcpData, newton_iterations: int = 8) -> ca.Function:
     """``(x_hat, U, refs, u_prev) -> (X, Z, cost)``: the plan that holds the powers ``U``, and its cost.
 
     The states come from the shared layer's symbolic rollout
@@ -389,8 +389,8 @@ class NonlinearMPC:
         self._qp_data = BufferedFunction(compile_function(qp_data, ("-O2",)) if self.settings.compile else qp_data)
         self._qp = QpBackend(self.settings.qp_solver, qp_data.size1_out(0), qp_data.size1_out(2),
                              self.settings.qp_tolerance, self.settings.qp_max_iter)
-        self._rollout = BufferedFunction(compile_function(_rollout_function(self.data), ("-O2",))
-                                         if self.settings.compile else _rollout_function(self.data))
+        self._rollout = BufferedFunction(compile_function(rollout_function(self.data), ("-O2",))
+                                         if self.settings.compile else rollout_function(self.data))
         self.failures = 0
         self.steps = 0
         self.reseeds = 0
