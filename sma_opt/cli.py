@@ -77,28 +77,35 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
     from sma_opt.model.rates import RateSmoothing
     from sma_opt.parameters import load_parameters
     from sma_opt.protocols import Protocol, preset
-    from sma_opt.simulate import SimulationSettings, simulate
+    from sma_opt.simulate import SimulationSettings, check_run, simulate
     from sma_opt.systems import system_class
 
-    cls = _or_exit(system_class, system)
-    params = _or_exit(load_parameters, params_name)
-    if protocol_name.endswith(".json") or Path(protocol_name).exists():
-        protocol = _or_exit(Protocol.from_file, protocol_name)
+    from sma_opt.paths import check_outputs
+
+    protocol_is_file = protocol_name.endswith(".json") or Path(protocol_name).exists()
+    plot_target = None if plot_path is None else (plot_path or str(Path(out_path).with_suffix(".png")))
+    _input_or_exit(check_outputs, [params_name, protocol_name if protocol_is_file else None],
+                   {"--out": out_path, "--plot": plot_target})
+    cls = _input_or_exit(system_class, system)
+    params = _input_or_exit(load_parameters, params_name)
+    if protocol_is_file:
+        protocol = _input_or_exit(Protocol.from_file, protocol_name)
     else:
-        protocol = _or_exit(preset, protocol_name, params)
+        protocol = _input_or_exit(preset, protocol_name, params, system=system)
+    settings = _input_or_exit(SimulationSettings, sample_rate_hz=sample_rate_hz)
+    _input_or_exit(check_run, cls, params, protocol, settings)  # keys, wires, sample count: before printing or running
     click.echo(str(protocol))
-    result = _or_exit(simulate, cls, params, protocol, settings=SimulationSettings(sample_rate_hz=sample_rate_hz),
+    result = _or_exit(simulate, cls, params, protocol, settings=settings,
                       smoothing=RateSmoothing() if smooth else None, progress=True)
-    result.to_csv(out_path)
+    _input_or_exit(result.to_csv, out_path)
     totals = result.solver_totals
     click.echo(f"wrote {out_path} ({len(result.time)} samples, {result.time[-1]:g} s; CVODES: {totals['steps']} steps, "
                f"{totals['rhs_evaluations']} rhs and {totals['jacobian_evaluations']} Jacobian evaluations)")
     if plot_path is not None:
         from sma_opt.plotting import plot_simulation
 
-        target = plot_path or str(Path(out_path).with_suffix(".png"))
-        plot_simulation(result, path=target)
-        click.echo(f"wrote {target}")
+        _input_or_exit(plot_simulation, result, path=plot_target)
+        click.echo(f"wrote {plot_target}")
 
 
 @main.command("design")
@@ -274,6 +281,25 @@ def _or_exit(function, *args, **kwargs):
         return function(*args, **kwargs)
     except (SmaOptError, ValueError) as exc:
         click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+
+
+#: What reading, checking or writing the user's files and values can raise on bad input. Caught only
+#: around those calls (:func:`_input_or_exit`), so that a genuine bug inside a run still shows its traceback.
+INPUT_ERRORS = (SmaOptError, ValueError, TypeError, OSError, OverflowError, RecursionError)
+
+
+def _input_or_exit(function, *args, **kwargs):
+    """Call an input-boundary ``function`` (load, check, write); its input errors become a one-line message, exit 2."""
+    try:
+        return function(*args, **kwargs)
+    except INPUT_ERRORS as exc:
+        message = str(exc) or type(exc).__name__
+        if isinstance(exc, RecursionError):
+            message = f"input nested too deeply to read ({message})"
+        elif isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in message:
+            message = f"{exc.filename}: {message}"
+        click.echo(f"error: {message}", err=True)
         sys.exit(2)
 
 

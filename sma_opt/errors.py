@@ -31,3 +31,7 @@ class ParameterRangeError(SmaOptError, ValueError):
 
 class ParameterFileError(SmaOptError, ValueError):
     """A malformed parameter-set data file."""
+
+
+class ParameterTypeError(SmaOptError, TypeError):
+    """A parameter value that is not a number (a string such as "25um", a bool, null)."""

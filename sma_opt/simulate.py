@@ -183,6 +183,71 @@ def _resolve_system(system, parameters, smoothing) -> WireSystem:
     return cls(params, smoothing)
 
 
+#: Most output samples one run may have (every sample stores each state and output of every wire).
+MAX_SAMPLES = 10_000_000
+#: Longest protocol one run may have, s (30 days).
+MAX_DURATION_S = 30 * 86400.0
+
+
+def resolve_protocol(protocol: Protocol | str, params: ParameterSet, system: str | None = None) -> Protocol:
+    """``protocol`` itself, or the preset (:data:`sma_opt.protocols.PRESETS`) or protocol file (.json) it names.
+
+    Raises
+    ------
+    UnknownPresetError
+        For an unknown preset name (the error lists the presets), or a preset made for another system.
+    ProtocolError
+        For a malformed protocol file, or a value that is neither a Protocol nor a name.
+    """
+    from pathlib import Path
+
+    from sma_opt.protocols import preset
+    from sma_opt.protocols.protocol import ProtocolError
+
+    if isinstance(protocol, Protocol):
+        return protocol
+    if isinstance(protocol, (str, os.PathLike)):
+        text = os.fspath(protocol)
+        if text.endswith(".json") or Path(text).is_file():
+            return Protocol.from_file(text)
+        return preset(text, params, system=system)
+    raise ProtocolError(f"protocol must be a Protocol, a preset name or a protocol file (.json), got "
+                        f"{type(protocol).__name__}")
+
+
+def check_run(system: str | type[WireSystem] | WireSystem, parameters: ParameterSet | str | None,
+              protocol: Protocol | str, settings: SimulationSettings | None = None,
+              smoothing: RateSmoothing | None = None) -> tuple[WireSystem, Protocol]:
+    """Check a run before it starts; return the system and the protocol :func:`simulate` would run.
+
+    Every parameter key the system needs is present (a missing key is an UnknownParameterError
+    before any segment runs), the protocol's steps fit the system (wire counts), and the run
+    stays within :data:`MAX_DURATION_S` (s) and :data:`MAX_SAMPLES` output samples, so a huge
+    duration or cycle count is refused before anything is allocated.
+
+    Raises
+    ------
+    SimulationError
+        A run longer than the limits.
+    UnknownParameterError, ProtocolError, UnknownPresetError, ValueError
+        Missing keys, a protocol that does not fit the system.
+    """
+    system = _resolve_system(system, parameters, smoothing)
+    settings = settings or SimulationSettings()
+    protocol = resolve_protocol(protocol, system.params, system.name)
+    system.check_parameters()
+    segments = protocol.segments(system.n_wires)
+    duration = sum(segment.duration_s for segment in segments)
+    if not duration <= MAX_DURATION_S:
+        raise SimulationError(f"protocol '{protocol.name}' lasts {duration:.6g} s; a run may last at most "
+                              f"{MAX_DURATION_S:g} s (30 days): shorten its durations or cycle counts")
+    samples = sum(max(1, int(round(segment.duration_s * settings.sample_rate_hz))) for segment in segments)
+    if samples > MAX_SAMPLES:
+        raise SimulationError(f"protocol '{protocol.name}' at sample_rate_hz = {settings.sample_rate_hz:g} Hz gives "
+                              f"{samples} samples; a run may have at most {MAX_SAMPLES} (lower the rate or shorten it)")
+    return system, protocol
+
+
 def _grid(duration: float, rate: float) -> np.ndarray:
     count = max(1, int(round(duration * rate)))
     return np.linspace(0.0, duration, count + 1)
@@ -290,7 +355,7 @@ def _cached_build(system: WireSystem, mode: str, segment: Segment, grid: np.ndar
 def simulate(
     system: str | type[WireSystem] | WireSystem,
     parameters: ParameterSet | str | None,
-    protocol: Protocol,
+    protocol: Protocol | str,
     *,
     initial_state: Sequence[float] | None = None,
     settings: SimulationSettings | None = None,
@@ -306,8 +371,9 @@ def simulate(
         (then ``parameters`` must be None or the system's own).
     parameters : ParameterSet or str
         A set or the name of a built-in set.
-    protocol : Protocol
-        The steps to run.
+    protocol : Protocol or str
+        The steps to run, or the name of a preset (:data:`sma_opt.protocols.PRESETS`) or
+        protocol file (.json). Checked with :func:`check_run` before anything runs.
     initial_state : sequence of float, optional
         ``[x+, x-, T (K)]`` per wire (a polycrystal's sub-populations all alike), or the full state
         (``system.n_states`` values); default: every wire austenite at ambient.
@@ -322,8 +388,8 @@ def simulate(
     -------
     SimulationResult
     """
-    system = _resolve_system(system, parameters, smoothing)
     settings = settings or SimulationSettings()
+    system, protocol = check_run(system, parameters, protocol, settings, smoothing)
     state = np.asarray(system.expand_state(initial_state) if initial_state is not None else system.initial_state(),
                        dtype=float)
     segments = protocol.segments(system.n_wires)

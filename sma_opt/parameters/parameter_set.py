@@ -28,7 +28,7 @@ from types import MappingProxyType
 from typing import Any
 
 from sma_opt.atomic import write_json_atomic
-from sma_opt.errors import ParameterFileError, UnknownParameterError
+from sma_opt.errors import ParameterFileError, ParameterRangeError, ParameterTypeError, UnknownParameterError
 from sma_opt.parameters.schema import SPECS, ParameterSpec
 
 
@@ -70,6 +70,7 @@ class ParameterSet(Mapping[str, float]):
     provenance: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        checked = {}
         for key, entry in self.entries.items():
             spec = _spec(key, where=f"parameter set '{self.name}'")
             if entry.unit != spec.unit:
@@ -77,8 +78,9 @@ class ParameterSet(Mapping[str, float]):
                     f"parameter set '{self.name}': '{key}' has unit '{entry.unit}', "
                     f"expected the SI unit '{spec.unit}'"
                 )
-            spec.check(entry.value)
-        object.__setattr__(self, "entries", MappingProxyType(dict(self.entries)))
+            value = spec.check(entry.value)  # a string or bool raises; an int is stored as its float
+            checked[key] = entry if type(entry.value) is float else Parameter(value, entry.unit, entry.source, entry.note)
+        object.__setattr__(self, "entries", MappingProxyType(checked))
         object.__setattr__(self, "provenance", MappingProxyType(dict(self.provenance)))
 
     # Mapping protocol -------------------------------------------------------
@@ -153,7 +155,14 @@ class ParameterSet(Mapping[str, float]):
         for key, item in raw.items():
             if not isinstance(item, Mapping) or not {"value", "unit", "source"} <= set(item):
                 raise ParameterFileError(f"{origin}: parameter '{key}' needs 'value', 'unit' and 'source'")
-            entries[key] = Parameter(item["value"], str(item["unit"]), str(item["source"]), str(item.get("note", "")))
+            spec = _spec(key, where=origin)
+            try:
+                value = spec.check(item["value"])
+            except ParameterTypeError as exc:
+                raise ParameterTypeError(f"{origin}: {exc}") from None
+            except ParameterRangeError as exc:
+                raise ParameterRangeError(f"{origin}: {exc}") from None
+            entries[key] = Parameter(value, str(item["unit"]), str(item["source"]), str(item.get("note", "")))
         return cls(
             name=str(data["name"]),
             source=str(data["source"]),
@@ -232,7 +241,12 @@ def load_parameters(name_or_path: str | os.PathLike[str]) -> ParameterSet:
         if not path.is_file():
             raise ParameterFileError(f"parameter file '{path}' does not exist")
         origin = str(path)
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ParameterFileError(f"{origin}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        except OSError as exc:
+            raise ParameterFileError(f"{origin}: cannot be read ({exc.strerror or exc})") from None
     else:
         names = available_sets()
         if text_path not in names:
@@ -243,4 +257,8 @@ def load_parameters(name_or_path: str | os.PathLike[str]) -> ParameterSet:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ParameterFileError(f"{origin}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ParameterFileError(f"{origin}: JSON nested too deeply") from None
+    if not isinstance(data, Mapping):
+        raise ParameterFileError(f"{origin}: a parameter set is a JSON object with 'name', 'source' and 'parameters'")
     return ParameterSet.from_dict(data, origin=origin)

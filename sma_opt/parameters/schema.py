@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sma_opt.errors import ParameterRangeError
+from sma_opt.errors import ParameterRangeError, ParameterTypeError
 
 
 @dataclass(frozen=True)
@@ -53,11 +53,22 @@ class ParameterSpec:
             object.__setattr__(self, "display_unit", self.unit)
 
     def check(self, value: float) -> float:
-        """Return ``value`` as float if it lies in range, else raise ParameterRangeError."""
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise TypeError(f"parameter '{self.name}' must be a number, got {value!r}") from None
+        """Return ``value`` as float if it lies in range, else raise ParameterRangeError.
+
+        A value that is not a real number (a string, even a numeric one such as ``"25"``, a
+        bool, None) raises ParameterTypeError: nothing is parsed or converted.
+        """
+        number = None
+        if not isinstance(value, (bool, str, bytes)) and value is not None:
+            try:
+                number = float(value)  # any real number (numpy scalars, one-element arrays); never a string
+            except (TypeError, ValueError):
+                number = None
+        if number is None:
+            raise ParameterTypeError(
+                f"parameter '{self.name}' must be a number in {self.unit} (allowed range [{self.minimum:g}, "
+                f"{self.maximum:g}] {self.unit}), got {value!r} ({type(value).__name__}); units are not part of the value"
+            )
         if not (self.minimum <= number <= self.maximum):
             raise ParameterRangeError(
                 f"parameter '{self.name}' = {number:g} {self.unit} is outside the allowed range "

@@ -97,14 +97,30 @@ PRESETS: dict[str, Callable[[ParameterSet], Protocol]] = {
 }
 
 
+#: The systems each preset is written for (its steps' wire counts and loads are theirs).
+PRESET_SYSTEMS: dict[str, tuple[str, ...]] = {
+    "single_spring_triangle": ("single_spring",),
+    "opposing_alternating": ("opposing",),
+    "opposing_constant_power": ("opposing",),
+    "tensile_test": ("single_wire", "clamped_wire"),
+    "nozzle_single_actuator": ("nozzle",),
+    "nozzle_mercedes": ("nozzle",),
+}
+
+
 class UnknownPresetError(SmaOptError, KeyError):
+    """An unknown preset name, or a preset asked for on a system it was not made for."""
+
     def __str__(self) -> str:
         return str(self.args[0])
 
 
-def preset(name: str, params: ParameterSet) -> Protocol:
-    """The preset protocol ``name`` for a parameter set."""
-    try:
-        return PRESETS[name](params)
-    except KeyError:
-        raise UnknownPresetError(f"unknown protocol preset '{name}'; available: {', '.join(PRESETS)}") from None
+def preset(name: str, params: ParameterSet, system: str | None = None) -> Protocol:
+    """The preset protocol ``name`` for a parameter set; with ``system``, refused unless made for it."""
+    if not isinstance(name, str) or name not in PRESETS:
+        raise UnknownPresetError(f"unknown protocol preset {name!r}; available: {', '.join(PRESETS)}")
+    if system is not None and system not in PRESET_SYSTEMS[name]:
+        raise UnknownPresetError(f"protocol preset '{name}' is made for {' or '.join(PRESET_SYSTEMS[name])}, not "
+                                 f"'{system}'; presets for '{system}': "
+                                 f"{', '.join(n for n, s in PRESET_SYSTEMS.items() if system in s) or 'none'}")
+    return PRESETS[name](params)

@@ -10,20 +10,47 @@ Powers are in W per wire (use :func:`per_length` for the W/mm the field uses).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
+from sma_opt.errors import SmaOptError
+
 #: Marks "the value the previous segment ended with".
 CURRENT = None
 
 
+class ProtocolValueError(SmaOptError, ValueError):
+    """A protocol step's field with a wrong type or outside its allowed range (the message names the field)."""
+
+
+#: Most cycles (or rounds) one step may have.
+MAX_CYCLES = 100_000
+#: Longest duration one step's field may give, s (30 days; a whole run is limited alike, see
+#: :data:`sma_opt.simulate.MAX_DURATION_S`).
+MAX_STEP_DURATION_S = 30 * 86400.0
+#: Highest power per wire a step may give, W: a catch for unit slips (mW, W/mm) and nonsense.
+#: Whether a wire survives a power is the simulation's check (its steady temperature).
+MAX_POWER_W = 1000.0
+
+
+def _number(name: str, value: object) -> float:
+    """``value`` as a finite float; a string, a bool or a non-number is an error naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ProtocolValueError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ProtocolValueError(f"{name} must be finite, got {value!r}")
+    return number
+
+
 def _check_count(name: str, value: int) -> int:
-    if not (isinstance(value, int) and value >= 1):
-        raise ValueError(f"{name} must be a whole number of at least 1, got {value!r}")
-    return value
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 1 <= value <= MAX_CYCLES:
+        raise ProtocolValueError(f"{name} must be a whole number in [1, {MAX_CYCLES}], got {value!r}")
+    return int(value)
 
 
 def per_length(watts_per_mm: float, wire_length_m: float) -> float:
@@ -31,13 +58,42 @@ def per_length(watts_per_mm: float, wire_length_m: float) -> float:
     return watts_per_mm * wire_length_m * 1e3
 
 
-def _check_positive(name: str, value: float, allow_zero: bool = False) -> float:
-    value = float(value)
+def _check_positive(name: str, value: float, allow_zero: bool = False, maximum: float = math.inf, unit: str = "") -> float:
+    value = _number(name, value)
     ok = value >= 0 if allow_zero else value > 0
-    if not (ok and math.isfinite(value)):
+    if not (ok and value <= maximum):
         bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value}")
+        limit = f" and <= {maximum:g}" if math.isfinite(maximum) else ""
+        unit = f" {unit}" if unit else ""
+        raise ProtocolValueError(f"{name} must be finite, {bound}{limit}{unit}, got {value:g}{unit}")
     return value
+
+
+def _check_duration(name: str, value: float, allow_zero: bool = False) -> float:
+    """A duration in s: finite, > 0 (or >= 0), at most :data:`MAX_STEP_DURATION_S`."""
+    return _check_positive(name, value, allow_zero, MAX_STEP_DURATION_S, "s")
+
+
+def _check_power(name: str, value: float) -> float:
+    """A power per wire in W: finite, >= 0, at most :data:`MAX_POWER_W`."""
+    return _check_positive(name, value, True, MAX_POWER_W, "W")
+
+
+def _check_powers(name: str, value: float | Sequence[float]) -> float | tuple[float, ...]:
+    """One power (W) for every wire, or one per wire; each checked by :func:`_check_power`."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (numbers.Real, Sequence, np.ndarray)):
+        raise ProtocolValueError(f"{name} must be a power in W or a list of them (one per wire), got {value!r}")
+    if isinstance(value, numbers.Real):
+        return _check_power(name, value)
+    if len(value) == 0:
+        raise ProtocolValueError(f"{name} must give at least one power (W)")
+    return tuple(_check_power(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+
+def _store(step: object, **values: object) -> None:
+    """Replace fields of a frozen step by their checked values (floats, not the strings or ints given)."""
+    for name, value in values.items():
+        object.__setattr__(step, name, value)
 
 
 @dataclass(frozen=True)
@@ -159,9 +215,9 @@ class PreTreatment(Step):
     twin: bool = True
 
     def __post_init__(self) -> None:
-        _check_positive("PreTreatment.heat_power_W", self.heat_power_W, allow_zero=True)
-        _check_positive("PreTreatment.heat_s", self.heat_s)
-        _check_positive("PreTreatment.cool_s", self.cool_s)
+        _store(self, heat_power_W=_check_power("PreTreatment.heat_power_W", self.heat_power_W),
+               heat_s=_check_duration("PreTreatment.heat_s", self.heat_s),
+               cool_s=_check_duration("PreTreatment.cool_s", self.cool_s))
 
     def segments(self, n_wires: int) -> list[Segment]:
         zero = LevelProfile(start=0.0)
@@ -187,10 +243,11 @@ class PreStrain(Step):
     release_s: float = 5.0
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.strain <= 0.1):
-            raise ValueError(f"PreStrain.strain must lie in [0, 0.1] (a fraction, not %), got {self.strain}")
-        _check_positive("PreStrain.ramp_s", self.ramp_s)
-        _check_positive("PreStrain.release_s", self.release_s)
+        strain = _number("PreStrain.strain", self.strain)
+        if not (0.0 <= strain <= 0.1):
+            raise ProtocolValueError(f"PreStrain.strain must lie in [0, 0.1] (a fraction, not %), got {strain:g}")
+        _store(self, strain=strain, ramp_s=_check_duration("PreStrain.ramp_s", self.ramp_s),
+               release_s=_check_duration("PreStrain.release_s", self.release_s))
 
     def segments(self, n_wires: int) -> list[Segment]:
         off = PowerProfile.constant([0.0] * n_wires)
@@ -212,9 +269,10 @@ class PreStress(Step):
     ramp_s: float = 10.0
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.stress_Pa <= 2e9):
-            raise ValueError(f"PreStress.stress_Pa must lie in [0, 2e9] Pa, got {self.stress_Pa}")
-        _check_positive("PreStress.ramp_s", self.ramp_s)
+        stress = _number("PreStress.stress_Pa", self.stress_Pa)
+        if not (0.0 <= stress <= 2e9):
+            raise ProtocolValueError(f"PreStress.stress_Pa must lie in [0, 2e9] Pa, got {stress:g}")
+        _store(self, stress_Pa=stress, ramp_s=_check_duration("PreStress.ramp_s", self.ramp_s))
 
     def segments(self, n_wires: int) -> list[Segment]:
         off = PowerProfile.constant([0.0] * n_wires)
@@ -232,7 +290,8 @@ class Rest(Step):
     power_W: float | tuple[float, ...] = 0.0
 
     def __post_init__(self) -> None:
-        _check_positive("Rest.duration_s", self.duration_s)
+        _store(self, duration_s=_check_duration("Rest.duration_s", self.duration_s),
+               power_W=_check_powers("Rest.power_W", self.power_W))
 
     def segments(self, n_wires: int) -> list[Segment]:
         return [Segment(self.duration_s, None, LevelProfile(), PowerProfile.constant(_powers(n_wires, self.power_W, "Rest.power_W")), "rest")]
@@ -249,7 +308,8 @@ class ConstantPower(Step):
     power_W: float | tuple[float, ...]
 
     def __post_init__(self) -> None:
-        _check_positive("ConstantPower.duration_s", self.duration_s)
+        _store(self, duration_s=_check_duration("ConstantPower.duration_s", self.duration_s),
+               power_W=_check_powers("ConstantPower.power_W", self.power_W))
 
     def segments(self, n_wires: int) -> list[Segment]:
         powers = _powers(n_wires, self.power_W, "ConstantPower.power_W")
@@ -269,9 +329,10 @@ class TrianglePower(Step):
     wire: int = 1
 
     def __post_init__(self) -> None:
-        _check_positive("TrianglePower.amplitude_W", self.amplitude_W, allow_zero=True)
-        _check_positive("TrianglePower.frequency_hz", self.frequency_hz)
-        _check_count("TrianglePower.cycles", self.cycles)
+        _store(self, amplitude_W=_check_power("TrianglePower.amplitude_W", self.amplitude_W),
+               frequency_hz=_check_positive("TrianglePower.frequency_hz", self.frequency_hz),
+               cycles=_check_count("TrianglePower.cycles", self.cycles),
+               wire=_check_count("TrianglePower.wire", self.wire))
 
     def segments(self, n_wires: int) -> list[Segment]:
         if not 1 <= self.wire <= n_wires:
@@ -296,10 +357,11 @@ class ConstantOpposingPower(Step):
     settle_s: float = 5.0
 
     def __post_init__(self) -> None:
-        _check_positive("ConstantOpposingPower.opposing_W", self.opposing_W, allow_zero=True)
-        _check_positive("ConstantOpposingPower.amplitude_W", self.amplitude_W, allow_zero=True)
-        _check_positive("ConstantOpposingPower.frequency_hz", self.frequency_hz)
-        _check_positive("ConstantOpposingPower.settle_s", self.settle_s, allow_zero=True)
+        _store(self, opposing_W=_check_power("ConstantOpposingPower.opposing_W", self.opposing_W),
+               amplitude_W=_check_power("ConstantOpposingPower.amplitude_W", self.amplitude_W),
+               frequency_hz=_check_positive("ConstantOpposingPower.frequency_hz", self.frequency_hz),
+               cycles=_check_count("ConstantOpposingPower.cycles", self.cycles),
+               settle_s=_check_duration("ConstantOpposingPower.settle_s", self.settle_s, allow_zero=True))
 
     def segments(self, n_wires: int) -> list[Segment]:
         if n_wires != 2:
@@ -322,9 +384,9 @@ class AlternatingActuation(Step):
     cycles: int = 5
 
     def __post_init__(self) -> None:
-        _check_positive("AlternatingActuation.amplitude_W", self.amplitude_W, allow_zero=True)
-        _check_positive("AlternatingActuation.frequency_hz", self.frequency_hz)
-        _check_count("AlternatingActuation.cycles", self.cycles)
+        _store(self, amplitude_W=_check_power("AlternatingActuation.amplitude_W", self.amplitude_W),
+               frequency_hz=_check_positive("AlternatingActuation.frequency_hz", self.frequency_hz),
+               cycles=_check_count("AlternatingActuation.cycles", self.cycles))
 
     def segments(self, n_wires: int) -> list[Segment]:
         power = PowerProfile("alternating", (0.0,) * n_wires, (self.amplitude_W,) * n_wires, self.frequency_hz)
@@ -345,11 +407,12 @@ class TensileCycles(Step):
     power_W: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (0.0 < self.max_strain <= 0.1):
-            raise ValueError(f"TensileCycles.max_strain must lie in (0, 0.1], got {self.max_strain}")
-        _check_positive("TensileCycles.strain_rate", self.strain_rate)
-        _check_positive("TensileCycles.power_W", self.power_W, allow_zero=True)
-        _check_count("TensileCycles.cycles", self.cycles)
+        max_strain = _number("TensileCycles.max_strain", self.max_strain)
+        if not (0.0 < max_strain <= 0.1):
+            raise ProtocolValueError(f"TensileCycles.max_strain must lie in (0, 0.1], got {max_strain:g}")
+        _store(self, max_strain=max_strain, strain_rate=_check_positive("TensileCycles.strain_rate", self.strain_rate),
+               power_W=_check_power("TensileCycles.power_W", self.power_W),
+               cycles=_check_count("TensileCycles.cycles", self.cycles))
 
     def segments(self, n_wires: int) -> list[Segment]:
         frequency = self.strain_rate / (2.0 * self.max_strain)
@@ -377,8 +440,11 @@ class PowerSeries(Step):
             values = np.asarray(row, dtype=float)
             if values.shape != times.shape:
                 raise ValueError(f"PowerSeries.powers_W[{i}] has {values.size} samples, times_s has {times.size}")
-            if np.any(values < 0) or not np.all(np.isfinite(values)):
-                raise ValueError(f"PowerSeries.powers_W[{i}] must be finite and >= 0 W")
+            if np.any(values < 0) or np.any(values > MAX_POWER_W) or not np.all(np.isfinite(values)):
+                raise ProtocolValueError(f"PowerSeries.powers_W[{i}] must be finite, >= 0 and <= {MAX_POWER_W:g} W")
+        if times[-1] > MAX_STEP_DURATION_S:
+            raise ProtocolValueError(f"PowerSeries.times_s ends at {times[-1]:g} s; a step may last at most "
+                                     f"{MAX_STEP_DURATION_S:g} s")
         object.__setattr__(self, "times_s", tuple(float(t) for t in times))
         object.__setattr__(self, "powers_W", tuple(tuple(float(p) for p in row) for row in self.powers_W))
 
@@ -407,7 +473,10 @@ class DisplacementSeries(Step):
             raise ValueError("DisplacementSeries.times_s must start at 0 and increase strictly (at least 2 samples)")
         if strains.shape != times.shape or not np.all(np.isfinite(strains)) or np.any(np.abs(strains) > 0.1):
             raise ValueError("DisplacementSeries.strains must match times_s and lie in [-0.1, 0.1]")
-        _check_positive("DisplacementSeries.power_W", self.power_W, allow_zero=True)
+        if times[-1] > MAX_STEP_DURATION_S:
+            raise ProtocolValueError(f"DisplacementSeries.times_s ends at {times[-1]:g} s; a step may last at most "
+                                     f"{MAX_STEP_DURATION_S:g} s")
+        _store(self, power_W=_check_power("DisplacementSeries.power_W", self.power_W))
         object.__setattr__(self, "times_s", tuple(float(t) for t in times))
         object.__setattr__(self, "strains", tuple(float(s) for s in strains))
 

@@ -38,13 +38,14 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
+from typing import ClassVar
 
 import casadi as ca
 
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.model.special import soft_floor
 from sma_opt.model.law import WireLaw, wire_law
-from sma_opt.parameters import ParameterSet
+from sma_opt.parameters import WIRE_KEYS, ParameterSet
 
 MODES = ("stress", "strain", "coupled")
 
@@ -84,6 +85,17 @@ class WireSystem(ABC):
     series_wires = True
     #: Whether the coupled mode holds the wires by a displacement alone (then they go slack, see slack()).
     slack_in_coupled = False
+    #: Parameter keys the structure needs beside the wire model's (checked by :meth:`check_parameters`).
+    structure_keys: ClassVar[tuple[str, ...]] = ()
+
+    def check_parameters(self) -> None:
+        """Raise UnknownParameterError naming the first key the run will need that the set lacks.
+
+        Called before a run (:func:`sma_opt.simulate.check_run`), so a missing key is reported
+        before any segment runs, not when the segment that first reads it starts.
+        """
+        self.params.require(*WIRE_KEYS, *self.structure_keys)
+        self.wire  # the wire law checks its own keys (a polycrystal's) when it is built
 
     @cached_property
     def wire(self) -> WireLaw:

@@ -76,6 +76,8 @@ class NozzleJoint(WireSystem):
     n_wires = 3
     n_lock = 4
     series_wires = False
+    structure_keys = ("attach_axial_body", "attach_radius_body", "attach_axial_moving", "attach_radius_moving",
+                      "joint_length", "joint_bending_stiffness", "joint_axial_stiffness", "tip_length")
 
     @cached_property
     def lever_arm(self) -> float:

@@ -30,6 +30,7 @@ class OpposingPair(WireSystem):
     name = "opposing"
     n_wires = 2
     n_lock = 3
+    structure_keys = ("spring_stiffness",)
 
     def coupled_strains(self, offsets, compliances, lock) -> list:
         eps1_l, eps2_l, s_l = lock[0], lock[1], lock[2]

@@ -52,6 +52,7 @@ class SingleSpring(WireSystem):
     name = "single_spring"
     n_wires = 1
     n_lock = 2
+    structure_keys = ("spring_stiffness",)
 
     def coupled_strains(self, offsets, compliances, lock) -> list:
         eps_p, sigma_p = lock[0], lock[1]

@@ -37,6 +37,7 @@ class ClampedSingleWire(SingleWire):
     grid: HalfWireGrid | None = None
 
     name = "clamped_wire"
+    structure_keys = ("thermal_conductivity",)
 
     @cached_property
     def model(self) -> ClampedWire:

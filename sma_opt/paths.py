@@ -1,0 +1,113 @@
+"""Output paths checked before anything runs: never an input, never unwritable.
+
+The command line calls :func:`check_outputs` with every file a command reads and every
+file it will write, before it loads a model or runs a step. An output that is the same
+file as an input (after resolving symlinks and relative paths; a log's JSON sidecar
+counts as an input), two outputs that are the same file, an output whose folder is a
+file or is not writable, or an output that is an existing folder, raise
+:class:`OutputPathError` naming the option and the path, so no input is ever overwritten
+and no run is wasted on a file that cannot be written.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+from sma_opt.errors import SmaOptError
+
+
+class OutputPathError(SmaOptError, ValueError):
+    """An output path that would overwrite an input, or cannot be written."""
+
+
+def _resolved(path: str | os.PathLike[str]) -> Path:
+    return Path(os.path.abspath(Path(path).expanduser())).resolve(strict=False)
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a == b:
+        return True
+    try:
+        return os.path.samefile(a, b)  # hard links, case-insensitive file systems
+    except OSError:
+        return False
+
+
+def _check_writable(option: str, path: Path) -> None:
+    if path.is_dir():
+        raise OutputPathError(f"{option} '{path}' is a folder; give a file name")
+    parent = path.parent
+    while not parent.exists():  # write_text_atomic creates missing folders: check the first existing one
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputPathError(f"{option} '{path}': '{parent}' is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} '{path}': the folder '{parent}' is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise OutputPathError(f"{option} '{path}' exists and is not writable")
+
+
+def check_folder(option: str, folder: str | os.PathLike[str]) -> None:
+    """Raise OutputPathError unless ``folder`` is, or can be made, a writable folder."""
+    path = _resolved(folder)
+    if path.exists() and not path.is_dir():
+        raise OutputPathError(f"{option} '{folder}' is a file, not a folder")
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OutputPathError(f"{option} '{folder}': '{probe}' is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} '{folder}': the folder '{probe}' is not writable")
+
+
+def log_inputs(logs: Iterable[str | os.PathLike[str]]) -> list[Path]:
+    """The files a log reading touches: each log and its JSON sidecar (``run.csv`` -> ``run.json``)."""
+    files = []
+    for log in logs:
+        path = Path(log)
+        files.append(path)
+        if path.suffix.lower() != ".json":
+            files.append(path.with_suffix(".json"))
+    return files
+
+
+def check_outputs(inputs: Iterable[str | os.PathLike[str] | None],
+                  outputs: Mapping[str, str | os.PathLike[str] | None]) -> None:
+    """Refuse outputs that are inputs, that coincide, or that cannot be written.
+
+    Parameters
+    ----------
+    inputs : iterable of paths
+        Every file the command reads (``None`` entries and names that are not files, such as a
+        built-in set's name, are skipped unless such a file exists or is an output).
+    outputs : mapping of option -> path
+        Every file the command writes, keyed by the option that names it (``"--out"``);
+        ``None`` entries are skipped.
+
+    Raises
+    ------
+    OutputPathError
+        Naming the option, the path and the input it would overwrite, or why it cannot be written.
+    """
+    readable = [(Path(p), _resolved(p)) for p in inputs if p is not None and str(p) != ""]
+    seen: dict[Path, str] = {}
+    for option, given in outputs.items():
+        if given is None or str(given) == "":
+            continue
+        target = _resolved(given)
+        for original, source in readable:
+            if _same_file(target, source):
+                raise OutputPathError(f"{option} '{given}' is the input file '{original}'; writing it would destroy the "
+                                      f"input: choose another name (nothing was run or written)")
+        for path, other in seen.items():
+            if _same_file(target, path):
+                raise OutputPathError(f"{option} '{given}' is the same file as {other}; give each output its own name")
+        _check_writable(option, target)
+        seen[target] = f"{option} '{given}'"
