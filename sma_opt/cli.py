@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 import click
@@ -118,7 +119,10 @@ def design(problem: str, json_path: str | None, report_dir: str, starts: int) ->
     """Solve a joint design problem with Ipopt and write its report."""
     from sma_opt.atomic import write_json_atomic
     from sma_opt.design.report import bat_report, nozzle_report, table3_reproduction
+    from sma_opt.paths import check_folder, check_outputs
 
+    _input_or_exit(check_outputs, [], {"--json": json_path})
+    _input_or_exit(check_folder, "--report-dir", report_dir)
     if problem == "bat":
         from sma_opt.design.bat import solve_bat
 
@@ -138,7 +142,7 @@ def design(problem: str, json_path: str | None, report_dir: str, starts: int) ->
         click.echo(f"  {name:8s} {shown}")
     click.echo(f"report: {report}")
     if json_path:
-        write_json_atomic(result, json_path)
+        _input_or_exit(write_json_atomic, result, json_path)
         click.echo(f"wrote {json_path}")
 
 
@@ -148,8 +152,8 @@ def _read_logs(paths: tuple[str, ...], every: int):
     logs = []
     for path in paths:
         reader = read_flexinol_constant_stress if path.endswith(".txt") else read_log
-        log = _or_exit(reader, path)
-        logs.append(_or_exit(log.every, every) if every > 1 else log)
+        log = _input_or_exit(reader, path)
+        logs.append(_input_or_exit(log.every, every) if every > 1 else log)
     return logs
 
 
@@ -186,9 +190,16 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
     from sma_opt.identify.fit import FitSettings, fit
     from sma_opt.identify.initial import EstimateWarning
     from sma_opt.parameters import load_parameters
+    from sma_opt.paths import check_folder, check_outputs, log_inputs
 
-    start = _or_exit(load_parameters, params_name)
+    _input_or_exit(check_outputs, [*log_inputs(logs), params_name], {"--out": out_path, "--json": json_path})
+    if report_dir:
+        _input_or_exit(check_folder, "--report", report_dir)
+    start = _input_or_exit(load_parameters, params_name)
     names = [n.strip() for n in fit_names.split(",") if n.strip()]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise click.BadParameter(f"{', '.join(repeated)} named more than once; name each constant once", param_hint="--fit")
     bounds = {}
     for item in filter(None, (b.strip() for b in bounds_text.split(","))):
         try:
@@ -196,13 +207,23 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
             lo, hi = (float(v) for v in span.split(":"))
         except ValueError:
             raise click.BadParameter(f"'{item}' is not name=lo:hi", param_hint="--bounds") from None
-        bounds[name] = (lo, hi)
-    factors = tuple(float(f) for f in broadening.split(",") if f.strip())
+        if name.strip() not in names:
+            raise click.BadParameter(f"'{name.strip()}' is not fitted (--fit names {', '.join(names)}); bounds apply "
+                                     "to fitted constants only", param_hint="--bounds")
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise click.BadParameter(f"'{item}': need finite lo < hi (SI)", param_hint="--bounds")
+        bounds[name.strip()] = (lo, hi)
+    try:
+        factors = tuple(float(f) for f in broadening.split(",") if f.strip())
+    except ValueError:
+        raise click.BadParameter(f"'{broadening}' is not a comma-separated list of numbers", param_hint="--broadening") from None
+    if not all(math.isfinite(f) and f > 0.0 for f in factors):
+        raise click.BadParameter(f"factors must be finite and > 0, got {broadening}", param_hint="--broadening")
     settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start, method=method)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EstimateWarning)  # printed below with the fit's warnings
         result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)
-    result.parameters.save(out_path)
+    _input_or_exit(result.parameters.save, out_path)
     for name in names:
         click.echo(f"  {name:28s} {result.values[name]:.6g} +/- {result.stderr[name]:.3g}")
     for name, channels in result.rms.items():
@@ -213,7 +234,8 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
     click.echo(f"verdict: {result.verdict.describe()}")
     click.echo(f"wrote {out_path}")
     if json_path:
-        write_json_atomic(result.summary(), json_path)
+        _input_or_exit(write_json_atomic, result.summary(), json_path)
+        click.echo(f"wrote {json_path}")
     if report_dir:
         from sma_opt.identify.report import fit_report
 
@@ -234,18 +256,22 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
     from sma_opt.atomic import write_json_atomic
     from sma_opt.identify.fit import predict
     from sma_opt.parameters import load_parameters
+    from sma_opt.paths import check_outputs, log_inputs
 
-    params = _or_exit(load_parameters, params_name)
+    _input_or_exit(check_outputs, [*log_inputs([log]), params_name], {"--json": json_path, "--plot": plot_path})
+    params = _input_or_exit(load_parameters, params_name)
     (test,) = _read_logs((log,), every)
     result = _or_exit(predict, test, system, params)
     for name, channels in result["rms"].items():
         click.echo(f"rms {name}: " + ", ".join(f"{c} {v:.4g}" for c, v in channels.items()))
     if json_path:
-        write_json_atomic({"rms": result["rms"], "parameters": params.name, "log": log}, json_path)
+        _input_or_exit(write_json_atomic, {"rms": result["rms"], "parameters": params.name, "log": log}, json_path)
+        click.echo(f"wrote {json_path}")
     if plot_path:
         from sma_opt.identify.report import plot_signals
 
-        plot_signals({test.name: result["signals"]}, plot_path, "predicted")
+        _input_or_exit(plot_signals, {test.name: result["signals"]}, plot_path, "predicted")
+        click.echo(f"wrote {plot_path}")
 
 
 @main.command("bench")
@@ -257,7 +283,9 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, quick: bool) -> None:
     """Run the benchmark NAME (ours and its baseline, same run) and print a table."""
     from sma_opt.bench import BENCHMARKS, run_benchmark
+    from sma_opt.paths import check_outputs
 
+    _input_or_exit(check_outputs, [], {"--json": json_path})
     if name not in BENCHMARKS:
         raise click.BadParameter(f"unknown benchmark '{name}'; available: {', '.join(sorted(BENCHMARKS))}", param_hint="NAME")
     options = {}

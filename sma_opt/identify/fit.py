@@ -158,6 +158,7 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
     always uses the model as given.
     """
     settings = settings or FitSettings()
+    check_fit_request(logs, system, start, names, bounds)
     if settings.estimate_start:
         if system != "constant_stress":
             raise FitError("estimate_start works for constant_stress logs only")
@@ -177,6 +178,68 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
         staged = _fit_once(logs, system, broadened, names, bounds, settings)
         current = start.with_values(source="continuation", **staged.values)
     return _fit_once(logs, system, current, names, bounds, settings, original_start=start)
+
+
+def sidecar_path(log: LoggedTest) -> str:
+    """Where a log's metadata come from, for messages: its JSON sidecar, or the log itself (Flexinol .txt)."""
+    from pathlib import Path
+
+    sidecar = Path(log.path).with_suffix(".json")
+    return str(sidecar) if sidecar.is_file() else log.path
+
+
+def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> None:
+    """Check that every log's metadata fit the model ``system``, before anything is built.
+
+    The sidecar's ``system`` (if given) must be ``system``; its ``initial_state`` (if given) must
+    have the length the model takes: ``[x+, x-]`` (2) or every sub-population's for
+    ``constant_stress``, ``[x+, x-, T]`` per wire or the full state for the locked systems.
+
+    Raises
+    ------
+    LogError
+        Naming the sidecar (or log) and the field.
+    """
+    from sma_opt.identify.logs import LogError
+    from sma_opt.systems import system_class
+
+    cls = model_class(system)
+    for log in logs:
+        origin = sidecar_path(log)
+        given = log.metadata.get("system")
+        if given is not None and given != system:
+            raise LogError(f"{origin}: metadata field 'system' is '{given}', but the {system} model was asked for "
+                           f"(--system); fit or predict the log with its own system, or correct the sidecar")
+        if "initial_state" not in log.metadata:
+            continue
+        model = cls(params, None, dict(log.metadata))
+        n_states = len(model.state_names)
+        if system == "constant_stress":
+            allowed = sorted({2, n_states})
+            what = "[x+, x-]" + ("" if n_states == 2 else " or every sub-population's [x+, x-]")
+        else:
+            n_wires = system_class(cls.system_name).n_wires
+            allowed = sorted({3 * n_wires, n_states})
+            what = f"[x+, x-, T] per wire ({n_wires})" + ("" if n_states == 3 * n_wires else " or the full state")
+        length = len(log.metadata["initial_state"])
+        if length not in allowed:
+            raise LogError(f"{origin}: metadata field 'initial_state' has {length} values; the {system} model takes "
+                           f"{' or '.join(map(str, allowed))}: {what}")
+
+
+def check_fit_request(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],
+                      bounds: dict[str, tuple[float, float]] | None) -> None:
+    """Check a fit's names, bounds and logs before anything is built (FitError or LogError naming the field)."""
+    repeated = sorted({n for n in names if list(names).count(n) > 1})
+    if repeated:
+        raise FitError(f"fit names {', '.join(repeated)} more than once; name each constant once")
+    for name in names:
+        start.entry(name)  # UnknownParameterError with suggestions
+    unfitted = sorted(set(bounds or {}) - set(names))
+    if unfitted:
+        raise FitError(f"bounds given for {', '.join(unfitted)}, which is not fitted ({', '.join(names) or 'nothing'} "
+                       "is); bounds apply to fitted constants only")
+    check_logs(logs, system, start)
 
 
 def _fit_global(logs, system, start, names, bounds, settings) -> FitResult:
@@ -428,6 +491,7 @@ class _ProgressCallback(ca.Callback):
 def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSettings | None = None) -> dict:
     """Run ``params`` on the log's inputs (from its initial-state guess); RMS residual per channel."""
     settings = settings or FitSettings()
+    check_logs([log], system, params)
     if separable(system, params) and settings.method in ("auto", "grains"):
         return predict_grains(log, params, settings)
     model = model_class(system)(params, settings.smoothing, dict(log.metadata))

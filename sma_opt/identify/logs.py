@@ -36,6 +36,25 @@ PLAIN = ("strain", "x_plus", "x_minus", "segment")
 METADATA_FIELDS = {"system": str, "wire_diameter_m": float, "wire_length_m": float, "stress_Pa": float,
                    "parameters": str, "notes": str, "source": str, "initial_state": list}
 MIN_SAMPLES = 3
+#: Highest temperature a log may hold, K: the melting point of NiTi (about 1310 C). Temperatures must be > 0 K.
+MELTING_TEMPERATURE_K = 1583.0
+#: Largest stress a log or sidecar may hold, Pa (1.5 GPa: beyond the ultimate strength of NiTi wire).
+MAX_STRESS_PA = 1.5e9
+#: Highest power per wire a log may hold, W (as the protocols' :data:`sma_opt.protocols.steps.MAX_POWER_W`).
+MAX_POWER_W = 1000.0
+#: Largest strain a log may hold (a fraction: 0.2 is 20 %; a strain logged in % is refused, not rescaled).
+MAX_STRAIN = 0.2
+#: Largest wire diameter and length a sidecar may give, m (the parameter schema's range: radius <= 5 mm, length <= 10 m).
+MAX_WIRE_DIAMETER_M = 1e-2
+MAX_WIRE_LENGTH_M = 10.0
+#: Allowed closed range of each log quantity (SI), with a hint for the usual slip; checked by :func:`validate_columns`.
+COLUMN_LIMITS: dict[str, tuple[float, float, str]] = {
+    "temperature": (0.0, MELTING_TEMPERATURE_K, "K, above 0 and at most NiTi's melting point; Celsius is not accepted"),
+    "resistance": (0.0, math.inf, "ohm, not negative"),
+    "power": (0.0, MAX_POWER_W, "W per wire"),
+    "stress": (-MAX_STRESS_PA, MAX_STRESS_PA, "Pa; 1.5 GPa is beyond any NiTi wire's strength"),
+    "strain": (-MAX_STRAIN, MAX_STRAIN, "a fraction, not %"),
+}
 
 _COLUMN = re.compile(r"^(?P<quantity>[a-z_]+?)(?:_(?P<unit>[A-Za-z]+))?(?:_(?P<wire>\d+))?$")
 
@@ -128,6 +147,7 @@ def validate_columns(columns: dict[str, np.ndarray], origin: str) -> dict[str, n
         bad = np.nonzero(~np.isfinite(array))[0]
         if bad.size:
             raise LogError(f"{origin}: column '{name}', line {bad[0] + 2}: value {array[bad[0]]} is not a finite number")
+        _check_limits(name, array, origin)
         out[name] = array
     if length < MIN_SAMPLES:
         raise LogError(f"{origin}: {length} samples; a log needs at least {MIN_SAMPLES}")
@@ -139,7 +159,33 @@ def validate_columns(columns: dict[str, np.ndarray], origin: str) -> dict[str, n
     return out
 
 
+def _check_limits(name: str, array: np.ndarray, origin: str) -> None:
+    """Raise LogError at the first value of column ``name`` outside its quantity's :data:`COLUMN_LIMITS`."""
+    quantity = re.sub(r"_\d+$", "", name)
+    quantity = quantity if quantity in PLAIN else _COLUMN.match(name).group("quantity")
+    if quantity not in COLUMN_LIMITS:
+        return
+    low, high, what = COLUMN_LIMITS[quantity]
+    outside = (array <= low) if quantity == "temperature" else (array < low)
+    outside |= array > high
+    bad = np.nonzero(outside)[0]
+    if bad.size:
+        low_text = f"({low:g}" if quantity == "temperature" else f"[{low:g}"
+        raise LogError(f"{origin}: column '{name}', line {bad[0] + 2}: value {array[bad[0]]:g} is outside the allowed "
+                       f"range {low_text}, {high:g}] ({what})")
+
+
+def _number_list(key: str, value: Any, origin: str) -> list[float]:
+    if not isinstance(value, list) or not value:
+        raise LogError(f"{origin}: metadata field '{key}' must be a non-empty list of numbers, got {value!r}")
+    for i, item in enumerate(value):
+        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+            raise LogError(f"{origin}: metadata field '{key}'[{i}] must be a finite number, got {item!r}")
+    return [float(v) for v in value]
+
+
 def validate_metadata(metadata: dict[str, Any], origin: str) -> dict[str, Any]:
+    """Check a sidecar's fields (types, finiteness, physical ranges); LogError names ``origin`` and the field."""
     out = {}
     for key, value in metadata.items():
         if key not in METADATA_FIELDS:
@@ -148,11 +194,17 @@ def validate_metadata(metadata: dict[str, Any], origin: str) -> dict[str, Any]:
             raise LogError(f"{origin}: unknown metadata field '{key}'{hint}")
         kind = METADATA_FIELDS[key]
         if kind is float:
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise LogError(f"{origin}: metadata field '{key}' must be a number, got {value!r}")
-            if key in ("wire_diameter_m", "wire_length_m") and not value > 0:
-                raise LogError(f"{origin}: metadata field '{key}' must be positive (m), got {value}")
+            limit = {"wire_diameter_m": MAX_WIRE_DIAMETER_M, "wire_length_m": MAX_WIRE_LENGTH_M}.get(key)
+            if limit is not None and not 0 < value <= limit:
+                raise LogError(f"{origin}: metadata field '{key}' must lie in (0, {limit:g}] m, got {value:g}")
+            if key == "stress_Pa" and not abs(value) <= MAX_STRESS_PA:
+                raise LogError(f"{origin}: metadata field 'stress_Pa' = {value:g} Pa is outside the allowed range "
+                               f"[{-MAX_STRESS_PA:g}, {MAX_STRESS_PA:g}] Pa (1.5 GPa is beyond any NiTi wire's strength)")
             value = float(value)
+        elif key == "initial_state":
+            value = _number_list(key, value, origin)
         elif not isinstance(value, kind):
             raise LogError(f"{origin}: metadata field '{key}' must be a {kind.__name__}, got {value!r}")
         out[key] = value
@@ -184,6 +236,10 @@ def read_log(path: str | os.PathLike[str]) -> LoggedTest:
             metadata = json.loads(sidecar.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
             raise LogError(f"{sidecar}: not valid JSON ({exc})") from None
+        except UnicodeDecodeError as exc:
+            raise LogError(f"{sidecar}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        except RecursionError:
+            raise LogError(f"{sidecar}: JSON nested too deeply") from None
         if not isinstance(metadata, dict):
             raise LogError(f"{sidecar}: the sidecar must be a JSON object")
         metadata = validate_metadata(metadata, str(sidecar))
@@ -218,8 +274,11 @@ def read_flexinol_constant_stress(path: str | os.PathLike[str], heating_rate_K_p
         raise LogError(f"Flexinol data file '{path}' does not exist")
     if not heating_rate_K_per_s > 0:
         raise LogError(f"heating_rate_K_per_s must be positive, got {heating_rate_K_per_s}")
-    lines = path.read_text(encoding="utf-8").splitlines()
-    header = lines[0].split()
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    header = lines[0].split() if lines else []
     if header != ["Temperature", "Strain", "Stress"]:
         raise LogError(f"{path}: expected the header 'Temperature Strain Stress', got {' '.join(header)!r}")
     rows = []

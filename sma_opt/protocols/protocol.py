@@ -51,16 +51,19 @@ class Protocol:
     def from_dict(cls, data: dict[str, Any], origin: str = "<dict>") -> Protocol:
         if not isinstance(data, dict) or "steps" not in data:
             raise ProtocolError(f"{origin}: a protocol is an object with a 'steps' list")
+        if not isinstance(data["steps"], list):
+            raise ProtocolError(f"{origin}: 'steps' must be a list of step objects")
         steps = []
         for i, raw in enumerate(data["steps"], 1):
             if not isinstance(raw, dict) or "step" not in raw:
                 raise ProtocolError(f"{origin}: step {i} must be an object with a 'step' field naming its type")
             kind = raw["step"]
-            if kind not in STEP_TYPES:
-                raise ProtocolError(f"{origin}: step {i} has unknown type '{kind}'; known: {', '.join(STEP_TYPES)}")
-            fields = {k: (tuple(map(tuple, v)) if k == "powers_W" else tuple(v) if isinstance(v, list) else v)
-                      for k, v in raw.items() if k != "step"}
+            if not isinstance(kind, str) or kind not in STEP_TYPES:
+                raise ProtocolError(f"{origin}: step {i} has unknown type {kind!r}; known: {', '.join(STEP_TYPES)}")
             try:
+                fields = {k: (tuple(map(tuple, v)) if k == "powers_W" and isinstance(v, list)
+                              else tuple(v) if isinstance(v, list) else v)
+                          for k, v in raw.items() if k != "step"}
                 steps.append(STEP_TYPES[kind](**fields))
             except TypeError as exc:
                 raise ProtocolError(f"{origin}: step {i} ({kind}): {exc}") from None
@@ -77,6 +80,12 @@ class Protocol:
             raise ProtocolError(f"protocol file '{path}' does not exist") from None
         except json.JSONDecodeError as exc:
             raise ProtocolError(f"{path}: not valid JSON ({exc})") from None
+        except UnicodeDecodeError as exc:
+            raise ProtocolError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        except RecursionError:
+            raise ProtocolError(f"{path}: JSON nested too deeply") from None
+        except OSError as exc:
+            raise ProtocolError(f"protocol file '{path}' cannot be read ({exc.strerror or exc})") from None
         return cls.from_dict(data, origin=str(path))
 
 
