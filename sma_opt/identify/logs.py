@@ -198,7 +198,7 @@ def validate_metadata(metadata: dict[str, Any], origin: str) -> dict[str, Any]:
                 raise LogError(f"{origin}: metadata field '{key}' must be a number, got {value!r}")
             limit = {"wire_diameter_m": MAX_WIRE_DIAMETER_M, "wire_length_m": MAX_WIRE_LENGTH_M}.get(key)
             if limit is not None and not 0 < value <= limit:
-                raise LogError(f"{origin}: metadata field '{key}' must lie in (0, {limit:g}] m, got {value:g}")
+                raise LogError(f"{origin}: metadata field '{key}' must be positive and at most {limit:g} m, got {value:g}")
             if key == "stress_Pa" and not abs(value) <= MAX_STRESS_PA:
                 raise LogError(f"{origin}: metadata field 'stress_Pa' = {value:g} Pa is outside the allowed range "
                                f"[{-MAX_STRESS_PA:g}, {MAX_STRESS_PA:g}] Pa (1.5 GPa is beyond any NiTi wire's strength)")

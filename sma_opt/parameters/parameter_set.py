@@ -156,6 +156,9 @@ class ParameterSet(Mapping[str, float]):
             if not isinstance(item, Mapping) or not {"value", "unit", "source"} <= set(item):
                 raise ParameterFileError(f"{origin}: parameter '{key}' needs 'value', 'unit' and 'source'")
             spec = _spec(key, where=origin)
+            if str(item["unit"]) != spec.unit:
+                raise ParameterFileError(f"{origin}: '{key}' has unit '{item['unit']}', expected the SI unit '{spec.unit}' "
+                                         "(values are stored in SI, never converted)")
             try:
                 value = spec.check(item["value"])
             except ParameterTypeError as exc:
