@@ -191,9 +191,10 @@ def test_a_preset_for_another_system_is_a_named_error(tmp_path):
     assert_named_error(result, "opposing_alternating", "made for opposing", "single_spring_triangle")
 
 
-def test_a_string_value_in_a_parameter_file_names_file_and_key(tmp_path, protocol_file):
+@pytest.mark.parametrize("value", ["25um", "2.5e-5", True])
+def test_a_string_value_in_a_parameter_file_names_file_and_key(tmp_path, protocol_file, value):
     data = load_parameters("furst2012_single_spring").to_dict()
-    data["parameters"]["wire_radius"]["value"] = "25um"
+    data["parameters"]["wire_radius"]["value"] = value
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(data))
     before = snapshot(path)

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from sma_opt.errors import ParameterFileError, ParameterRangeError, UnknownParameterError
+from sma_opt.errors import ParameterFileError, ParameterRangeError, ParameterTypeError, UnknownParameterError
 from sma_opt.model.rates import RateConstants
 from sma_opt.parameters import SPECS, WIRE_KEYS, ParameterSet, available_sets, load_parameters
 
@@ -126,3 +126,40 @@ def test_spring_stiffnesses_as_text():
 def test_parameter_set_requires_known_keys():
     with pytest.raises(UnknownParameterError, match="denisty"):
         ParameterSet("x", "s", {"denisty": load_parameters("furst2012_opposing").entry("density")})
+
+
+@pytest.mark.parametrize("value", ["25um", "2.5e-5", "25", True, None, [2.5e-5]])
+def test_a_value_that_is_not_a_number_names_file_and_key(tmp_path, value):
+    data = load_parameters("furst2012_opposing").to_dict()
+    data["parameters"]["wire_radius"]["value"] = value
+    path = tmp_path / "strings.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ParameterTypeError) as info:
+        load_parameters(path)
+    message = str(info.value)
+    assert str(path) in message and "'wire_radius'" in message and "must be a number in m" in message
+    assert "[1e-06, 0.005] m" in message
+    with pytest.raises(ParameterTypeError, match="'latent_heat' must be a number"):
+        load_parameters("furst2012_opposing").with_values(latent_heat="5e3")
+
+
+def test_values_are_stored_as_floats(tmp_path):
+    data = load_parameters("furst2012_opposing").to_dict()
+    data["parameters"]["wire_strands"] = {"value": 2, "unit": "1", "source": "test"}
+    path = tmp_path / "ints.json"
+    path.write_text(json.dumps(data))
+    params = load_parameters(path)
+    assert type(params["wire_strands"]) is float and params["wire_strands"] == 2.0
+    assert type(params.with_values(density=6500)["density"]) is float
+
+
+def test_a_file_that_is_not_utf8_or_not_an_object_names_the_file(tmp_path):
+    (tmp_path / "latin.json").write_bytes(b'{"name": "caf\xe9"}')
+    with pytest.raises(ParameterFileError, match="latin.json: not UTF-8"):
+        load_parameters(tmp_path / "latin.json")
+    (tmp_path / "list.json").write_text("[1, 2]")
+    with pytest.raises(ParameterFileError, match="list.json: a parameter set is a JSON object"):
+        load_parameters(tmp_path / "list.json")
+    (tmp_path / "deep.json").write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(ParameterFileError, match="deep.json: JSON nested too deeply"):
+        load_parameters(tmp_path / "deep.json")
