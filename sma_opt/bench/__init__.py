@@ -9,6 +9,7 @@ agreement figure). Committed copies live in ``reports/bench/NAME.json``.
 from __future__ import annotations
 
 import importlib
+import math
 import os
 import platform
 import statistics
@@ -94,16 +95,29 @@ class BenchResult:
             lines.append("  ".join("-" * w for w in widths))
             lines.extend("  ".join(v.ljust(w) for v, w in zip(r, widths)) for r in cells)
             lines.append("")
-        lines.append(f"{self.name}: ours {self.ours_s:.4g} s, baseline ({self.baseline}) {self.baseline_s:.4g} s, speedup {self.speedup:.3g}x")
+        lines.append(f"{self.name}: ours {self.ours_s:.4g} s, baseline ({self.baseline}) {self.baseline_s:.4g} s, "
+                     f"{speedup_text(self.speedup)}")
         lines.append("agreement: " + ", ".join(f"{k} = {v:.3g}" for k, v in self.agreement.items()))
         for case in self.cases:
             lines.append(f"case {case['name']}: ours {case['ours_s']:.4g} s, baseline {case['baseline_s']:.4g} s, "
-                         f"speedup {case['speedup']:.3g}x")
+                         f"{speedup_text(case['speedup'])}")
             lines.append("  agreement: " + ", ".join(f"{k} = {v:.3g}" for k, v in case["agreement"].items()))
         return "\n".join(lines)
 
 
+def speedup_text(speedup: float) -> str:
+    """``speedup`` (baseline time / ours) as words: "speedup 24x", or for a ratio below 1 how many times
+    the baseline's time ours takes ("ours takes 149x the baseline's time"); "speedup not measured" if it is not finite."""
+    if not (isinstance(speedup, (int, float)) and math.isfinite(speedup) and speedup > 0):
+        return "speedup not measured"
+    if speedup >= 1.0:
+        return f"speedup {speedup:.3g}x"
+    return f"ours takes {1.0 / speedup:.3g}x the baseline's time (slower)"
+
+
 def _fmt(value: Any) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
     if isinstance(value, float):
         return f"{value:.4g}"
     return str(value)

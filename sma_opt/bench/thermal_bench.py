@@ -53,13 +53,13 @@ def run(repeats: int = 3, baseline_repeats: int = 5, chart: bool = True) -> Benc
     rows = [
         {"model": f"clamped 1-D wire, isothermal ({clamped.model.cells} cells)", "median_s": ours_s,
          "peak_stress_MPa": float(ours_result["stress_Pa"].max() / 1e6)},
-        {"model": "clamped 1-D wire, adiabatic", "median_s": float("nan"),
+        {"model": "clamped 1-D wire, adiabatic", "median_s": None,  # run once for the limit check, not timed
          "peak_stress_MPa": float(adiabatic_result["stress_Pa"].max() / 1e6)},
         {"model": "lumped wire", "median_s": baseline_s, "peak_stress_MPa": float(lumped_result["stress_Pa"].max() / 1e6)},
     ]
     details = {"length_m": LENGTH_M, "power_W_per_mm": POWER_W_PER_MM, "cells": clamped.model.cells,
                "protocol": str(protocol), "samples": int(ours_result.time.size), "first_call_with_build_s": first_call_s,
-               "note": "speedup < 1: the spatial model costs this many times the lumped one",
+               "note": "speedup < 1: the spatial model takes 1/speedup times the lumped one's time",
                "targets": {"design_chart_sweep_s_at_most": 60.0}, "machine": machine_info()}
     if chart:
         params_chart = load_parameters("furst2012_tensile_100um")
