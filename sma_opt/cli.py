@@ -73,15 +73,15 @@ def params_show(name: str, as_json: bool) -> None:
 def simulate_command(system: str, params_name: str, protocol_name: str, out_path: str, sample_rate_hz: float,
                      plot_path: str | None, smooth: bool) -> None:
     """Run a protocol on SYSTEM (single_wire, single_spring, opposing, nozzle, clamped_wire) and write a CSV."""
+    import warnings
     from pathlib import Path
 
     from sma_opt.model.rates import RateSmoothing
     from sma_opt.parameters import load_parameters
-    from sma_opt.protocols import Protocol, preset
-    from sma_opt.simulate import SimulationSettings, check_run, simulate
-    from sma_opt.systems import system_class
-
     from sma_opt.paths import check_outputs
+    from sma_opt.protocols import Protocol, preset
+    from sma_opt.simulate import SimulationSettings, WireTemperatureWarning, check_run, simulate
+    from sma_opt.systems import system_class
 
     protocol_is_file = protocol_name.endswith(".json") or Path(protocol_name).exists()
     plot_target = None if plot_path is None else (plot_path or str(Path(out_path).with_suffix(".png")))
@@ -94,10 +94,16 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
     else:
         protocol = _input_or_exit(preset, protocol_name, params, system=system)
     settings = _input_or_exit(SimulationSettings, sample_rate_hz=sample_rate_hz)
-    _input_or_exit(check_run, cls, params, protocol, settings)  # keys, wires, sample count: before printing or running
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", WireTemperatureWarning)
+        _input_or_exit(check_run, cls, params, protocol, settings)  # keys, wires, size, powers: before printing or running
     click.echo(str(protocol))
-    result = _or_exit(simulate, cls, params, protocol, settings=settings,
-                      smoothing=RateSmoothing() if smooth else None, progress=True)
+    for warning in caught:
+        click.echo(f"warning: {warning.message}", err=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", WireTemperatureWarning)  # printed above
+        result = _or_exit(simulate, cls, params, protocol, settings=settings,
+                          smoothing=RateSmoothing() if smooth else None, progress=True)
     _input_or_exit(result.to_csv, out_path)
     totals = result.solver_totals
     click.echo(f"wrote {out_path} ({len(result.time)} samples, {result.time[-1]:g} s; CVODES: {totals['steps']} steps, "

@@ -189,6 +189,65 @@ MAX_SAMPLES = 10_000_000
 MAX_DURATION_S = 30 * 86400.0
 
 
+#: Wire temperature (K) above which a run is warned about (WireTemperatureWarning): 773 K (500 C), where NiTi's
+#: shape setting anneals out; above :data:`sma_opt.identify.logs.MELTING_TEMPERATURE_K` (1583 K) it is refused.
+WARN_WIRE_TEMPERATURE_K = 773.0
+#: Temperature (K) at which a run is refused: the melting point of NiTi.
+MELTING_TEMPERATURE_K = 1583.0
+
+
+class WireTemperatureWarning(UserWarning):
+    """A protocol's power heats the wire above :data:`WARN_WIRE_TEMPERATURE_K` (the user may mean it)."""
+
+
+def heating_estimate(params: ParameterSet, power_W: float, duration_s: float) -> float:
+    """Wire temperature (K) after ``duration_s`` at ``power_W`` from ambient: the lumped wire with convection only.
+
+    ``T = T_0 + P / (h A) (1 - exp(-t / tau))`` with ``A = 2 pi R L`` and ``tau = rho c R / (2 h)``: no latent
+    heat and no conduction to the clamps, both of which only lower it, so it bounds the simulated temperature
+    of a wire heated from ambient.
+    """
+    radius, length, h = params["wire_radius"], params["wire_length"], params["convection_coefficient"]
+    tau = params["density"] * params["specific_heat"] * radius / (2.0 * h)
+    rise = power_W / (h * 2.0 * np.pi * radius * length)
+    return float(params["ambient_temperature"] + rise * -np.expm1(-duration_s / tau))
+
+
+def _peak_power(profile: PowerProfile) -> float:
+    if profile.kind == "series":
+        return float(np.max(profile.series[1])) if profile.series is not None else 0.0
+    return max((c + a for c, a in zip(profile.constant_W, profile.amplitude_W)), default=0.0)
+
+
+def check_power_limits(system: WireSystem, segments: Sequence[Segment]) -> None:
+    """Refuse powers that would melt the wire; warn (WireTemperatureWarning) above 773 K.
+
+    Each segment's highest power per wire, held for the segment's duration from ambient, by
+    :func:`heating_estimate`.
+
+    Raises
+    ------
+    SimulationError
+        Naming the segment, its power and the estimated temperature, when that exceeds
+        :data:`MELTING_TEMPERATURE_K`.
+    """
+    import warnings
+
+    for index, segment in enumerate(segments, 1):
+        power = _peak_power(segment.power)
+        if power <= 0.0:
+            continue
+        estimate = heating_estimate(system.params, power, segment.duration_s)
+        what = (f"segment {index} ('{segment.label}'): {power:g} W per wire for {segment.duration_s:g} s heats the "
+                f"wire to about {estimate:.0f} K (lumped wire, convection only)")
+        if estimate > MELTING_TEMPERATURE_K:
+            raise SimulationError(f"{what}, above NiTi's melting point ({MELTING_TEMPERATURE_K:g} K): check the power "
+                                  "(W per wire, not mW or W/mm)")
+        if estimate > WARN_WIRE_TEMPERATURE_K:
+            warnings.warn(WireTemperatureWarning(f"{what}, above {WARN_WIRE_TEMPERATURE_K:g} K (500 C), where NiTi's "
+                                                 "shape memory anneals out; the model does not know that"), stacklevel=3)
+
+
 def resolve_protocol(protocol: Protocol | str, params: ParameterSet, system: str | None = None) -> Protocol:
     """``protocol`` itself, or the preset (:data:`sma_opt.protocols.PRESETS`) or protocol file (.json) it names.
 
@@ -223,12 +282,13 @@ def check_run(system: str | type[WireSystem] | WireSystem, parameters: Parameter
     Every parameter key the system needs is present (a missing key is an UnknownParameterError
     before any segment runs), the protocol's steps fit the system (wire counts), and the run
     stays within :data:`MAX_DURATION_S` (s) and :data:`MAX_SAMPLES` output samples, so a huge
-    duration or cycle count is refused before anything is allocated.
+    duration or cycle count is refused before anything is allocated; powers that would melt the
+    wire are refused and those heating it above 773 K warned about (:func:`check_power_limits`).
 
     Raises
     ------
     SimulationError
-        A run longer than the limits.
+        A run longer than the limits, or a power that would melt the wire.
     UnknownParameterError, ProtocolError, UnknownPresetError, ValueError
         Missing keys, a protocol that does not fit the system.
     """
@@ -245,6 +305,7 @@ def check_run(system: str | type[WireSystem] | WireSystem, parameters: Parameter
     if samples > MAX_SAMPLES:
         raise SimulationError(f"protocol '{protocol.name}' at sample_rate_hz = {settings.sample_rate_hz:g} Hz gives "
                               f"{samples} samples; a run may have at most {MAX_SAMPLES} (lower the rate or shorten it)")
+    check_power_limits(system, segments)
     return system, protocol
 
 

@@ -282,3 +282,16 @@ def test_a_genuine_bug_inside_a_run_still_shows_its_traceback(monkeypatch, tmp_p
     monkeypatch.setattr(sma_opt.simulate, "simulate", broken)
     result = run(*simulate_args(protocol_file, "furst2012_single_spring", "--out", tmp_path / "o.csv"))
     assert isinstance(result.exception, TypeError) and str(result.exception) == "internal bug"
+
+
+def test_simulate_warns_by_name_about_a_power_above_773_K_and_refuses_one_that_melts(tmp_path):
+    path = tmp_path / "warm.json"
+    path.write_text(json.dumps({"name": "warm", "steps": [{"step": "Rest", "duration_s": 2, "power_W": 1.0}]}))
+    result = run("simulate", "opposing", "--params", "furst2012_opposing", "--protocol", path, "--out",
+                 tmp_path / "w.csv", "--rate", "2")
+    assert result.exit_code == 0, result.output
+    assert "warning: segment 1 ('rest'): 1 W per wire" in result.output and "above 773 K" in result.output
+    path.write_text(json.dumps({"name": "hot", "steps": [{"step": "Rest", "duration_s": 100, "power_W": 5.0}]}))
+    result = run("simulate", "opposing", "--params", "furst2012_opposing", "--protocol", path, "--out", tmp_path / "h.csv")
+    assert_named_error(result, "5 W per wire", "melting point (1583 K)")
+    assert not (tmp_path / "h.csv").exists()

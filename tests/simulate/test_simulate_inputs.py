@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -60,3 +62,20 @@ def test_a_step_that_does_not_fit_the_system_is_refused_before_running(spring_pa
 
     with pytest.raises(ValueError, match="ConstantOpposingPower needs an opposing pair"):
         check_run("single_spring", spring_params, Protocol((ConstantOpposingPower(0.1),)))
+
+
+def test_a_power_that_would_melt_the_wire_is_refused_and_one_above_773_K_warned(monkeypatch):
+    from sma_opt.simulate import WireTemperatureWarning, heating_estimate
+
+    params = load_parameters("furst2012_opposing")
+    assert heating_estimate(params, 0.25, 1e3) == pytest.approx(493.94, abs=0.01)  # the steady T0 + P / (h 2 pi R L)
+    grids = []
+    monkeypatch.setattr(simulate_module, "_grid", lambda *args: grids.append(args) or np.zeros(2))
+    with pytest.raises(SimulationError, match=r"segment 1 \('rest'\): 5 W per wire .* about 4274 K .* melting point \(1583 K\)"):
+        simulate("single_wire", params, Protocol((Rest(100.0, 5.0),)))
+    assert grids == []
+    with pytest.warns(WireTemperatureWarning, match=r"1 W per wire for 2 s heats the wire to about 1090 K .* above 773 K"):
+        check_run("single_wire", params, Protocol((Rest(2.0, 1.0),)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_run("opposing", params, "opposing_alternating")  # the dissertation's protocol: no warning
