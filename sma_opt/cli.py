@@ -63,7 +63,10 @@ def params_show(name: str, as_json: bool) -> None:
 @main.command("simulate")
 @click.argument("system")
 @click.option("--params", "params_name", required=True, help="Built-in parameter set name or a set file (.json).")
-@click.option("--protocol", "protocol_name", required=True, help="Protocol preset name or a protocol file (.json).")
+@click.option("--protocol", "protocol_name", required=True,
+              help="Protocol preset or a protocol file (.json). Presets (system): single_spring_triangle (single_spring); "
+              "opposing_alternating, opposing_constant_power (opposing); tensile_test (single_wire, clamped_wire); "
+              "nozzle_single_actuator, nozzle_mercedes (nozzle).")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CSV file to write (log format).")
 @click.option("--rate", "sample_rate_hz", type=click.FloatRange(min=0.001, max=1e5), default=100.0, show_default=True,
               help="Output samples per second.")
@@ -287,7 +290,14 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 @click.option("--scenario", default=None, help="closed-loop only: single_spring, opposing, nozzle or sensor (default all).")
 @click.option("--quick", is_flag=True, help="mpc only: the smoke-test size (minutes, not the tables).")
 def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, quick: bool) -> None:
-    """Run the benchmark NAME (ours and its baseline, same run) and print a table."""
+    """Run the benchmark NAME (ours and its baseline, same run) and print a table.
+
+    NAME: model (wire right-hand side and Jacobian vs numpy), simulate (100 s of the opposing pair vs
+    scipy solve_ivp), design (the bat problem, Ipopt vs SLSQP), fit (single SMA-spring and Flexinol
+    polycrystal fits vs scipy least squares), thermal (clamped 1-D wire vs the lumped wire),
+    closed-loop (Tables 11-12 on the simulated rigs; --scenario), mpc (Monte-Carlo closed-loop tables;
+    --quick for the smoke-test size). Results: reports/bench/NAME.json.
+    """
     from sma_opt.bench import BENCHMARKS, run_benchmark
     from sma_opt.paths import check_outputs
 

@@ -295,3 +295,18 @@ def test_simulate_warns_by_name_about_a_power_above_773_K_and_refuses_one_that_m
     result = run("simulate", "opposing", "--params", "furst2012_opposing", "--protocol", path, "--out", tmp_path / "h.csv")
     assert_named_error(result, "5 W per wire", "melting point (1583 K)")
     assert not (tmp_path / "h.csv").exists()
+
+
+def test_help_lists_every_preset_system_and_benchmark():
+    from sma_opt.bench import BENCHMARKS
+    from sma_opt.protocols.presets import PRESET_SYSTEMS, PRESETS
+    from sma_opt.systems import system_names
+
+    simulate_help = " ".join(run("simulate", "--help").output.split())
+    assert set(PRESET_SYSTEMS) == set(PRESETS)
+    for name, systems in PRESET_SYSTEMS.items():
+        assert name in simulate_help
+        assert all(system in simulate_help for system in systems)
+    assert all(name in simulate_help for name in system_names())
+    bench_help = " ".join(run("bench", "--help").output.split())
+    assert all(f"{name} (" in bench_help for name in BENCHMARKS)
