@@ -42,7 +42,7 @@ def params_show(name: str, as_json: bool) -> None:
     """Show the parameter set NAME (a built-in name or a .json file)."""
     from sma_opt.parameters import SPECS, load_parameters
 
-    pset = _or_exit(load_parameters, name)
+    pset = _input_or_exit(load_parameters, name)
     if as_json:
         click.echo(json.dumps(pset.to_dict(), indent=2))
         return

@@ -67,14 +67,18 @@ def check_folder(option: str, folder: str | os.PathLike[str]) -> None:
         raise OutputPathError(f"{option} '{folder}': the folder '{probe}' is not writable")
 
 
+class Sidecar(type(Path())):  # type: ignore[misc]
+    """A log's sidecar path: protected even while it does not exist (writing it would give the log new metadata)."""
+
+
 def log_inputs(logs: Iterable[str | os.PathLike[str]]) -> list[Path]:
     """The files a log reading touches: each log and its JSON sidecar (``run.csv`` -> ``run.json``)."""
-    files = []
+    files: list[Path] = []
     for log in logs:
         path = Path(log)
         files.append(path)
         if path.suffix.lower() != ".json":
-            files.append(path.with_suffix(".json"))
+            files.append(Sidecar(path.with_suffix(".json")))
     return files
 
 
@@ -85,8 +89,9 @@ def check_outputs(inputs: Iterable[str | os.PathLike[str] | None],
     Parameters
     ----------
     inputs : iterable of paths
-        Every file the command reads (``None`` entries and names that are not files, such as a
-        built-in set's name, are skipped unless such a file exists or is an output).
+        Every file the command reads. ``None`` entries and paths that do not exist (a built-in
+        set's name) are skipped, except a log's sidecar (:func:`log_inputs`), which is protected
+        even before it exists.
     outputs : mapping of option -> path
         Every file the command writes, keyed by the option that names it (``"--out"``);
         ``None`` entries are skipped.
@@ -96,7 +101,8 @@ def check_outputs(inputs: Iterable[str | os.PathLike[str] | None],
     OutputPathError
         Naming the option, the path and the input it would overwrite, or why it cannot be written.
     """
-    readable = [(Path(p), _resolved(p)) for p in inputs if p is not None and str(p) != ""]
+    readable = [(Path(p), _resolved(p)) for p in inputs
+                if p is not None and str(p) != "" and (isinstance(p, Sidecar) or Path(p).exists())]
     seen: dict[Path, str] = {}
     for option, given in outputs.items():
         if given is None or str(given) == "":

@@ -140,6 +140,18 @@ def test_fit_out_equal_to_the_log_or_json_equal_to_its_sidecar_is_refused(consta
     assert not (tmp_path / "f.json").exists()
 
 
+def test_a_missing_sidecar_is_protected_but_a_built_in_set_name_is_no_file(constant_stress_log, tmp_path, monkeypatch):
+    log, sidecar = constant_stress_log
+    sidecar.unlink()
+    result = run("fit", log, *FIT, "--fit", "hysteresis_width", "--out", sidecar)
+    assert_named_error(result, "--out", "is the input file", "cs.json")
+    assert not sidecar.exists()  # the log would have been given the fitted set as its metadata
+    monkeypatch.chdir(tmp_path)
+    result = run("simulate", "single_spring", "--params", "furst2012_single_spring", "--protocol", "single_spring_triangle",
+                 "--out", "furst2012_single_spring", "--rate", "1")
+    assert result.exit_code == 0, result.output
+
+
 def test_predict_outputs_equal_to_the_log_or_sidecar_are_refused(constant_stress_log):
     log, sidecar = constant_stress_log
     before = snapshot(log, sidecar)
