@@ -412,6 +412,17 @@ def merge_parts(paths: list[Path], plan: dict, peers_from: str | Path | None, re
 
     loaded = [json.loads(Path(p).read_text()) for p in paths]
     rows = [r for part in loaded for r in part["rows"]]
+    done = {(r["system"], r["scenario"], r["estimator"], r["controller"]) for r in rows}
+    stopped = [part for part in loaded if part["details"].get("partial")]
+    if stopped:  # a part stopped before its end: the rows it did not reach are written as skipped, and said
+        note = "rows not reached: their part of the run was stopped before its end (details.parts)"
+        for system in sorted({r["system"] for part in stopped for r in part["rows"]}):
+            for scenario in mc.SCENARIOS[system]:
+                for estimator, controller in mc.CONFIGS:
+                    if (system, scenario, estimator, controller) not in done:
+                        rows.append({"system": system, "scenario": scenario, "estimator": estimator,
+                                     "controller": controller, "wires": 0, "skipped": note})
+        plan = {**plan, "reductions": (*plan.get("reductions", ()), note)}
     tuning = {k: v for part in loaded for k, v in part["tuning"].items()}
     order = {(s, sc, c): (i, j, k) for i, s in enumerate(plan["systems"]) for j, sc in enumerate(mc.SCENARIOS[s])
              for k, c in enumerate(mc.CONFIGS)}
