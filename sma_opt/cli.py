@@ -265,6 +265,46 @@ def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, 
         click.echo(f"wrote {json_path}")
 
 
+#: Exit code of ``sma-opt campaign`` when a task failed (the others finished and are in the store).
+EXIT_TASK_FAILED = 1
+
+
+@main.command("campaign")
+@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.option("--workers", type=click.IntRange(0, 1024), default=None,
+              help="Worker processes of an in-process dask LocalCluster; 0: serially in this process "
+              "[default: the number of CPUs].")
+@click.option("--scheduler", default=None, help="Address of a running dask scheduler (tcp://HOST:8786) instead.")
+@click.option("--store", "store_dir", type=click.Path(file_okay=False), default=None,
+              help="Results folder (one JSON per finished task; rerunning skips them) [default: RUN.results beside "
+              "the campaign file].")
+@click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar over the tasks.")
+def campaign_command(run_file: str, workers: int | None, scheduler: str | None, store_dir: str | None,
+                     progress: bool) -> None:
+    """Run the campaign RUN_FILE (docs/campaign.md): its unfinished tasks, each result stored as it completes.
+
+    Exit codes: 0 every task finished, 1 some task failed (each named with its key and error; the
+    others are stored), 2 a bad campaign file (nothing runs).
+    """
+    import os
+    from pathlib import Path
+
+    from sma_opt.campaign import load_campaign, run_campaign
+
+    if workers is not None and scheduler is not None:
+        raise click.BadParameter("give --workers (a local cluster) or --scheduler (a running one), not both",
+                                 param_hint="--workers")
+    campaign = _or_exit(load_campaign, run_file)
+    store = store_dir or str(Path(run_file).with_suffix(".results"))
+    if scheduler is None and workers is None:
+        workers = os.cpu_count() or 1
+    report = _or_exit(run_campaign, campaign, store, workers or 0, scheduler, progress)
+    click.echo(report.summary())
+    click.echo(f"results: {Path(store) / 'results'}")
+    if report.errors:
+        sys.exit(EXIT_TASK_FAILED)
+
+
 def _or_exit(function, *args, **kwargs):
     """Call ``function``; turn sma-opt errors into a one-line message and exit code 2."""
     try:

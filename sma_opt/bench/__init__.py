@@ -27,6 +27,7 @@ BENCHMARKS: dict[str, str] = {
     "design": "sma_opt.bench.design_bench:run",
     "fit": "sma_opt.bench.fit_bench:run",
     "thermal": "sma_opt.bench.thermal_bench:run",
+    "campaign": "sma_opt.bench.campaign_bench:run",
     # the closed-loop harness lives in the mpc package (loaded by name, only when run)
     "closed-loop": "mpc.bench:run",
     "mpc": "mpc.bench_mpc:run",

@@ -33,6 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from sma_opt.campaign.cache import build_counts
 from sma_opt.campaign.spec import Campaign
 from sma_opt.campaign.store import ResultStore
 from sma_opt.campaign.tasks import CampaignError, deterministic, task_from_dict
@@ -46,7 +47,8 @@ def execute(task_data: dict[str, Any]) -> dict[str, Any]:
     dict
         ``key``, ``label``, ``task`` (the JSON), ``status`` (``"ok"`` or ``"error"``), ``result`` or
         ``error`` and ``traceback``, ``elapsed_s`` (s, in the task), ``started`` and ``finished`` (Unix
-        time, s) and ``worker`` (``host:pid``).
+        time, s), ``worker`` (``host:pid``) and ``worker_builds`` (what this worker's cache has built so far,
+        :func:`~sma_opt.campaign.cache.build_counts`: a worker builds each kernel once).
     """
     task = task_from_dict(task_data, "task")
     record: dict[str, Any] = {"key": task.key, "label": task.label, "task": task_data,
@@ -58,7 +60,7 @@ def execute(task_data: dict[str, Any]) -> dict[str, Any]:
         record.update(status="ok", result=result)
     except Exception as exc:  # noqa: BLE001 - every task error is reported, the campaign goes on
         record.update(status="error", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
-    record.update(elapsed_s=time.perf_counter() - begin, finished=time.time())
+    record.update(elapsed_s=time.perf_counter() - begin, finished=time.time(), worker_builds=build_counts())
     return record
 
 

@@ -108,27 +108,29 @@ def _set_field(entry: dict[str, Any], dotted: str, value: Any, origin: str) -> N
 
 
 def _resolve_paths(entry: dict[str, Any], base: Path | None) -> dict[str, Any]:
-    """Relative paths of the task type's path fields, against the campaign file's folder."""
+    """Relative paths of the task type's path fields, taken from the campaign file's folder ``base``."""
     cls = TASK_TYPES.get(entry.get("type"))
     if base is None or cls is None:
         return entry
 
-    def resolve(value: Any) -> Any:
-        if isinstance(value, str) and value and (base / value).exists() and not Path(value).is_absolute():
+    def resolve(value: Any, always: bool) -> Any:
+        if not isinstance(value, str) or not value or Path(value).is_absolute():
+            return value
+        if always or (base / value).exists() or value.endswith(".json"):
             return str((base / value).resolve())
-        if isinstance(value, str) and value.endswith((".json", ".csv", ".txt")) and not Path(value).is_absolute():
-            return str((base / value).resolve())
-        return value
+        return value  # a built-in name
 
-    for name in cls.path_fields:
-        if name in entry:
-            value = entry[name]
-            entry[name] = [resolve(v) for v in value] if isinstance(value, list) else resolve(value)
+    for names, always in ((cls.path_fields, True), (cls.name_or_path_fields, False)):
+        for name in names:
+            if name in entry:
+                value = entry[name]
+                entry[name] = [resolve(v, always) for v in value] if isinstance(value, list) else resolve(value, always)
     return entry
 
 
-def expand_entry(entry: dict[str, Any], origin: str, base: Path | None = None) -> list[Task]:
-    """The tasks of one campaign-file entry (its sweep expanded); ``base``: folder for relative paths."""
+def expand_entry(entry: dict[str, Any], origin: str, base: Path | None = None, check: bool = True) -> list[Task]:
+    """The tasks of one campaign-file entry (its sweep expanded); ``base``: folder for relative paths; ``check``:
+    also resolve each task's references (:meth:`Task.check`)."""
     if not isinstance(entry, dict):
         raise CampaignError(f"{origin}: a task entry is an object with a 'type', got {entry!r}")
     sweep = entry.get("sweep", {})
@@ -148,7 +150,13 @@ def expand_entry(entry: dict[str, Any], origin: str, base: Path | None = None) -
         for (name, _), value in zip(axes, combination):
             _set_field(data, name, value, origin)
         label = origin if not axes else f"{origin} (" + ", ".join(f"{n}={v!r}" for (n, _), v in zip(axes, combination)) + ")"
-        tasks.append(task_from_dict(_resolve_paths(data, base), label))
+        task = task_from_dict(_resolve_paths(data, base), label)
+        if check:
+            try:
+                task.check()
+            except CampaignError as exc:
+                raise CampaignError(f"{label}: {exc}") from None
+        tasks.append(task)
     return tasks
 
 
@@ -163,14 +171,11 @@ def campaign_from_dict(data: Any, origin: str = "<campaign>", base: Path | None 
         raise CampaignError(f"{origin}: 'tasks' must be a non-empty list of task entries")
     tasks: list[Task] = []
     for i, entry in enumerate(data["tasks"]):
-        tasks += expand_entry(entry, f"{origin}: tasks[{i}]", base)
+        tasks += expand_entry(entry, f"{origin}: tasks[{i}]", base, check)
     description = data.get("description", "")
     if not isinstance(description, str):
         raise CampaignError(f"{origin}: 'description' must be a string")
-    campaign = Campaign(str(data.get("name", Path(origin).stem)), tuple(tasks), description)
-    if check:
-        campaign.check()
-    return campaign
+    return Campaign(str(data.get("name", Path(origin).stem)), tuple(tasks), description)
 
 
 def load_campaign(path: str | os.PathLike[str], check: bool = True) -> Campaign:

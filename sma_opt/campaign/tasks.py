@@ -119,8 +119,11 @@ class Task:
     """Base of the task types: fields are JSON values; subclasses set :attr:`type` and :meth:`run`."""
 
     type: ClassVar[str] = ""
-    #: Fields holding file paths (resolved against the campaign file's folder when it is loaded).
+    #: Fields holding file or folder paths (relative ones are taken from the campaign file's folder).
     path_fields: ClassVar[tuple[str, ...]] = ()
+    #: Fields holding a built-in name or a file (taken from the campaign file's folder if they name a file there
+    #: or end in ``.json``).
+    name_or_path_fields: ClassVar[tuple[str, ...]] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """The task as the campaign file's JSON: ``type`` and every field."""
@@ -312,7 +315,7 @@ class SimulateTask(Task):
     """
 
     type: ClassVar[str] = "simulate"
-    path_fields: ClassVar[tuple[str, ...]] = ("params", "protocol")
+    name_or_path_fields: ClassVar[tuple[str, ...]] = ("params", "protocol")
     system: str = "single_spring"
     params: str = "furst2012_single_spring"
     overrides: dict[str, float] = field(default_factory=dict)
@@ -417,7 +420,8 @@ class FitTask(Task):
     """
 
     type: ClassVar[str] = "fit"
-    path_fields: ClassVar[tuple[str, ...]] = ("logs", "params")
+    path_fields: ClassVar[tuple[str, ...]] = ("logs",)
+    name_or_path_fields: ClassVar[tuple[str, ...]] = ("params",)
     logs: tuple[str, ...] = ()
     system: str = "constant_stress"
     params: str = "furst2012_tensile_100um"

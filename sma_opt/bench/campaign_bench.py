@@ -1,0 +1,163 @@
+"""``sma-opt bench campaign``: a campaign of closed-loop runs, serially against 2 local dask workers, same run.
+
+The campaign (:func:`bench_campaign`): 40 single SMA-spring wires of the :mod:`mpc.population` draw
+(seed 2, single-crystal plants), each calibrated by the dissertation's procedure (2 cycles, the
+observer running along) and run 1 s on the 1.0 Hz sinusoid with a fixed PI on its linear mapping,
+the computation delay off (so the runs are deterministic). Each task is about 5 s of CPU.
+
+- Baseline: the campaign serially, ``sma-opt campaign FILE --workers 0`` in a fresh Python
+  process (wall time from process start to exit: imports and every cold cache included).
+- Ours: :func:`~sma_opt.campaign.run.run_campaign` with ``workers=2`` (an in-process LocalCluster
+  of two worker processes), from this process (wall time: cluster start, the workers' imports and
+  cold caches, and the cluster's shutdown included).
+
+The compiled kernels' disk cache is warmed first by one untimed task (wire 40, not in the
+campaign), so neither side pays gcc. Agreement: the share of tasks whose results (timing removed)
+are identical in the two stores, and the largest difference of the true tracking error.
+
+Overhead: in the distributed run, each worker's idle time between the end of one task and the
+start of its next (scheduling, sending the task, returning and storing the result) over the summed
+task time (``per_task_overhead_share``; target at most 5 %). Also reported: the start-up (cluster
+start to the first task's start), the idle tail (the last worker's end to the end of the run), the
+mean task time in each mode (their ratio shows how much two busy workers slow each other on a
+shared machine) and the load averages before and after.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from sma_opt.bench import BenchResult, machine_info
+
+#: The campaign's closed-loop task (fields of :class:`sma_opt.campaign.tasks.ClosedLoopTask`) without its wire.
+TASK = {"type": "closed_loop", "system": "single_spring", "seed": 2, "scenarios": ["1.0 Hz"], "estimator": "mapping",
+        "controller": "pid", "gains": [1e4, 1e5, 0.0], "duration_s": 1.0, "calibration_cycles": 2,
+        "polycrystal": False, "compute_delay": False}
+TARGETS = {"speedup_at_least": 1.7, "per_task_overhead_share_at_most": 0.05}
+
+
+def bench_campaign(wires: int = 40) -> dict[str, Any]:
+    """The benchmark's campaign file (as a dict): :data:`TASK` over wires ``0 .. wires-1``."""
+    return {"name": "bench-campaign", "description": "sma-opt bench campaign: closed-loop runs on a wire population",
+            "tasks": [{**TASK, "sweep": {"wire": {"range": [0, wires]}}}]}
+
+
+def _load() -> list[float]:
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+def worker_overhead(records: list[dict[str, Any]], submitted: float, end: float) -> dict[str, float]:
+    """Idle time of the workers around their tasks, from the records' start and finish times (Unix s).
+
+    Returns
+    -------
+    dict
+        ``task_s`` (summed time in the tasks), ``between_tasks_s`` (each worker's gaps between the end of a
+        task and the start of its next), ``per_task_overhead_share`` (their ratio), ``startup_s`` (submission
+        to each worker's first task, summed), ``tail_s`` (each worker's last task end to ``end``, summed).
+    """
+    by_worker: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for record in records:
+        by_worker[record["worker"]].append(record)
+    task_s = between = startup = tail = 0.0
+    for runs in by_worker.values():
+        runs.sort(key=lambda r: r["started"])
+        task_s += sum(r["finished"] - r["started"] for r in runs)
+        between += sum(max(0.0, b["started"] - a["finished"]) for a, b in zip(runs, runs[1:]))
+        startup += max(0.0, runs[0]["started"] - submitted)
+        tail += max(0.0, end - runs[-1]["finished"])
+    return {"task_s": task_s, "between_tasks_s": between, "per_task_overhead_share": between / task_s if task_s else 0.0,
+            "startup_s": startup, "tail_s": tail, "workers_used": len(by_worker)}
+
+
+def _max_tracking_difference(a: dict[str, Any], b: dict[str, Any]) -> float:
+    worst = 0.0
+    for key in a.keys() & b.keys():
+        for scenario, run in a[key]["runs"].items():
+            worst = max(worst, abs(run["true_tracking_rms_mm"] - b[key]["runs"][scenario]["true_tracking_rms_mm"]))
+    return worst
+
+
+def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.PathLike[str] | None = None) -> BenchResult:
+    """Run the benchmark (``repeats`` is ignored: each mode runs once, minutes each); ``keep``: folder for the stores."""
+    from sma_opt.campaign import ResultStore, campaign_from_dict, deterministic, execute, run_campaign
+
+    if not (isinstance(wires, int) and 2 <= wires <= 10000):
+        raise ValueError(f"wires must be an integer in [2, 10000], got {wires!r}")
+    folder = Path(keep) if keep is not None else Path(tempfile.mkdtemp(prefix="sma_opt_bench_campaign_"))
+    folder.mkdir(parents=True, exist_ok=True)
+    spec = bench_campaign(wires)
+    campaign = campaign_from_dict(spec, "bench-campaign")
+    load_before = _load()
+    print(f"bench campaign: {wires} closed-loop tasks; load averages {load_before}", file=sys.stderr, flush=True)
+
+    warm = execute({**TASK, "wire": wires})  # fills the compiled kernels' disk cache; not timed, not compared
+    if warm["status"] != "ok":
+        raise RuntimeError(f"warm-up task failed: {warm['error']}")
+
+    run_file = folder / "campaign.json"
+    run_file.write_text(json.dumps(spec, indent=2) + "\n", encoding="utf-8")
+    serial_store, dist_store = folder / "serial", folder / "distributed"
+    for store in (serial_store, dist_store):
+        if store.exists():
+            raise FileExistsError(f"{store} exists: the benchmark needs empty stores (remove it or choose another keep)")
+    begin = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "sma_opt.cli", "campaign", str(run_file), "--workers", "0", "--store",
+                           str(serial_store), "--no-progress"], capture_output=True, text=True)
+    serial_s = time.perf_counter() - begin
+    if done.returncode != 0:
+        raise RuntimeError(f"serial campaign failed (exit {done.returncode}): {done.stderr.strip()[-2000:]}")
+    load_middle = _load()
+
+    begin = time.perf_counter()
+    report = run_campaign(campaign, dist_store, workers=workers, progress=True)
+    dist_s = time.perf_counter() - begin
+    end = time.time()
+    load_after = _load()
+    if report.errors:
+        raise RuntimeError("distributed campaign failed: " + report.summary())
+
+    serial = ResultStore(serial_store).results()
+    distributed = ResultStore(dist_store).results()
+    a = {k: deterministic(r["result"]) for k, r in serial.items()}
+    b = {k: deterministic(r["result"]) for k, r in distributed.items()}
+    identical = sum(a[k] == b.get(k) for k in a)
+    overhead = worker_overhead(list(distributed.values()), report.details["submitted"], end)
+    serial_mean = sum(r["elapsed_s"] for r in serial.values()) / len(serial)
+    dist_mean = sum(r["elapsed_s"] for r in distributed.values()) / len(distributed)
+    rows = [{"mode": "serial (one process, sma-opt campaign --workers 0)", "wall_s": serial_s, "tasks": len(serial),
+             "mean_task_s": serial_mean, "sum_task_s": sum(r["elapsed_s"] for r in serial.values())},
+            {"mode": f"dask LocalCluster, {workers} worker processes", "wall_s": dist_s, "tasks": len(distributed),
+             "mean_task_s": dist_mean, "sum_task_s": sum(r["elapsed_s"] for r in distributed.values())}]
+    speedup = serial_s / dist_s
+    return BenchResult(
+        name="campaign",
+        ours_s=dist_s,
+        baseline="the same campaign serially in one process (sma-opt campaign --workers 0, fresh Python process)",
+        baseline_s=serial_s,
+        agreement={"identical_results_share": identical / len(a), "tasks_compared": float(len(a)),
+                   "max_true_tracking_difference_mm": _max_tracking_difference(a, b)},
+        rows=rows,
+        details={"wires": wires, "workers": workers, "task": TASK,
+                 "per_task_overhead_share": overhead["per_task_overhead_share"], "overhead": overhead,
+                 "cluster_start_s": report.details["cluster_start_s"],
+                 "task_time_ratio_distributed_over_serial": dist_mean / serial_mean,
+                 "targets": TARGETS,
+                 "meets_targets": {"speedup": speedup >= TARGETS["speedup_at_least"],
+                                   "per_task_overhead": overhead["per_task_overhead_share"]
+                                   <= TARGETS["per_task_overhead_share_at_most"]},
+                 "load_averages": {"before": load_before, "after_serial": load_middle, "after_distributed": load_after,
+                                   "note": "1, 5 and 15 minute load averages of the machine (2 cores, shared)"},
+                 "stores": str(folder),
+                 "note": "wall times include process or cluster start, imports and cold caches; the overhead share is "
+                         "the workers' idle time between consecutive tasks over the summed task time",
+                 "machine": machine_info()},
+    )
