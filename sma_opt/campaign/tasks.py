@@ -417,6 +417,10 @@ class FitTask(Task):
         Constant-stress logs: start from the mid-stroke estimate.
     broadening : list of float
         Continuation factors on the front width (default none).
+    fit_initial_state : bool
+        Fit each log's initial state too (the fit's default) or hold it at the model's guess.
+    noise : dict
+        Standard deviation per output channel (SI) weighting the residuals; default the fit's.
     """
 
     type: ClassVar[str] = "fit"
@@ -431,6 +435,8 @@ class FitTask(Task):
     method: str = "auto"
     estimate_start: bool = False
     broadening: tuple[float, ...] = ()
+    fit_initial_state: bool = True
+    noise: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from sma_opt.identify.fit import FIT_METHODS  # light: no model is built
@@ -450,6 +456,11 @@ class FitTask(Task):
         _check_bool("fit.estimate_start", self.estimate_start)
         for factor in self.broadening:
             _check_number("fit.broadening", factor, 1.0, 1e6)
+        _check_bool("fit.fit_initial_state", self.fit_initial_state)
+        if not isinstance(self.noise, dict):
+            raise CampaignError(f"fit.noise must be an object of channel -> standard deviation, got {self.noise!r}")
+        for channel, sigma in self.noise.items():
+            _check_number(f"fit.noise.{channel}", sigma, 1e-30, 1e30)
 
     @property
     def label(self) -> str:
@@ -477,13 +488,17 @@ class FitTask(Task):
         for path in self.logs:
             log = (read_flexinol_constant_stress if path.endswith(".txt") else read_log)(path)
             logs.append(log.every(self.every) if self.every > 1 else log)
+        extra = {"noise": dict(self.noise)} if self.noise else {}
         settings = FitSettings(progress=False, broadening=tuple(self.broadening), estimate_start=self.estimate_start,
-                               method=self.method)
+                               method=self.method, fit_initial_state=self.fit_initial_state, **extra)
         bounds = {k: (float(v[0]), float(v[1])) for k, v in self.bounds.items()}
         result = fit(logs, self.system, load_parameters(self.params), list(self.fit), bounds, settings)
         summary = result.summary()
-        solve_time = summary.pop("solve_time_s")
-        return jsonable({**summary, "fitted_set": result.parameters.to_dict(), "timing": {"solve_s": solve_time}})
+        timing = {"solve_s": summary.pop("solve_time_s")}
+        fitted = result.parameters.to_dict()
+        if isinstance(fitted.get("provenance"), dict) and "date" in fitted["provenance"]:
+            timing["fitted_at"] = fitted["provenance"].pop("date")  # when, not what: kept out of the comparison
+        return jsonable({**summary, "fitted_set": fitted, "timing": timing})
 
 
 # ---------------------------------------------------------------------------------------------------------------

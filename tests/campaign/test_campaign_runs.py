@@ -1,6 +1,6 @@
 """Campaign runs: serial equals distributed, seeded draws independent of the worker count, one kernel per worker.
 
-One mixed campaign (probes, simulations, design solves, closed-loop wires) runs once serially in this
+One mixed campaign (probes, simulations, design solves, a fit, a closed-loop wire) runs once serially in this
 process and once on a LocalCluster of 2 worker processes (module fixture, about 20 s); the tests
 compare the two. Every comparison is exact: the tasks are deterministic (the closed loop's
 computation delay is off), and the timing is kept apart from the results.
@@ -12,6 +12,7 @@ import pytest
 
 from sma_opt.campaign import campaign_from_dict, deterministic, run_campaign
 from sma_opt.campaign import cache
+from sma_opt.parameters import load_parameters
 
 CLOSED_LOOP = {"type": "closed_loop", "system": "single_spring", "seed": 7, "scenarios": ["1.0 Hz"],
                "estimator": "mapping", "controller": "pid", "gains": [1e4, 1e5, 0.0], "duration_s": 0.25,
@@ -26,9 +27,29 @@ MIXED = {"name": "mixed", "tasks": [
 ]}
 
 
+NOISE = {"resistance_ohm": 0.05, "displacement_m": 1e-6, "force_N": 1e-3}
+FITTED = ["convection_coefficient", "transformation_strain"]
+
+
+def _fit_inputs(folder):
+    """A synthetic single SMA-spring log and a start set 30 % off in the two fitted constants (files)."""
+    from sma_opt.identify.logs import write_log
+    from sma_opt.identify.synthetic import single_spring_log
+    from sma_opt.parameters import load_parameters
+
+    truth = load_parameters("furst2012_single_spring")
+    write_log(single_spring_log(truth, NOISE, seed=4), folder / "spring.csv")
+    start = truth.with_values(source="30 % off", **{n: 1.3 * truth[n] for n in FITTED})
+    start.save(folder / "start.json")
+    return {"type": "fit", "logs": [str(folder / "spring.csv")], "system": "single_spring",
+            "params": str(folder / "start.json"), "fit": FITTED, "method": "shooting", "fit_initial_state": False,
+            "noise": NOISE}
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    campaign = campaign_from_dict(MIXED)
+    fit_task = _fit_inputs(tmp_path_factory.mktemp("fit"))
+    campaign = campaign_from_dict({**MIXED, "tasks": MIXED["tasks"] + [fit_task]})
     cache.clear()  # the serial run starts as cold as a fresh worker
     serial = run_campaign(campaign, tmp_path_factory.mktemp("serial"), workers=0, progress=False)
     distributed = run_campaign(campaign, tmp_path_factory.mktemp("distributed"), workers=2, progress=False)
@@ -39,7 +60,7 @@ def test_serial_and_distributed_runs_give_identical_results(runs):
     campaign, serial, distributed = runs
     assert serial.errors == {} and distributed.errors == {}
     assert serial.complete and distributed.complete
-    assert len(serial.keys) == 10
+    assert len(serial.keys) == 11
     assert serial.deterministic_results() == distributed.deterministic_results()  # exact, every task
     # the work really ran on two worker processes, not in this one
     workers = {distributed.results[k]["worker"] for k in distributed.keys}
@@ -60,6 +81,13 @@ def test_results_are_the_tasks_not_placeholders(runs):
     finals = [r["columns"]["temperature_K"]["final"] for r in by_type["simulate"]]
     assert max(finals) - min(finals) < 1e-3  # the output rate does not change the solution (K)
     assert by_type["design"][0]["theta_deg"] < by_type["design"][1]["theta_deg"]  # a higher stress limit bends more
+    (fitted,) = by_type["fit"]
+    truth = load_parameters("furst2012_single_spring")
+    for name in FITTED:  # recovered from 30 % off within 3 standard errors
+        entry = fitted["parameters"][name]
+        assert abs(entry["value"] - truth[name]) < 3 * entry["stderr"], name
+    assert fitted["fitted_set"]["parameters"]["convection_coefficient"]["value"] == fitted["parameters"][
+        "convection_coefficient"]["value"]
     (wire,) = by_type["closed_loop"]
     run = wire["runs"]["1.0 Hz"]
     assert run["samples"] == 100  # 0.25 s at 400 Hz
