@@ -160,7 +160,7 @@ _TIMING_METRICS = ("compute_median_us", "compute_p99_us", "step_max_ms", "over_p
                    "controller_p99_us")
 
 
-def _mpc(module: str):
+def _mpc(module: str) -> Any:
     """``mpc.<module>``, loaded by name when a closed-loop task runs (sma_opt never imports mpc statically)."""
     try:
         return importlib.import_module(f"mpc.{module}")
@@ -246,7 +246,7 @@ class ClosedLoopTask(Task):
         for scenario in self.scenarios:
             _check_choice(f"closed_loop.scenarios of {self.system}", scenario, known)
 
-    def _wire(self):
+    def _wire(self) -> Any:
         if self.wire is None:
             return None
         population = _mpc("population")
@@ -254,7 +254,7 @@ class ClosedLoopTask(Task):
                                        **({} if self.polycrystal else {"polycrystal_stress_spread": None}))
         return population.draw(self.system, self.wire + 1, self.seed, spread)[self.wire]  # depends on (seed, wire)
 
-    def _controller(self, mc, task, rate_hz: float):
+    def _controller(self, mc: Any, task: Any, rate_hz: float) -> Any:
         if self.controller == "pid":
             return mc.make_pid(task, self.gains, rate_hz)  # cheap, and it carries state: one per run
         # the NMPCs compile their NLPs: one per worker, reset by run_one's attach at the start of every run
@@ -342,13 +342,13 @@ class SimulateTask(Task):
         protocol = self.protocol if isinstance(self.protocol, str) else self.protocol.get("name", "protocol")
         return f"simulate {self.system} {Path(self.params).stem} {Path(str(protocol)).stem}"
 
-    def _parameters(self):
+    def _parameters(self) -> Any:
         from sma_opt.parameters import load_parameters
 
         base = worker_cached("parameters", self.params, lambda: load_parameters(self.params))
         return base.with_values(source="campaign overrides", **self.overrides) if self.overrides else base
 
-    def _protocol(self, params):
+    def _protocol(self, params: Any) -> Any:
         from sma_opt.protocols import Protocol, preset
 
         if isinstance(self.protocol, dict):
@@ -507,7 +507,7 @@ class FitTask(Task):
 DESIGN_PROBLEMS = ("bat", "nozzle")
 
 
-def _design_problem_class(problem: str):
+def _design_problem_class(problem: str) -> type:
     if problem == "bat":
         from sma_opt.design.bat import BatDesignProblem
 
@@ -558,7 +558,7 @@ class DesignTask(Task):
         return f"design {self.problem} " + " ".join(f"{k}={v}" for k, v in sorted(self.settings.items())
                                                     if not isinstance(v, (dict, list)))
 
-    def _problem(self):
+    def _problem(self) -> Any:
         values = {k: (tuple(tuple(b) if isinstance(b, list) else b for b in v) if k == "bounds_mm"
                       else {n: tuple(b) if isinstance(b, list) else b for n, b in v.items()} if isinstance(v, dict)
                       else v)

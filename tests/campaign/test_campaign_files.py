@@ -81,3 +81,14 @@ def test_campaign_file_paths_are_taken_from_its_folder(tmp_path):
         load_campaign(path)
     with pytest.raises(CampaignError, match="does not exist"):
         load_campaign(tmp_path / "none.json")
+
+
+def test_importing_the_campaign_package_loads_neither_dask_nor_casadi_nor_mpc():
+    import subprocess
+    import sys
+
+    code = ("import sys, sma_opt.campaign, sma_opt.cli\n"
+            "print(sorted(m for m in ('dask', 'distributed', 'casadi', 'mpc', 'matplotlib') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
