@@ -20,7 +20,8 @@ start of its next (scheduling, sending the task, returning and storing the resul
 task time (``per_task_overhead_share``; target at most 5 %). Also reported: the start-up (cluster
 start to the first task's start), the idle tail (the last worker's end to the end of the run), the
 mean task time in each mode (their ratio shows how much two busy workers slow each other on a
-shared machine) and the load averages before and after.
+shared machine), the load averages before and after, and the CPU other processes took from the
+machine during each phase (``cpu_during``: the machine's busy time minus ours).
 """
 
 from __future__ import annotations
@@ -52,6 +53,28 @@ def bench_campaign(wires: int = 40) -> dict[str, Any]:
 
 def _load() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
+
+
+def _cpu_marks() -> tuple[float, float]:
+    """(busy CPU seconds of the whole machine, CPU seconds of this process and its reaped children)."""
+    import resource
+
+    import psutil  # a dependency of dask.distributed
+
+    times = psutil.cpu_times()
+    busy = sum(getattr(times, name, 0.0) for name in ("user", "nice", "system", "irq", "softirq", "steal"))
+    ours = sum(resource.getrusage(who).ru_utime + resource.getrusage(who).ru_stime
+               for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return busy, ours
+
+
+def _others_share(start: tuple[float, float], end: tuple[float, float], wall_s: float) -> dict[str, float]:
+    """CPU used by other processes of the machine during a phase, as a share of all its cores' time."""
+    cores = os.cpu_count() or 1
+    busy, ours = end[0] - start[0], end[1] - start[1]
+    return {"machine_busy_share": busy / (cores * wall_s), "ours_cpu_s": ours,
+            "other_processes_cpu_s": max(0.0, busy - ours),
+            "other_processes_share": max(0.0, busy - ours) / (cores * wall_s)}
 
 
 def worker_overhead(records: list[dict[str, Any]], submitted: float, end: float) -> dict[str, float]:
@@ -109,17 +132,21 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
     for store in (serial_store, dist_store):
         if store.exists():
             raise FileExistsError(f"{store} exists: the benchmark needs empty stores (remove it or choose another keep)")
+    marks = _cpu_marks()
     begin = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "sma_opt.cli", "campaign", str(run_file), "--workers", "0", "--store",
                            str(serial_store), "--no-progress"], capture_output=True, text=True)
     serial_s = time.perf_counter() - begin
+    serial_cpu = _others_share(marks, _cpu_marks(), serial_s)
     if done.returncode != 0:
         raise RuntimeError(f"serial campaign failed (exit {done.returncode}): {done.stderr.strip()[-2000:]}")
     load_middle = _load()
 
+    marks = _cpu_marks()
     begin = time.perf_counter()
     report = run_campaign(campaign, dist_store, workers=workers, progress=True)
     dist_s = time.perf_counter() - begin
+    dist_cpu = _others_share(marks, _cpu_marks(), dist_s)  # the workers are reaped children once the cluster closed
     end = time.time()
     load_after = _load()
     if report.errors:
@@ -156,6 +183,10 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
                                    <= TARGETS["per_task_overhead_share_at_most"]},
                  "load_averages": {"before": load_before, "after_serial": load_middle, "after_distributed": load_after,
                                    "note": "1, 5 and 15 minute load averages of the machine (2 cores, shared)"},
+                 "cpu_during": {"serial": serial_cpu, "distributed": dist_cpu,
+                                "note": "busy CPU of the whole machine (psutil) minus ours (getrusage of this process "
+                                        "and its reaped children), over cores x wall time: what other users' processes "
+                                        "took from the 2 cores during each phase"},
                  "stores": str(folder),
                  "note": "wall times include process or cluster start, imports and cold caches; the overhead share is "
                          "the workers' idle time between consecutive tasks over the summed task time",
