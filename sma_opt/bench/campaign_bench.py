@@ -12,7 +12,9 @@ the computation delay off (so the runs are deterministic). Each task is about 5 
   cold caches, and the cluster's shutdown included).
 
 The compiled kernels' disk cache is warmed first by one untimed task (wire 40, not in the
-campaign), so neither side pays gcc. Agreement: the share of tasks whose results (timing removed)
+campaign), so neither side pays gcc. Then :func:`parallel_ceiling` runs one task (wire 41) in a fresh
+process alone and in two at once: the speedup two workers could reach on the machine as it is at
+that moment (``details.parallel_ceiling``). Agreement: the share of tasks whose results (timing removed)
 are identical in the two stores, and the largest difference of the true tracking error.
 
 Overhead: in the distributed run, each worker's idle time between the end of one task and the
@@ -77,6 +79,33 @@ def _others_share(start: tuple[float, float], end: tuple[float, float], wall_s: 
             "other_processes_share": max(0.0, busy - ours) / (cores * wall_s)}
 
 
+def parallel_ceiling(task: dict[str, Any]) -> dict[str, float]:
+    """How well the machine runs two CPU-bound processes at once: ``task`` alone, then twice concurrently.
+
+    Each run is a fresh Python process executing the task (:func:`sma_opt.campaign.execute`; its in-task
+    time). ``ceiling_speedup`` = 2 x alone / mean of the pair: the most two workers can gain on this
+    machine at this moment, whatever the scheduler does (2.0 on two free, independent cores).
+    """
+    code = ("import json, sys\nfrom sma_opt.campaign import execute\n"
+            "record = execute(json.loads(sys.argv[1]))\nprint(record['elapsed_s'] if record['status'] == 'ok' else -1)")
+
+    def launch() -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-c", code, json.dumps(task)], stdout=subprocess.PIPE, text=True)
+
+    def elapsed(process: subprocess.Popen) -> float:
+        out, _ = process.communicate()
+        value = float(out.strip().splitlines()[-1])
+        if process.returncode != 0 or value < 0:
+            raise RuntimeError("the parallel-ceiling probe task failed")
+        return value
+
+    alone = elapsed(launch())
+    pair = [launch(), launch()]
+    together = [elapsed(p) for p in pair]
+    mean = sum(together) / 2
+    return {"alone_s": alone, "concurrent_s": together, "ceiling_speedup": 2 * alone / mean}
+
+
 def worker_overhead(records: list[dict[str, Any]], submitted: float, end: float) -> dict[str, float]:
     """Idle time of the workers around their tasks, from the records' start and finish times (Unix s).
 
@@ -125,6 +154,10 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
     warm = execute({**TASK, "wire": wires})  # fills the compiled kernels' disk cache; not timed, not compared
     if warm["status"] != "ok":
         raise RuntimeError(f"warm-up task failed: {warm['error']}")
+
+    ceiling = parallel_ceiling({**TASK, "wire": wires + 1})
+    print(f"bench campaign: two processes at once run at {ceiling['ceiling_speedup']:.2f}x one alone",
+          file=sys.stderr, flush=True)
 
     run_file = folder / "campaign.json"
     run_file.write_text(json.dumps(spec, indent=2) + "\n", encoding="utf-8")
@@ -176,6 +209,7 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
         details={"wires": wires, "workers": workers, "task": TASK,
                  "per_task_overhead_share": overhead["per_task_overhead_share"], "overhead": overhead,
                  "cluster_start_s": report.details["cluster_start_s"],
+                 "parallel_ceiling": ceiling,
                  "task_time_ratio_distributed_over_serial": dist_mean / serial_mean,
                  "targets": TARGETS,
                  "meets_targets": {"speedup": speedup >= TARGETS["speedup_at_least"],
