@@ -70,6 +70,29 @@ def _cpu_marks() -> tuple[float, float]:
     return busy, ours
 
 
+def busy_processes(threshold: float = 30.0, sample_s: float = 1.0) -> list[str]:
+    """Other processes using more than ``threshold`` % of a core over ``sample_s`` (pid, %, command line)."""
+    import psutil
+
+    mine = {os.getpid(), *(c.pid for c in psutil.Process().children(recursive=True))}
+    candidates = [p for p in psutil.process_iter(["pid", "cmdline"]) if p.pid not in mine]
+    for p in candidates:
+        try:
+            p.cpu_percent(None)
+        except psutil.Error:
+            pass
+    time.sleep(sample_s)
+    busy = []
+    for p in candidates:
+        try:
+            share = p.cpu_percent(None)
+        except psutil.Error:
+            continue
+        if share > threshold:
+            busy.append(f"pid {p.pid} {share:.0f} %: {' '.join(p.info['cmdline'] or [])[:120]}")
+    return busy
+
+
 def _others_share(start: tuple[float, float], end: tuple[float, float], wall_s: float) -> dict[str, float]:
     """CPU used by other processes of the machine during a phase, as a share of all its cores' time."""
     cores = os.cpu_count() or 1
@@ -149,6 +172,7 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
     spec = bench_campaign(wires)
     campaign = campaign_from_dict(spec, "bench-campaign")
     load_before = _load()
+    others_before = busy_processes()
     print(f"bench campaign: {wires} closed-loop tasks; load averages {load_before}", file=sys.stderr, flush=True)
 
     warm = execute({**TASK, "wire": wires})  # fills the compiled kernels' disk cache; not timed, not compared
@@ -182,6 +206,7 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
     dist_cpu = _others_share(marks, _cpu_marks(), dist_s)  # the workers are reaped children once the cluster closed
     end = time.time()
     load_after = _load()
+    others_after = busy_processes()
     if report.errors:
         raise RuntimeError("distributed campaign failed: " + report.summary())
 
@@ -217,6 +242,8 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
                                    <= TARGETS["per_task_overhead_share_at_most"]},
                  "load_averages": {"before": load_before, "after_serial": load_middle, "after_distributed": load_after,
                                    "note": "1, 5 and 15 minute load averages of the machine (2 cores, shared)"},
+                 "other_busy_processes": {"before": others_before, "after": others_after,
+                                          "note": "other users' processes above 30 % of a core (1 s sample)"},
                  "cpu_during": {"serial": serial_cpu, "distributed": dist_cpu,
                                 "note": "busy CPU of the whole machine (psutil) minus ours (getrusage of this process "
                                         "and its reaped children), over cores x wall time: what other users' processes "
