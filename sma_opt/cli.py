@@ -296,7 +296,8 @@ def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, 
     scipy solve_ivp), design (the bat problem, Ipopt vs SLSQP), fit (single SMA-spring and Flexinol
     polycrystal fits vs scipy least squares), thermal (clamped 1-D wire vs the lumped wire),
     closed-loop (Tables 11-12 on the simulated rigs; --scenario), mpc (Monte-Carlo closed-loop tables;
-    --quick for the smoke-test size). Results: reports/bench/NAME.json.
+    --quick for the smoke-test size), campaign (40 closed-loop runs, serial vs 2 dask workers).
+    Results: reports/bench/NAME.json.
     """
     from sma_opt.bench import BENCHMARKS, run_benchmark
     from sma_opt.paths import check_outputs

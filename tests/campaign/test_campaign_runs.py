@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from sma_opt.campaign import campaign_from_dict, deterministic, run_campaign
+from sma_opt.campaign import campaign_from_dict, run_campaign
 from sma_opt.campaign import cache
 from sma_opt.parameters import load_parameters
 
