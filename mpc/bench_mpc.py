@@ -244,10 +244,30 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         on_row(rows, tuning)
         if progress:
             _say(f"{system}: done in {time.perf_counter() - started:.0f} s")
+    _sort_rows(rows, systems)
+    return rows, tuning
+
+
+def _sort_rows(rows: list[dict], systems) -> None:
+    """Sort ``rows`` in place: by system (in ``systems``' order), set point, then configuration (mc.CONFIGS)."""
+    from mpc import montecarlo as mc
+
     order = {(s, sc, c): (i, j, k) for i, s in enumerate(systems) for j, sc in enumerate(mc.SCENARIOS[s])
              for k, c in enumerate(mc.CONFIGS)}
     rows.sort(key=lambda r: order[(r["system"], r["scenario"], (r["estimator"], r["controller"]))])
-    return rows, tuning
+
+
+def _skip_missing_rows(rows: list[dict], systems, note: str) -> None:
+    """Append a skipped row (``note`` says why) for every (set point, configuration) of ``systems`` not in ``rows``."""
+    from mpc import montecarlo as mc
+
+    done = {(r["system"], r["scenario"], r["estimator"], r["controller"]) for r in rows}
+    for system in systems:
+        for scenario in mc.SCENARIOS[system]:
+            for estimator, controller in mc.CONFIGS:
+                if (system, scenario, estimator, controller) not in done:
+                    rows.append({"system": system, "scenario": scenario, "estimator": estimator,
+                                 "controller": controller, "wires": 0, "skipped": note})
 
 
 def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, details: dict) -> None:
@@ -407,26 +427,17 @@ def merge_parts(paths: list[Path], plan: dict, peers_from: str | Path | None, re
     order; ``details.parts`` keeps each part's runtime and machine)."""
     import json
 
-    from mpc import montecarlo as mc
     from sma_opt.atomic import write_json_atomic
 
     loaded = [json.loads(Path(p).read_text()) for p in paths]
     rows = [r for part in loaded for r in part["rows"]]
-    done = {(r["system"], r["scenario"], r["estimator"], r["controller"]) for r in rows}
     stopped = [part for part in loaded if part["details"].get("partial")]
     if stopped:  # a part stopped before its end: the rows it did not reach are written as skipped, and said
         note = "rows not reached: their part of the run was stopped before its end (details.parts)"
-        for system in sorted({r["system"] for part in stopped for r in part["rows"]}):
-            for scenario in mc.SCENARIOS[system]:
-                for estimator, controller in mc.CONFIGS:
-                    if (system, scenario, estimator, controller) not in done:
-                        rows.append({"system": system, "scenario": scenario, "estimator": estimator,
-                                     "controller": controller, "wires": 0, "skipped": note})
+        _skip_missing_rows(rows, sorted({r["system"] for part in stopped for r in part["rows"]}), note)
         plan = {**plan, "reductions": (*plan.get("reductions", ()), note)}
     tuning = {k: v for part in loaded for k, v in part["tuning"].items()}
-    order = {(s, sc, c): (i, j, k) for i, s in enumerate(plan["systems"]) for j, sc in enumerate(mc.SCENARIOS[s])
-             for k, c in enumerate(mc.CONFIGS)}
-    rows.sort(key=lambda r: order[(r["system"], r["scenario"], (r["estimator"], r["controller"]))])
+    _sort_rows(rows, plan["systems"])
     details = {**_details(plan, False, tuning, time.perf_counter()),
                "runtime_s": max(part["details"]["runtime_s"] for part in loaded),
                "parts": [{"systems": sorted({r["system"] for r in part["rows"]}),
@@ -474,21 +485,12 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
     as skipped with ``note``, which also goes into ``details.reductions``; ``details.partial`` stays true."""
     import json
 
-    from mpc import montecarlo as mc
     from sma_opt.atomic import write_json_atomic
 
     data = json.loads(Path(partial_json).read_text())
     rows, details = data["rows"], data["details"]
-    done = {(r["system"], r["scenario"], r["estimator"], r["controller"]) for r in rows}
-    for system in details["plan"]["systems"]:
-        for scenario in mc.SCENARIOS[system]:
-            for estimator, controller in mc.CONFIGS:
-                if (system, scenario, estimator, controller) not in done:
-                    rows.append({"system": system, "scenario": scenario, "estimator": estimator,
-                                 "controller": controller, "wires": 0, "skipped": note})
-    order = {(s, sc, c): (i, j, k) for i, s in enumerate(details["plan"]["systems"])
-             for j, sc in enumerate(mc.SCENARIOS[s]) for k, c in enumerate(mc.CONFIGS)}
-    rows.sort(key=lambda r: order[(r["system"], r["scenario"], (r["estimator"], r["controller"]))])
+    _skip_missing_rows(rows, details["plan"]["systems"], note)
+    _sort_rows(rows, details["plan"]["systems"])
     details["reductions"] = list(details.get("reductions", ())) + [note]
     measured = [r for r in rows if "skipped" not in r]
     timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == "1.0 Hz"}
