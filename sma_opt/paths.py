@@ -35,18 +35,24 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
+def _check_creatable(option: str, shown, path: Path) -> None:
+    """Raise OutputPathError unless the first existing folder at or above ``path`` is a writable folder (the atomic
+    writers create the missing ones); ``shown`` is the path as the user gave it, for the message."""
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OutputPathError(f"{option} '{shown}': '{probe}' is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} '{shown}': the folder '{probe}' is not writable")
+
+
 def _check_writable(option: str, path: Path) -> None:
     if path.is_dir():
         raise OutputPathError(f"{option} '{path}' is a folder; give a file name")
-    parent = path.parent
-    while not parent.exists():  # write_text_atomic creates missing folders: check the first existing one
-        if parent.parent == parent:
-            break
-        parent = parent.parent
-    if not parent.is_dir():
-        raise OutputPathError(f"{option} '{path}': '{parent}' is a file, not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputPathError(f"{option} '{path}': the folder '{parent}' is not writable")
+    _check_creatable(option, path, path.parent)
     if path.exists() and not os.access(path, os.W_OK):
         raise OutputPathError(f"{option} '{path}' exists and is not writable")
 
@@ -56,15 +62,7 @@ def check_folder(option: str, folder: str | os.PathLike[str]) -> None:
     path = _resolved(folder)
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"{option} '{folder}' is a file, not a folder")
-    probe = path
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if not probe.is_dir():
-        raise OutputPathError(f"{option} '{folder}': '{probe}' is a file, not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise OutputPathError(f"{option} '{folder}': the folder '{probe}' is not writable")
+    _check_creatable(option, folder, path)
 
 
 class Sidecar(type(Path())):  # type: ignore[misc]
