@@ -326,7 +326,8 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
         cold_s = time.perf_counter() - begin
         result, ours_s, ours_times = _timed(lambda: fit(logs, "constant_stress", start, names, bounds, settings),
                                             repeats)
-    scales, lower, upper = scaled_bounds(start, names, bounds)
+        scales, lower, upper = scaled_bounds(start, names, bounds)
+        ours_model = GrainProblem(logs, start, names, scales, settings)  # the fits' kernels, from this cache
     baseline = ScipyPolycrystal(logs, start, names, scales, settings)
     q0 = np.ones(len(names))
     surveyed = integrator_survey(baseline, q0) if survey else {}
@@ -357,7 +358,6 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
     solves = chosen["residual_evaluations"]
     baseline_times = [first_s] + [_timed(lambda: scipy_fit(diff_step), 1)[1] for _ in range(baseline_repeats - 1)]
     baseline_s = statistics.median(baseline_times)
-    ours_model = GrainProblem(logs, start, names, scales, settings)
     agreement = agreement_figures(result, reference, names, scales, baseline, ours_model)
     stderr = np.array([result.stderr[n] for n in names])
     ours_values, baseline_values = np.array([result.values[n] for n in names]), reference.x * scales
