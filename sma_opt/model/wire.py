@@ -77,6 +77,13 @@ class WireModel:
         surface = 2.0 * math.pi * p["wire_radius"] * p["wire_length"]
         return p["ambient_temperature"] + power / (p["convection_coefficient"] * surface)
 
+    def steady_power(self, temperature: float) -> float:
+        """Constant power (W) that holds a wire without transformation at ``temperature`` (K); inverse of
+        :meth:`steady_temperature`."""
+        p = self.params
+        surface = 2.0 * math.pi * p["wire_radius"] * p["wire_length"]
+        return (temperature - p["ambient_temperature"]) * p["convection_coefficient"] * surface
+
     # Kinetics ----------------------------------------------------------------------
     def transformation_stresses(self, temperature):
         """``(sigma_A, sigma_M)`` at ``temperature`` (K), Pa (eqs. 2.5, 2.6)."""

@@ -19,6 +19,14 @@ gives 27 um): with the plant's own constants 1.6 um; with h off by +-10 % or sig
 The filter reads phase from the resistance level, so the resistivities must be identified
 (``sma-opt fit``), not taken from a table; a constant contact resistance is taken up by the
 offsets (and by :meth:`ResistanceObserver.zero` at a known state), a resistivity error is not.
+
+Joint estimation (``estimated``): constants named there become states of the filter, as scale
+factors on their nominal values (1 at the start, prior standard deviation
+:attr:`ObserverNoise.parameter_relative`, a slow random walk of
+:attr:`ObserverNoise.parameter_relative_per_step`). The prediction's Jacobian in them follows from
+the same implicit-function theorem (the step's ``dg/dtheta``), the measurement's from the outputs'
+``dy/dtheta``. With the resistivities estimated, a calibration run (:mod:`sma_opt.sensing.adaptive`)
+that takes the wire through both phases pins the resistance span the position is read from.
 """
 
 from __future__ import annotations
@@ -28,10 +36,16 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from sma_opt.parameters import ParameterSet
+from sma_opt.parameters import ParameterSet, ParameterView
 from sma_opt.statespace.locked import model_class
 from sma_opt.statespace.radau import RadauProblem, step_parameters
 from sma_opt.statespace.step import StepFailure, StepKernel
+
+
+#: The range an estimated constant's scale factor is held in (a wild innovation must not make the model infinite).
+FACTOR_RANGE = (0.5, 2.0)
+#: Measurement noise (ohm) of :meth:`ResistanceObserver.zero`'s reading at a known state with estimated constants.
+ZERO_NOISE_OHM = 1e-4
 
 
 @dataclass
@@ -51,6 +65,13 @@ class ObserverNoise:
     initial_fraction: float = 0.3
     initial_temperature_K: float = 20.0
     initial_offset_ohm: float = 0.02
+    parameter_relative: float = 0.03
+    parameter_relative_per_step: float = 1e-5
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not (isinstance(value, (int, float)) and 0.0 < value < 1e3):
+                raise ValueError(f"ObserverNoise.{name} must be a positive number below 1000 (SI), got {value!r}")
 
 
 @dataclass
@@ -69,6 +90,10 @@ class ResistanceObserver:
         Control rate.
     initial_state : array, optional
         The guess to start from (default: the lock state); the offsets start at zero.
+    estimated : tuple of str
+        Constants estimated jointly with the state (keys of ``params``, e.g.
+        ``("resistivity_austenite", "resistivity_martensite")``), as scale factors on their values
+        in ``params``; empty (default): the constants are trusted as given.
     """
 
     params: ParameterSet
@@ -77,41 +102,88 @@ class ResistanceObserver:
     rate_hz: float
     initial_state: np.ndarray | None = None
     noise: ObserverNoise = field(default_factory=ObserverNoise)
+    estimated: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
             raise ValueError(f"ResistanceObserver.rate_hz must be positive, got {self.rate_hz}")
-        model = model_class(self.system)(self.params, None, dict(self.metadata))
-        problem = RadauProblem(model, ca.SX.sym("theta", 0), 2)
+        self.estimated = tuple(self.estimated)
+        for name in self.estimated:
+            if name not in self.params.entries:
+                raise ValueError(f"ResistanceObserver.estimated: '{name}' is not a constant of parameter set "
+                                 f"'{self.params.name}'")
+        if len(set(self.estimated)) != len(self.estimated):
+            raise ValueError(f"ResistanceObserver.estimated names a constant twice: {self.estimated}")
+        theta = ca.SX.sym("theta", len(self.estimated))
+        constants = (ParameterView(self.params, {k: theta[i] * self.params[k] for i, k in enumerate(self.estimated)})
+                     if self.estimated else self.params)
+        model = model_class(self.system)(constants, None, dict(self.metadata))
+        problem = RadauProblem(model, theta, 2)
         self._kernel = StepKernel(problem)
-        self._ns, self._nu = problem.ns, problem.nu
+        self._ns, self._nu, self._nq = problem.ns, problem.nu, len(self.estimated)
         self._state_names = tuple(model.state_names)
         self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
         self._position_rows = [problem.channels.index(c) for c in model.position_columns]
         self._wires = len(self._resistance_rows)
         x0 = np.asarray(self.initial_state if self.initial_state is not None else model.initial_guess(None), dtype=float)
-        self.x = np.concatenate([x0, np.zeros(self._wires)])
+        self.x = np.concatenate([x0, np.ones(self._nq), np.zeros(self._wires)])
         self._origin = self._outputs(model.initial_guess(None), np.zeros(self._nu))[0][self._position_rows]
-        n = self._ns + self._wires
+        n = self._ns + self._nq + self._wires
         spread = []
         for name in model.state_names:
             spread.append(self.noise.initial_temperature_K if name.startswith("temperature") else self.noise.initial_fraction)
-        self.P = np.diag(np.concatenate([np.square(spread), np.full(self._wires, self.noise.initial_offset_ohm ** 2)]))
+        self.P = np.diag(np.concatenate([np.square(spread), np.full(self._nq, self.noise.parameter_relative ** 2),
+                                         np.full(self._wires, self.noise.initial_offset_ohm ** 2)]))
         step_noise = [self.noise.temperature_K_per_step if name.startswith("temperature") else self.noise.fraction_per_step
                       for name in model.state_names]
-        self.Q = np.diag(np.concatenate([np.square(step_noise), np.full(self._wires, self.noise.offset_ohm_per_step ** 2)]))
+        self.Q = np.diag(np.concatenate([np.square(step_noise), np.full(self._nq, self.noise.parameter_relative_per_step ** 2),
+                                         np.full(self._wires, self.noise.offset_ohm_per_step ** 2)]))
         self.R = np.eye(self._wires) * self.noise.resistance_ohm ** 2
         self._n = n
         self._z = np.tile(x0, problem.degree)
 
+    @property
+    def factors(self) -> dict[str, float]:
+        """The estimated constants' current scale factors on their values in :attr:`params` (1: as given)."""
+        return {k: float(v) for k, v in zip(self.estimated, self.x[self._ns:self._ns + self._nq])}
+
+    @property
+    def factor_std(self) -> dict[str, float]:
+        """Standard deviation of each scale factor, from the covariance."""
+        sl = slice(self._ns, self._ns + self._nq)
+        return {k: float(np.sqrt(max(v, 0.0))) for k, v in zip(self.estimated, np.diag(self.P)[sl])}
+
+    @property
+    def offsets_ohm(self) -> np.ndarray:
+        """The current contact-resistance offset estimate per wire (ohm)."""
+        return self.x[self._ns + self._nq:].copy()
+
+    def adapted_parameters(self) -> ParameterSet:
+        """:attr:`params` with the estimated constants at their current estimates (for a controller's model)."""
+        if not self.estimated:
+            return self.params
+        return self.params.with_values(source=f"{self.params.name}, adapted by the observer",
+                                       **{k: self.params[k] * f for k, f in self.factors.items()})
+
+    def _theta(self) -> np.ndarray:
+        return self.x[self._ns:self._ns + self._nq]
+
     def _outputs(self, state: np.ndarray, powers: np.ndarray):
-        y, dy_dx, _ = (np.array(a) for a in self._kernel.outputs(state, powers, np.zeros(0)))
-        return y.ravel(), dy_dx
+        y, dy_dx, dy_dq = (np.array(a) for a in self._kernel.outputs(state, powers, self._theta()))
+        return y.ravel(), np.hstack([dy_dx, dy_dq.reshape(y.size, self._nq)])
+
+    def _jacobian(self, rows: list[int], dy_dxq: np.ndarray, offsets: bool) -> np.ndarray:
+        """Measurement Jacobian of the output ``rows`` in the whole filter state (offsets added to resistances)."""
+        H = np.zeros((len(rows), self._n))
+        H[:, : self._ns + self._nq] = dy_dxq[rows]
+        if offsets:
+            H[:, self._ns + self._nq:] = np.eye(self._wires)
+        return H
 
     def _predict(self, powers: np.ndarray) -> None:
-        ns = self._ns
+        ns, nq = self._ns, self._nq
         state = self.x[:ns]
-        p = step_parameters(state, powers, powers, 1.0 / self.rate_hz, np.zeros(0))
+        p = step_parameters(state, powers, powers, 1.0 / self.rate_hz, self._theta())
         shifted = self._z + np.tile(state - self._z[-ns:], self._kernel.degree)
         try:
             z, J = self._kernel.solve([shifted, np.tile(state, self._kernel.degree)], p)
@@ -119,9 +191,10 @@ class ResistanceObserver:
             self.P = self.P + self.Q  # keep the state, widen the uncertainty
             return
         dg_dp = self._kernel.sensitivity(z, p)
-        dz_dx = -np.linalg.solve(J, dg_dp[:, :ns])
+        theta_columns = list(range(p.size - nq, p.size))
+        dz_dxq = -np.linalg.solve(J, dg_dp[:, list(range(ns)) + theta_columns])
         F = np.eye(self._n)
-        F[:ns, :ns] = dz_dx[-ns:]
+        F[:ns, :ns + nq] = dz_dxq[-ns:]
         self._z = z
         self.x = np.concatenate([z[-ns:], self.x[ns:]])
         self.P = F @ self.P @ F.T + self.Q
@@ -130,12 +203,9 @@ class ResistanceObserver:
         """One control step: predict over the interval at ``powers`` (W), correct with ``resistances`` (ohm)."""
         powers = np.atleast_1d(np.asarray(powers, dtype=float))
         self._predict(powers)
-        ns = self._ns
-        y, dy_dx = self._outputs(self.x[:ns], powers)
-        predicted = y[self._resistance_rows] + self.x[ns:]
-        H = np.zeros((self._wires, self._n))
-        H[:, :ns] = dy_dx[self._resistance_rows]
-        H[:, ns:] = np.eye(self._wires)
+        y, dy_dxq = self._outputs(self.x[: self._ns], powers)
+        predicted = y[self._resistance_rows] + self.offsets_ohm
+        H = self._jacobian(self._resistance_rows, dy_dxq, offsets=True)
         self._correct(np.atleast_1d(resistances) - predicted, H, self.R)
         self._last_powers = powers
 
@@ -154,6 +224,8 @@ class ResistanceObserver:
         for i, name in enumerate(self._state_names):
             lo, hi = (150.0, 1500.0) if name.startswith("temperature") else (0.0, 1.0)
             self.x[i] = min(max(self.x[i], lo), hi)
+        q = self.x[self._ns:self._ns + self._nq]
+        np.clip(q, FACTOR_RANGE[0], FACTOR_RANGE[1], out=q)  # keeps the model finite on a wild innovation
         I_KH = np.eye(self._n) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # stays symmetric positive
 
@@ -167,19 +239,32 @@ class ResistanceObserver:
 
     def displacement_std(self):
         """Standard deviation (m) of each position estimate, from the covariance."""
-        _, dy_dx = self._outputs(self.x[: self._ns], getattr(self, "_last_powers", np.zeros(self._nu)))
-        H = np.zeros((len(self._position_rows), self._n))
-        H[:, : self._ns] = dy_dx[self._position_rows]
+        _, dy_dxq = self._outputs(self.x[: self._ns], getattr(self, "_last_powers", np.zeros(self._nu)))
+        H = self._jacobian(self._position_rows, dy_dxq, offsets=False)
         return self._position(np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", H, self.P, H), 0.0)))
 
     def zero(self, resistances) -> None:
         """Set the resistance offsets so the model reads ``resistances`` (ohm) at the current state.
 
         For a known state (the locked pretreatment state): it takes up the contact and lead
-        resistance and, to first order, an error of the model's resistivities.
+        resistance and, to first order, an error of the model's resistivities. With estimated
+        constants the reading is one equation in the offsets and the constants together: it is
+        applied as a Kalman update at the known state (state uncertainty set aside, measurement
+        noise :data:`ZERO_NOISE_OHM`), which keeps the two correlated instead of charging the
+        whole difference to the offsets.
         """
-        y, _ = self._outputs(self.x[: self._ns], np.zeros(self._nu))
-        self.x[self._ns:] = np.atleast_1d(np.asarray(resistances, dtype=float)) - y[self._resistance_rows]
+        readings = np.atleast_1d(np.asarray(resistances, dtype=float))
+        y, dy_dxq = self._outputs(self.x[: self._ns], np.zeros(self._nu))
+        if not self._nq:
+            self.x[self._ns:] = readings - y[self._resistance_rows]
+            return
+        ns = self._ns
+        state_block = self.P[:ns, :ns].copy()
+        self.P[:ns, :] = 0.0
+        self.P[:, :ns] = 0.0
+        H = self._jacobian(self._resistance_rows, dy_dxq, offsets=True)
+        self._correct(readings - y[self._resistance_rows] - self.offsets_ohm, H, np.eye(self._wires) * ZERO_NOISE_OHM ** 2)
+        self.P[:ns, :ns] = state_block
 
     def clone(self) -> "ResistanceObserver":
         """An independent copy of the filter's state (estimate, covariance) sharing the compiled model."""
@@ -216,8 +301,7 @@ class MappedPositionObserver(ResistanceObserver):
         if self.position_sensor is None:
             return
         measured = np.atleast_1d(np.asarray(self.position_sensor(resistances, powers), dtype=float))
-        y, dy_dx = self._outputs(self.x[: self._ns], powers)
-        H = np.zeros((len(self._position_rows), self._n))
-        H[:, : self._ns] = dy_dx[self._position_rows]
+        y, dy_dxq = self._outputs(self.x[: self._ns], powers)
+        H = self._jacobian(self._position_rows, dy_dxq, offsets=False)
         R = np.eye(len(self._position_rows)) * self.position_noise_m ** 2
         self._correct(measured - (y[self._position_rows] - self._origin), H, R)

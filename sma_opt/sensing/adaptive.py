@@ -1,0 +1,321 @@
+"""Self-calibration of the resistance observer: the wire's constants from one power cycling, no laser.
+
+Real wires differ from the datasheet and from each other; the observer reads the phase from the
+resistance level, so 2 % in one resistivity costs it about 0.1 mm on the single SMA-spring (see
+:mod:`sma_opt.sensing.observer`). The dissertation calibrates its linear mapping per wire from a
+power cycling with a laser (2.2.1.1); this module calibrates the observer's model from the same
+cycling with the powers and resistances alone:
+
+1. :class:`CalibrationRecorder` logs what the observer was given during the cycling (the resistance
+   readings and the powers applied over each interval), as the rig runs;
+2. :func:`calibrate_observer` fits the constants that vary from wire to wire (:data:`DEFAULT_PRIOR`:
+   both resistivities, their temperature coefficients, the convection coefficient, the
+   transformation stress and the hysteresis width) and one contact-resistance offset per wire, by
+   single shooting on the model (:class:`sma_opt.identify.shooting.ShootingProblem`, the fit's own
+   discretisation and sensitivities) from the known locked state. The cost is the measurement
+   misfit plus a Gaussian prior on every factor (their spread between wires): a maximum a
+   posteriori estimate. The prior matters: at room temperature the martensite resistivity and the
+   offset explain the same reading, and only the prior and the weak temperature dependence part
+   them; the position the observer reads depends on the two resistance levels, which the data fix;
+3. :func:`calibrated_observer` replays the recorded cycling through a fresh observer on the
+   calibrated constants (it ends where the rig is, with a state consistent with the data) and
+   optionally keeps estimating the resistivities online (``estimated``), starting from the
+   calibration's uncertainty.
+
+Units: SI throughout (s, W, ohm); factors are dimensionless multipliers of the nominal constants.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sma_opt.errors import SmaOptError
+from sma_opt.identify.fit import FitSettings
+from sma_opt.identify.logs import LoggedTest
+from sma_opt.parameters import ParameterSet
+from sma_opt.sensing.observer import ObserverNoise, ResistanceObserver
+from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.step import StepFailure
+
+#: Prior relative standard deviation of each constant calibrated by default (its spread between wires): the
+#: constants the resistance levels of the pure phases depend on (the transformation's constants are not
+#: calibrated: the misfit leaves out the samples near a transformation, see ``pure_margin_s``).
+DEFAULT_PRIOR = {"resistivity_austenite": 0.02, "resistivity_martensite": 0.02,
+                 "resistivity_tempco_austenite": 0.10, "resistivity_tempco_martensite": 0.10,
+                 "convection_coefficient": 0.20}
+#: A sample is in a pure phase when every wire's model austenite fraction is within this of 0 or 1.
+PURE_PHASE_TOLERANCE = 1e-3
+#: Prior standard deviation of the contact-resistance offset per wire (ohm).
+DEFAULT_OFFSET_PRIOR_OHM = 0.1
+#: Rate (Hz) the recorded cycling is thinned to for the fit: the triangles are slow, the fronts smoothed.
+FIT_RATE_HZ = 20.0
+#: Bounds of a calibrated factor (a factor at a bound is reported as a warning).
+FACTOR_BOUNDS = (0.5, 1.5)
+
+
+class CalibrationError(SmaOptError, ValueError):
+    """A calibration that cannot be run or did not converge."""
+
+
+@dataclass
+class CalibrationRecorder:
+    """An estimator stand-in that records every ``(readings, powers)`` it is given, and forwards them.
+
+    Give it to a calibration routine in place of the observer (``observer.update(readings, powers)``
+    each sample, the powers those applied over the interval that just ended); ``forward`` (optional)
+    is an observer that runs along.
+    """
+
+    rate_hz: float
+    forward: object = None
+    readings: list = field(default_factory=list)
+    powers: list = field(default_factory=list)
+
+    def update(self, readings, powers) -> None:
+        self.readings.append(np.atleast_1d(np.asarray(readings, dtype=float)).copy())
+        self.powers.append(np.atleast_1d(np.asarray(powers, dtype=float)).copy())
+        if self.forward is not None:
+            self.forward.update(readings, powers)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``time_s`` (n,), ``powers_W`` (n, wires) and ``resistances_ohm`` (n, wires) of the recording."""
+        if len(self.readings) < 2:
+            raise CalibrationError("the calibration recorded fewer than 2 samples")
+        readings, powers = np.vstack(self.readings), np.vstack(self.powers)
+        return np.arange(len(readings)) / self.rate_hz, powers, readings
+
+
+@dataclass(frozen=True)
+class ObserverCalibration:
+    """The result of :func:`calibrate_observer`.
+
+    Attributes
+    ----------
+    params : ParameterSet
+        The nominal set with the calibrated constants.
+    factors, factor_std : dict
+        Each calibrated constant's factor on its nominal value and its posterior standard deviation.
+    offsets_ohm, offset_std_ohm : ndarray
+        The contact-resistance offset per wire (ohm) and its posterior standard deviation.
+    covariance : ndarray
+        Posterior covariance of (factors, offsets), in that order.
+    residual_rms_ohm : float
+        RMS of the resistance misfit at the optimum (ohm).
+    elapsed_s : float
+        Wall time of the fit (s).
+    evaluations : int
+        Residual evaluations of the solver.
+    warnings : list of str
+    """
+
+    params: ParameterSet
+    factors: dict[str, float]
+    factor_std: dict[str, float]
+    offsets_ohm: np.ndarray
+    offset_std_ohm: np.ndarray
+    covariance: np.ndarray
+    residual_rms_ohm: float
+    elapsed_s: float
+    evaluations: int
+    warnings: list[str] = field(default_factory=list)
+
+
+def _calibration_log(system: str, metadata: dict, time_s: np.ndarray, powers: np.ndarray,
+                     resistances: np.ndarray) -> LoggedTest:
+    """The recording as a log of the fit model's columns (powers held over each interval, as applied)."""
+    cls = model_class(system)
+    inputs = cls.input_columns
+    channels = [c for c in cls.output_columns if c.startswith("resistance")]
+    if powers.shape[1] != len(inputs) or resistances.shape[1] != len(channels):
+        raise CalibrationError(f"calibration of {system}: need {len(inputs)} power and {len(channels)} resistance "
+                               f"column(s), got {powers.shape[1]} and {resistances.shape[1]}")
+    # reading k ends the interval over which powers[k] was applied: the model's input over (t_k-1, t_k]
+    columns = {"time_s": time_s}
+    columns.update({c: powers[:, i] for i, c in enumerate(inputs)})
+    columns.update({c: resistances[:, i] for i, c in enumerate(channels)})
+    return LoggedTest("<calibration>", columns, dict(metadata))
+
+
+def _thinned(time_s: np.ndarray, powers: np.ndarray, resistances: np.ndarray, rate_hz: float):
+    """Every m-th sample (m from the recording's rate and :data:`FIT_RATE_HZ`), the powers averaged over each block
+    (the energy per interval kept) and the readings taken at the block ends."""
+    dt = float(np.median(np.diff(time_s)))
+    m = max(1, int(round(1.0 / (rate_hz * dt))))
+    n = (time_s.size - 1) // m
+    if n < 10:
+        raise CalibrationError(f"calibration: {time_s.size} samples thin to fewer than 10 at {rate_hz:g} Hz")
+    ends = np.arange(1, n + 1) * m
+    blocks = powers[1: n * m + 1].reshape(n, m, -1).mean(axis=1)
+    t = np.concatenate([[time_s[0]], time_s[ends]])
+    p = np.vstack([powers[:1], blocks])
+    r = np.vstack([resistances[:1], resistances[ends]])
+    return t, p, r
+
+
+def _pure_phase_samples(problem, log: LoggedTest, margin_s: float) -> np.ndarray:
+    """Samples at which the nominal model has every wire in a pure phase, ``margin_s`` away from any that is not."""
+    from scipy.ndimage import binary_dilation
+
+    from sma_opt.statespace.step import integrate
+
+    block, model = problem.blocks[0], problem.models[0]
+    states, _, _ = integrate(block.kernel, block.inputs, log.time, np.ones(len(problem.names)) * problem.scales,
+                             block.x0)
+    austenite = np.array([model.austenite_fractions(states[:, k]) for k in range(log.time.size)])
+    mixed = ((austenite > PURE_PHASE_TOLERANCE) & (austenite < 1.0 - PURE_PHASE_TOLERANCE)).any(axis=1)
+    dt = float(np.median(np.diff(log.time)))
+    width = int(np.ceil(margin_s / dt))
+    if width > 0:
+        mixed = binary_dilation(mixed, iterations=width)
+    return ~mixed
+
+
+def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s, powers_W, resistances_ohm, *,
+                       prior: dict[str, float] | None = None, offset_prior_ohm: float = DEFAULT_OFFSET_PRIOR_OHM,
+                       noise_ohm: float = 0.01, skip_s: float = 0.0, fit_rate_hz: float = FIT_RATE_HZ,
+                       pure_margin_s: float | None = 0.3, max_evaluations: int = 60) -> ObserverCalibration:
+    """Fit the wire's constants and contact offsets to a power cycling's resistances (MAP; see the module docstring).
+
+    Parameters
+    ----------
+    params : ParameterSet
+        The nominal constants (the prior's centre).
+    system : str
+        ``single_spring``, ``opposing`` or ``nozzle``.
+    metadata : dict
+        The lock the cycling started from (``stress_Pa`` or ``lock``, ``initial_state``).
+    time_s, powers_W, resistances_ohm : arrays
+        The recording: times (s, increasing, uniform), the powers applied over the interval ending at each
+        sample (W, one column per wire) and the readings (ohm, one column per wire).
+    prior : dict, optional
+        Constant name -> prior relative standard deviation (default :data:`DEFAULT_PRIOR`, the
+        constants present in ``params``).
+    offset_prior_ohm : float
+        Prior standard deviation of each wire's offset (ohm).
+    noise_ohm : float
+        Standard deviation of a reading (ohm): weighs the data against the prior.
+    skip_s : float
+        Leading time (s) left out of the misfit (the model still runs through it).
+    pure_margin_s : float or None
+        Fit only the samples at which the nominal model has every wire in a pure phase (austenite
+        fraction within :data:`PURE_PHASE_TOLERANCE` of 0 or 1), at least this long (s) before and
+        after any transformation. A real wire transforms over a spread of temperatures that the
+        single-crystal model does not have; near its fronts the misfit is the model's structure, not
+        the constants, and fitting it biases the levels (measured: every constant of seven pushed to
+        the same wrong side on polycrystalline plants). ``None``: every sample.
+    """
+    from scipy.optimize import least_squares
+
+    from sma_opt.identify.shooting import ShootingProblem
+
+    prior = {k: v for k, v in (prior or DEFAULT_PRIOR).items() if k in params.entries}
+    for name, spread in prior.items():
+        if not (isinstance(spread, (int, float)) and 0.0 < spread < 1.0):
+            raise CalibrationError(f"calibration prior for '{name}' must be a relative standard deviation in (0, 1), "
+                                   f"got {spread!r}")
+    if not 0.0 < offset_prior_ohm <= 10.0:
+        raise CalibrationError(f"offset_prior_ohm must lie in (0, 10] ohm, got {offset_prior_ohm}")
+    if not 0.0 < noise_ohm <= 1.0:
+        raise CalibrationError(f"noise_ohm must lie in (0, 1] ohm, got {noise_ohm}")
+    arrays = [np.asarray(time_s, dtype=float)] + [np.atleast_2d(np.asarray(a, dtype=float).T).T
+                                                  for a in (powers_W, resistances_ohm)]
+    for name, a in zip(("time_s", "powers_W", "resistances_ohm"), arrays):
+        if a.shape[0] != arrays[0].size or not np.all(np.isfinite(a)):
+            raise CalibrationError(f"calibration: {name} must be finite with one row per sample ({arrays[0].size})")
+    t, p, r = _thinned(*arrays, fit_rate_hz)
+    log = _calibration_log(system, metadata, t - t[0], p, r)
+    channels = [c for c in model_class(system).output_columns if c.startswith("resistance")]
+    names = list(prior)
+    bounds = {k: (FACTOR_BOUNDS[0] * params[k], FACTOR_BOUNDS[1] * params[k]) for k in names}
+    settings = FitSettings(degree=2, noise={c: noise_ohm for c in channels}, fit_initial_state=False, method="shooting")
+    problem = ShootingProblem([log], system, params, names, bounds, settings)
+    wires = len(channels)
+    keep = log.time >= skip_s
+    if pure_margin_s is not None:
+        keep &= _pure_phase_samples(problem, log, pure_margin_s)
+    if np.count_nonzero(keep) < 10:
+        raise CalibrationError(f"calibration of {system}: fewer than 10 samples in pure phases; cycle the power further "
+                               "(to full transformation and back) or lower pure_margin_s")
+    used = np.repeat(keep, wires)  # residuals are sample by sample, channels fastest
+    sigma = np.array([prior[k] for k in names])
+    n_q = len(names)
+
+    def split(v):
+        return v[:n_q], v[n_q:]
+
+    def residuals(v):
+        q, offsets = split(v)
+        try:
+            data = problem.residuals(q)
+        except StepFailure:
+            return np.full(used.sum() + n_q + wires, np.nan)
+        data = (data + np.tile(offsets / noise_ohm, log.time.size))[used]
+        return np.concatenate([data, (q - 1.0) / sigma, offsets / offset_prior_ohm])
+
+    def jacobian(v):
+        q, _ = split(v)
+        J_data = np.hstack([problem.jacobian(q), np.tile(np.eye(wires) / noise_ohm, (log.time.size, 1))])[used]
+        J_prior = np.zeros((n_q + wires, n_q + wires))
+        J_prior[:n_q, :n_q] = np.diag(1.0 / sigma)
+        J_prior[n_q:, n_q:] = np.eye(wires) / offset_prior_ohm
+        return np.vstack([J_data, J_prior])
+
+    start = np.concatenate([np.ones(n_q), np.zeros(wires)])
+    try:
+        first = residuals(start)
+    except StepFailure as exc:
+        raise CalibrationError(f"calibration of {system}: the nominal model cannot be run through the cycling: {exc}") \
+            from None
+    if not np.all(np.isfinite(first)):
+        raise CalibrationError(f"calibration of {system}: the nominal model cannot be run through the cycling")
+    lower = np.concatenate([np.full(n_q, FACTOR_BOUNDS[0]), np.full(wires, -10.0)])
+    upper = np.concatenate([np.full(n_q, FACTOR_BOUNDS[1]), np.full(wires, 10.0)])
+    begin = time.perf_counter()
+    solution = least_squares(residuals, start, jac=jacobian, bounds=(lower, upper), method="trf", x_scale="jac",
+                             max_nfev=max_evaluations)
+    elapsed = time.perf_counter() - begin
+    if solution.status < 0 or not np.all(np.isfinite(solution.fun)):
+        raise CalibrationError(f"calibration of {system} did not converge: {solution.message}")
+    J = jacobian(solution.x)
+    covariance = np.linalg.pinv(J.T @ J)
+    std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    q, offsets = split(solution.x)
+    warnings = []
+    if solution.status == 0:
+        warnings.append(f"calibration stopped after {solution.nfev} evaluations (max_evaluations)")
+    for k, f in zip(names, q):
+        if not FACTOR_BOUNDS[0] + 1e-6 < f < FACTOR_BOUNDS[1] - 1e-6:
+            warnings.append(f"calibrated factor of {k} at its bound ({f:.3f})")
+    data = solution.fun[: used.sum()]
+    calibrated = params.with_values(source=f"{params.name}, calibrated on a power cycling",
+                                    **{k: params[k] * f for k, f in zip(names, q)})
+    return ObserverCalibration(calibrated, dict(zip(names, map(float, q))), dict(zip(names, map(float, std[:n_q]))),
+                               offsets.copy(), std[n_q:].copy(), covariance,
+                               float(np.sqrt(np.mean(np.square(data))) * noise_ohm), elapsed, int(solution.nfev),
+                               warnings)
+
+
+def calibrated_observer(calibration: ObserverCalibration, system: str, metadata: dict, recorder: CalibrationRecorder,
+                        estimated: tuple[str, ...] = (), noise: ObserverNoise | None = None) -> ResistanceObserver:
+    """A fresh observer on the calibrated constants, started at the lock and run through the recorded cycling.
+
+    ``estimated``: constants (calibrated ones) the observer keeps estimating online, starting from the
+    calibration's posterior standard deviation.
+    """
+    noise = noise or ObserverNoise()
+    observer = ResistanceObserver(calibration.params, system, dict(metadata), recorder.rate_hz, noise=noise,
+                                  estimated=tuple(estimated))
+    ns = observer.x.size - len(estimated) - calibration.offsets_ohm.size
+    observer.x[ns + len(estimated):] = calibration.offsets_ohm
+    names = list(calibration.factors)
+    for i, k in enumerate(estimated):
+        if k not in calibration.factors:
+            raise CalibrationError(f"estimated constant '{k}' was not calibrated (calibrated: {', '.join(names)})")
+        observer.P[ns + i, ns + i] = calibration.factor_std[k] ** 2
+    observer.P[ns + len(estimated):, ns + len(estimated):] = np.diag(calibration.offset_std_ohm ** 2)
+    for readings, powers in zip(recorder.readings, recorder.powers):
+        observer.update(readings, powers)
+    return observer
