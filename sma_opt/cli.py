@@ -60,6 +60,38 @@ def params_show(name: str, as_json: bool) -> None:
         click.echo("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[4])
 
 
+@params.command("template")
+@click.argument("system")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the template here (.json); default: print it.")
+def params_template(system: str, out_path: str | None) -> None:
+    """A parameter set with every key SYSTEM (single_spring, opposing, nozzle) needs, to fill with your own values."""
+    from sma_opt.paths import check_outputs
+    from sma_opt.systems.templates import template
+
+    _input_or_exit(check_outputs, [], {"--out": out_path})
+    pset = _input_or_exit(template, system)
+    if out_path is None:
+        click.echo(json.dumps(pset.to_dict(), indent=2))
+        return
+    _input_or_exit(pset.save, out_path)
+    click.echo(f"wrote {out_path} ({len(pset)} keys for the {system} system; replace every value, SI units)")
+
+
+@params.command("check")
+@click.argument("name")
+@click.option("--system", required=True, help="The system the set is for: single_wire, single_spring, opposing, nozzle, "
+              "clamped_wire.")
+def params_check(name: str, system: str) -> None:
+    """Check the parameter set NAME (a .json file or built-in name) for SYSTEM: units, ranges, no key missing."""
+    from sma_opt.parameters import load_parameters
+    from sma_opt.systems.templates import check_for_system
+
+    pset = _input_or_exit(load_parameters, name)
+    _input_or_exit(check_for_system, pset, system, name)
+    click.echo(f"{name}: {len(pset)} keys in range, every key the {system} system needs present")
+
+
 @main.command("simulate")
 @click.argument("system")
 @click.option("--params", "params_name", required=True, help="Built-in parameter set name or a set file (.json).")

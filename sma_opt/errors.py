@@ -35,3 +35,13 @@ class ParameterFileError(SmaOptError, ValueError):
 
 class ParameterTypeError(SmaOptError, TypeError):
     """A parameter value that is not a number (a string such as "25um", a bool, null)."""
+
+
+class MissingParameterError(UnknownParameterError):
+    """Keys a system needs that a parameter set lacks: all of them, named in the message (``missing``)."""
+
+    def __init__(self, message: str, missing: Iterable[str]) -> None:
+        self.missing = tuple(missing)
+        self.key = self.missing[0] if self.missing else ""
+        self.suggestions = []
+        KeyError.__init__(self, message)

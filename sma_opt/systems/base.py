@@ -42,10 +42,11 @@ from typing import ClassVar
 
 import casadi as ca
 
+from sma_opt.errors import MissingParameterError
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.model.special import soft_floor
 from sma_opt.model.law import WireLaw, wire_law
-from sma_opt.parameters import WIRE_KEYS, ParameterSet
+from sma_opt.parameters import SPECS, WIRE_KEYS, ParameterSet
 
 MODES = ("stress", "strain", "coupled")
 
@@ -87,14 +88,26 @@ class WireSystem(ABC):
     slack_in_coupled = False
     #: Parameter keys the structure needs beside the wire model's (checked by :meth:`check_parameters`).
     structure_keys: ClassVar[tuple[str, ...]] = ()
+    #: Keys read when the set has them (defaults otherwise); a template of the system includes them.
+    optional_keys: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def required_keys(cls) -> tuple[str, ...]:
+        """Every parameter key the system needs: the wire model's (:data:`WIRE_KEYS`), then the structure's."""
+        return (*WIRE_KEYS, *cls.structure_keys)
 
     def check_parameters(self) -> None:
-        """Raise UnknownParameterError naming the first key the run will need that the set lacks.
+        """Raise MissingParameterError naming every key the run will need that the set lacks (unit and meaning).
 
         Called before a run (:func:`sma_opt.simulate.check_run`), so a missing key is reported
         before any segment runs, not when the segment that first reads it starts.
         """
-        self.params.require(*WIRE_KEYS, *self.structure_keys)
+        missing = [key for key in self.required_keys() if key not in self.params]
+        if missing:
+            listed = "; ".join(f"'{key}' ({SPECS[key].unit}: {SPECS[key].description})" for key in missing)
+            raise MissingParameterError(
+                f"parameter set '{self.params.name}' lacks {len(missing)} key(s) the {self.name} system needs: {listed}. "
+                f"`sma-opt params template {self.name}` writes a set with every key it needs", missing)
         self.wire  # the wire law checks its own keys (a polycrystal's) when it is built
 
     @cached_property

@@ -78,6 +78,7 @@ class NozzleJoint(WireSystem):
     series_wires = False
     structure_keys = ("attach_axial_body", "attach_radius_body", "attach_axial_moving", "attach_radius_moving",
                       "joint_length", "joint_bending_stiffness", "joint_axial_stiffness", "tip_length")
+    optional_keys = ("wire_strands",)
 
     @cached_property
     def lever_arm(self) -> float:

@@ -221,7 +221,7 @@ def test_a_missing_key_is_reported_before_any_segment_runs(tmp_path):
     path = tmp_path / "nokey.json"
     path.write_text(json.dumps(data))
     result = run(*simulate_args("single_spring_triangle", path, "--out", tmp_path / "o.csv"))
-    assert_named_error(result, "unknown parameter 'spring_stiffness'")
+    assert_named_error(result, "lacks 1 key(s) the single_spring system needs: 'spring_stiffness'")
     assert "pre-treatment" not in result.output  # refused before the protocol was printed or run
     assert not (tmp_path / "o.csv").exists()
 

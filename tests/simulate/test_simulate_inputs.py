@@ -39,7 +39,7 @@ def test_a_missing_key_is_reported_before_any_segment_runs(spring_params, monkey
     lacking = ParameterSet("lacking", "test", entries)
     ran = []
     monkeypatch.setattr(simulate_module, "_cached_build", lambda *args: ran.append(args))
-    with pytest.raises(UnknownParameterError, match="unknown parameter 'spring_stiffness'"):
+    with pytest.raises(UnknownParameterError, match="lacks 1 key\\(s\\) the single_spring system needs: 'spring_stiffness'"):
         simulate("single_spring", lacking, "single_spring_triangle")
     assert ran == []  # not one segment was built
 
