@@ -105,8 +105,11 @@ def params_check(name: str, system: str) -> None:
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, is_flag=False, flag_value="",
               help="Also save a figure (PNG); default name: the CSV's with .png.")
 @click.option("--smooth/--exact", default=False, show_default=True, help="Smoothed (rate ceiling) or exact transition rates.")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the run from the lock on (single_wire: from the held stress) as a log for fit/predict, "
+              "with its sidecar (.json beside it: system, wire geometry, stress and state at the lock).")
 def simulate_command(system: str, params_name: str, protocol_name: str, out_path: str, sample_rate_hz: float,
-                     plot_path: str | None, smooth: bool) -> None:
+                     plot_path: str | None, smooth: bool, log_path: str | None) -> None:
     """Run a protocol on SYSTEM (single_wire, single_spring, opposing, nozzle, clamped_wire) and write a CSV."""
     import warnings
     from pathlib import Path
@@ -120,8 +123,9 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
 
     protocol_is_file = protocol_name.endswith(".json") or Path(protocol_name).exists()
     plot_target = None if plot_path is None else (plot_path or str(Path(out_path).with_suffix(".png")))
+    sidecar = None if log_path is None else str(Path(log_path).with_suffix(".json"))
     _input_or_exit(check_outputs, [params_name, protocol_name if protocol_is_file else None],
-                   {"--out": out_path, "--plot": plot_target})
+                   {"--out": out_path, "--plot": plot_target, "--log": log_path, "--log's sidecar": sidecar})
     cls = _input_or_exit(system_class, system)
     params = _input_or_exit(load_parameters, params_name)
     if protocol_is_file:
@@ -132,6 +136,10 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", WireTemperatureWarning)
         _input_or_exit(check_run, cls, params, protocol, settings)  # keys, wires, size, powers: before printing or running
+    if log_path is not None:
+        from sma_opt.identify.run_log import lock_segment
+
+        _input_or_exit(lock_segment, protocol, system)  # a run that cannot be fitted is refused before it runs
     click.echo(str(protocol))
     for warning in caught:
         click.echo(f"warning: {warning.message}", err=True)
@@ -143,6 +151,14 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
     totals = result.solver_totals
     click.echo(f"wrote {out_path} ({len(result.time)} samples, {result.time[-1]:g} s; CVODES: {totals['steps']} steps, "
                f"{totals['rhs_evaluations']} rhs and {totals['jacobian_evaluations']} Jacobian evaluations)")
+    if log_path is not None:
+        from sma_opt.identify.logs import write_log
+        from sma_opt.identify.run_log import locked_log
+
+        log = _input_or_exit(locked_log, result, params, log_path)
+        _input_or_exit(write_log, log, log_path)
+        click.echo(f"wrote {log_path} ({log.time.size} samples from the lock at {log.metadata['stress_Pa'] / 1e6:.6g} MPa) "
+                   f"and its sidecar {sidecar}: fit or predict it with --system {log.metadata['system']}")
     if plot_path is not None:
         from sma_opt.plotting import plot_simulation
 
