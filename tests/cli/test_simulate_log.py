@@ -127,3 +127,22 @@ def test_the_log_and_its_sidecar_are_outputs_checked_against_the_inputs(tmp_path
                  "--out", tmp_path / "run.csv", "--log", tmp_path / "locked.csv")
     assert result.exit_code == 2 and "--log's sidecar" in result.output and "is the input file" in result.output
     assert load_parameters(params_path) == SPRING
+
+
+def test_a_single_wire_run_at_a_held_stress_is_a_constant_stress_log(tmp_path):
+    protocol = tmp_path / "held.json"
+    protocol.write_text(json.dumps({"name": "held", "steps": [
+        {"step": "PreStress", "stress_Pa": 150e6, "ramp_s": 1.0}, {"step": "Rest", "duration_s": 60, "power_W": 0.2},
+        {"step": "Rest", "duration_s": 60}]}))
+    result = run("simulate", "single_wire", "--params", "furst2012_tensile_100um", "--protocol", protocol,
+                 "--out", tmp_path / "run.csv", "--rate", 20, "--smooth", "--log", tmp_path / "held_log.csv")
+    assert result.exit_code == 0 and "--system constant_stress" in result.output, result.output
+    log = read_log(tmp_path / "held_log.csv")
+    assert log.metadata["system"] == "constant_stress" and log.metadata["stress_Pa"] == pytest.approx(150e6, rel=1e-9)
+    assert len(log.metadata["initial_state"]) == 2 and log.time.size == 2401  # from the end of the pre-stress on
+    assert np.ptp(log["strain"]) > 0.04  # it transforms: 0 to 4.5 % referred to hot austenite
+    result = run("predict", tmp_path / "held_log.csv", "--system", "constant_stress", "--params",
+                 "furst2012_tensile_100um", "--json", tmp_path / "p.json")
+    assert result.exit_code == 0, result.output
+    rms = json.loads((tmp_path / "p.json").read_text())["rms"]["held_log"]["strain"]
+    assert rms < 5e-5, rms  # measured 2.3e-5 at 20 Hz (1.1e-3 at 2 Hz: the temperature input is sampled)
