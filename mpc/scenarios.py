@@ -123,13 +123,23 @@ class ScenarioResult:
 def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | None = None,
                             scenarios: tuple[str, ...] = ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
                             estimator: str = "mapping", observer_params=None, controller: str = "pid",
-                            mpc_settings=None) -> list[ScenarioResult]:
+                            mpc_settings=None, plant_params=None, pre_stress_Pa: float = 150e6,
+                            calibration_peak_W_per_mm: float = 0.008,
+                            pi_gains: tuple[float, float] = SPRING_PI_GAINS) -> list[ScenarioResult]:
     """Table 11's scenarios: PI with the calibrated power limits, fed by the linear mapping or the observer.
+
+    The rig, by default the dissertation's (``furst2012_single_spring``, 150 MPa, calibrated with
+    0.008 W/mm triangles, PI gains :data:`SPRING_PI_GAINS`), can be your own: ``plant_params`` (a
+    ParameterSet or a set name or file: the wire and spring the plant simulates), ``pre_stress_Pa`` (Pa,
+    the stress at locking), ``calibration_peak_W_per_mm`` (W per mm of wire: the peak of the five 0.1 Hz
+    calibration triangles) and ``pi_gains`` (``(kp, ki)`` in W/m and W/(m s)). docs/tutorial.md runs
+    these on a 150 um wire and its fitted constants.
 
     ``estimator="mapping"`` is the dissertation's scheme (eq. 2.44); ``"observer"`` is the EKF
     (:class:`sma_opt.sensing.observer.ResistanceObserver`) on the plant's own constants, started
     at the locked pretreatment state and run through the calibration (see ``_observer_from_lock``);
-    ``observer_params`` gives the observer other constants than the plant's (a model error).
+    ``observer_params`` gives the observer (and an MPC) other constants than the plant's (a model error,
+    or fitted constants; default the plant's own).
     ``controller``: ``"pid"`` (the PI), ``"nmpc"`` or ``"lmpc"`` (on the observer's state and
     constants, within the same calibrated power limits as the PI). An MPC needs the model state: with
     ``estimator="mapping"`` it reads it from the mapping-fed EKF (``MappedPositionObserver``: the model
@@ -138,11 +148,15 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
     if estimator not in ("mapping", "observer"):
         raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
     check_controller(controller, estimator)
-    plant = single_spring_plant(sensor=sensor)
+    if not 0.0 < calibration_peak_W_per_mm <= 1.0:
+        raise ValueError(f"calibration_peak_W_per_mm must lie in (0, 1] W/mm, got {calibration_peak_W_per_mm}")
+    if len(pi_gains) != 2 or not all(np.isfinite(g) and g >= 0 for g in pi_gains):
+        raise ValueError(f"pi_gains must be (kp W/m, ki W/(m s)), finite and >= 0, got {pi_gains!r}")
+    plant = single_spring_plant(plant_params or "furst2012_single_spring", pre_stress_Pa, sensor=sensor)
     observer = None
     if estimator == "observer" or controller != "pid":
         observer = _observer_from_lock(plant, "single_spring", observer_params, mapped=estimator == "mapping")
-    peak = per_length(0.008, plant.system.params["wire_length"])
+    peak = per_length(calibration_peak_W_per_mm, plant.system.params["wire_length"])
     mapping = calibrate_on_plant(plant, peak, observer=observer)
     start_state, start_time = plant.state.copy(), plant.time_s
     centre = 0.5 * (mapping.displacement_min_m + mapping.displacement_max_m)
@@ -167,7 +181,7 @@ def single_spring_scenarios(duration_s: float = 10.0, sensor: SensorOptions | No
         else:
             estimate = observer.clone()  # each run from the observer's state after calibration
         if model_based is None:
-            control = PIController(*SPRING_PI_GAINS, mapping.power_min_W, mapping.power_max_W, plant.rate_hz)
+            control = PIController(*pi_gains, mapping.power_min_W, mapping.power_max_W, plant.rate_hz)
         else:
             control = model_based
             control.attach(estimate)
