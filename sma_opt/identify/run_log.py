@@ -62,12 +62,20 @@ def lock_segment(protocol: Protocol, system: str) -> int:
         if not loads or segments[loads[-1]].mode != "stress" or loads[-1] + 1 >= len(segments):
             raise LogError(f"--log: protocol '{protocol.name}' does not end by holding a stress (a PreStress step "
                            "followed by Rest steps); the constant_stress model needs one held stress")
-        return loads[-1] + 1
+        return _checked_start(protocol, segments, loads[-1] + 1, system)
     coupled = [i for i, segment in enumerate(segments) if segment.mode == "coupled"]
     if not coupled:
         raise LogError(f"--log: protocol '{protocol.name}' never locks the {system} system: add a coupled step "
                        "(TrianglePower, ConstantPower, AlternatingActuation, PowerSeries, ...) after the loading")
-    start = coupled[0]
+    return _checked_start(protocol, segments, coupled[0], system)
+
+
+def _checked_start(protocol: Protocol, segments: list, start: int, system: str) -> int:
+    """``start``, unless the segment before it ends with a state change or a later one unlocks (LogError)."""
+    if start > 0 and segments[start - 1].end_transform is not None:
+        raise LogError(f"--log: segment {start} ('{segments[start - 1].label}') of protocol '{protocol.name}' ends with a "
+                       f"state change (pre-treatment twinning) right where the {system} system is locked, so no sample "
+                       "holds the state at the lock: put a Rest (or PreStress) step before the step that locks")
     for index in range(start, len(segments)):
         if segments[index].mode not in (None, "coupled"):
             raise LogError(f"--log: segment {index + 1} ('{segments[index].label}') of protocol '{protocol.name}' "
@@ -99,10 +107,7 @@ def locked_log(result, params: ParameterSet, path: str | None = None) -> LoggedT
     """
     start = lock_segment(result.protocol, result.system)
     model = FIT_MODELS[result.system]
-    try:
-        log = log_from_simulation(result, model, start, modulus_austenite=params["modulus_austenite"], path=path)
-    except LogError as exc:
-        raise LogError(f"{exc} (--log: put a Rest step between the pre-treatment and the step that locks)") from None
+    log = log_from_simulation(result, model, start, modulus_austenite=params["modulus_austenite"], path=path)
     lock = max(int(np.argmax(np.asarray(result["segment"]) == start)) - 1, 0)  # as log_from_simulation cuts
     metadata = {**log.metadata, "wire_diameter_m": 2.0 * params["wire_radius"], "wire_length_m": params["wire_length"],
                 "notes": f"cut from the simulated run at t = {result.time[lock]:g} s, where its segment {start} "

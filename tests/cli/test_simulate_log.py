@@ -111,6 +111,9 @@ def test_an_opposing_log_predicts_at_its_own_constants(tmp_path):
     ("single_spring", "furst2012_single_spring", [{"step": "TrianglePower", "amplitude_W": 0.1, "frequency_hz": 1.0,
                                                    "cycles": 1}, {"step": "PreStress", "stress_Pa": 1e8}],
      "segment 2 ('pre-stress') of protocol 'p' unlocks"),
+    ("single_spring", "furst2012_single_spring", [{"step": "PreTreatment", "heat_power_W": 0.6}, {
+        "step": "TrianglePower", "amplitude_W": 0.1, "frequency_hz": 1.0, "cycles": 1}],
+     "segment 2 ('pre-treatment: cool') of protocol 'p' ends with a state change"),
 ])
 def test_a_run_that_cannot_be_fitted_is_refused_before_it_runs(tmp_path, system, params, steps, fragment):
     protocol = tmp_path / "p.json"
