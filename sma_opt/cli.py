@@ -233,8 +233,10 @@ def _read_logs(paths: tuple[str, ...], every: int):
               "squares (much faster for a few constants). grains: each sub-population of a polycrystal stepped on its own.")
 @click.option("--strict", is_flag=True, help=f"Exit with code {EXIT_POOR_FIT} when the fit's verdict is poor (the files "
               "are written first).")
+@click.option("--hold-initial-state", is_flag=True, help="Hold each log's initial state at its sidecar's initial_state "
+              "(known: e.g. written by simulate --log) instead of fitting it.")
 def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening,
-                estimate_start, method, strict) -> None:
+                estimate_start, method, strict, hold_initial_state) -> None:
     """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files).
 
     Prints the fitted values, the RMS residuals and the fit's verdict (good, questionable or poor,
@@ -276,7 +278,8 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
         raise click.BadParameter(f"'{broadening}' is not a comma-separated list of numbers", param_hint="--broadening") from None
     if not all(math.isfinite(f) and f > 0.0 for f in factors):
         raise click.BadParameter(f"factors must be finite and > 0, got {broadening}", param_hint="--broadening")
-    settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start, method=method)
+    settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start, method=method,
+                           fit_initial_state=not hold_initial_state)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EstimateWarning)  # printed below with the fit's warnings
         result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)

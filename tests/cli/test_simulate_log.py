@@ -65,13 +65,20 @@ def test_the_log_starts_at_the_lock_and_its_sidecar_is_the_tools(spring_log):
     assert log.time[0] == 0.0 and log.time[-1] == pytest.approx(20.0)
 
 
-def test_fit_recovers_perturbed_constants_and_predict_runs(spring_log):
+def test_fit_recovers_perturbed_constants_and_predict_runs(spring_log, monkeypatch):
+    from sma_opt.identify import fit as fit_module
+
     folder, _, _ = spring_log
     start = SPRING.with_values(**{n: SPRING[n] * (1.1 if i % 2 == 0 else 0.9) for i, n in enumerate(FITTED)})
     start_path = start.save(folder / "start.json")
+    settings = []
+    original = fit_module.fit
+    monkeypatch.setattr(fit_module, "fit", lambda *args: settings.append(args[-1]) or original(*args))
     result = run("fit", folder / "locked.csv", "--system", "single_spring", "--params", start_path, "--fit",
-                 ",".join(FITTED), "--method", "shooting", "--out", folder / "fitted.json", "--json", folder / "fit.json")
-    assert result.exit_code == 0, result.output
+                 ",".join(FITTED), "--method", "shooting", "--hold-initial-state", "--out", folder / "fitted.json", "--json",
+                 folder / "fit.json")
+    assert result.exit_code == 0 and "warning" not in result.output, result.output
+    assert [s.fit_initial_state for s in settings] == [False]  # --hold-initial-state: the sidecar's state, held
     summary = json.loads((folder / "fit.json").read_text())
     errors = {n: summary["parameters"][n]["value"] / SPRING[n] - 1.0 for n in FITTED}
     # measured: h +1.9e-5, eps_T -6.9e-6, rho_A +8.6e-7, rho_M -1.3e-6, width -6.0e-6 (from 10 % off: the bias of the

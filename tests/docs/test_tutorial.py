@@ -84,9 +84,9 @@ def test_the_simulated_log_and_its_sidecar_come_from_the_tool(tutorial):
 def test_the_fit_recovers_the_wire(tutorial):
     namespace, _, _, _ = tutorial
     recovery = namespace["recovery"]
-    # measured: h +8.1e-6, eps_T +2.1e-6, rho_A -1.2e-6, rho_M +2.2e-6, width -1.3e-5 (the 10 Hz Radau
-    # bias against CVODES, from 10 % off); tolerances about three times that
-    for name, tolerance in zip(namespace["fitted_names"], (2.5e-5, 6e-6, 4e-6, 6e-6, 4e-5)):
+    # measured: h +8.1e-6, eps_T +2.1e-6, rho_A -3.8e-7, rho_M +6.7e-7, width -1.3e-5 (the 10 Hz Radau
+    # bias against CVODES, from 10 % off, initial state held); tolerances about three times that
+    for name, tolerance in zip(namespace["fitted_names"], (2.5e-5, 6e-6, 1.2e-6, 2e-6, 4e-5)):
         assert abs(recovery[name]) < tolerance, (name, recovery)
     # the unseen 0.2 Hz run, predicted: measured 8.6e-8 m of a 1.9 mm stroke
     assert namespace["predicted"]["displacement_m"] < 5e-7
