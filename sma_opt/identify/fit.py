@@ -191,9 +191,11 @@ def sidecar_path(log: LoggedTest) -> str:
 def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> None:
     """Check that every log's metadata fit the model ``system``, before anything is built.
 
-    The sidecar's ``system`` (if given) must be ``system``; its ``initial_state`` (if given) must
-    have the length the model takes: ``[x+, x-]`` (2) or every sub-population's for
-    ``constant_stress``, ``[x+, x-, T]`` per wire or the full state for the locked systems.
+    The sidecar's ``system`` (if given) must be ``system``; its ``wire_diameter_m`` and ``wire_length_m``
+    (if given, m) must be the set's wire (``2 wire_radius``, ``wire_length``) to within
+    :data:`GEOMETRY_TOLERANCE`; its ``initial_state`` (if given) must have the length the model takes:
+    ``[x+, x-]`` (2) or every sub-population's for ``constant_stress``, ``[x+, x-, T]`` per wire or the
+    full state for the locked systems.
 
     Raises
     ------
@@ -210,6 +212,7 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
         if given is not None and given != system:
             raise LogError(f"{origin}: metadata field 'system' is '{given}', but the {system} model was asked for "
                            f"(--system); fit or predict the log with its own system, or correct the sidecar")
+        check_geometry(log.metadata, params, origin)
         if "initial_state" not in log.metadata:
             continue
         model = cls(params, None, dict(log.metadata))
@@ -225,6 +228,28 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
         if length not in allowed:
             raise LogError(f"{origin}: metadata field 'initial_state' has {length} values; the {system} model takes "
                            f"{' or '.join(map(str, allowed))}: {what}")
+
+
+#: Relative difference allowed between a sidecar's wire geometry and the parameter set's (a datasheet's rounding).
+GEOMETRY_TOLERANCE = 0.01
+
+
+def check_geometry(metadata: dict, params: ParameterSet, origin: str) -> None:
+    """Raise LogError if the sidecar's ``wire_diameter_m`` or ``wire_length_m`` (m) is not the set's wire.
+
+    A log of one wire fitted or predicted with another's set (a 150 um log with a 50 um template) would
+    give wrong constants without a word; the geometry fields are optional, and checked only where given.
+    """
+    from sma_opt.identify.logs import LogError
+
+    for name, key, factor in (("wire_diameter_m", "wire_radius", 2.0), ("wire_length_m", "wire_length", 1.0)):
+        if name not in metadata or key not in params:
+            continue
+        expected = factor * params[key]
+        if abs(metadata[name] - expected) > GEOMETRY_TOLERANCE * expected:
+            raise LogError(f"{origin}: metadata field '{name}' = {metadata[name]:g} m, but the parameter set "
+                           f"'{params.name}' has a wire of {expected:g} m ({key} = {params[key]:g} m): fit or predict "
+                           "the log with its own wire's set, or correct the sidecar")
 
 
 def check_fit_request(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],

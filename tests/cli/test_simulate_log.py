@@ -156,3 +156,17 @@ def test_a_single_wire_run_at_a_held_stress_is_a_constant_stress_log(tmp_path):
     assert result.exit_code == 0, result.output
     rms = json.loads((tmp_path / "p.json").read_text())["rms"]["held_log"]["strain"]
     assert rms < 5e-5, rms  # measured 2.3e-5 at 20 Hz (1.1e-3 at 2 Hz: the temperature input is sampled)
+
+
+def test_a_log_of_one_wire_is_refused_with_another_wires_set(spring_log):
+    folder, _, _ = spring_log
+    thicker = SPRING.with_values(wire_radius=75e-6).save(folder / "thicker.json")
+    result = run("predict", folder / "locked.csv", "--system", "single_spring", "--params", thicker)
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "metadata field 'wire_diameter_m' = 5e-05 m, but the parameter set 'furst2012_single_spring' has a wire " \
+           "of 0.00015 m (wire_radius = 7.5e-05 m)" in result.output, result.output
+    longer = SPRING.with_values(wire_length=0.06).save(folder / "longer.json")
+    result = run("fit", folder / "locked.csv", "--system", "single_spring", "--params", longer, "--fit",
+                 "hysteresis_width", "--out", folder / "never.json")
+    assert result.exit_code == 2 and "metadata field 'wire_length_m'" in result.output, result.output
+    assert not (folder / "never.json").exists()
