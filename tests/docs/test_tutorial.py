@@ -100,7 +100,7 @@ def test_the_mapping_and_the_loops(tutorial):
     assert mapping.slope_m_per_ohm == pytest.approx(3.97e-3, rel=0.02)
     assert 0.1 < mapping.power_min_W < 0.2 and 2.3 < mapping.power_max_W <= 2.4
     loops = {name: run.result.metrics()["true_tracking_rms_mm"] for name, run in namespace["loops"].items()}
-    # measured on the 0.68 mm amplitude 0.2 Hz sinusoid: PI 0.042 mm, NMPC on the fitted constants 0.024 mm
+    # measured on the 0.68 mm amplitude 0.2 Hz sinusoid: PI 0.042 mm, NMPC on the fitted constants 0.027 mm
     assert loops["pid"] < 0.06 and loops["nmpc"] < 0.035, loops
     assert namespace["own"].metrics()["true_tracking_rms_mm"] < 0.06  # the ramp by hand: measured 0.041 mm
 
