@@ -233,8 +233,8 @@ def _read_logs(paths: tuple[str, ...], every: int):
               "squares (much faster for a few constants). grains: each sub-population of a polycrystal stepped on its own.")
 @click.option("--strict", is_flag=True, help=f"Exit with code {EXIT_POOR_FIT} when the fit's verdict is poor (the files "
               "are written first).")
-@click.option("--hold-initial-state", is_flag=True, help="Hold each log's initial state at its sidecar's initial_state "
-              "(known: e.g. written by simulate --log) instead of fitting it.")
+@click.option("--hold-initial-state", is_flag=True, help="Hold each log's initial state instead of fitting it: the "
+              "sidecar's initial_state where given (known exactly for simulate --log), else the model's guess.")
 def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening,
                 estimate_start, method, strict, hold_initial_state) -> None:
     """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files).
