@@ -60,6 +60,38 @@ def params_show(name: str, as_json: bool) -> None:
         click.echo("  ".join(cell.ljust(width) for cell, width in zip(row, widths)) + "  " + row[4])
 
 
+@params.command("template")
+@click.argument("system")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the template here (.json); default: print it.")
+def params_template(system: str, out_path: str | None) -> None:
+    """A parameter set with every key SYSTEM (single_spring, opposing, nozzle) needs, to fill with your own values."""
+    from sma_opt.paths import check_outputs
+    from sma_opt.systems.templates import template
+
+    _input_or_exit(check_outputs, [], {"--out": out_path})
+    pset = _input_or_exit(template, system)
+    if out_path is None:
+        click.echo(json.dumps(pset.to_dict(), indent=2))
+        return
+    _input_or_exit(pset.save, out_path)
+    click.echo(f"wrote {out_path} ({len(pset)} keys for the {system} system; replace every value, SI units)")
+
+
+@params.command("check")
+@click.argument("name")
+@click.option("--system", required=True, help="The system the set is for: single_wire, single_spring, opposing, nozzle, "
+              "clamped_wire.")
+def params_check(name: str, system: str) -> None:
+    """Check the parameter set NAME (a .json file or built-in name) for SYSTEM: units, ranges, no key missing."""
+    from sma_opt.parameters import load_parameters
+    from sma_opt.systems.templates import check_for_system
+
+    pset = _input_or_exit(load_parameters, name)
+    _input_or_exit(check_for_system, pset, system, name)
+    click.echo(f"{name}: {len(pset)} keys in range, every key the {system} system needs present")
+
+
 @main.command("simulate")
 @click.argument("system")
 @click.option("--params", "params_name", required=True, help="Built-in parameter set name or a set file (.json).")
@@ -73,8 +105,11 @@ def params_show(name: str, as_json: bool) -> None:
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, is_flag=False, flag_value="",
               help="Also save a figure (PNG); default name: the CSV's with .png.")
 @click.option("--smooth/--exact", default=False, show_default=True, help="Smoothed (rate ceiling) or exact transition rates.")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the run from the lock on (single_wire: from the held stress) as a log for fit/predict, "
+              "with its sidecar (.json beside it: system, wire geometry, stress and state at the lock).")
 def simulate_command(system: str, params_name: str, protocol_name: str, out_path: str, sample_rate_hz: float,
-                     plot_path: str | None, smooth: bool) -> None:
+                     plot_path: str | None, smooth: bool, log_path: str | None) -> None:
     """Run a protocol on SYSTEM (single_wire, single_spring, opposing, nozzle, clamped_wire) and write a CSV."""
     import warnings
     from pathlib import Path
@@ -88,8 +123,9 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
 
     protocol_is_file = protocol_name.endswith(".json") or Path(protocol_name).exists()
     plot_target = None if plot_path is None else (plot_path or str(Path(out_path).with_suffix(".png")))
+    sidecar = None if log_path is None else str(Path(log_path).with_suffix(".json"))
     _input_or_exit(check_outputs, [params_name, protocol_name if protocol_is_file else None],
-                   {"--out": out_path, "--plot": plot_target})
+                   {"--out": out_path, "--plot": plot_target, "--log": log_path, "--log's sidecar": sidecar})
     cls = _input_or_exit(system_class, system)
     params = _input_or_exit(load_parameters, params_name)
     if protocol_is_file:
@@ -100,6 +136,10 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", WireTemperatureWarning)
         _input_or_exit(check_run, cls, params, protocol, settings)  # keys, wires, size, powers: before printing or running
+    if log_path is not None:
+        from sma_opt.identify.run_log import lock_segment
+
+        _input_or_exit(lock_segment, protocol, system)  # a run that cannot be fitted is refused before it runs
     click.echo(str(protocol))
     for warning in caught:
         click.echo(f"warning: {warning.message}", err=True)
@@ -111,6 +151,14 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
     totals = result.solver_totals
     click.echo(f"wrote {out_path} ({len(result.time)} samples, {result.time[-1]:g} s; CVODES: {totals['steps']} steps, "
                f"{totals['rhs_evaluations']} rhs and {totals['jacobian_evaluations']} Jacobian evaluations)")
+    if log_path is not None:
+        from sma_opt.identify.logs import write_log
+        from sma_opt.identify.run_log import locked_log
+
+        log = _input_or_exit(locked_log, result, params, log_path)
+        _input_or_exit(write_log, log, log_path)
+        click.echo(f"wrote {log_path} ({log.time.size} samples from the lock at {log.metadata['stress_Pa'] / 1e6:.6g} MPa) "
+                   f"and its sidecar {sidecar}: fit or predict it with --system {log.metadata['system']}")
     if plot_path is not None:
         from sma_opt.plotting import plot_simulation
 
@@ -185,8 +233,10 @@ def _read_logs(paths: tuple[str, ...], every: int):
               "squares (much faster for a few constants). grains: each sub-population of a polycrystal stepped on its own.")
 @click.option("--strict", is_flag=True, help=f"Exit with code {EXIT_POOR_FIT} when the fit's verdict is poor (the files "
               "are written first).")
+@click.option("--hold-initial-state", is_flag=True, help="Hold each log's initial state instead of fitting it: the "
+              "sidecar's initial_state where given (known exactly for simulate --log), else the model's guess.")
 def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, report_dir, json_path, every, broadening,
-                estimate_start, method, strict) -> None:
+                estimate_start, method, strict, hold_initial_state) -> None:
     """Fit model constants to logged tests (.csv in the log format, or the Flexinol .txt files).
 
     Prints the fitted values, the RMS residuals and the fit's verdict (good, questionable or poor,
@@ -228,7 +278,8 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
         raise click.BadParameter(f"'{broadening}' is not a comma-separated list of numbers", param_hint="--broadening") from None
     if not all(math.isfinite(f) and f > 0.0 for f in factors):
         raise click.BadParameter(f"factors must be finite and > 0, got {broadening}", param_hint="--broadening")
-    settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start, method=method)
+    settings = FitSettings(progress=True, broadening=factors, estimate_start=estimate_start, method=method,
+                           fit_initial_state=not hold_initial_state)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EstimateWarning)  # printed below with the fit's warnings
         result = _or_exit(fit, _read_logs(logs, every), system, start, names, bounds, settings)
