@@ -21,31 +21,34 @@ from sma_opt.model.wire import WireModel
 from sma_opt.parameters import ParameterSet
 from sma_opt.sensing.adaptive import CalibrationRecorder, ObserverCalibration, calibrate_observer, calibrated_observer
 
-#: Steady temperature (K) of the nominal wire during the hot hold.
-HOLD_TEMPERATURE_K = 420.0
+#: Steady temperatures (K) of the nominal wire during the hot hold: the first fully transforms it, the second (on
+#: the cooling branch, above the reverse transformation) gives the austenite resistance a second level, so its
+#: slope in power is known too.
+HOLD_TEMPERATURES_K = (420.0, 380.0)
 #: Duration (s) of each wire's hot hold (about 20 thermal time constants of the 50 um wires) and the rest after it.
 HOLD_S = 2.0
 REST_S = 4.0
 
 
-def hot_hold(plant: Plant, recorder, params: ParameterSet, temperature_K: float = HOLD_TEMPERATURE_K,
+def hot_hold(plant: Plant, recorder, params: ParameterSet, temperatures_K: tuple[float, ...] = HOLD_TEMPERATURES_K,
              hold_s: float = HOLD_S, rest_s: float = REST_S) -> None:
-    """Hold each wire in turn at the power that keeps a wire of ``params`` at ``temperature_K``, the others off;
-    rest ``rest_s`` after each. ``recorder.update(readings, powers)`` sees every sample, as in the calibrations
-    of :mod:`mpc.scenarios`."""
-    if not 300.0 <= temperature_K <= 600.0:
-        raise ValueError(f"hot_hold temperature_K must lie in [300, 600] K, got {temperature_K}")
+    """Hold each wire in turn at the powers that keep a wire of ``params`` at each of ``temperatures_K`` for
+    ``hold_s``, the others off; rest ``rest_s`` after each wire. ``recorder.update(readings, powers)`` sees every
+    sample, as in the calibrations of :mod:`mpc.scenarios`."""
+    if not temperatures_K or not all(300.0 <= t <= 600.0 for t in temperatures_K):
+        raise ValueError(f"hot_hold temperatures_K must lie in [300, 600] K, got {temperatures_K}")
     if not (0.1 <= hold_s <= 60.0 and 0.0 <= rest_s <= 60.0):
         raise ValueError(f"hot_hold needs hold_s in [0.1, 60] s and rest_s in [0, 60] s, got {hold_s}, {rest_s}")
-    power = WireModel(params).steady_power(temperature_K)
+    powers = [WireModel(params).steady_power(t) for t in temperatures_K]
     n = plant.system.n_wires
+    hold, total = int(round(hold_s * plant.rate_hz)), int(round((len(powers) * hold_s + rest_s) * plant.rate_hz))
     applied = np.zeros(n)
     for wire in range(n):
-        for k in range(int(round((hold_s + rest_s) * plant.rate_hz))):
+        for k in range(total):
             recorder.update(plant.measure(), applied)
             applied = np.zeros(n)
-            if k < hold_s * plant.rate_hz:
-                applied[wire] = power
+            if k < hold * len(powers):
+                applied[wire] = powers[k // hold]
             plant.step(applied)
 
 

@@ -52,6 +52,12 @@ PURE_PHASE_TOLERANCE = 1e-3
 DEFAULT_OFFSET_PRIOR_OHM = 0.1
 #: Rate (Hz) the recorded cycling is thinned to for the fit: the triangles are slow, the fronts smoothed.
 FIT_RATE_HZ = 20.0
+#: Weighted residual (in noise standard deviations) beyond which the Cauchy loss of the fit discounts a sample: a
+#: sample the models call pure while the wire already transforms (a hotter wire than the model) misfits by
+#: tens to hundreds of noise levels and must not drag the constants.
+ROBUST_SCALE = 3.0
+#: Fit passes, each on the samples that every earlier pass's model and the nominal one have in pure phases.
+PASSES = 2
 #: Bounds of a calibrated factor (a factor at a bound is reported as a warning).
 FACTOR_BOUNDS = (0.5, 1.5)
 
@@ -140,30 +146,34 @@ def _calibration_log(system: str, metadata: dict, time_s: np.ndarray, powers: np
 
 
 def _thinned(time_s: np.ndarray, powers: np.ndarray, resistances: np.ndarray, rate_hz: float):
-    """Every m-th sample (m from the recording's rate and :data:`FIT_RATE_HZ`), the powers averaged over each block
-    (the energy per interval kept) and the readings taken at the block ends."""
+    """Every m-th sample (m from the recording's rate and ``rate_hz``): the readings there, and the power *at* each
+    kept sample for the model's inputs (linear between samples).
+
+    ``powers[k]`` was held over the interval ending at sample ``k``; the power at sample ``k`` is the mean of the
+    intervals on both sides. On the cycling's ramps that is exact; assigning a held power to an interval's end
+    instead lags the inputs by half an interval, and on the nominal rig, noise-free, that lag alone pulled the
+    convection coefficient and both temperature coefficients 11 % off (the thermal lag it adds is read as
+    constants).
+    """
     dt = float(np.median(np.diff(time_s)))
     m = max(1, int(round(1.0 / (rate_hz * dt))))
-    n = (time_s.size - 1) // m
-    if n < 10:
+    kept = np.arange(0, time_s.size - 1, m)
+    if kept.size < 10:
         raise CalibrationError(f"calibration: {time_s.size} samples thin to fewer than 10 at {rate_hz:g} Hz")
-    ends = np.arange(1, n + 1) * m
-    blocks = powers[1: n * m + 1].reshape(n, m, -1).mean(axis=1)
-    t = np.concatenate([[time_s[0]], time_s[ends]])
-    p = np.vstack([powers[:1], blocks])
-    r = np.vstack([resistances[:1], resistances[ends]])
-    return t, p, r
+    at_sample = 0.5 * (powers[kept] + powers[kept + 1])
+    at_sample[0] = powers[1]
+    return time_s[kept], at_sample, resistances[kept]
 
 
-def _pure_phase_samples(problem, log: LoggedTest, margin_s: float) -> np.ndarray:
-    """Samples at which the nominal model has every wire in a pure phase, ``margin_s`` away from any that is not."""
+def _pure_phase_samples(problem, log: LoggedTest, margin_s: float, q: np.ndarray) -> np.ndarray:
+    """Samples at which the model at the scaled constants ``q`` has every wire in a pure phase, ``margin_s`` away from
+    any that is not."""
     from scipy.ndimage import binary_dilation
 
     from sma_opt.statespace.step import integrate
 
     block, model = problem.blocks[0], problem.models[0]
-    states, _, _ = integrate(block.kernel, block.inputs, log.time, np.ones(len(problem.names)) * problem.scales,
-                             block.x0)
+    states, _, _ = integrate(block.kernel, block.inputs, log.time, q * problem.scales, block.x0)
     austenite = np.array([model.austenite_fractions(states[:, k]) for k in range(log.time.size)])
     mixed = ((austenite > PURE_PHASE_TOLERANCE) & (austenite < 1.0 - PURE_PHASE_TOLERANCE)).any(axis=1)
     dt = float(np.median(np.diff(log.time)))
@@ -233,18 +243,22 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     settings = FitSettings(degree=2, noise={c: noise_ohm for c in channels}, fit_initial_state=False, method="shooting")
     problem = ShootingProblem([log], system, params, names, bounds, settings)
     wires = len(channels)
-    keep = log.time >= skip_s
-    if pure_margin_s is not None:
-        keep &= _pure_phase_samples(problem, log, pure_margin_s)
-    if np.count_nonzero(keep) < 10:
-        raise CalibrationError(f"calibration of {system}: fewer than 10 samples in pure phases; cycle the power further "
-                               "(to full transformation and back) or lower pure_margin_s")
-    used = np.repeat(keep, wires)  # residuals are sample by sample, channels fastest
     sigma = np.array([prior[k] for k in names])
     n_q = len(names)
+    lower = np.concatenate([np.full(n_q, FACTOR_BOUNDS[0]), np.full(wires, -10.0)])
+    upper = np.concatenate([np.full(n_q, FACTOR_BOUNDS[1]), np.full(wires, 10.0)])
 
     def split(v):
         return v[:n_q], v[n_q:]
+
+    def mask(q):
+        keep = log.time >= skip_s
+        if pure_margin_s is not None:
+            keep = keep & _pure_phase_samples(problem, log, pure_margin_s, q)
+        if np.count_nonzero(keep) < 10:
+            raise CalibrationError(f"calibration of {system}: fewer than 10 samples in pure phases; cycle the power "
+                                   "further (to full transformation and back) or lower pure_margin_s")
+        return np.repeat(keep, wires)  # residuals are sample by sample, channels fastest
 
     def residuals(v):
         q, offsets = split(v)
@@ -263,22 +277,28 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
         J_prior[n_q:, n_q:] = np.eye(wires) / offset_prior_ohm
         return np.vstack([J_data, J_prior])
 
-    start = np.concatenate([np.ones(n_q), np.zeros(wires)])
-    try:
-        first = residuals(start)
-    except StepFailure as exc:
-        raise CalibrationError(f"calibration of {system}: the nominal model cannot be run through the cycling: {exc}") \
-            from None
-    if not np.all(np.isfinite(first)):
-        raise CalibrationError(f"calibration of {system}: the nominal model cannot be run through the cycling")
-    lower = np.concatenate([np.full(n_q, FACTOR_BOUNDS[0]), np.full(wires, -10.0)])
-    upper = np.concatenate([np.full(n_q, FACTOR_BOUNDS[1]), np.full(wires, 10.0)])
-    begin = time.perf_counter()
-    solution = least_squares(residuals, start, jac=jacobian, bounds=(lower, upper), method="trf", x_scale="jac",
-                             max_nfev=max_evaluations)
+    x = np.concatenate([np.ones(n_q), np.zeros(wires)])
+    begin, evaluations = time.perf_counter(), 0
+    # pass 1 on the samples the nominal model has in pure phases, pass 2 on those both it and the calibrated model
+    # have (a wire with less convection than nominal transforms at lower power, where the nominal model still says
+    # pure; a sample only one model calls pure is not trusted)
+    used = np.ones(log.time.size * wires, bool)
+    for _ in range(PASSES):
+        used = used & mask(split(x)[0])
+        try:
+            first = residuals(x)
+        except StepFailure as exc:
+            raise CalibrationError(f"calibration of {system}: the model cannot be run through the cycling: {exc}") \
+                from None
+        if not np.all(np.isfinite(first)):
+            raise CalibrationError(f"calibration of {system}: the model cannot be run through the cycling")
+        solution = least_squares(residuals, x, jac=jacobian, bounds=(lower, upper), method="trf",
+                                 x_scale="jac", max_nfev=max_evaluations, loss="cauchy", f_scale=ROBUST_SCALE)
+        evaluations += int(solution.nfev)
+        if solution.status < 0 or not np.all(np.isfinite(solution.fun)):
+            raise CalibrationError(f"calibration of {system} did not converge: {solution.message}")
+        x = solution.x
     elapsed = time.perf_counter() - begin
-    if solution.status < 0 or not np.all(np.isfinite(solution.fun)):
-        raise CalibrationError(f"calibration of {system} did not converge: {solution.message}")
     J = jacobian(solution.x)
     covariance = np.linalg.pinv(J.T @ J)
     std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
@@ -294,7 +314,7 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
                                     **{k: params[k] * f for k, f in zip(names, q)})
     return ObserverCalibration(calibrated, dict(zip(names, map(float, q))), dict(zip(names, map(float, std[:n_q]))),
                                offsets.copy(), std[n_q:].copy(), covariance,
-                               float(np.sqrt(np.mean(np.square(data))) * noise_ohm), elapsed, int(solution.nfev),
+                               float(np.sqrt(np.mean(np.square(data))) * noise_ohm), elapsed, evaluations,
                                warnings)
 
 
