@@ -44,6 +44,8 @@ from sma_opt.statespace.step import StepFailure, StepKernel
 
 #: The range an estimated constant's scale factor is held in (a wild innovation must not make the model infinite).
 FACTOR_RANGE = (0.5, 2.0)
+#: Exact repeats of a reading beyond which it counts as stuck (20 ms at 400 Hz).
+STUCK_SAMPLES = 8
 #: Measurement noise (ohm) of :meth:`ResistanceObserver.zero`'s reading at a known state with estimated constants.
 ZERO_NOISE_OHM = 1e-4
 
@@ -141,6 +143,7 @@ class ResistanceObserver:
         self.R = np.eye(self._wires) * self.noise.resistance_ohm ** 2
         self._n = n
         self._z = np.tile(x0, problem.degree)
+        self.dropouts, self.status = 0, "ok"
 
     @property
     def factors(self) -> dict[str, float]:
@@ -198,16 +201,42 @@ class ResistanceObserver:
         self._z = z
         self.x = np.concatenate([z[-ns:], self.x[ns:]])
         self.P = F @ self.P @ F.T + self.Q
+        self.transition = F  # the last prediction's Jacobian in the filter state (kept for inspection)
 
     def update(self, resistances, powers) -> None:
-        """One control step: predict over the interval at ``powers`` (W), correct with ``resistances`` (ohm)."""
+        """One control step: predict over the interval at ``powers`` (W), correct with ``resistances`` (ohm).
+
+        A reading that is not finite, or that repeats exactly for more than :data:`STUCK_SAMPLES` samples (a stuck
+        ADC; noise makes exact repeats rare), is a dropout: the step predicts only (the uncertainty grows), and
+        :attr:`dropouts` counts it and :attr:`status` says so.
+        """
         powers = np.atleast_1d(np.asarray(powers, dtype=float))
         self._predict(powers)
+        readings = np.atleast_1d(np.asarray(resistances, dtype=float))
+        if self._dropout(readings):
+            self._last_powers = powers
+            return
         y, dy_dxq = self._outputs(self.x[: self._ns], powers)
         predicted = y[self._resistance_rows] + self.offsets_ohm
         H = self._jacobian(self._resistance_rows, dy_dxq, offsets=True)
-        self._correct(np.atleast_1d(resistances) - predicted, H, self.R)
+        self._correct(readings - predicted, H, self.R)
         self._last_powers = powers
+
+    def _dropout(self, readings: np.ndarray) -> bool:
+        """Whether ``readings`` are a dropout (see :meth:`update`); keeps :attr:`dropouts` and :attr:`status`."""
+        previous = getattr(self, "_previous_readings", None)
+        repeats = getattr(self, "_repeats", 0) + 1 if previous is not None and np.array_equal(readings, previous) else 0
+        self._previous_readings, self._repeats = readings.copy(), repeats
+        if readings.shape != (self._wires,) or not np.all(np.isfinite(readings)):
+            why = f"reading {readings.tolist()} is not {self._wires} finite resistance(s)"
+        elif repeats > STUCK_SAMPLES:
+            why = f"reading stuck at {readings.tolist()} for {repeats + 1} samples"
+        else:
+            self.status = "ok"
+            return False
+        self.dropouts = getattr(self, "dropouts", 0) + 1
+        self.status = f"dropout: {why}; predicting on the model alone"
+        return True
 
     def predict(self, powers) -> None:
         """A step of the model alone at ``powers`` (W): no measurement (the uncertainty grows)."""

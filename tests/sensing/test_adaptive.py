@@ -1,0 +1,204 @@
+"""Joint state and constant estimation, self-calibration without a laser, and sensor dropouts.
+
+The plants are :mod:`mpc.plant`'s (CasADi's CVODES on the wire system's equations): an independent
+simulator from the observer's and the calibration's Radau IIA steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mpc import montecarlo as mc
+from mpc.plant import SensorOptions
+from mpc.population import WireSpread, build_plant, nominal_lock, wire_plant
+from mpc.self_calibration import hot_hold, self_calibrate
+from sma_opt.parameters import load_parameters
+from sma_opt.sensing.adaptive import CalibrationError, CalibrationRecorder, _thinned, calibrate_observer
+from sma_opt.sensing.observer import STUCK_SAMPLES, ObserverNoise, ResistanceObserver
+
+SYSTEM = "single_spring"
+RESISTIVITIES = ("resistivity_austenite", "resistivity_martensite")
+#: The perturbed wire of the recovery tests (factors on the nominal constants).
+TRUE_FACTORS = {"resistivity_austenite": 1.015, "resistivity_martensite": 0.99, "convection_coefficient": 0.9,
+                "resistivity_tempco_austenite": 1.08, "resistivity_tempco_martensite": 0.93}
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return load_parameters("furst2012_single_spring")
+
+
+def _perturbed(nominal, factors):
+    return nominal.with_values(source="perturbed test wire", **{k: nominal[k] * f for k, f in factors.items()})
+
+
+def _cycled(plant, observer, nominal):
+    """The mapping's calibration cycling (2 cycles) and the hot hold, with ``observer`` running along; the recorder."""
+    recorder = CalibrationRecorder(plant.rate_hz, forward=observer)
+    mc._calibrate(SYSTEM, plant, recorder, 2)
+    hot_hold(plant, recorder, nominal)
+    return recorder
+
+
+def _joint_observer(nominal, plant):
+    observer = ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), plant.rate_hz, estimated=RESISTIVITIES,
+                                  noise=ObserverNoise(initial_offset_ohm=0.1))
+    observer.zero(plant.measure())
+    return observer
+
+
+@pytest.fixture(scope="module")
+def noise_free_joint(nominal):
+    plant = build_plant(SYSTEM, _perturbed(nominal, {k: TRUE_FACTORS[k] for k in RESISTIVITIES}))
+    observer = _joint_observer(nominal, plant)
+    _cycled(plant, observer, nominal)
+    return observer
+
+
+def test_joint_estimates_converge_to_the_plants_resistivities_noise_free(noise_free_joint):
+    # measured: 1.0150 and 0.9900 within 3e-4 (the offset is zero: nothing to confuse with rho_M)
+    for name in RESISTIVITIES:
+        assert noise_free_joint.factors[name] == pytest.approx(TRUE_FACTORS[name], abs=1.5e-3), name
+    assert abs(noise_free_joint.offsets_ohm[0]) < 0.03
+
+
+def test_joint_estimates_three_sigma_cover_the_error_under_noise(nominal):
+    plant = build_plant(SYSTEM, _perturbed(nominal, {k: TRUE_FACTORS[k] for k in RESISTIVITIES}),
+                        SensorOptions(noise_ohm=0.01, quantisation_ohm=5e-3, offset_ohm=0.05, seed=3))
+    observer = _joint_observer(nominal, plant)
+    _cycled(plant, observer, nominal)
+    for name in RESISTIVITIES:
+        error = abs(observer.factors[name] - TRUE_FACTORS[name])
+        assert error <= 3.0 * observer.factor_std[name], (name, error, observer.factor_std[name])
+        assert observer.factor_std[name] < 0.01  # and the data did narrow the 3 % prior
+
+
+@pytest.fixture(scope="module")
+def calibrated(nominal):
+    plant = build_plant(SYSTEM, _perturbed(nominal, TRUE_FACTORS),
+                        SensorOptions(noise_ohm=0.01, quantisation_ohm=5e-3, offset_ohm=0.05, delay_steps=1, seed=5))
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
+    calibration, observer = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
+    return plant, mapping, calibration, observer
+
+
+def test_self_calibration_recovers_a_perturbed_wires_resistance_levels(calibrated, nominal):
+    plant, _, calibration, _ = calibrated
+    # the position is read from the resistance levels: the martensite level at room temperature (rho_M and the
+    # offset together, which only the prior splits) and the austenite resistivity
+    assert calibration.factors["resistivity_austenite"] == pytest.approx(TRUE_FACTORS["resistivity_austenite"],
+                                                                        abs=2.5e-3)
+    r_m = nominal["resistivity_martensite"] * nominal["wire_length"] / (np.pi * nominal["wire_radius"] ** 2)
+    level = calibration.factors["resistivity_martensite"] * r_m + calibration.offsets_ohm[0]
+    assert level == pytest.approx(TRUE_FACTORS["resistivity_martensite"] * r_m + 0.05, abs=0.02)
+    assert calibration.residual_rms_ohm < 0.015  # the sensor's noise and quantisation
+    assert not calibration.warnings
+
+
+def test_calibrated_observer_reads_position_far_better_than_the_nominal_one(calibrated, nominal):
+    plant, mapping, _, observer = calibrated
+    start = (plant.state.copy(), plant.time_s)
+    task = mc.nominal_task(SYSTEM, 2)
+    errors = {}
+    for name, estimator in (("calibrated", observer), ("mapping", None)):
+        rig = mc.Rig(SYSTEM, plant, mapping, estimator, start)
+        run = mc.run_one(rig, task, "observer" if estimator else "mapping", mc.make_pid(task, (1e4, 1e5, 0.0), 400.0),
+                         "1.0 Hz", 3.0)
+        errors[name] = run.metrics()["measurement_rms_mm"]
+    assert errors["calibrated"] < errors["mapping"] / 3.0, errors
+
+
+def test_polycrystal_wire_self_calibrates_to_a_third_of_the_mappings_error(nominal):
+    wire = WireSpread().draw(SYSTEM, 1, 1000)[0]  # polycrystalline; nominal observer: 0.046 mm, mapping 0.035 mm
+    plant = wire_plant(wire, compiled=True)
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
+    _, observer = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
+    start = (plant.state.copy(), plant.time_s)
+    task = mc.nominal_task(SYSTEM, 2)
+    errors = {}
+    for name, estimator in (("calibrated", observer), ("mapping", None)):
+        rig = mc.Rig(SYSTEM, plant, mapping, estimator, start, wire)
+        run = mc.run_one(rig, task, "observer" if estimator else "mapping", mc.make_pid(task, (1e4, 1e5, 0.0), 400.0),
+                         "1.0 Hz", 4.0)
+        errors[name] = run.metrics()["measurement_rms_mm"]
+    assert errors["calibrated"] < errors["mapping"] / 3.0, errors  # measured 0.008 against 0.035
+
+
+def test_prediction_jacobian_in_the_constants_matches_finite_differences(nominal):
+    # F's constant columns carry the state-constant correlation the update needs; a dropped dz/dtheta block leaves the
+    # joint estimates above nearly unchanged on this rig, so it is checked here directly
+    observer = ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), 400.0, estimated=RESISTIVITIES + (
+        "convection_coefficient",))
+    power = np.array([0.35])
+    for _ in range(600):  # into the transformation, where the constants move the state
+        observer.predict(power)
+    ns = observer.x.size - 3 - 1
+    base = observer.clone()
+    base.predict(power)
+    F = base.transition
+    for j in range(3):
+        moved = []
+        for sign in (1.0, -1.0):
+            twin = observer.clone()
+            twin.x[ns + j] += sign * 1e-6
+            twin.predict(power)
+            moved.append(twin.x[:ns])
+        column = (moved[0] - moved[1]) / 2e-6
+        assert np.allclose(F[:ns, ns + j], column, rtol=1e-4, atol=1e-6), j
+    assert np.abs(F[:ns, ns + 2]).max() > 1e-3  # convection does move the temperature over one step
+
+
+def test_thinned_powers_are_the_power_at_each_kept_sample():
+    # a ramp held sample by sample (the value over the interval ending at k): the power at a kept sample is the
+    # mean of its two neighbouring intervals, i.e. the ramp itself there; assigning the held value to the
+    # interval's end lags the inputs by half an interval (which biased h and the tempcos by 11 %)
+    rate = 400.0
+    t = np.arange(4001) / rate
+    held = np.concatenate([[0.0], 0.1 * (t[1:] - 0.5 / rate)])  # the mean of the ramp 0.1 t over each interval
+    kept_t, kept_p, _ = _thinned(t, held[:, None], np.ones((t.size, 1)), 20.0)
+    assert np.allclose(kept_p[1:, 0], 0.1 * kept_t[1:], atol=1e-12)
+
+
+def test_observer_stays_finite_through_dropouts_and_says_so(nominal):
+    plant = build_plant(SYSTEM, nominal, SensorOptions(noise_ohm=0.01, seed=2))
+    observer = ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), plant.rate_hz)
+    observer.zero(plant.measure())
+    power = np.array([0.3])
+    stuck = None
+    for k in range(400):
+        reading = plant.measure()
+        if 100 <= k < 120:
+            reading = np.array([np.nan])  # 50 ms of NaN
+        elif 200 <= k < 220:
+            stuck = reading if stuck is None else stuck
+            reading = stuck  # 50 ms stuck
+        observer.update(reading, power)
+        assert np.all(np.isfinite(observer.x)) and np.all(np.isfinite(observer.P))
+        if k == 110:
+            assert observer.status.startswith("dropout") and "finite" in observer.status
+        plant.step(power)
+    # every NaN sample; of the 20 stuck ones, those after the first reading and STUCK_SAMPLES exact repeats
+    assert observer.dropouts == 20 + (20 - 1 - STUCK_SAMPLES)
+    assert observer.status == "ok"
+    truth = plant.truth()["displacement_m"] - plant.origin_m
+    assert abs(observer.displacement() - truth) < 2e-5
+
+
+def test_bad_requests_are_named_errors(nominal):
+    with pytest.raises(ValueError, match="estimated: 'resistivity' is not a constant"):
+        ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), 400.0, estimated=("resistivity",))
+    with pytest.raises(ValueError, match="names a constant twice"):
+        ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), 400.0, estimated=RESISTIVITIES * 2)
+    with pytest.raises(ValueError, match="ObserverNoise.parameter_relative"):
+        ObserverNoise(parameter_relative=-1.0)
+    t = np.arange(100) / 20.0
+    with pytest.raises(CalibrationError, match="prior for 'resistivity_austenite'"):
+        calibrate_observer(nominal, SYSTEM, nominal_lock(SYSTEM), t, np.zeros(100), np.ones(100),
+                           prior={"resistivity_austenite": 2.0})
+    with pytest.raises(CalibrationError, match="resistances_ohm must be finite"):
+        calibrate_observer(nominal, SYSTEM, nominal_lock(SYSTEM), t, np.zeros(100), np.full(100, np.nan))
+    with pytest.raises(ValueError, match="temperatures_K must lie in"):
+        hot_hold(build_plant(SYSTEM), CalibrationRecorder(400.0), nominal, temperatures_K=(1000.0,))
