@@ -1,0 +1,183 @@
+"""Self-calibrating observer against the calibrated linear mapping, on the closed-loop benchmark's test wires.
+
+For each wire of the Monte-Carlo test population (:mod:`mpc.population`, the benchmark's test seed and
+polycrystalline plants): the dissertation's calibration cycling (the mapping's, as in :mod:`mpc.montecarlo`)
+with the nominal observer and a joint EKF (resistivities estimated online) running along, then :func:`mpc.self_calibration.self_calibrate` (a hot hold, the
+fit of the observer's constants to powers and resistances only, the replay). Every scenario is then run from
+the same state with the tuned PI/PID of the committed benchmark (``reports/bench/mpc.json``: the mapping's
+gains on the mapping, the observer's on both observers) on four estimators: the mapping, the nominal
+observer, the joint EKF, the self-calibrated observer, the joint EKF. Errors are against the plant (true tracking) and the estimate against
+the plant (measurement).
+
+    python problems/self_calibration_study.py [--systems single_spring opposing] [--wires 30] [--out DIR]
+
+writes ``DIR/self_calibration.json`` and ``DIR/self_calibration.md`` (default ``reports/mpc``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mpc import montecarlo as mc
+from mpc.population import NOMINAL_SETS, WireSpread, nominal_lock, wire_plant
+from mpc.self_calibration import HOLD_S, HOLD_TEMPERATURES_K, self_calibrate
+from sma_opt.atomic import write_json_atomic, write_text_atomic
+from sma_opt.model.wire import WireModel
+from sma_opt.parameters import load_parameters
+from sma_opt.sensing.adaptive import CalibrationRecorder
+from sma_opt.sensing.observer import ObserverNoise, ResistanceObserver
+
+ESTIMATORS = ("mapping", "nominal observer", "joint EKF observer", "self-calibrated observer")
+BENCH_JSON = Path("reports/bench/mpc.json")
+
+
+def _gains(system: str, estimator: str) -> tuple[float, float, float]:
+    tuning = json.loads(BENCH_JSON.read_text())["details"]["tuning"][system]["mapping" if estimator == "mapping"
+                                                                          else "observer"]
+    return tuning["kp"], tuning["ki"], tuning["kd"]
+
+
+class _Both:
+    """Two observers running along one calibration."""
+
+    def __init__(self, *observers) -> None:
+        self.observers = observers
+
+    def update(self, readings, powers) -> None:
+        for observer in self.observers:
+            observer.update(readings, powers)
+
+
+def run_wire(system: str, wire, duration_s: float, cycles: int) -> dict:
+    """Calibrate one wire both ways and run every scenario with every estimator; per-run metrics (mm)."""
+    nominal, meta = load_parameters(NOMINAL_SETS[system]), nominal_lock(system)
+    task = mc.nominal_task(system, cycles)
+    plant = wire_plant(wire, compiled=True)
+    observer = ResistanceObserver(nominal, system, meta, plant.rate_hz)
+    # the alternative to the fit: the resistivities estimated by the EKF itself, from the lock on, through the same
+    # cycling and hot hold (the offsets' prior widened to the population's +-0.1 ohm)
+    joint = ResistanceObserver(nominal, system, meta, plant.rate_hz, noise=ObserverNoise(initial_offset_ohm=0.1),
+                               estimated=("resistivity_austenite", "resistivity_martensite"))
+    reading = plant.measure()
+    observer.zero(reading)
+    joint.zero(reading)
+    recorder = CalibrationRecorder(plant.rate_hz, forward=_Both(observer, joint))
+    mapping = mc._calibrate(system, plant, recorder, cycles)
+    begin = time.perf_counter()
+    calibration, calibrated = self_calibrate(system, plant, recorder, nominal, meta)
+    calibration_s = time.perf_counter() - begin
+    start = (plant.state.copy(), plant.time_s)
+    runs = {}
+    for scenario in mc.SCENARIOS[system]:
+        for name, estimator in zip(ESTIMATORS, (None, observer, joint, calibrated)):
+            rig = mc.Rig(system, plant, mapping, estimator, start, wire)
+            pid = mc.make_pid(task, _gains(system, name), plant.rate_hz)
+            result = mc.run_one(rig, task, "mapping" if estimator is None else "observer", pid, scenario, duration_s)
+            metrics = result.metrics()
+            runs[f"{scenario}|{name}"] = {"true_tracking_rms_mm": metrics["true_tracking_rms_mm"],
+                                          "measurement_rms_mm": metrics["measurement_rms_mm"]}
+    hold_power = WireModel(nominal).steady_power(max(HOLD_TEMPERATURES_K))
+    return {"index": wire.index, "runs": runs, "calibration_s": calibration_s,
+            "hold_steady_temperature_K": WireModel(wire.params).steady_temperature(hold_power),
+            "fit_s": calibration.elapsed_s, "evaluations": calibration.evaluations,
+            "residual_rms_ohm": calibration.residual_rms_ohm, "warnings": calibration.warnings,
+            "factor_errors": {k: calibration.factors[k] - wire.factors.get(k, 1.0) for k in calibration.factors}}
+
+
+def summarise(system: str, wires: list[dict]) -> list[dict]:
+    """Rows per (scenario, estimator): median and p90 over the wires, and the per-wire ratio of the measurement
+    error to the mapping's."""
+    def spread(values):
+        values = np.asarray(values, dtype=float)
+        return {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
+
+    rows = []
+    for scenario in mc.SCENARIOS[system]:
+        mapping = np.array([w["runs"][f"{scenario}|mapping"]["measurement_rms_mm"] for w in wires])
+        for name in ESTIMATORS:
+            runs = [w["runs"][f"{scenario}|{name}"] for w in wires]
+            measurement = np.array([r["measurement_rms_mm"] for r in runs])
+            rows.append({"system": system, "scenario": scenario, "estimator": name, "wires": len(wires),
+                         "true_tracking_rms_mm": spread([r["true_tracking_rms_mm"] for r in runs]),
+                         "measurement_rms_mm": spread(measurement),
+                         "measurement_ratio_to_mapping": spread(measurement / mapping)})
+    return rows
+
+
+def markdown(result: dict) -> str:
+    lines = ["# Self-calibrating observer against the calibrated mapping", "",
+             f"Written by `python problems/self_calibration_study.py` ({result['runtime_s'] / 60:.0f} min). "
+             f"Test wires of the closed-loop benchmark (seed {result['seed']}, polycrystalline plants), "
+             f"{result['duration_s']:g} s per set point, {result['cycles']} calibration cycles; hot hold at "
+             f"{', '.join(f'{t:g}' for t in result['hold_temperatures_K'])} K (nominal wire), {result['hold_s']:g} s each. "
+             "The tuned PI/PID of reports/bench/mpc.json drives every run; errors in mm RMS against the plant, "
+             "median (90th percentile) over the wires; the ratio is each wire's measurement error over its "
+             "mapping's.", "",
+             "| system | scenario | estimator | wires | true tracking | measurement | measurement / mapping |",
+             "|---|---|---|---|---|---|---|"]
+    for row in result["rows"]:
+        t, m, r = row["true_tracking_rms_mm"], row["measurement_rms_mm"], row["measurement_ratio_to_mapping"]
+        lines.append(f"| {row['system']} | {row['scenario']} | {row['estimator']} | {row['wires']} | "
+                     f"{t['median']:.4f} ({t['p90']:.4f}) | {m['median']:.4f} ({m['p90']:.4f}) | "
+                     f"{r['median']:.2f} ({r['p90']:.2f}) |")
+    lines += ["", "Calibration per system: wall time of the self-calibration after the cycling (the hot hold's simulation, the fit and the replay), fit evaluations, "
+              "misfit on the samples fitted, wires with warnings, and the calibrated factors' errors (factor minus "
+              "the wire's drawn factor; the martensite resistivity and the contact offset explain the same reading at "
+              "room temperature, so its error is shared with the offset).", "",
+              "| system | calibration s (median, max) | evaluations (median) | misfit ohm (median, max) | warnings | "
+              "hottest wire in the hold, K | factor error, median abs |", "|---|---|---|---|---|---|---|"]
+    for system, stats in result["calibration"].items():
+        errors = ", ".join(f"{k} {v:.4f}" for k, v in stats["factor_error_median_abs"].items())
+        lines.append(f"| {system} | {stats['seconds_median']:.1f}, {stats['seconds_max']:.1f} | "
+                     f"{stats['evaluations_median']:.0f} | {stats['misfit_median_ohm']:.4f}, "
+                     f"{stats['misfit_max_ohm']:.4f} | {stats['wires_with_warnings']} | "
+                     f"{stats['hold_steady_temperature_max_K']:.0f} | {errors} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    from tqdm import tqdm
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--systems", nargs="+", default=["single_spring", "opposing"], choices=["single_spring", "opposing"])
+    parser.add_argument("--wires", type=int, default=30, help="test wires per system (default 30)")
+    parser.add_argument("--opposing-wires", type=int, default=None, help="test wires of the opposing pair (default --wires)")
+    parser.add_argument("--duration", type=float, default=4.0, help="seconds per set point (default 4)")
+    parser.add_argument("--cycles", type=int, default=2, help="calibration cycles (default 2, as the benchmark)")
+    parser.add_argument("--out", default="reports/mpc", help="output folder (default reports/mpc)")
+    args = parser.parse_args(argv)
+    seed = int(json.loads(BENCH_JSON.read_text())["details"]["test_seed"])
+    begin = time.perf_counter()
+    rows, per_wire, calibration = [], {}, {}
+    for system in args.systems:
+        n = args.opposing_wires if system == "opposing" and args.opposing_wires else args.wires
+        wires = []
+        for wire in tqdm(WireSpread().draw(system, n, seed), desc=f"{system} wires", unit="wire"):
+            wires.append(run_wire(system, wire, args.duration, args.cycles))
+        per_wire[system] = wires
+        rows += summarise(system, wires)
+        calibration[system] = {
+            "seconds_median": float(np.median([w["calibration_s"] for w in wires])),
+            "seconds_max": float(np.max([w["calibration_s"] for w in wires])),
+            "evaluations_median": float(np.median([w["evaluations"] for w in wires])),
+            "misfit_median_ohm": float(np.median([w["residual_rms_ohm"] for w in wires])),
+            "misfit_max_ohm": float(np.max([w["residual_rms_ohm"] for w in wires])),
+            "wires_with_warnings": sum(bool(w["warnings"]) for w in wires),
+            "hold_steady_temperature_max_K": float(max(w["hold_steady_temperature_K"] for w in wires)),
+            "factor_error_median_abs": {k: float(np.median([abs(w["factor_errors"][k]) for w in wires]))
+                                        for k in wires[0]["factor_errors"]}}
+        result = {"name": "self_calibration", "seed": seed, "duration_s": args.duration, "cycles": args.cycles,
+                  "hold_temperatures_K": list(HOLD_TEMPERATURES_K), "hold_s": HOLD_S, "rows": rows,
+                  "calibration": calibration, "wires": per_wire, "runtime_s": time.perf_counter() - begin}
+        out = Path(args.out)  # written after every system: a long run keeps what it finished
+        print(f"wrote {write_json_atomic(result, out / 'self_calibration.json')}")
+        print(f"wrote {write_text_atomic(markdown(result), out / 'self_calibration.md')}")
+
+
+if __name__ == "__main__":
+    main()
