@@ -33,10 +33,15 @@ from sma_opt.sensing.adaptive import CalibrationRecorder
 from sma_opt.sensing.observer import ObserverNoise, ResistanceObserver
 
 ESTIMATORS = ("mapping", "nominal observer", "joint EKF observer", "self-calibrated observer")
+#: (estimator, controller) of every run: the tuned PI/PID on each estimator; with ``--rti`` also the RTI NMPC on the
+#: nominal observer (nominal constants, as the benchmark's) and on the self-calibrated one (the calibrated constants).
+PID_CONFIGS = tuple((name, "pid") for name in ESTIMATORS)
+RTI_CONFIGS = (("nominal observer", "rti"), ("self-calibrated observer", "rti"))
 BENCH_JSON = Path("reports/bench/mpc.json")
 
 
 def _gains(system: str, estimator: str) -> tuple[float, float, float]:
+    """The committed benchmark's tuned gains: the mapping's for the mapping, the observer's for every observer."""
     tuning = json.loads(BENCH_JSON.read_text())["details"]["tuning"][system]["mapping" if estimator == "mapping"
                                                                           else "observer"]
     return tuning["kp"], tuning["ki"], tuning["kd"]
@@ -53,7 +58,7 @@ class _Both:
             observer.update(readings, powers)
 
 
-def run_wire(system: str, wire, duration_s: float, cycles: int) -> dict:
+def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = False) -> dict:
     """Calibrate one wire both ways and run every scenario with every estimator; per-run metrics (mm)."""
     nominal, meta = load_parameters(NOMINAL_SETS[system]), nominal_lock(system)
     task = mc.nominal_task(system, cycles)
@@ -72,15 +77,24 @@ def run_wire(system: str, wire, duration_s: float, cycles: int) -> dict:
     calibration, calibrated = self_calibrate(system, plant, recorder, nominal, meta)
     calibration_s = time.perf_counter() - begin
     start = (plant.state.copy(), plant.time_s)
+    estimators = dict(zip(ESTIMATORS, (None, observer, joint, calibrated)))
+    controllers = {}
+    if rti:
+        from mpc.nmpc import NonlinearMPC
+
+        controllers = {"nominal observer": mc.model_controllers(task, ("rti",))["rti"],
+                       "self-calibrated observer": NonlinearMPC(calibration.params, system, meta, list(task.limits))}
     runs = {}
     for scenario in mc.SCENARIOS[system]:
-        for name, estimator in zip(ESTIMATORS, (None, observer, joint, calibrated)):
+        for name, kind in PID_CONFIGS + (RTI_CONFIGS if rti else ()):
+            estimator = estimators[name]
             rig = mc.Rig(system, plant, mapping, estimator, start, wire)
-            pid = mc.make_pid(task, _gains(system, name), plant.rate_hz)
-            result = mc.run_one(rig, task, "mapping" if estimator is None else "observer", pid, scenario, duration_s)
+            controller = mc.make_pid(task, _gains(system, name), plant.rate_hz) if kind == "pid" else controllers[name]
+            result = mc.run_one(rig, task, "mapping" if estimator is None else "observer", controller, scenario,
+                                duration_s)
             metrics = result.metrics()
-            runs[f"{scenario}|{name}"] = {"true_tracking_rms_mm": metrics["true_tracking_rms_mm"],
-                                          "measurement_rms_mm": metrics["measurement_rms_mm"]}
+            runs[f"{scenario}|{name}|{kind}"] = {"true_tracking_rms_mm": metrics["true_tracking_rms_mm"],
+                                                 "measurement_rms_mm": metrics["measurement_rms_mm"]}
     hold_power = WireModel(nominal).steady_power(max(HOLD_TEMPERATURES_K))
     return {"index": wire.index, "runs": runs, "calibration_s": calibration_s,
             "hold_steady_temperature_K": WireModel(wire.params).steady_temperature(hold_power),
@@ -97,15 +111,20 @@ def summarise(system: str, wires: list[dict]) -> list[dict]:
         return {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
 
     rows = []
+    configs = PID_CONFIGS + (RTI_CONFIGS if any(k.endswith("|rti") for k in wires[0]["runs"]) else ())
     for scenario in mc.SCENARIOS[system]:
-        mapping = np.array([w["runs"][f"{scenario}|mapping"]["measurement_rms_mm"] for w in wires])
-        for name in ESTIMATORS:
-            runs = [w["runs"][f"{scenario}|{name}"] for w in wires]
+        baseline = [w["runs"][f"{scenario}|mapping|pid"] for w in wires]
+        mapping = np.array([r["measurement_rms_mm"] for r in baseline])
+        mapping_tracking = np.array([r["true_tracking_rms_mm"] for r in baseline])
+        for name, kind in configs:
+            runs = [w["runs"][f"{scenario}|{name}|{kind}"] for w in wires]
             measurement = np.array([r["measurement_rms_mm"] for r in runs])
-            rows.append({"system": system, "scenario": scenario, "estimator": name, "wires": len(wires),
-                         "true_tracking_rms_mm": spread([r["true_tracking_rms_mm"] for r in runs]),
+            tracking = np.array([r["true_tracking_rms_mm"] for r in runs])
+            rows.append({"system": system, "scenario": scenario, "estimator": name, "controller": kind,
+                         "wires": len(wires), "true_tracking_rms_mm": spread(tracking),
                          "measurement_rms_mm": spread(measurement),
-                         "measurement_ratio_to_mapping": spread(measurement / mapping)})
+                         "measurement_ratio_to_mapping": spread(measurement / mapping),
+                         "tracking_ratio_to_tuned_mapping_pid": spread(tracking / mapping_tracking)})
     return rows
 
 
@@ -115,16 +134,18 @@ def markdown(result: dict) -> str:
              f"Test wires of the closed-loop benchmark (seed {result['seed']}, polycrystalline plants), "
              f"{result['duration_s']:g} s per set point, {result['cycles']} calibration cycles; hot hold at "
              f"{', '.join(f'{t:g}' for t in result['hold_temperatures_K'])} K (nominal wire), {result['hold_s']:g} s each. "
-             "The tuned PI/PID of reports/bench/mpc.json drives every run; errors in mm RMS against the plant, "
-             "median (90th percentile) over the wires; the ratio is each wire's measurement error over its "
-             "mapping's.", "",
-             "| system | scenario | estimator | wires | true tracking | measurement | measurement / mapping |",
-             "|---|---|---|---|---|---|---|"]
+             "The tuned PI/PID of reports/bench/mpc.json drives the pid runs, the RTI NMPC (nominal constants on the "
+             "nominal observer, calibrated constants on the self-calibrated one) the rti runs; errors in mm RMS against the plant, "
+             "median (90th percentile) over the wires; the ratios are each wire's error over that of the "
+             "tuned PI/PID on its mapping.", "",
+             "| system | scenario | estimator | controller | wires | true tracking | tracking / mapping's PID | "
+             "measurement | measurement / mapping |", "|---|---|---|---|---|---|---|---|---|"]
     for row in result["rows"]:
         t, m, r = row["true_tracking_rms_mm"], row["measurement_rms_mm"], row["measurement_ratio_to_mapping"]
-        lines.append(f"| {row['system']} | {row['scenario']} | {row['estimator']} | {row['wires']} | "
-                     f"{t['median']:.4f} ({t['p90']:.4f}) | {m['median']:.4f} ({m['p90']:.4f}) | "
-                     f"{r['median']:.2f} ({r['p90']:.2f}) |")
+        q = row["tracking_ratio_to_tuned_mapping_pid"]
+        lines.append(f"| {row['system']} | {row['scenario']} | {row['estimator']} | {row['controller']} | "
+                     f"{row['wires']} | {t['median']:.4f} ({t['p90']:.4f}) | {q['median']:.2f} ({q['p90']:.2f}) | "
+                     f"{m['median']:.4f} ({m['p90']:.4f}) | {r['median']:.2f} ({r['p90']:.2f}) |")
     lines += ["", "Calibration per system: wall time of the self-calibration after the cycling (the hot hold's simulation, the fit and the replay), fit evaluations, "
               "misfit on the samples fitted, wires with warnings, and the calibrated factors' errors (factor minus "
               "the wire's drawn factor; the martensite resistivity and the contact offset explain the same reading at "
@@ -149,6 +170,8 @@ def main(argv=None) -> None:
     parser.add_argument("--opposing-wires", type=int, default=None, help="test wires of the opposing pair (default --wires)")
     parser.add_argument("--duration", type=float, default=4.0, help="seconds per set point (default 4)")
     parser.add_argument("--cycles", type=int, default=2, help="calibration cycles (default 2, as the benchmark)")
+    parser.add_argument("--rti", action="store_true", help="also the RTI NMPC on the nominal and the self-calibrated "
+                        "observer (the latter on the calibrated constants)")
     parser.add_argument("--out", default="reports/mpc", help="output folder (default reports/mpc)")
     args = parser.parse_args(argv)
     seed = int(json.loads(BENCH_JSON.read_text())["details"]["test_seed"])
@@ -158,7 +181,7 @@ def main(argv=None) -> None:
         n = args.opposing_wires if system == "opposing" and args.opposing_wires else args.wires
         wires = []
         for wire in tqdm(WireSpread().draw(system, n, seed), desc=f"{system} wires", unit="wire"):
-            wires.append(run_wire(system, wire, args.duration, args.cycles))
+            wires.append(run_wire(system, wire, args.duration, args.cycles, args.rti))
         per_wire[system] = wires
         rows += summarise(system, wires)
         calibration[system] = {
