@@ -48,8 +48,9 @@ DEFAULT_PRIOR = {"resistivity_austenite": 0.02, "resistivity_martensite": 0.02,
                  "convection_coefficient": 0.20}
 #: A sample is in a pure phase when every wire's model austenite fraction is within this of 0 or 1.
 PURE_PHASE_TOLERANCE = 1e-3
-#: Prior standard deviation of the contact-resistance offset per wire (ohm).
+#: Prior standard deviations of the contact-resistance offset per wire (ohm) and of its drift (ohm/s).
 DEFAULT_OFFSET_PRIOR_OHM = 0.1
+DEFAULT_DRIFT_PRIOR_OHM_PER_S = 1e-3
 #: Rate (Hz) the recorded cycling is thinned to for the fit: the triangles are slow, the fronts smoothed.
 FIT_RATE_HZ = 20.0
 #: Weighted residual (in noise standard deviations) beyond which the Cauchy loss of the fit discounts a sample: a
@@ -105,9 +106,11 @@ class ObserverCalibration:
     factors, factor_std : dict
         Each calibrated constant's factor on its nominal value and its posterior standard deviation.
     offsets_ohm, offset_std_ohm : ndarray
-        The contact-resistance offset per wire (ohm) and its posterior standard deviation.
+        The contact-resistance offset per wire at the recording's start (ohm) and its posterior standard deviation.
+    drifts_ohm_per_s : ndarray
+        Each offset's drift over the recording (ohm/s, linear).
     covariance : ndarray
-        Posterior covariance of (factors, offsets), in that order.
+        Posterior covariance of (factors, offsets, drifts), in that order.
     residual_rms_ohm : float
         RMS of the resistance misfit at the optimum (ohm).
     elapsed_s : float
@@ -122,6 +125,7 @@ class ObserverCalibration:
     factor_std: dict[str, float]
     offsets_ohm: np.ndarray
     offset_std_ohm: np.ndarray
+    drifts_ohm_per_s: np.ndarray
     covariance: np.ndarray
     residual_rms_ohm: float
     elapsed_s: float
@@ -186,7 +190,8 @@ def _pure_phase_samples(problem, log: LoggedTest, margin_s: float, q: np.ndarray
 def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s, powers_W, resistances_ohm, *,
                        prior: dict[str, float] | None = None, offset_prior_ohm: float = DEFAULT_OFFSET_PRIOR_OHM,
                        noise_ohm: float = 0.01, skip_s: float = 0.0, fit_rate_hz: float = FIT_RATE_HZ,
-                       pure_margin_s: float | None = 0.3, max_evaluations: int = 60) -> ObserverCalibration:
+                       pure_margin_s: float | None = 0.3, drift_prior_ohm_per_s: float = DEFAULT_DRIFT_PRIOR_OHM_PER_S,
+                       max_evaluations: int = 60) -> ObserverCalibration:
     """Fit the wire's constants and contact offsets to a power cycling's resistances (MAP; see the module docstring).
 
     Parameters
@@ -203,8 +208,8 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     prior : dict, optional
         Constant name -> prior relative standard deviation (default :data:`DEFAULT_PRIOR`, the
         constants present in ``params``).
-    offset_prior_ohm : float
-        Prior standard deviation of each wire's offset (ohm).
+    offset_prior_ohm, drift_prior_ohm_per_s : float
+        Prior standard deviations of each wire's offset (ohm) and of its linear drift (ohm/s).
     noise_ohm : float
         Standard deviation of a reading (ohm): weighs the data against the prior.
     skip_s : float
@@ -228,6 +233,8 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
                                    f"got {spread!r}")
     if not 0.0 < offset_prior_ohm <= 10.0:
         raise CalibrationError(f"offset_prior_ohm must lie in (0, 10] ohm, got {offset_prior_ohm}")
+    if not 0.0 < drift_prior_ohm_per_s <= 1.0:
+        raise CalibrationError(f"drift_prior_ohm_per_s must lie in (0, 1] ohm/s, got {drift_prior_ohm_per_s}")
     if not 0.0 < noise_ohm <= 1.0:
         raise CalibrationError(f"noise_ohm must lie in (0, 1] ohm, got {noise_ohm}")
     arrays = [np.asarray(time_s, dtype=float)] + [np.atleast_2d(np.asarray(a, dtype=float).T).T
@@ -245,11 +252,15 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     wires = len(channels)
     sigma = np.array([prior[k] for k in names])
     n_q = len(names)
-    lower = np.concatenate([np.full(n_q, FACTOR_BOUNDS[0]), np.full(wires, -10.0)])
-    upper = np.concatenate([np.full(n_q, FACTOR_BOUNDS[1]), np.full(wires, 10.0)])
+    lower = np.concatenate([np.full(n_q, FACTOR_BOUNDS[0]), np.full(wires, -10.0), np.full(wires, -1.0)])
+    upper = np.concatenate([np.full(n_q, FACTOR_BOUNDS[1]), np.full(wires, 10.0), np.full(wires, 1.0)])
+    # each wire's reading carries an offset and a linear drift: r_k += (c + d t_k) / noise
+    contact = np.hstack([np.tile(np.eye(wires), (log.time.size, 1)),
+                         np.kron(log.time[:, None], np.eye(wires))]) / noise_ohm
+    contact_prior = np.concatenate([np.full(wires, offset_prior_ohm), np.full(wires, drift_prior_ohm_per_s)])
 
     def split(v):
-        return v[:n_q], v[n_q:]
+        return v[:n_q], v[n_q:]  # factors; offsets (ohm) then drifts (ohm/s)
 
     def mask(q):
         keep = log.time >= skip_s
@@ -261,23 +272,21 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
         return np.repeat(keep, wires)  # residuals are sample by sample, channels fastest
 
     def residuals(v):
-        q, offsets = split(v)
+        q, c = split(v)
         try:
             data = problem.residuals(q)
         except StepFailure:
-            return np.full(used.sum() + n_q + wires, np.nan)
-        data = (data + np.tile(offsets / noise_ohm, log.time.size))[used]
-        return np.concatenate([data, (q - 1.0) / sigma, offsets / offset_prior_ohm])
+            return np.full(used.sum() + n_q + 2 * wires, np.nan)
+        data = (data + contact @ c)[used]
+        return np.concatenate([data, (q - 1.0) / sigma, c / contact_prior])
 
     def jacobian(v):
         q, _ = split(v)
-        J_data = np.hstack([problem.jacobian(q), np.tile(np.eye(wires) / noise_ohm, (log.time.size, 1))])[used]
-        J_prior = np.zeros((n_q + wires, n_q + wires))
-        J_prior[:n_q, :n_q] = np.diag(1.0 / sigma)
-        J_prior[n_q:, n_q:] = np.eye(wires) / offset_prior_ohm
+        J_data = np.hstack([problem.jacobian(q), contact])[used]
+        J_prior = np.diag(np.concatenate([1.0 / sigma, 1.0 / contact_prior]))
         return np.vstack([J_data, J_prior])
 
-    x = np.concatenate([np.ones(n_q), np.zeros(wires)])
+    x = np.concatenate([np.ones(n_q), np.zeros(2 * wires)])
     begin, evaluations = time.perf_counter(), 0
     # pass 1 on the samples the nominal model has in pure phases, pass 2 on those both it and the calibrated model
     # have (a wire with less convection than nominal transforms at lower power, where the nominal model still says
@@ -302,7 +311,8 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     J = jacobian(solution.x)
     covariance = np.linalg.pinv(J.T @ J)
     std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
-    q, offsets = split(solution.x)
+    q, c = split(solution.x)
+    offsets, drifts = c[:wires], c[wires:]
     warnings = []
     if solution.status == 0:
         warnings.append(f"calibration stopped after {solution.nfev} evaluations (max_evaluations)")
@@ -313,7 +323,7 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     calibrated = params.with_values(source=f"{params.name}, calibrated on a power cycling",
                                     **{k: params[k] * f for k, f in zip(names, q)})
     return ObserverCalibration(calibrated, dict(zip(names, map(float, q))), dict(zip(names, map(float, std[:n_q]))),
-                               offsets.copy(), std[n_q:].copy(), covariance,
+                               offsets.copy(), std[n_q:n_q + wires].copy(), drifts.copy(), covariance,
                                float(np.sqrt(np.mean(np.square(data))) * noise_ohm), elapsed, evaluations,
                                warnings)
 

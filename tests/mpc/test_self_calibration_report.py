@@ -1,0 +1,52 @@
+"""The committed self-calibration study (reports/mpc/self_calibration.*) is what its code writes from its own data."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+REPORT = ROOT / "reports" / "mpc" / "self_calibration.json"
+
+
+def _study():
+    spec = importlib.util.spec_from_file_location("self_calibration_study", ROOT / "problems" / "self_calibration_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def report():
+    if not REPORT.is_file():
+        pytest.skip("no committed self-calibration study")
+    return json.loads(REPORT.read_text())
+
+
+def test_rows_are_the_summary_of_the_committed_per_wire_runs(report):
+    study = _study()
+    rows = [row for system, wires in report["wires"].items() for row in study.summarise(system, wires)]
+    assert rows == report["rows"]
+
+
+def test_markdown_is_written_from_the_json(report):
+    assert (REPORT.with_suffix(".md")).read_text() == _study().markdown(report)
+
+
+def test_key_numbers_self_calibrated_observer_reads_the_single_spring_within_a_third_of_the_mapping(report):
+    # the issue's measurement target on the single SMA-spring, pinned as measured: every scenario's median ratio of
+    # the self-calibrated observer's measurement error to the mapping's is below 1/3 (and the nominal observer's
+    # above 1: the calibration is what does it)
+    rows = [r for r in report["rows"] if r["system"] == "single_spring" and r["controller"] == "pid"]
+    assert len({r["scenario"] for r in rows}) == 4 and all(r["wires"] >= 30 for r in rows)
+    for r in rows:
+        ratio = r["measurement_ratio_to_mapping"]["median"]
+        if r["estimator"] == "self-calibrated observer":
+            assert ratio < 1.0 / 3.0, r["scenario"]
+        if r["estimator"] == "nominal observer":
+            assert ratio > 1.0, r["scenario"]
+    assert np.isfinite([r["true_tracking_rms_mm"]["p90"] for r in report["rows"]]).all()
