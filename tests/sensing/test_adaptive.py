@@ -110,6 +110,26 @@ def test_calibrated_observer_reads_position_far_better_than_the_nominal_one(cali
     assert errors["calibrated"] < errors["mapping"] / 3.0, errors
 
 
+def test_drifting_contact_is_calibrated_and_the_observer_stays_within_a_fifth_of_the_mapping(nominal):
+    # the drift case: 1 mohm/s on the contact resistance; measured: drift 0.988 mohm/s, ratio 0.17 (10 s run)
+    plant = build_plant(SYSTEM, _perturbed(nominal, TRUE_FACTORS),
+                        SensorOptions(noise_ohm=0.01, quantisation_ohm=5e-3, offset_ohm=0.05, delay_steps=1, seed=5,
+                                      drift_ohm_per_s=1e-3))
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
+    calibration, observer = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
+    assert calibration.drifts_ohm_per_s[0] == pytest.approx(1e-3, abs=1e-4)
+    start = (plant.state.copy(), plant.time_s)
+    task = mc.nominal_task(SYSTEM, 2)
+    errors = {}
+    for name, estimator in (("calibrated", observer), ("mapping", None)):
+        rig = mc.Rig(SYSTEM, plant, mapping, estimator, start)
+        run = mc.run_one(rig, task, "observer" if estimator else "mapping", mc.make_pid(task, (1e4, 1e5, 0.0), 400.0),
+                         "1.0 Hz", 10.0)
+        errors[name] = run.metrics()["measurement_rms_mm"]
+    assert errors["calibrated"] < errors["mapping"] / 5.0, errors
+
+
 def test_polycrystal_wire_self_calibrates_to_a_third_of_the_mappings_error(nominal):
     wire = WireSpread().draw(SYSTEM, 1, 1000)[0]  # polycrystalline; nominal observer: 0.046 mm, mapping 0.035 mm
     plant = wire_plant(wire, compiled=True)
