@@ -12,6 +12,7 @@ an error, not a conversion.
 
 from __future__ import annotations
 
+import csv
 import difflib
 import json
 import math
@@ -211,6 +212,42 @@ def validate_metadata(metadata: dict[str, Any], origin: str) -> dict[str, Any]:
     return out
 
 
+#: Separators a log is sometimes written with by mistake (the log format's is the comma).
+_OTHER_SEPARATORS = {";": "semicolons", "\t": "tabs", "|": "bars", " ": "spaces"}
+
+
+def check_csv_layout(path: Path) -> None:
+    """Raise LogError naming ``path`` and the line unless it is comma-separated UTF-8 text whose header names each
+    column once and whose every row has one field per column (pandas would otherwise read a row with an extra field
+    as an index column and shift every value, or rename a repeated column ``time_s.1``)."""
+    try:
+        with path.open(encoding="utf-8-sig", newline="") as handle:
+            rows = csv.reader(handle)
+            header = next(rows, None)
+            if header is None:
+                raise LogError(f"{path}: empty file; a log starts with a header line of column names")
+            names = [name.strip() for name in header]
+            if len(names) == 1:
+                used = [word for sep, word in _OTHER_SEPARATORS.items() if sep in names[0].strip()]
+                if used:
+                    raise LogError(f"{path}: line 1: the columns are separated by {used[0]}; a log is comma-separated "
+                                   "(docs/log_format.md)")
+            if "" in names:
+                raise LogError(f"{path}: line 1: column {names.index('') + 1} has no name")
+            repeated = sorted({name for name in names if names.count(name) > 1})
+            if repeated:
+                raise LogError(f"{path}: line 1: column '{repeated[0]}' appears {names.count(repeated[0])} times; "
+                               "name each column once")
+            for row in rows:
+                if row and len(row) != len(names):
+                    raise LogError(f"{path}: line {rows.line_num}: {len(row)} fields, but the header has {len(names)} "
+                                   f"columns ({', '.join(names)})")
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except csv.Error as exc:
+        raise LogError(f"{path}: not a CSV log ({exc})") from None
+
+
 def read_log(path: str | os.PathLike[str]) -> LoggedTest:
     """Read ``path`` (CSV, log format) and its sidecar ``path.with_suffix('.json')`` if present."""
     import pandas as pd
@@ -218,10 +255,11 @@ def read_log(path: str | os.PathLike[str]) -> LoggedTest:
     path = Path(path)
     if not path.is_file():
         raise LogError(f"log '{path}' does not exist")
+    check_csv_layout(path)
     try:
-        frame = pd.read_csv(path)
+        frame = pd.read_csv(path, index_col=False, encoding="utf-8-sig")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise LogError(f"{path}: not a CSV log ({exc})") from None
+        raise LogError(f"{path}: not a CSV log ({' '.join(str(exc).split())})") from None
     columns = {}
     for name in frame.columns:
         values = pd.to_numeric(frame[name], errors="coerce").to_numpy(dtype=float)
