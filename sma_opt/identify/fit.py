@@ -25,17 +25,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from sma_opt.identify.grains import fit_grains, predict_grains, separable
-from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.logs import LogError, LoggedTest
 from sma_opt.identify.result import FitError, FitResult, assemble_result, default_bounds, scaled_bounds, standard_errors
 from sma_opt.identify.verdict import attach_verdict
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.parameters import ParameterSet, ParameterView
-from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.locked import ModelError, model_class
 from sma_opt.statespace.radau import RadauProblem
 from sma_opt.statespace.step import StepFailure, StepKernel, integrate
 
@@ -182,8 +183,6 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
 
 def sidecar_path(log: LoggedTest) -> str:
     """Where a log's metadata come from, for messages: its JSON sidecar, or the log itself (Flexinol .txt)."""
-    from pathlib import Path
-
     sidecar = Path(log.path).with_suffix(".json")
     return str(sidecar) if sidecar.is_file() else log.path
 
@@ -200,7 +199,6 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
     LogError
         Naming the sidecar (or log) and the field.
     """
-    from sma_opt.identify.logs import LogError
     from sma_opt.systems import system_class
 
     cls = model_class(system)
@@ -210,9 +208,10 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
         if given is not None and given != system:
             raise LogError(f"{origin}: metadata field 'system' is '{given}', but the {system} model was asked for "
                            f"(--system); fit or predict the log with its own system, or correct the sidecar")
-        if "initial_state" not in log.metadata:
-            continue
         model = cls(params, None, dict(log.metadata))
+        if "initial_state" not in log.metadata:
+            _check_model_metadata(model, log, origin)
+            continue
         n_states = len(model.state_names)
         if system == "constant_stress":
             allowed = sorted({2, n_states})
@@ -225,6 +224,17 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
         if length not in allowed:
             raise LogError(f"{origin}: metadata field 'initial_state' has {length} values; the {system} model takes "
                            f"{' or '.join(map(str, allowed))}: {what}")
+        _check_model_metadata(model, log, origin)
+
+
+def _check_model_metadata(model, log: LoggedTest, origin: str) -> None:
+    """The model's own metadata check (:meth:`LockedModel.check_metadata`) as a LogError naming the sidecar, or the
+    log and the sidecar it lacks."""
+    try:
+        model.check_metadata()
+    except ModelError as exc:
+        where = origin if origin != log.path else f"{log.path} (no sidecar {Path(log.path).with_suffix('.json').name})"
+        raise LogError(f"{where}: {exc}") from None
 
 
 def check_fit_request(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[str],

@@ -108,6 +108,9 @@ class LockedModel:
     def initial_guess(self, log) -> np.ndarray:
         raise NotImplementedError
 
+    def check_metadata(self) -> None:
+        """Raise ModelError if the metadata lack what this model needs (the stress, the lock); nothing is built."""
+
     def input_matrix(self, log) -> np.ndarray:
         """The log's input columns as rows ``(len(input_columns), samples)``, SI; ModelError names missing ones."""
         missing = [c for c in self.input_columns if not log.has(c)]
@@ -126,6 +129,9 @@ class ConstantStressModel(LockedModel):
     name = "constant_stress"
     input_columns = ("temperature_K",)
     output_columns = ("strain",)
+
+    def check_metadata(self) -> None:
+        self._stress()
 
     def _stress(self):
         if "stress_Pa" not in self.metadata:
@@ -188,6 +194,9 @@ class _LockedSystemModel(LockedModel):
                              f"[x+, x-, T] of {'the wire' if system.n_wires == 1 else f'each of the {system.n_wires} wires'} "
                              "at locking")
         return system.expand_state([float(v) for v in x0])
+
+    def check_metadata(self) -> None:
+        self._locked()
 
     def initial_guess(self, log) -> np.ndarray:
         system, _ = self._locked()
