@@ -51,8 +51,8 @@ class Protocol:
     def from_dict(cls, data: dict[str, Any], origin: str = "<dict>") -> Protocol:
         if not isinstance(data, dict) or "steps" not in data:
             raise ProtocolError(f"{origin}: a protocol is an object with a 'steps' list")
-        if not isinstance(data["steps"], list):
-            raise ProtocolError(f"{origin}: 'steps' must be a list of step objects")
+        if not isinstance(data["steps"], list) or not data["steps"]:
+            raise ProtocolError(f"{origin}: 'steps' must be a non-empty list of step objects, got {data['steps']!r:.60}")
         steps = []
         for i, raw in enumerate(data["steps"], 1):
             if not isinstance(raw, dict) or "step" not in raw:
@@ -61,9 +61,7 @@ class Protocol:
             if not isinstance(kind, str) or kind not in STEP_TYPES:
                 raise ProtocolError(f"{origin}: step {i} has unknown type {kind!r}; known: {', '.join(STEP_TYPES)}")
             try:
-                fields = {k: (tuple(map(tuple, v)) if k == "powers_W" and isinstance(v, list)
-                              else tuple(v) if isinstance(v, list) else v)
-                          for k, v in raw.items() if k != "step"}
+                fields = {k: _tuples(v) for k, v in raw.items() if k != "step"}
                 steps.append(STEP_TYPES[kind](**fields))
             except TypeError as exc:
                 raise ProtocolError(f"{origin}: step {i} ({kind}): {exc}") from None
@@ -87,6 +85,11 @@ class Protocol:
         except OSError as exc:
             raise ProtocolError(f"protocol file '{path}' cannot be read ({exc.strerror or exc})") from None
         return cls.from_dict(data, origin=str(path))
+
+
+def _tuples(value: Any) -> Any:
+    """JSON lists as (nested) tuples, the steps' field type; other values unchanged (the step checks them)."""
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value
 
 
 def protocol(*steps: Step, name: str = "protocol") -> Protocol:

@@ -90,6 +90,14 @@ def _check_powers(name: str, value: float | Sequence[float]) -> float | tuple[fl
     return tuple(_check_power(f"{name}[{i}]", v) for i, v in enumerate(value))
 
 
+def _series(name: str, value: object) -> np.ndarray:
+    """``value`` (a list of numbers) as a 1-D float array; anything else is an error naming ``name``."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) \
+            or any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in value):
+        raise ProtocolValueError(f"{name} must be a list of numbers, got {value!r:.60}")
+    return np.asarray(value, dtype=float)
+
+
 def _store(step: object, **values: object) -> None:
     """Replace fields of a frozen step by their checked values (floats, not the strings or ints given)."""
     for name, value in values.items():
@@ -433,11 +441,15 @@ class PowerSeries(Step):
     powers_W: tuple[tuple[float, ...], ...]
 
     def __post_init__(self) -> None:
-        times = np.asarray(self.times_s, dtype=float)
+        times = _series("PowerSeries.times_s", self.times_s)
         if times.ndim != 1 or times.size < 2 or times[0] != 0.0 or np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
             raise ValueError("PowerSeries.times_s must start at 0 and increase strictly (at least 2 samples)")
+        if isinstance(self.powers_W, (str, bytes)) or not isinstance(self.powers_W, (Sequence, np.ndarray)) \
+                or len(self.powers_W) == 0:
+            raise ProtocolValueError(f"PowerSeries.powers_W must be a list of power rows (W), one per wire, "
+                                     f"got {self.powers_W!r:.60}")
         for i, row in enumerate(self.powers_W):
-            values = np.asarray(row, dtype=float)
+            values = _series(f"PowerSeries.powers_W[{i}]", row)
             if values.shape != times.shape:
                 raise ValueError(f"PowerSeries.powers_W[{i}] has {values.size} samples, times_s has {times.size}")
             if np.any(values < 0) or np.any(values > MAX_POWER_W) or not np.all(np.isfinite(values)):
@@ -467,9 +479,9 @@ class DisplacementSeries(Step):
     power_W: float = 0.0
 
     def __post_init__(self) -> None:
-        times = np.asarray(self.times_s, dtype=float)
-        strains = np.asarray(self.strains, dtype=float)
-        if times.ndim != 1 or times.size < 2 or times[0] != 0.0 or np.any(np.diff(times) <= 0):
+        times = _series("DisplacementSeries.times_s", self.times_s)
+        strains = _series("DisplacementSeries.strains", self.strains)
+        if times.ndim != 1 or times.size < 2 or times[0] != 0.0 or np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
             raise ValueError("DisplacementSeries.times_s must start at 0 and increase strictly (at least 2 samples)")
         if strains.shape != times.shape or not np.all(np.isfinite(strains)) or np.any(np.abs(strains) > 0.1):
             raise ValueError("DisplacementSeries.strains must match times_s and lie in [-0.1, 0.1]")
