@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
@@ -68,11 +68,13 @@ class ParameterSet(Mapping[str, float]):
     entries: Mapping[str, Parameter]
     description: str = ""
     provenance: Mapping[str, Any] = field(default_factory=dict)
+    #: The file the set was read from ("" for a built-in set or one made in code), named in errors; not saved.
+    origin: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
         checked = {}
         for key, entry in self.entries.items():
-            spec = _spec(key, where=f"parameter set '{self.name}'")
+            spec = _spec(key, where=self.where)
             if entry.unit != spec.unit:
                 raise ParameterFileError(
                     f"parameter set '{self.name}': '{key}' has unit '{entry.unit}', "
@@ -102,7 +104,12 @@ class ParameterSet(Mapping[str, float]):
         try:
             return self.entries[key]
         except KeyError:
-            raise UnknownParameterError(key, self.entries, where=f"parameter set '{self.name}'") from None
+            raise UnknownParameterError(key, self.entries, where=self.where) from None
+
+    @property
+    def where(self) -> str:
+        """The set as errors name it: ``parameter set 'NAME'``, and the file it came from if any."""
+        return f"parameter set '{self.name}'" + (f" ({self.origin})" if self.origin else "")
 
     def require(self, *keys: str) -> None:
         """Raise UnknownParameterError naming the first of ``keys`` this set lacks."""
@@ -117,9 +124,9 @@ class ParameterSet(Mapping[str, float]):
         """
         entries = dict(self.entries)
         for key, value in values.items():
-            spec = _spec(key, where=f"parameter set '{self.name}'")
+            spec = _spec(key, where=self.where)
             entries[key] = Parameter(spec.check(value), spec.unit, source)
-        return ParameterSet(self.name, self.source, entries, self.description, dict(self.provenance))
+        return ParameterSet(self.name, self.source, entries, self.description, dict(self.provenance), self.origin)
 
     # Serialisation --------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -149,8 +156,8 @@ class ParameterSet(Mapping[str, float]):
             if required not in data:
                 raise ParameterFileError(f"{origin}: missing top-level field '{required}'")
         raw = data["parameters"]
-        if not isinstance(raw, Mapping):
-            raise ParameterFileError(f"{origin}: 'parameters' must be an object of key -> entry")
+        if not isinstance(raw, Mapping) or not raw:
+            raise ParameterFileError(f"{origin}: 'parameters' must be a non-empty object of key -> entry")
         entries = {}
         for key, item in raw.items():
             if not isinstance(item, Mapping) or not {"value", "unit", "source"} <= set(item):
@@ -239,6 +246,9 @@ def load_parameters(name_or_path: str | os.PathLike[str]) -> ParameterSet:
         For a malformed file.
     """
     text_path = os.fspath(name_or_path)
+    if not text_path.strip():
+        raise ParameterFileError(f"the parameter set name is empty ({text_path!r}): give a built-in set name "
+                                 "(sma-opt params list) or a .json file")
     path = Path(text_path)
     if path.suffix == ".json" or path.exists():
         if not path.is_file():
@@ -264,4 +274,5 @@ def load_parameters(name_or_path: str | os.PathLike[str]) -> ParameterSet:
         raise ParameterFileError(f"{origin}: JSON nested too deeply") from None
     if not isinstance(data, Mapping):
         raise ParameterFileError(f"{origin}: a parameter set is a JSON object with 'name', 'source' and 'parameters'")
-    return ParameterSet.from_dict(data, origin=origin)
+    pset = ParameterSet.from_dict(data, origin=origin)
+    return pset if origin.startswith("built-in") else replace(pset, origin=origin)
