@@ -14,6 +14,20 @@ from sma_opt.errors import SmaOptError
 EXIT_POOR_FIT = 3
 
 
+def _finite(ctx: click.Context, param: click.Parameter, value: float) -> float:
+    """A number option: NaN is refused (click's FloatRange lets it through, as every comparison with NaN is false)."""
+    if not math.isfinite(value):
+        raise click.BadParameter(f"{value} is not a number", ctx=ctx, param=param)
+    return value
+
+
+def _not_empty(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """An output file or folder option: an empty or blank name is refused (it would mean the current folder)."""
+    if value is not None and not value.strip():
+        raise click.BadParameter(f"empty name {value!r}; give a file or folder to write", ctx=ctx, param=param)
+    return value
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="sma-opt")
 def main() -> None:
@@ -67,8 +81,9 @@ def params_show(name: str, as_json: bool) -> None:
               help="Protocol preset or a protocol file (.json). Presets (system): single_spring_triangle (single_spring); "
               "opposing_alternating, opposing_constant_power (opposing); tensile_test (single_wire, clamped_wire); "
               "nozzle_single_actuator, nozzle_mercedes (nozzle).")
-@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="CSV file to write (log format).")
+@click.option("--out", "out_path", required=True, callback=_not_empty, type=click.Path(dir_okay=False), help="CSV file to write (log format).")
 @click.option("--rate", "sample_rate_hz", type=click.FloatRange(min=0.001, max=1e5), default=100.0, show_default=True,
+              callback=_finite,
               help="Output samples per second.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None, is_flag=False, flag_value="",
               help="Also save a figure (PNG); default name: the CSV's with .png.")
@@ -120,8 +135,8 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
 
 @main.command("design")
 @click.argument("problem", type=click.Choice(["bat", "nozzle"]))
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the result JSON here.")
-@click.option("--report-dir", type=click.Path(file_okay=False), default="reports/design", show_default=True,
+@click.option("--json", "json_path", callback=_not_empty, type=click.Path(dir_okay=False), help="Also write the result JSON here.")
+@click.option("--report-dir", callback=_not_empty, type=click.Path(file_okay=False), default="reports/design", show_default=True,
               help="Folder for the report (markdown, JSON, figures).")
 @click.option("--starts", type=click.IntRange(1, 1000), default=16, show_default=True, help="Ipopt multi-starts.")
 def design(problem: str, json_path: str | None, report_dir: str, starts: int) -> None:
@@ -172,9 +187,9 @@ def _read_logs(paths: tuple[str, ...], every: int):
 @click.option("--params", "params_name", required=True, help="Start parameter set (built-in name or .json).")
 @click.option("--fit", "fit_names", required=True, help="Comma-separated constants to fit, e.g. hysteresis_width,transformation_strain.")
 @click.option("--bounds", "bounds_text", default="", help="name=lo:hi,... in SI (default: start/4 to start*4).")
-@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="Fitted parameter set (.json).")
-@click.option("--report", "report_dir", type=click.Path(file_okay=False), help="Folder for the fit report and figures.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="JSON summary: parameters (value, stderr), rms.")
+@click.option("--out", "out_path", required=True, callback=_not_empty, type=click.Path(dir_okay=False), help="Fitted parameter set (.json).")
+@click.option("--report", "report_dir", callback=_not_empty, type=click.Path(file_okay=False), help="Folder for the fit report and figures.")
+@click.option("--json", "json_path", callback=_not_empty, type=click.Path(dir_okay=False), help="JSON summary: parameters (value, stderr), rms.")
 @click.option("--every", type=click.IntRange(1, 1000), default=1, show_default=True, help="Use every N-th sample of each log.")
 @click.option("--broadening", default="", help="Continuation factors on the front width, e.g. 16,4 (default none).")
 @click.option("--estimate-start", is_flag=True, help="constant_stress: start the transformation line, slope, width and "
@@ -257,8 +272,8 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
 @click.argument("log", type=click.Path(exists=True, dir_okay=False))
 @click.option("--system", required=True, help="Model: constant_stress, single_spring or opposing.")
 @click.option("--params", "params_name", required=True, help="Parameter set (built-in name or .json).")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="JSON with rms per channel.")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Figure of measured against predicted.")
+@click.option("--json", "json_path", callback=_not_empty, type=click.Path(dir_okay=False), help="JSON with rms per channel.")
+@click.option("--plot", "plot_path", callback=_not_empty, type=click.Path(dir_okay=False), help="Figure of measured against predicted.")
 @click.option("--every", type=click.IntRange(1, 1000), default=1, show_default=True, help="Use every N-th sample.")
 def predict_command(log, system, params_name, json_path, plot_path, every) -> None:
     """Run a parameter set on a log's inputs and report the residuals per channel."""
@@ -285,7 +300,7 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 
 @main.command("bench")
 @click.argument("name")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
+@click.option("--json", "json_path", callback=_not_empty, type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
 @click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported).")
 @click.option("--scenario", default=None, help="closed-loop only: single_spring, opposing, nozzle or sensor (default all).")
 @click.option("--quick", is_flag=True, help="mpc only: the smoke-test size (minutes, not the tables).")

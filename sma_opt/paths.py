@@ -11,8 +11,9 @@ and no run is wasted on a file that cannot be written.
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 from sma_opt.errors import SmaOptError
@@ -57,12 +58,23 @@ def _check_writable(option: str, path: Path) -> None:
         raise OutputPathError(f"{option} '{path}' exists and is not writable")
 
 
+@contextlib.contextmanager
+def _system_refusal_named(option: str, given: str | os.PathLike[str]) -> Iterator[None]:
+    """Turn an OSError of probing ``given`` (a name too long, a component the system refuses) into an
+    OutputPathError naming ``option``: such a path can never be written."""
+    try:
+        yield
+    except OSError as exc:
+        raise OutputPathError(f"{option} '{given}': {exc.strerror or exc}") from None
+
+
 def check_folder(option: str, folder: str | os.PathLike[str]) -> None:
     """Raise OutputPathError unless ``folder`` is, or can be made, a writable folder."""
-    path = _resolved(folder)
-    if path.exists() and not path.is_dir():
-        raise OutputPathError(f"{option} '{folder}' is a file, not a folder")
-    _check_creatable(option, folder, path)
+    with _system_refusal_named(option, folder):
+        path = _resolved(folder)
+        if path.exists() and not path.is_dir():
+            raise OutputPathError(f"{option} '{folder}' is a file, not a folder")
+        _check_creatable(option, folder, path)
 
 
 class Sidecar(type(Path())):  # type: ignore[misc]
@@ -80,8 +92,20 @@ def log_inputs(logs: Iterable[str | os.PathLike[str]]) -> list[Path]:
     return files
 
 
+#: File types a figure may be written as (matplotlib's savefig formats, by suffix; it picks the format from the suffix).
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".svgz", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp", ".gif")
+
+
+def check_figure(option: str, path: str | os.PathLike[str]) -> None:
+    """Raise OutputPathError unless ``path`` ends in a figure type matplotlib writes (:data:`FIGURE_SUFFIXES`)."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FIGURE_SUFFIXES:
+        raise OutputPathError(f"{option} '{path}': a figure is written as {', '.join(FIGURE_SUFFIXES)}, chosen by the "
+                              f"suffix; got {suffix or 'no suffix'}")
+
+
 def check_outputs(inputs: Iterable[str | os.PathLike[str] | None],
-                  outputs: Mapping[str, str | os.PathLike[str] | None]) -> None:
+                  outputs: Mapping[str, str | os.PathLike[str] | None], figures: Iterable[str] = ("--plot",)) -> None:
     """Refuse outputs that are inputs, that coincide, or that cannot be written.
 
     Parameters
@@ -93,6 +117,8 @@ def check_outputs(inputs: Iterable[str | os.PathLike[str] | None],
     outputs : mapping of option -> path
         Every file the command writes, keyed by the option that names it (``"--out"``);
         ``None`` entries are skipped.
+    figures : iterable of str
+        The options among ``outputs`` that name figures (checked by :func:`check_figure`).
 
     Raises
     ------
@@ -105,13 +131,22 @@ def check_outputs(inputs: Iterable[str | os.PathLike[str] | None],
     for option, given in outputs.items():
         if given is None or str(given) == "":
             continue
-        target = _resolved(given)
-        for original, source in readable:
-            if _same_file(target, source):
-                raise OutputPathError(f"{option} '{given}' is the input file '{original}'; writing it would destroy the "
-                                      f"input: choose another name (nothing was run or written)")
-        for path, other in seen.items():
-            if _same_file(target, path):
-                raise OutputPathError(f"{option} '{given}' is the same file as {other}; give each output its own name")
-        _check_writable(option, target)
-        seen[target] = f"{option} '{given}'"
+        with _system_refusal_named(option, given):
+            _check_output(option, given, readable, seen)
+        if option in figures:
+            check_figure(option, given)
+
+
+def _check_output(option: str, given: str | os.PathLike[str], readable: list[tuple[Path, Path]],
+                  seen: dict[Path, str]) -> None:
+    """:func:`check_outputs` for one output; records it in ``seen`` (resolved path -> how it was given)."""
+    target = _resolved(given)
+    for original, source in readable:
+        if _same_file(target, source):
+            raise OutputPathError(f"{option} '{given}' is the input file '{original}'; writing it would destroy the "
+                                  f"input: choose another name (nothing was run or written)")
+    for path, other in seen.items():
+        if _same_file(target, path):
+            raise OutputPathError(f"{option} '{given}' is the same file as {other}; give each output its own name")
+    _check_writable(option, target)
+    seen[target] = f"{option} '{given}'"
