@@ -74,7 +74,7 @@ def test_a_protocol_file_with_a_string_names_file_step_and_field(tmp_path):
     with pytest.raises(ProtocolError, match=r"p.json: step 2 \(Rest\): Rest.duration_s must be a number, got '5'"):
         Protocol.from_file(path)
     path.write_text(json.dumps({"steps": {"step": "Rest"}}))
-    with pytest.raises(ProtocolError, match="'steps' must be a list"):
+    with pytest.raises(ProtocolError, match="'steps' must be a non-empty list"):
         Protocol.from_file(path)
     path.write_bytes(b'{"name": "caf\xe9", "steps": []}')
     with pytest.raises(ProtocolError, match="p.json: not UTF-8"):
