@@ -38,6 +38,7 @@ from typing import Any
 
 
 from sma_opt.bench import BenchResult, machine_info
+from sma_opt.progress import progress as progress_bar
 
 REPORT_DIR = Path("reports") / "mpc"
 TRAIN_SEED, TEST_SEED = 1, 2
@@ -221,7 +222,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                     results = []
                     failures_before = 0 if controller == "pid" else mpcs[controller].failures
                     wires = test[:converged_wires] if controller == "converged" and converged_wires else test
-                    for rig in wires:
+                    for rig in progress_bar(wires, f"{system} {scenario}: {controller} on the {estimator}", "wire",
+                                            progress):
                         if controller == "pid":
                             control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
                         else:

@@ -71,6 +71,7 @@ from sma_opt.identify.logs import LoggedTest
 from sma_opt.identify.result import scaled_bounds
 from sma_opt.model.polycrystal import DISTRIBUTION_KEYS, polycrystal_value, quadrature_nodes, stress_offsets
 from sma_opt.parameters import ParameterSet, ParameterView, load_parameters
+from sma_opt.progress import progress
 
 PIPELINE = Path(__file__).resolve().parents[2] / "problems" / "flexinol_fit.py"
 #: Sub-populations of the bench's model (see the module docstring for why 16).
@@ -269,7 +270,7 @@ def _timed(function: Callable[[], Any], repeats: int) -> tuple[Any, float, list[
     if repeats < 1:
         raise ValueError(f"repeats must be at least 1, got {repeats}")
     first, times = None, []
-    for i in range(repeats):
+    for i in progress(range(repeats), "timing", "call"):
         begin = time.perf_counter()
         value = function()
         times.append(time.perf_counter() - begin)
@@ -338,7 +339,8 @@ def run_case(repeats: int = 3, baseline_repeats: int = 1, every: int | None = No
                              diff_step=diff_step, ftol=FTOL, xtol=XTOL, gtol=settings.tol, max_nfev=settings.max_iter)
 
     search, fits = [], {}
-    for diff_step in diff_steps:  # the baseline at its best: the step whose fit ends lowest (then the fastest)
+    # the baseline at its best: the step whose fit ends lowest (then the fastest)
+    for diff_step in progress(diff_steps, "scipy baseline, per finite-difference step", "fit"):
         baseline.solves = 0
         begin = time.perf_counter()
         candidate = scipy_fit(diff_step)

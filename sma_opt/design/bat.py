@@ -214,11 +214,17 @@ class BatDesignNLP:
                 "evaluation_time": sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))}
 
 
-def solve_bat(problem: BatDesignProblem | None = None, starts: int = 16, seed: int = 1) -> DesignResult:
-    """Solve the bat problem by multi-started Ipopt; the best feasible local optimum is returned."""
+def solve_bat(problem: BatDesignProblem | None = None, starts: int = 16, seed: int = 1,
+              progress: bool = False) -> DesignResult:
+    """Solve the bat problem by multi-started Ipopt; the best feasible local optimum is returned.
+
+    ``progress``: a progress bar over the starts (with the estimate of the time left)."""
+    from sma_opt.progress import progress as bar
+
     problem = problem or BatDesignProblem()
     nlp = BatDesignNLP(problem)
-    runs = [nlp.solve_one(s) for s in nlp.starts(starts, seed)]
+    label = "design bat" + ("" if problem.enforce_sma_stress else " (joint stress only)") + ": Ipopt starts"
+    runs = [nlp.solve_one(s) for s in bar(nlp.starts(starts, seed), label, "start", progress)]
     feasible = [r for r in runs if r["success"] and r["violation"] < 1e-6]
     if not feasible:
         statuses = sorted({r["status"] for r in runs})

@@ -62,8 +62,13 @@ class NozzleDesignProblem:
                 raise DesignError(f"bounds of '{name}' must satisfy 0 <= lower <= upper, got [{lo}, {hi}] mm")
 
 
-def solve_nozzle(problem: NozzleDesignProblem | None = None, starts: int = 12, seed: int = 3) -> dict:
-    """Minimise the wire length of the nozzle joint; returns a JSON-ready dict (lengths in mm)."""
+def solve_nozzle(problem: NozzleDesignProblem | None = None, starts: int = 12, seed: int = 3,
+                 progress: bool = False) -> dict:
+    """Minimise the wire length of the nozzle joint; returns a JSON-ready dict (lengths in mm).
+
+    ``progress``: a progress bar over the Ipopt starts (with the estimate of the time left)."""
+    from sma_opt.progress import progress as bar
+
     problem = problem or NozzleDesignProblem()
     names = [b[0] for b in problem.bounds_mm]
     lbx = np.array([b[1] for b in problem.bounds_mm])
@@ -94,7 +99,7 @@ def solve_nozzle(problem: NozzleDesignProblem | None = None, starts: int = 12, s
     begin = time.perf_counter()
     best = None
     feasible = 0
-    for _ in range(starts):
+    for _ in bar(range(starts), "design nozzle: Ipopt starts", "start", progress):
         solution = solver(x0=rng.uniform(lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         gv = np.array(solution["g"]).ravel()

@@ -129,7 +129,7 @@ class FitSettings:
 
 
 def forward(problem: RadauProblem, log: LoggedTest, theta_values: np.ndarray, x0: np.ndarray,
-            with_interior: bool = False):
+            with_interior: bool = False, progress: bool = False):
     """States at the log's samples from the Radau IIA discretisation, interval by interval.
 
     With ``with_interior=True`` also returns the states at the interior collocation points,
@@ -137,12 +137,12 @@ def forward(problem: RadauProblem, log: LoggedTest, theta_values: np.ndarray, x0
 
     Each interval is one step of the shared kernel (:func:`sma_opt.statespace.step.integrate`,
     evaluated by CasADi's virtual machine: nothing to compile for a prediction); a failure raises
-    FitError naming the log and the interval.
+    FitError naming the log and the interval. ``progress``: a progress bar over the intervals.
     """
     kernel = StepKernel(problem, compile=False, tolerance=FORWARD_TOLERANCE)
     try:
         states, stages, _ = integrate(kernel, problem.model.input_matrix(log), log.time, np.asarray(theta_values, float),
-                                      np.asarray(x0, dtype=float))
+                                      np.asarray(x0, dtype=float), progress=f"{log.name}: Radau steps" if progress else None)
     except StepFailure as exc:
         raise FitError(f"{log.path}: {exc}") from None
     return (states, stages[: problem.ns * (problem.degree - 1)]) if with_interior else states
@@ -507,7 +507,7 @@ def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSet
     model = model_class(system)(params, settings.smoothing, dict(log.metadata))
     theta = ca.SX.sym("theta", 0)
     problem = RadauProblem(model, theta, settings.degree)
-    states = forward(problem, log, np.zeros(0), model.initial_guess(log))
+    states = forward(problem, log, np.zeros(0), model.initial_guess(log), progress=settings.progress)
     inputs = model.input_matrix(log)
     outputs = np.array(problem.output.map(log.time.size)(states, inputs, np.zeros((0, log.time.size))))
     channels = [c for c in problem.channels if log.has(c)]

@@ -154,7 +154,7 @@ class StepKernel:
 
 
 def integrate(kernel: StepKernel, inputs: np.ndarray, times: np.ndarray, theta: np.ndarray, x0: np.ndarray,
-              sensitivities: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+              sensitivities: bool = False, progress: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Step the Radau IIA discretisation through the intervals of a sampled input sequence.
 
     Parameters
@@ -170,6 +170,8 @@ def integrate(kernel: StepKernel, inputs: np.ndarray, times: np.ndarray, theta: 
         State at ``times[0]``.
     sensitivities : bool
         Also propagate ``d state_k / d(theta, x0)``.
+    progress : str, optional
+        Show a progress bar over the intervals (with the estimate of the time left) labelled so.
 
     Returns
     -------
@@ -192,7 +194,9 @@ def integrate(kernel: StepKernel, inputs: np.ndarray, times: np.ndarray, theta: 
         dstates = np.zeros((n, ns, n_theta + ns))
         dstates[0, :, n_theta:] = np.eye(ns)
     z = np.tile(x0, d)
-    for k in range(n - 1):
+    from sma_opt.progress import progress as bar
+
+    for k in bar(range(n - 1), progress or "", "interval", progress is not None):
         p = step_parameters(states[:, k], inputs[:, k], inputs[:, k + 1], times[k + 1] - times[k], theta)
         # guesses: the last interval's stages shifted by its change of state, the state held
         held = np.tile(states[:, k], d)
