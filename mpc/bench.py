@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from sma_opt.bench import BenchResult, machine_info
+from sma_opt.progress import progress
 
 SCENARIOS = ("single_spring", "opposing", "nozzle", "sensor")
 REPORT_DIR = Path("reports") / "closed_loop"
@@ -34,21 +35,24 @@ def run(repeats: int = 1, scenario: str | None = None, duration_s: float = 10.0,
         if name not in SCENARIOS:
             raise ValueError(f"unknown closed-loop scenario '{name}'; available: {', '.join(SCENARIOS)}")
     pairs = []  # (label, mapping result, observer result)
-    if "single_spring" in chosen:
-        runs = single_spring_report(report_dir, duration_s)
-        pairs += [(f"single_spring, {k}", runs["mapping"][k].result, runs["observer"][k].result) for k in runs["mapping"]]
-    if "opposing" in chosen:
-        runs = opposing_report(report_dir, duration_s)
-        for (case, kind), by_name in runs.items():
-            if kind == "mapping":
-                pairs += [(f"opposing, {k}", v.result, runs[(case, "observer")][k].result) for k, v in by_name.items()]
-    if "nozzle" in chosen:
-        runs = nozzle_report(report_dir, 3 * duration_s)
-        for kind, label in (("mapping", "uncoupled"), ("coupled", "power-coupled")):
-            pairs += [(f"{k} ({label} mapping)", v.result, runs["observer"][k].result) for k, v in runs[kind].items()]
-    if "sensor" in chosen:
-        runs = sensor_report(report_dir, duration_s)
-        pairs += [(f"single_spring, 1.0 Hz, {case}", v["mapping"].result, v["observer"].result) for case, v in runs.items()]
+    for name in progress(chosen, "bench closed-loop", "scenario"):  # a bar over the scenarios, with the time left
+        if name == "single_spring":
+            runs = single_spring_report(report_dir, duration_s)
+            pairs += [(f"single_spring, {k}", runs["mapping"][k].result, runs["observer"][k].result)
+                      for k in runs["mapping"]]
+        elif name == "opposing":
+            runs = opposing_report(report_dir, duration_s)
+            for (case, kind), by_name in runs.items():
+                if kind == "mapping":
+                    pairs += [(f"opposing, {k}", v.result, runs[(case, "observer")][k].result) for k, v in by_name.items()]
+        elif name == "nozzle":
+            runs = nozzle_report(report_dir, 3 * duration_s)
+            for kind, label in (("mapping", "uncoupled"), ("coupled", "power-coupled")):
+                pairs += [(f"{k} ({label} mapping)", v.result, runs["observer"][k].result) for k, v in runs[kind].items()]
+        else:
+            runs = sensor_report(report_dir, duration_s)
+            pairs += [(f"single_spring, 1.0 Hz, {case}", v["mapping"].result, v["observer"].result)
+                      for case, v in runs.items()]
     rows, ratios, beyond = [], [], []
     for label, mapped, observed in pairs:
         m, o = mapped.metrics(), observed.metrics()
@@ -69,7 +73,7 @@ def run(repeats: int = 1, scenario: str | None = None, duration_s: float = 10.0,
         baseline="linear resistance mapping (eq. 2.44 / 2.47 with the convert rule / 2.56-2.58), same plant, same "
                  "controller",
         baseline_s=baseline,
-        agreement={"max_measurement_error_ratio_observer_over_mapping": float(max(ratios)) if ratios else float("nan"),
+        agreement={"max_measurement_error_ratio_observer_over_mapping": float(max(ratios)) if ratios else None,
                    "max_time_beyond_power_limit_s": float(max(beyond))},
         rows=rows,
         details={"scenarios": list(chosen), "duration_s": duration_s, "nozzle_duration_s": 3 * duration_s,

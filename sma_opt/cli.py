@@ -78,9 +78,12 @@ def params_show(name: str, as_json: bool) -> None:
 @click.argument("system")
 @click.option("--params", "params_name", required=True, help="Built-in parameter set name or a set file (.json).")
 @click.option("--protocol", "protocol_name", required=True,
-              help="Protocol preset or a protocol file (.json). Presets (system): single_spring_triangle (single_spring); "
-              "opposing_alternating, opposing_constant_power (opposing); tensile_test (single_wire, clamped_wire); "
-              "nozzle_single_actuator, nozzle_mercedes (nozzle).")
+              help="Protocol preset or a protocol file (.json). Presets (simulated time, rough run time at 100 Hz on the "
+              "first system, measured; systems): single_spring_triangle (132 s simulated, ~4 s to run; single_spring); "
+              "opposing_alternating (137 s simulated, ~2 s to run; opposing), opposing_constant_power (92 s simulated, "
+              "~1 s to run; opposing); tensile_test (77 s simulated, ~1 s to run; single_wire, clamped_wire); "
+              "nozzle_single_actuator (82 s simulated, ~2 s to run; nozzle), nozzle_mercedes (152 s simulated, ~4 s "
+              "to run; nozzle).")
 @click.option("--out", "out_path", required=True, callback=_not_empty, type=click.Path(dir_okay=False), help="CSV file to write (log format).")
 @click.option("--rate", "sample_rate_hz", type=click.FloatRange(min=0.001, max=1e5), default=100.0, show_default=True,
               callback=_finite,
@@ -142,29 +145,28 @@ def simulate_command(system: str, params_name: str, protocol_name: str, out_path
 def design(problem: str, json_path: str | None, report_dir: str, starts: int) -> None:
     """Solve a joint design problem with Ipopt and write its report."""
     from sma_opt.atomic import write_json_atomic
-    from sma_opt.design.report import bat_report, nozzle_report, table3_reproduction
-    from sma_opt.paths import check_folder, check_outputs
+    from sma_opt.design.report import bat_report, nozzle_report, table3_reproduction, variable_table
+    from sma_opt.paths import check_folder, check_outputs, file_states
 
     _input_or_exit(check_outputs, [], {"--json": json_path})
     _input_or_exit(check_folder, "--report-dir", report_dir)
+    before = file_states(report_dir)
     if problem == "bat":
         from sma_opt.design.bat import solve_bat
 
-        result = _or_exit(solve_bat, starts=starts).to_dict()
-        reproduction = _or_exit(table3_reproduction, starts=starts)
+        result = _or_exit(solve_bat, starts=starts, progress=True).to_dict()
+        reproduction = _or_exit(table3_reproduction, starts=starts, progress=True)
         report = bat_report(result, report_dir, reproduction)
         click.echo(f"Table 3 reproduced (joint stress limit only): theta = {reproduction['theta_deg']:.3f} deg, "
                    f"c = {reproduction['c']:.3f} mm, L0A = {reproduction['L0A']:.1f} mm, R = {reproduction['R_mm']:.3f} mm")
     else:
         from sma_opt.design.nozzle import solve_nozzle
 
-        result = _or_exit(solve_nozzle, starts=starts)
+        result = _or_exit(solve_nozzle, starts=starts, progress=True)
         report = nozzle_report(result, report_dir)
     click.echo(f"{problem}: theta = {result['theta_deg']:.2f} deg, R = {result['R_mm']:.3f} mm, status {result['status']}")
-    for name, value in result["variables"].items():
-        shown = "-" if value is None else "0" if abs(value) < 1e-9 else f"{value:.6g}"
-        click.echo(f"  {name:8s} {shown}")
-    click.echo(f"report: {report}")
+    click.echo("\n".join(variable_table(result["variables"])))
+    _name_written(report_dir, before, report)
     if json_path:
         _input_or_exit(write_json_atomic, result, json_path)
         click.echo(f"wrote {json_path}")
@@ -262,8 +264,10 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
         click.echo(f"wrote {json_path}")
     if report_dir:
         from sma_opt.identify.report import fit_report
+        from sma_opt.paths import file_states
 
-        click.echo(f"report: {fit_report(result, report_dir)}")
+        before = file_states(report_dir)
+        _name_written(report_dir, before, fit_report(result, report_dir))
     if strict and result.verdict.grade == "poor":
         sys.exit(EXIT_POOR_FIT)
 
@@ -278,14 +282,14 @@ def fit_command(logs, system, params_name, fit_names, bounds_text, out_path, rep
 def predict_command(log, system, params_name, json_path, plot_path, every) -> None:
     """Run a parameter set on a log's inputs and report the residuals per channel."""
     from sma_opt.atomic import write_json_atomic
-    from sma_opt.identify.fit import predict
+    from sma_opt.identify.fit import FitSettings, predict
     from sma_opt.parameters import load_parameters
     from sma_opt.paths import check_outputs, log_inputs
 
     _input_or_exit(check_outputs, [*log_inputs([log]), params_name], {"--json": json_path, "--plot": plot_path})
     params = _input_or_exit(load_parameters, params_name)
     (test,) = _read_logs((log,), every)
-    result = _or_exit(predict, test, system, params)
+    result = _or_exit(predict, test, system, params, FitSettings(progress=True))
     for name, channels in result["rms"].items():
         click.echo(f"rms {name}: " + ", ".join(f"{c} {v:.4g}" for c, v in channels.items()))
     if json_path:
@@ -307,15 +311,17 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, quick: bool) -> None:
     """Run the benchmark NAME (ours and its baseline, same run) and print a table.
 
-    NAME: model (wire right-hand side and Jacobian vs numpy), simulate (100 s of the opposing pair vs
-    scipy solve_ivp), design (the bat problem, Ipopt vs SLSQP), fit (single SMA-spring and Flexinol
-    polycrystal fits vs scipy least squares), thermal (clamped 1-D wire vs the lumped wire),
-    closed-loop (Tables 11-12 on the simulated rigs; --scenario), mpc (Monte-Carlo closed-loop tables;
-    --quick for the smoke-test size), campaign (40 closed-loop runs, serial vs 2 dask workers).
-    Results: reports/bench/NAME.json.
+    NAME, with its rough wall time at the defaults on a 2-core machine (measured 2026-12-16, or from the
+    runtime fields of reports/bench/NAME.json): model (~15 s: wire right-hand side and Jacobian vs numpy),
+    simulate (~45 s: 100 s of the opposing pair vs scipy solve_ivp), design (~15 s: the bat problem, Ipopt
+    vs SLSQP), fit (~15 min, 21 min measured under load: single SMA-spring and Flexinol polycrystal fits vs scipy least squares), thermal
+    (~1 min: clamped 1-D wire vs the lumped wire), closed-loop (~8 min: Tables 11-12 on the simulated rigs;
+    --scenario: single_spring 25 s, opposing 2 min, nozzle 4 min, sensor 1.5 min), mpc (~1.7 h from mpc.json's runtime: Monte-Carlo closed-loop tables; --quick for the
+    smoke-test size, ~2 min), campaign (~4 min from campaign.json's wall times: 40 closed-loop runs, serial
+    vs 2 dask workers). Results: reports/bench/NAME.json; every file written is named.
     """
-    from sma_opt.bench import BENCHMARKS, run_benchmark
-    from sma_opt.paths import check_outputs
+    from sma_opt.bench import BENCH_REPORTS, BENCHMARKS, run_benchmark
+    from sma_opt.paths import check_outputs, file_states
 
     _input_or_exit(check_outputs, [], {"--json": json_path})
     if name not in BENCHMARKS:
@@ -329,10 +335,12 @@ def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, 
         if name != "mpc":
             raise click.BadParameter("--quick applies to the mpc benchmark only", param_hint="--quick")
         options["quick"] = True
+    before = file_states(BENCH_REPORTS)
     result = _or_exit(run_benchmark, name, repeats=repeats, json_path=json_path, **options)
     click.echo(result.table())
     if json_path:
         click.echo(f"wrote {json_path}")
+    _name_written(BENCH_REPORTS, before, named=json_path)
 
 
 #: Exit code of ``sma-opt campaign`` when a task failed (the others finished and are in the store).
@@ -373,6 +381,20 @@ def campaign_command(run_file: str, workers: int | None, scheduler: str | None, 
     click.echo(f"results: {Path(store) / 'results'}")
     if report.errors:
         sys.exit(EXIT_TASK_FAILED)
+
+
+def _name_written(folder: str, before: dict, report=None, named: str | None = None) -> None:
+    """Print ``wrote PATH`` for every file written under ``folder`` since ``before`` (sma_opt.paths.file_states) but
+    ``named`` (printed already), then ``report: PATH`` for the report's main file if given."""
+    from pathlib import Path
+
+    from sma_opt.paths import written_since
+
+    for path in written_since(folder, before):
+        if named is None or path.resolve() != Path(named).resolve():
+            click.echo(f"wrote {path}")
+    if report is not None:
+        click.echo(f"report: {report}")
 
 
 def _or_exit(function, *args, **kwargs):

@@ -150,3 +150,22 @@ def _check_output(option: str, given: str | os.PathLike[str], readable: list[tup
             raise OutputPathError(f"{option} '{given}' is the same file as {other}; give each output its own name")
     _check_writable(option, target)
     seen[target] = f"{option} '{given}'"
+
+
+def file_states(folder: str | os.PathLike[str]) -> dict[Path, tuple[int, int, int]]:
+    """(inode, mtime in ns, size in bytes) of every file under ``folder``; empty if it does not exist. With
+    :func:`written_since`, what a report writer wrote, so that the command line can name every file."""
+    root = Path(folder)
+    if not root.is_dir():
+        return {}
+    states = {}
+    for path in root.rglob("*"):
+        if path.is_file():
+            info = path.stat()
+            states[path] = (info.st_ino, info.st_mtime_ns, info.st_size)
+    return states
+
+
+def written_since(folder: str | os.PathLike[str], before: dict[Path, tuple[int, int, int]]) -> list[Path]:
+    """The files under ``folder`` created or replaced since ``before`` (:func:`file_states`), sorted."""
+    return sorted(path for path, state in file_states(folder).items() if before.get(path) != state)

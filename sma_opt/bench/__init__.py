@@ -21,6 +21,8 @@ from typing import Any
 
 from sma_opt.atomic import write_json_atomic
 
+#: Where benchmarks write their reports (relative to the working folder; closed-loop and mpc write here).
+BENCH_REPORTS = "reports"
 #: name -> "module:function" returning a BenchResult; imported only when run.
 BENCHMARKS: dict[str, str] = {
     "model": "sma_opt.bench.model_bench:run",
@@ -32,6 +34,23 @@ BENCHMARKS: dict[str, str] = {
     # the closed-loop harness lives in the mpc package (loaded by name, only when run)
     "closed-loop": "mpc.bench:run",
     "mpc": "mpc.bench_mpc:run",
+}
+
+#: Rough wall time of each benchmark with its default options on the project's 2-core machine, and where the figure
+#: comes from (shown by ``sma-opt bench --help``; a test keeps the help text in step with this table). "measured":
+#: run_benchmark(NAME) timed on 2026-12-16 while the machine was shared (load 3-4 on 2 cores), so on the slow side.
+BENCH_DURATIONS: dict[str, tuple[str, str]] = {
+    "model": ("15 s", "measured 2026-12-16"),
+    "simulate": ("45 s", "measured 2026-12-16"),
+    "design": ("15 s", "measured 2026-12-16"),
+    "fit": ("15 min", "measured 21 min under load; the scipy baseline's step search alone took 509 s in "
+                      "reports/bench/fit.json"),
+    "thermal": ("1 min", "measured 2026-12-16"),
+    "campaign": ("4 min", "reports/bench/campaign.json: 137 s serial + 93 s on 2 workers"),
+    "closed-loop": ("8 min", "measured 2026-12-16 per --scenario: single_spring 25 s, opposing 126 s, nozzle 255 s, "
+                             "sensor 89 s"),
+    "mpc": ("1.7 h", "reports/bench/mpc.json: runtime_s of its two parts, 3975 s + 2081 s; --quick 2 min, "
+                     "mpc_quick.json: 109 s"),
 }
 
 
@@ -98,11 +117,11 @@ class BenchResult:
             lines.append("")
         lines.append(f"{self.name}: ours {self.ours_s:.4g} s, baseline ({self.baseline}) {self.baseline_s:.4g} s, "
                      f"{speedup_text(self.speedup)}")
-        lines.append("agreement: " + ", ".join(f"{k} = {v:.3g}" for k, v in self.agreement.items()))
+        lines.append("agreement: " + ", ".join(f"{k} = {_fmt(v, '.3g')}" for k, v in self.agreement.items()))
         for case in self.cases:
             lines.append(f"case {case['name']}: ours {case['ours_s']:.4g} s, baseline {case['baseline_s']:.4g} s, "
                          f"{speedup_text(case['speedup'])}")
-            lines.append("  agreement: " + ", ".join(f"{k} = {v:.3g}" for k, v in case["agreement"].items()))
+            lines.append("  agreement: " + ", ".join(f"{k} = {_fmt(v, '.3g')}" for k, v in case["agreement"].items()))
         return "\n".join(lines)
 
 
@@ -116,20 +135,27 @@ def speedup_text(speedup: float) -> str:
     return f"ours takes {1.0 / speedup:.3g}x the baseline's time (slower)"
 
 
-def _fmt(value: Any) -> str:
+def _fmt(value: Any, spec: str = ".4g") -> str:
+    """A table cell: floats to ``spec``, "-" for None or a non-finite number (never "nan")."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if isinstance(value, float):
-        return f"{value:.4g}"
+        return f"{value:{spec}}"
     return str(value)
 
 
 def median_time(function: Callable[[], Any], repeats: int, warmup: int = 1) -> float:
-    """Median wall time (s) of ``function()`` over ``repeats`` calls after ``warmup`` calls."""
+    """Median wall time (s) of ``function()`` over ``repeats`` calls after ``warmup`` calls (a progress bar over the
+    calls, with the estimate of the time left, on stderr)."""
+    from sma_opt.progress import progress
+
+    name = getattr(function, "__name__", "<lambda>")
+    calls = progress(range(warmup + repeats), "timing" + ("" if name == "<lambda>" else f" {name}"), "call")
     for _ in range(warmup):
+        next(calls)
         function()
     times = []
-    for _ in range(repeats):
+    for _ in calls:
         start = time.perf_counter()
         function()
         times.append(time.perf_counter() - start)

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from sma_opt.atomic import write_json_atomic
-from sma_opt.design.bat import (EQ_1_25_FIXED, TABLE_3_AS_BUILT, TABLE_3_OPTIMUM, VARIABLES, BatDesignProblem,
+from sma_opt.design.bat import (EQ_1_25_FIXED, TABLE_3_AS_BUILT, TABLE_3_OPTIMUM, UNITS, VARIABLES, BatDesignProblem,
                                 predict_bending, solve_bat)
 from sma_opt.design.forces import joint_peak_stress
 from sma_opt.kinematics.joint import JointGeometry, wire_strain
@@ -33,18 +33,31 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def table3_reproduction(starts: int = 16, seed: int = 1) -> dict:
+def table3_reproduction(starts: int = 16, seed: int = 1, progress: bool = False) -> dict:
     """Solve the bat problem with the joint stress limit only (g1 dropped): the problem whose optimum Table 3 prints.
 
     Returns theta_deg, c, L0A (mm), R_mm, every variable (Table 2 units), the active constraints and Ipopt's status.
+    ``progress``: a progress bar over the starts.
     """
-    variant = solve_bat(BatDesignProblem(enforce_sma_stress=False), starts=starts, seed=seed)
+    variant = solve_bat(BatDesignProblem(enforce_sma_stress=False), starts=starts, seed=seed, progress=progress)
     v = variant.variables
     return {"problem": "joint stress limit only (SMA stress limit g1 not enforced), Table 2 bounds, eq. 1.25 fixed values",
             "theta_deg": variant.theta_deg, "c": v["c"], "L0A": v["L0A"], "R_mm": variant.R_mm, "variables": v,
             "active_constraints": variant.active_constraints, "status": variant.status,
             "spread_theta_deg": list(variant.spread_theta_deg), "starts": variant.starts,
             "feasible_starts": variant.feasible_starts}
+
+
+def variable_table(variables: dict[str, float | None]) -> list[str]:
+    """The design variables as aligned lines ``name  value  unit`` (Table 2 units: mm, MPa, strains as fractions),
+    under a header; "-" for a variable that does not apply (None)."""
+    shown = {name: "-" if value is None else "0" if abs(value) < 1e-9 else f"{value:.6g}" for name, value in variables.items()}
+    width = max(len(v) for v in shown.values())
+    unit_names = {"1": "1 (fraction)"}
+    lines = [f"  {'variable':8s} {'value':>{width}s}  unit"]
+    lines += [f"  {name:8s} {value:>{width}s}  {'' if variables[name] is None else unit_names.get(UNITS[name], UNITS[name])}"
+              for name, value in shown.items()]
+    return [line.rstrip() for line in lines]
 
 
 def bat_report(result: dict, directory: str | os.PathLike[str], reproduction: dict | None = None) -> Path:

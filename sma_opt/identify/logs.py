@@ -240,7 +240,7 @@ def check_csv_layout(path: Path) -> None:
                                "name each column once")
             for row in rows:
                 if row and len(row) != len(names):
-                    raise LogError(f"{path}: line {rows.line_num}: {len(row)} fields, but the header has {len(names)} "
+                    raise LogError(f"{path}: line {rows.line_num}: {len(row)} field{'' if len(row) == 1 else 's'}, but the header has {len(names)} "
                                    f"columns ({', '.join(names)})")
     except UnicodeDecodeError as exc:
         raise LogError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None

@@ -107,6 +107,18 @@ PRESET_SYSTEMS: dict[str, tuple[str, ...]] = {
     "nozzle_mercedes": ("nozzle",),
 }
 
+#: Simulated duration (s) of each preset with its default arguments, and its rough wall time to simulate at the default
+#: 100 Hz on the first of its systems (measured 2026-12-16 through ``sma-opt simulate`` on a shared 2-core machine;
+#: shown by ``sma-opt simulate --help``, a test keeps both in step).
+PRESET_DURATIONS: dict[str, tuple[float, str]] = {
+    "single_spring_triangle": (132.0, "4 s"),
+    "opposing_alternating": (137.0, "2 s"),
+    "opposing_constant_power": (92.0, "1 s"),
+    "tensile_test": (77.0, "1 s"),
+    "nozzle_single_actuator": (82.0, "2 s"),
+    "nozzle_mercedes": (152.0, "4 s"),
+}
+
 
 class UnknownPresetError(SmaOptError, KeyError):
     """An unknown preset name, or a preset asked for on a system it was not made for."""
