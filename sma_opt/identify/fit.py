@@ -25,17 +25,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from sma_opt.identify.grains import fit_grains, predict_grains, separable
-from sma_opt.identify.logs import LoggedTest
+from sma_opt.identify.logs import LogError, LoggedTest
 from sma_opt.identify.result import FitError, FitResult, assemble_result, default_bounds, scaled_bounds, standard_errors
 from sma_opt.identify.verdict import attach_verdict
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.parameters import ParameterSet, ParameterView
-from sma_opt.statespace.locked import model_class
+from sma_opt.statespace.locked import ModelError, model_class
 from sma_opt.statespace.radau import RadauProblem
 from sma_opt.statespace.step import StepFailure, StepKernel, integrate
 
@@ -128,7 +129,7 @@ class FitSettings:
 
 
 def forward(problem: RadauProblem, log: LoggedTest, theta_values: np.ndarray, x0: np.ndarray,
-            with_interior: bool = False):
+            with_interior: bool = False, progress: bool = False):
     """States at the log's samples from the Radau IIA discretisation, interval by interval.
 
     With ``with_interior=True`` also returns the states at the interior collocation points,
@@ -136,12 +137,12 @@ def forward(problem: RadauProblem, log: LoggedTest, theta_values: np.ndarray, x0
 
     Each interval is one step of the shared kernel (:func:`sma_opt.statespace.step.integrate`,
     evaluated by CasADi's virtual machine: nothing to compile for a prediction); a failure raises
-    FitError naming the log and the interval.
+    FitError naming the log and the interval. ``progress``: a progress bar over the intervals.
     """
     kernel = StepKernel(problem, compile=False, tolerance=FORWARD_TOLERANCE)
     try:
         states, stages, _ = integrate(kernel, problem.model.input_matrix(log), log.time, np.asarray(theta_values, float),
-                                      np.asarray(x0, dtype=float))
+                                      np.asarray(x0, dtype=float), progress=f"{log.name}: Radau steps" if progress else None)
     except StepFailure as exc:
         raise FitError(f"{log.path}: {exc}") from None
     return (states, stages[: problem.ns * (problem.degree - 1)]) if with_interior else states
@@ -182,8 +183,6 @@ def fit(logs: list[LoggedTest], system: str, start: ParameterSet, names: list[st
 
 def sidecar_path(log: LoggedTest) -> str:
     """Where a log's metadata come from, for messages: its JSON sidecar, or the log itself (Flexinol .txt)."""
-    from pathlib import Path
-
     sidecar = Path(log.path).with_suffix(".json")
     return str(sidecar) if sidecar.is_file() else log.path
 
@@ -202,7 +201,6 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
     LogError
         Naming the sidecar (or log) and the field.
     """
-    from sma_opt.identify.logs import LogError
     from sma_opt.systems import system_class
 
     cls = model_class(system)
@@ -213,9 +211,10 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
             raise LogError(f"{origin}: metadata field 'system' is '{given}', but the {system} model was asked for "
                            f"(--system); fit or predict the log with its own system, or correct the sidecar")
         check_geometry(log.metadata, params, origin)
-        if "initial_state" not in log.metadata:
-            continue
         model = cls(params, None, dict(log.metadata))
+        if "initial_state" not in log.metadata:
+            _check_model_metadata(model, log, origin)
+            continue
         n_states = len(model.state_names)
         if system == "constant_stress":
             allowed = sorted({2, n_states})
@@ -228,6 +227,17 @@ def check_logs(logs: list[LoggedTest], system: str, params: ParameterSet) -> Non
         if length not in allowed:
             raise LogError(f"{origin}: metadata field 'initial_state' has {length} values; the {system} model takes "
                            f"{' or '.join(map(str, allowed))}: {what}")
+        _check_model_metadata(model, log, origin)
+
+
+def _check_model_metadata(model, log: LoggedTest, origin: str) -> None:
+    """The model's own metadata check (:meth:`LockedModel.check_metadata`) as a LogError naming the sidecar, or the
+    log and the sidecar it lacks."""
+    try:
+        model.check_metadata()
+    except ModelError as exc:
+        where = origin if origin != log.path else f"{log.path} (no sidecar {Path(log.path).with_suffix('.json').name})"
+        raise LogError(f"{where}: {exc}") from None
 
 
 #: Relative difference allowed between a sidecar's wire geometry and the parameter set's (a datasheet's rounding).
@@ -522,7 +532,7 @@ def predict(log: LoggedTest, system: str, params: ParameterSet, settings: FitSet
     model = model_class(system)(params, settings.smoothing, dict(log.metadata))
     theta = ca.SX.sym("theta", 0)
     problem = RadauProblem(model, theta, settings.degree)
-    states = forward(problem, log, np.zeros(0), model.initial_guess(log))
+    states = forward(problem, log, np.zeros(0), model.initial_guess(log), progress=settings.progress)
     inputs = model.input_matrix(log)
     outputs = np.array(problem.output.map(log.time.size)(states, inputs, np.zeros((0, log.time.size))))
     channels = [c for c in problem.channels if log.has(c)]

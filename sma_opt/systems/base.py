@@ -106,7 +106,7 @@ class WireSystem(ABC):
         if missing:
             listed = "; ".join(f"'{key}' ({SPECS[key].unit}: {SPECS[key].description})" for key in missing)
             raise MissingParameterError(
-                f"parameter set '{self.params.name}' lacks {len(missing)} key(s) the {self.name} system needs: {listed}. "
+                f"{getattr(self.params, 'where', f'parameter set {self.params.name!r}')} lacks {len(missing)} key(s) the {self.name} system needs: {listed}. "
                 f"`sma-opt params template {self.name}` writes a set with every key it needs", missing)
         self.wire  # the wire law checks its own keys (a polycrystal's) when it is built
 
