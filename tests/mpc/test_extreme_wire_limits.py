@@ -1,0 +1,66 @@
+"""Issue 'Self-sensing ...', item 4: no limit is exceeded in closed loop on the most extreme wire of the population.
+
+The hottest, most loaded corner of :class:`mpc.population.WireSpread` (convection, latent heat and transformation
+stress at their lowest, stiffness and hysteresis width at their highest, the resistivities at opposite ends,
+polycrystalline), self-calibrated, under the RTI NMPC on the calibrated constants: the plant's temperature stays
+below the NMPC's ``temperature_max_K``, its stress below ``stress_max_Pa``, the powers within the task's limits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpc import montecarlo as mc
+from mpc.nmpc import MpcSettings, NonlinearMPC
+from mpc.plant import SensorOptions
+from mpc.population import (NOMINAL_SETS, POLYCRYSTAL_GRAIN_COUNT, POLYCRYSTAL_STRESS_SPREAD, Wire, WireSpread,
+                            nominal_lock, wire_plant)
+from mpc.self_calibration import self_calibrate
+from sma_opt.parameters import load_parameters
+from sma_opt.sensing.adaptive import CalibrationRecorder
+
+SYSTEM = "single_spring"
+
+
+def extreme_wire() -> Wire:
+    nominal, spread = load_parameters(NOMINAL_SETS[SYSTEM]), WireSpread()
+    factors = {"convection_coefficient": 1 - spread.convection, "latent_heat": 1 - spread.latent_heat,
+               "transformation_stress_low": 1 - spread.transformation_stress, "spring_stiffness": 1 + spread.stiffness,
+               "hysteresis_width": 1 + spread.hysteresis_width, "resistivity_austenite": 1 + spread.resistivity,
+               "resistivity_martensite": 1 - spread.resistivity, "resistivity_tempco_austenite": 1.0,
+               "resistivity_tempco_martensite": 1.0}
+    values = {k: nominal[k] * f for k, f in factors.items()}
+    values.update(transformation_stress_spread=POLYCRYSTAL_STRESS_SPREAD * values["hysteresis_width"],
+                  grain_count=float(POLYCRYSTAL_GRAIN_COUNT), transformation_stress_skew=0.0, transformation_stress_tail=1.0)
+    sensor = SensorOptions(noise_ohm=spread.noise_ohm, quantisation_ohm=spread.quantisation_ohm, delay_steps=1,
+                           offset_ohm=spread.contact_offset_ohm, drift_ohm_per_s=spread.drift_ohm_per_s)
+    return Wire(SYSTEM, 0, 0, nominal.with_values(source="the population's extreme corner", **values), sensor, factors)
+
+
+def test_rti_on_the_self_calibrated_observer_keeps_every_limit_on_the_extreme_wire():
+    nominal, meta = load_parameters(NOMINAL_SETS[SYSTEM]), nominal_lock(SYSTEM)
+    wire = extreme_wire()
+    plant = wire_plant(wire, compiled=True)
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
+    calibration, observer = self_calibrate(SYSTEM, plant, recorder, nominal, meta)
+    task = mc.nominal_task(SYSTEM, 2)
+    nmpc = NonlinearMPC(calibration.params, SYSTEM, meta, list(task.limits))
+    limits = MpcSettings()
+    start = (plant.state.copy(), plant.time_s)
+    temperatures, stresses = [], []
+    step = plant.step
+
+    def recording_step(powers, *args):
+        step(powers, *args)
+        temperatures.append(float(plant.state[-1]))  # the wire's temperature is its state's last entry
+        stresses.append(float(plant.truth()["stress_Pa"]))
+
+    plant.step = recording_step
+    (low, high), = task.limits
+    for scenario in ("Step", "1.0 Hz"):
+        result = mc.run_one(mc.Rig(SYSTEM, plant, mapping, observer, start, wire), task, "observer", nmpc, scenario, 3.0)
+        assert result.metrics()["true_tracking_rms_mm"] < 0.1, scenario  # it does track (measured 0.04-0.05)
+        assert np.all(result.power_W >= low - 1e-12) and np.all(result.power_W <= high + 1e-12), scenario
+    assert max(temperatures) < limits.temperature_max_K  # measured 381 K against 423 K
+    assert max(stresses) < limits.stress_max_Pa  # measured 303 MPa against 600 MPa
