@@ -23,6 +23,7 @@ tasks and estimates the time left.
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import os
@@ -46,21 +47,23 @@ def execute(task_data: dict[str, Any]) -> dict[str, Any]:
     -------
     dict
         ``key``, ``label``, ``task`` (the JSON), ``status`` (``"ok"`` or ``"error"``), ``result`` or
-        ``error`` and ``traceback``, ``elapsed_s`` (s, in the task), ``started`` and ``finished`` (Unix
-        time, s), ``worker`` (``host:pid``) and ``worker_builds`` (what this worker's cache has built so far,
+        ``error`` and ``traceback``, ``elapsed_s`` (s, in the task), ``cpu_s`` (CPU time of the thread that ran
+        the task, s: against ``elapsed_s`` it tells a task starved of a core from one that costs more CPU),
+        ``started`` and ``finished`` (Unix time, s), ``worker`` (``host:pid``) and ``worker_builds`` (what this worker's cache has built so far,
         :func:`~sma_opt.campaign.cache.build_counts`: a worker builds each kernel once).
     """
     task = task_from_dict(task_data, "task")
     record: dict[str, Any] = {"key": task.key, "label": task.label, "task": task_data,
                               "worker": f"{socket.gethostname()}:{os.getpid()}", "started": time.time()}
-    begin = time.perf_counter()
+    begin, begin_cpu = time.perf_counter(), time.thread_time()
     try:
         result = task.run()
         json.dumps(result, allow_nan=True)  # a result the store cannot hold is the task's error, found here
         record.update(status="ok", result=result)
     except Exception as exc:  # noqa: BLE001 - every task error is reported, the campaign goes on
         record.update(status="error", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
-    record.update(elapsed_s=time.perf_counter() - begin, finished=time.time(), worker_builds=build_counts())
+    record.update(elapsed_s=time.perf_counter() - begin, cpu_s=time.thread_time() - begin_cpu, finished=time.time(),
+                  worker_builds=build_counts())
     return record
 
 
@@ -122,7 +125,7 @@ def _error_record(task, task_data: dict[str, Any], error: BaseException) -> dict
     """The record of a task the cluster could not run at all (its worker died too often, lost connection)."""
     return {"key": task.key, "label": task.label, "task": task_data, "status": "error",
             "error": f"{type(error).__name__}: {error}", "traceback": "".join(traceback.format_exception(error)),
-            "worker": None, "started": None, "finished": time.time(), "elapsed_s": None}
+            "worker": None, "started": None, "finished": time.time(), "elapsed_s": None, "cpu_s": None}
 
 
 def _progress(total: int, name: str, enabled: bool):
@@ -203,17 +206,29 @@ def run_campaign(campaign: Campaign, store: ResultStore | str | os.PathLike[str]
                           time.perf_counter() - begin, mode, details)
 
 
+#: Dask settings of the in-process LocalCluster (inherited by its workers): the workers' statistical profiler off.
+#: It samples the task thread's stack every 10 ms, taking the GIL from the task each time: measured on the
+#: benchmark's closed-loop tasks, 0.22 s of CPU in the worker's other threads per 3.8 s task with it, 0.15 s
+#: without (tests/campaign check the setting reaches the workers). A cluster started with ``dask worker`` takes
+#: the same setting from ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` (docs/campaign.md).
+LOCAL_CLUSTER_CONFIG: dict[str, Any] = {"distributed.worker.profile.enabled": False}
+
+
 def _run_distributed(name: str, pending: list, workers: int, scheduler: str | None, progress: bool,
                      accept: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
     """Submit every pending task to dask and accept each record as it completes; returns timing details."""
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
     start = time.perf_counter()
     cluster = None
     if scheduler is None:
         # processes (CasADi and numpy hold the GIL), one thread each: a worker is one core, its caches its own
+        # the nannies keep this (deep) copy for every worker they start, restarts after a killed worker included
+        with dask.config.set(LOCAL_CLUSTER_CONFIG):
+            worker_config = copy.deepcopy(dask.config.config)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.ERROR, config=worker_config)
         client = Client(cluster)
     else:
         try:
