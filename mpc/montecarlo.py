@@ -95,11 +95,18 @@ class Task:
     extras: dict = field(default_factory=dict)
 
 
-def _observer(system: str, plant: Plant):
+@lru_cache(maxsize=8)
+def _fresh_observer(system: str, rate_hz: float):
+    """The observer on the nominal constants at the nominal lock, before any reading: built (its Radau step generated,
+    hashed and loaded from the compiled kernels' disk cache, about 0.08 s) once per process and rate; every rig
+    takes a clone (the same start state, the compiled model shared)."""
     from sma_opt.sensing.observer import ResistanceObserver
 
-    observer = ResistanceObserver(load_parameters(NOMINAL_SETS[system]), system, nominal_lock(system, plant.rate_hz),
-                                  plant.rate_hz)
+    return ResistanceObserver(load_parameters(NOMINAL_SETS[system]), system, nominal_lock(system, rate_hz), rate_hz)
+
+
+def _observer(system: str, plant: Plant):
+    observer = _fresh_observer(system, plant.rate_hz).clone()
     observer.zero(plant.measure())  # the rig is at its lock: zero the offsets there
     return observer
 
