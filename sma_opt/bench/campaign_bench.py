@@ -12,9 +12,10 @@ the computation delay off (so the runs are deterministic). Each task is about 5 
   cold caches, and the cluster's shutdown included).
 
 The compiled kernels' disk cache is warmed first by one untimed task (wire 40, not in the
-campaign), so neither side pays gcc. Then :func:`parallel_ceiling` runs one task (wire 41) in a fresh
-process alone and in two at once: the speedup two workers could reach on the machine as it is at
-that moment (``details.parallel_ceiling``). Agreement: the share of tasks whose results (timing removed)
+campaign), so neither side pays gcc. Then :func:`parallel_ceiling` runs four tasks (wires 41-44, the
+first cold) in a fresh process alone and in two at once: the speedup two workers could reach on the
+machine as it is at that moment, over the warm tasks (``details.parallel_ceiling``; the cold first
+task's own figure beside it). Agreement: the share of tasks whose results (timing removed)
 are identical in the two stores, and the largest difference of the true tracking error.
 
 Overhead: in the distributed run, each worker's idle time between the end of one task and the
@@ -23,7 +24,11 @@ task time (``per_task_overhead_share``; target at most 5 %). Also reported: the 
 start to the first task's start), the idle tail (the last worker's end to the end of the run), the
 mean task time in each mode (their ratio shows how much two busy workers slow each other on a
 shared machine), the load averages before and after, and the CPU other processes took from the
-machine during each phase (``cpu_during``: the machine's busy time minus ours).
+machine during each phase (``cpu_during``: the machine's busy time minus ours). ``task_times``
+compares each task's wall and CPU time (``elapsed_s``, ``cpu_s`` of its record) between the two
+modes, warm tasks only, and in the two halves of the distributed run
+(:func:`task_time_comparison`): wall above CPU means waiting for a core, CPU above serial means the
+same work cost more on a worker.
 """
 
 from __future__ import annotations
@@ -45,6 +50,8 @@ TASK = {"type": "closed_loop", "system": "single_spring", "seed": 2, "scenarios"
         "controller": "pid", "gains": [1e4, 1e5, 0.0], "duration_s": 1.0, "calibration_cycles": 2,
         "polycrystal": False, "compute_delay": False}
 TARGETS = {"speedup_at_least": 1.7, "per_task_overhead_share_at_most": 0.05}
+#: Tasks per process of the parallel-ceiling probe (:func:`parallel_ceiling`): one cold, the others warm.
+CEILING_TASKS = 4
 
 
 def bench_campaign(wires: int = 40) -> dict[str, Any]:
@@ -102,31 +109,45 @@ def _others_share(start: tuple[float, float], end: tuple[float, float], wall_s: 
             "other_processes_share": max(0.0, busy - ours) / (cores * wall_s)}
 
 
-def parallel_ceiling(task: dict[str, Any]) -> dict[str, float]:
-    """How well the machine runs two CPU-bound processes at once: ``task`` alone, then twice concurrently.
+def parallel_ceiling(tasks: list[dict[str, Any]]) -> dict[str, Any]:
+    """How well the machine runs two CPU-bound processes at once: ``tasks`` in one process alone, then twice at once.
 
-    Each run is a fresh Python process executing the task (:func:`sma_opt.campaign.execute`; its in-task
-    time). ``ceiling_speedup`` = 2 x alone / mean of the pair: the most two workers can gain on this
-    machine at this moment, whatever the scheduler does (2.0 on two free, independent cores).
+    Each run is a fresh Python process executing the tasks one after another (:func:`sma_opt.campaign.execute`;
+    their in-task wall and CPU times). The first task of a process is cold (imports, the nominal rig's calibration,
+    loading the compiled kernels), the others warm, like a campaign worker's. ``ceiling_speedup`` = 2 x alone / mean
+    of the pair over the warm tasks: the most two workers can gain on this machine at this moment, whatever the
+    scheduler does (2.0 on two free, independent cores); ``cold_ceiling_speedup`` the same for the first task.
     """
     code = ("import json, sys\nfrom sma_opt.campaign import execute\n"
-            "record = execute(json.loads(sys.argv[1]))\nprint(record['elapsed_s'] if record['status'] == 'ok' else -1)")
+            "for task in json.loads(sys.argv[1]):\n"
+            "    record = execute(task)\n"
+            "    print(json.dumps([record['elapsed_s'], record['cpu_s']] if record['status'] == 'ok' else None))")
 
     def launch() -> subprocess.Popen:
-        return subprocess.Popen([sys.executable, "-c", code, json.dumps(task)], stdout=subprocess.PIPE, text=True)
+        return subprocess.Popen([sys.executable, "-c", code, json.dumps(tasks)], stdout=subprocess.PIPE, text=True)
 
-    def elapsed(process: subprocess.Popen) -> float:
+    def times(process: subprocess.Popen) -> list[list[float]]:
         out, _ = process.communicate()
-        value = float(out.strip().splitlines()[-1])
-        if process.returncode != 0 or value < 0:
-            raise RuntimeError("the parallel-ceiling probe task failed")
-        return value
+        values = [json.loads(line) for line in out.strip().splitlines()[-len(tasks):]]
+        if process.returncode != 0 or any(v is None for v in values):
+            raise RuntimeError("the parallel-ceiling probe tasks failed")
+        return values
 
-    alone = elapsed(launch())
+    alone = times(launch())
     pair = [launch(), launch()]
-    together = [elapsed(p) for p in pair]
-    mean = sum(together) / 2
-    return {"alone_s": alone, "concurrent_s": together, "ceiling_speedup": 2 * alone / mean}
+    together = [times(p) for p in pair]
+
+    def warm(values: list[list[float]], column: int) -> float:
+        return sum(v[column] for v in values[1:])
+
+    alone_warm = warm(alone, 0)
+    pair_warm = [warm(t, 0) for t in together]
+    return {"tasks": len(tasks), "alone_s": [v[0] for v in alone], "alone_cpu_s": [v[1] for v in alone],
+            "concurrent_s": [[v[0] for v in t] for t in together], "concurrent_cpu_s": [[v[1] for v in t] for t in together],
+            "ceiling_speedup": 2 * alone_warm / (sum(pair_warm) / 2) if len(tasks) > 1 else float("nan"),
+            "warm_cpu_ratio_concurrent_over_alone": (sum(warm(t, 1) for t in together) / 2) / warm(alone, 1)
+            if len(tasks) > 1 else float("nan"),
+            "cold_ceiling_speedup": 2 * alone[0][0] / ((together[0][0][0] + together[1][0][0]) / 2)}
 
 
 def worker_overhead(records: list[dict[str, Any]], submitted: float, end: float) -> dict[str, float]:
@@ -151,6 +172,52 @@ def worker_overhead(records: list[dict[str, Any]], submitted: float, end: float)
         tail += max(0.0, end - runs[-1]["finished"])
     return {"task_s": task_s, "between_tasks_s": between, "per_task_overhead_share": between / task_s if task_s else 0.0,
             "startup_s": startup, "tail_s": tail, "workers_used": len(by_worker)}
+
+
+def _first_per_worker(records: list[dict[str, Any]]) -> set[str]:
+    """Keys of each worker's first task (its cold one: imports, the nominal rig, loading kernels)."""
+    first: dict[str, dict[str, Any]] = {}
+    for record in records:
+        if record["worker"] not in first or record["started"] < first[record["worker"]]["started"]:
+            first[record["worker"]] = record
+    return {r["key"] for r in first.values()}
+
+
+def task_time_comparison(serial: dict[str, dict[str, Any]], distributed: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Per-task wall (``elapsed_s``) and CPU (``cpu_s``) times, distributed over serial, task by task.
+
+    ``warm`` leaves out each process's first (cold) task; ``by_half`` splits the distributed run's warm tasks at
+    its middle (by start time): a slowdown that fades within the run shows there. Ratios are of sums over the same
+    tasks in both modes (every task runs in both). Records without ``cpu_s`` (older stores) give None for CPU.
+    """
+    serial_cold, dist_cold = _first_per_worker(list(serial.values())), _first_per_worker(list(distributed.values()))
+    cold = serial_cold | dist_cold
+    warm = sorted((k for k in serial.keys() & distributed.keys() if k not in cold),
+                  key=lambda k: distributed[k]["started"])
+
+    def ratio(keys: list[str], field: str) -> float | None:
+        if not keys or any(serial[k].get(field) is None or distributed[k].get(field) is None for k in keys):
+            return None
+        return sum(distributed[k][field] for k in keys) / sum(serial[k][field] for k in keys)
+
+    def mean(records: dict[str, dict[str, Any]], keys: list[str], field: str) -> float | None:
+        values = [records[k].get(field) for k in keys]
+        return None if not values or None in values else sum(values) / len(values)
+
+    half = len(warm) // 2
+    return {"warm_tasks": len(warm),
+            "serial_warm_mean_s": mean(serial, warm, "elapsed_s"), "serial_warm_mean_cpu_s": mean(serial, warm, "cpu_s"),
+            "distributed_warm_mean_s": mean(distributed, warm, "elapsed_s"),
+            "distributed_warm_mean_cpu_s": mean(distributed, warm, "cpu_s"),
+            "warm_wall_ratio": ratio(warm, "elapsed_s"), "warm_cpu_ratio": ratio(warm, "cpu_s"),
+            "by_half": {"first": {"wall_ratio": ratio(warm[:half], "elapsed_s"), "cpu_ratio": ratio(warm[:half], "cpu_s")},
+                        "second": {"wall_ratio": ratio(warm[half:], "elapsed_s"),
+                                   "cpu_ratio": ratio(warm[half:], "cpu_s")}},
+            "cold_s": {"serial": [serial[k]["elapsed_s"] for k in sorted(serial_cold)],
+                       "distributed": [distributed[k]["elapsed_s"] for k in sorted(dist_cold)]},
+            "note": "wall ratio above the CPU ratio: the tasks waited for a core (other processes, the client); CPU "
+                    "ratio above 1: the same task cost more CPU on a worker (two busy cores slowing each other, or "
+                    "the worker's own threads)"}
 
 
 def _max_tracking_difference(a: dict[str, Any], b: dict[str, Any]) -> float:
@@ -179,7 +246,7 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
     if warm["status"] != "ok":
         raise RuntimeError(f"warm-up task failed: {warm['error']}")
 
-    ceiling = parallel_ceiling({**TASK, "wire": wires + 1})
+    ceiling = parallel_ceiling([{**TASK, "wire": wires + 1 + i} for i in range(CEILING_TASKS)])
     print(f"bench campaign: two processes at once run at {ceiling['ceiling_speedup']:.2f}x one alone",
           file=sys.stderr, flush=True)
 
@@ -236,6 +303,7 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
                  "cluster_start_s": report.details["cluster_start_s"],
                  "parallel_ceiling": ceiling,
                  "task_time_ratio_distributed_over_serial": dist_mean / serial_mean,
+                 "task_times": task_time_comparison(serial, distributed),
                  "targets": TARGETS,
                  "meets_targets": {"speedup": speedup >= TARGETS["speedup_at_least"],
                                    "per_task_overhead": overhead["per_task_overhead_share"]
