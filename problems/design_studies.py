@@ -6,11 +6,15 @@ one at a time around a base geometry (the text does not list its base values; ou
 r_B = 0, b = 0, r_H = 1 mm, c = 7.5 mm, strain 2 %). Pareto front: the bat problem's optimal
 bending against the SMA stress limit (joint limit 300 MPa).
 
-Run: ``python problems/design_studies.py`` (about ten seconds).
+Run: ``python problems/design_studies.py`` (about ten seconds), serially; ``--workers N`` (a local dask
+cluster) or ``--scheduler tcp://HOST:8786`` run the same points as a campaign
+(:func:`sma_opt.design.studies.study_campaign`: one ``joint_sweep`` task per sweep, one ``design`` task per
+stress limit; ``--store DIR`` keeps the results, a rerun skips finished points) with identical rows.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from pathlib import Path
@@ -19,41 +23,67 @@ import numpy as np
 import pandas as pd
 
 from sma_opt.atomic import write_text_atomic
-from sma_opt.design.bat import BatDesignProblem, DesignError, solve_bat
-from sma_opt.kinematics.joint import JointGeometry, bending_angle
+from sma_opt.design.studies import (BASE, FRONT_COLUMNS, FRONT_LIMITS_PA, FRONT_SEED, FRONT_STARTS, SWEEPS, bend,
+                                    front_row, solve_front_point, study_campaign, study_from_results, sweep_rows)
 from sma_opt.plotting.save import save_figure
 from sma_opt.reporting import Comparison, comparison_table
 
 REPORT_DIR = Path(__file__).resolve().parents[1] / "reports" / "design" / "studies"
-BASE = {"a": 0.0, "r_B": 0.0, "b": 0.0, "r_H": 1.0, "c": 7.5, "L0A": 50.0, "eps_pre": 0.04, "eps": 0.02}
-SWEEPS = {"eps": np.linspace(0.02, 0.04, 21), "b": np.linspace(0.0, 5.0, 21), "c": np.linspace(0.5, 10.0, 20),
-          "r_H": np.linspace(0.0, 1.0, 21)}
 FIGURES = {"eps": "Fig. 15", "b": "Fig. 16", "c": "Fig. 17", "r_H": "Fig. 18"}
 
 
-def bend(values: dict) -> tuple[float, float]:
-    """Bending (deg) and radius (mm); NaN where the strain cannot be reached within 180 degrees."""
-    geometry = JointGeometry.from_mm(values["a"], values["r_B"], values["b"], values["r_H"], values["c"], values["L0A"],
-                                     values["eps_pre"])
-    try:
-        theta = bending_angle(values["eps"], geometry)
-    except ValueError:
-        return float("nan"), float("nan")
-    return math.degrees(theta), (values["c"] / theta if theta > 0 else math.inf)
+def serial_rows(sweeps=SWEEPS, limits=FRONT_LIMITS_PA, starts: int = FRONT_STARTS,
+                seed: int = FRONT_SEED) -> tuple[dict[str, list], list[tuple]]:
+    """The sweeps' and the front's rows, computed here one after another."""
+    rows = {name: sweep_rows(BASE, name, values) for name, values in sweeps.items()}
+    front = []
+    for limit in limits:
+        result = solve_front_point(float(limit), starts, seed)
+        if not result["feasible"]:
+            print(f"{limit / 1e6:.0f} MPa: {result['reason']}")
+        front.append(front_row(float(limit), result))
+    return rows, front
 
 
-def main() -> int:
+def campaign_rows(workers: int = 0, scheduler: str | None = None, store: str | None = None, sweeps=SWEEPS,
+                  limits=FRONT_LIMITS_PA, starts: int = FRONT_STARTS, seed: int = FRONT_SEED,
+                  progress: bool = True) -> tuple[dict[str, list], list[tuple]]:
+    """The same rows as :func:`serial_rows`, each sweep and front point a task of a campaign."""
+    from sma_opt.campaign import campaign_from_dict, run_campaign
+
+    campaign = campaign_from_dict(study_campaign(sweeps, limits, starts, seed, BASE), "design-studies")
+    report = run_campaign(campaign, store, workers, scheduler, progress)
+    if report.errors:
+        raise RuntimeError(report.summary())
+    for task in campaign.tasks:
+        result = report.results[task.key]["result"]
+        if task.type == "design" and not result["feasible"]:
+            print(f"{task.settings['sma_stress_limit'] / 1e6:.0f} MPa: {result['reason']}")
+    return study_from_results(campaign, report.results)
+
+
+def main(argv: list[str] | None = None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=None, help="run the points as a campaign on a local dask "
+                        "cluster of this many worker processes (0: the campaign serially in this process)")
+    parser.add_argument("--scheduler", default=None, help="run the points as a campaign on a running dask cluster")
+    parser.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished points)")
+    args = parser.parse_args(argv)
+    if args.workers is None and args.scheduler is None and args.store is None:
+        rows, front_rows = serial_rows()
+    else:
+        rows, front_rows = campaign_rows(args.workers or 0, args.scheduler, args.store)
+
     REPORT_DIR.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(2, 4, figsize=(16, 7))
     sweeps = {}
-    for col, (name, values) in enumerate(SWEEPS.items()):
-        rows = [(v, *bend({**BASE, name: float(v)})) for v in values]
-        df = pd.DataFrame(rows, columns=[name, "theta_deg", "R_mm"])
+    for col, name in enumerate(SWEEPS):
+        df = pd.DataFrame(rows[name], columns=[name, "theta_deg", "R_mm"])
         sweeps[name] = df
         write_text_atomic(df.to_csv(index=False, float_format="%.8g"), REPORT_DIR / f"sweep_{name}.csv")
         x = 100 * df[name] if name == "eps" else df[name]
@@ -67,16 +97,7 @@ def main() -> int:
     fig.tight_layout()
     save_figure(fig, REPORT_DIR / "parameter_study.png")
 
-    limits = np.linspace(50e6, 400e6, 15)
-    pareto = []
-    for limit in limits:
-        try:
-            result = solve_bat(BatDesignProblem(sma_stress_limit=float(limit)), starts=6, seed=11)
-            pareto.append((limit / 1e6, result.theta_deg, result.R_mm, result.variables["a"], result.variables["c"]))
-        except DesignError as exc:
-            pareto.append((limit / 1e6, float("nan"), float("nan"), float("nan"), float("nan")))
-            print(f"{limit / 1e6:.0f} MPa: {exc}")
-    front = pd.DataFrame(pareto, columns=["sma_stress_limit_MPa", "theta_deg", "R_mm", "a_mm", "c_mm"])
+    front = pd.DataFrame(front_rows, columns=list(FRONT_COLUMNS))
     write_text_atomic(front.to_csv(index=False, float_format="%.8g"), REPORT_DIR / "pareto_bat.csv")
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(front.sma_stress_limit_MPa, front.theta_deg, "o-")

@@ -22,9 +22,13 @@ Task types (:data:`TASK_TYPES`):
     A protocol on a parameter set (:func:`sma_opt.simulate.simulate`), summarised per column.
 ``fit``
     One fit of constants to logs (:func:`sma_opt.identify.fit.fit`).
+``leave_one_out``
+    One fold of a leave-one-out fit: the ``fit`` on every log but one, which it then predicts.
 ``design``
     One design solve (:func:`sma_opt.design.bat.solve_bat` or :func:`sma_opt.design.nozzle.solve_nozzle`),
     e.g. one point of a Pareto front or a grid.
+``joint_sweep``
+    A joint parameter study: bending and radius over one swept geometry value (:mod:`sma_opt.design.studies`).
 ``probe``
     A diagnostic: returns a function of its value, optionally after sleeping, raising, recording its
     execution or killing its own worker process once (how the tests exercise the machinery; also a
@@ -114,6 +118,11 @@ def _check_file(name: str, path: str) -> None:
         raise CampaignError(f"{name}: file '{path}' does not exist")
 
 
+def _default(f: dataclasses.Field) -> Any:
+    """A dataclass field's default value (from its factory if it has one)."""
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+
+
 @dataclass(frozen=True)
 class Task:
     """Base of the task types: fields are JSON values; subclasses set :attr:`type` and :meth:`run`."""
@@ -124,10 +133,20 @@ class Task:
     #: Fields holding a built-in name or a file (taken from the campaign file's folder if they name a file there
     #: or end in ``.json``).
     name_or_path_fields: ClassVar[tuple[str, ...]] = ()
+    #: Fields added to the type after its first release: left out of :meth:`to_dict` (and so of the key) while they
+    #: hold their default, so that the tasks written before keep their keys (a store of them still resumes).
+    omitted_at_default: ClassVar[tuple[str, ...]] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """The task as the campaign file's JSON: ``type`` and every field."""
-        return {"type": self.type, **jsonable({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})}
+        """The task as the campaign file's JSON: ``type`` and every field (but :attr:`omitted_at_default` ones at
+        their default)."""
+        values = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in self.omitted_at_default and value == _default(f):
+                continue
+            values[f.name] = value
+        return {"type": self.type, **jsonable(values)}
 
     @property
     def key(self) -> str:
@@ -479,26 +498,86 @@ class FitTask(Task):
             if name not in start.entries:
                 raise CampaignError(f"fit.fit: '{name}' is not a constant of '{start.name}'")
 
-    def run(self) -> dict[str, Any]:
-        from sma_opt.identify.fit import FitSettings, fit
+    def read_logs(self) -> list[Any]:
+        """The logs (every ``every``-th sample), in the task's order."""
         from sma_opt.identify.logs import read_flexinol_constant_stress, read_log
-        from sma_opt.parameters import load_parameters
 
         logs = []
         for path in self.logs:
             log = (read_flexinol_constant_stress if path.endswith(".txt") else read_log)(path)
             logs.append(log.every(self.every) if self.every > 1 else log)
+        return logs
+
+    def settings(self) -> Any:
+        """The :class:`~sma_opt.identify.fit.FitSettings` of the task's fields."""
+        from sma_opt.identify.fit import FitSettings
+
         extra = {"noise": dict(self.noise)} if self.noise else {}
-        settings = FitSettings(progress=False, broadening=tuple(self.broadening), estimate_start=self.estimate_start,
-                               method=self.method, fit_initial_state=self.fit_initial_state, **extra)
+        return FitSettings(progress=False, broadening=tuple(self.broadening), estimate_start=self.estimate_start,
+                           method=self.method, fit_initial_state=self.fit_initial_state, **extra)
+
+    def fit_logs(self, logs: list[Any]) -> Any:
+        """The fit of the task's constants to ``logs`` (a :class:`~sma_opt.identify.result.FitResult`)."""
+        from sma_opt.identify.fit import fit
+        from sma_opt.parameters import load_parameters
+
         bounds = {k: (float(v[0]), float(v[1])) for k, v in self.bounds.items()}
-        result = fit(logs, self.system, load_parameters(self.params), list(self.fit), bounds, settings)
+        return fit(logs, self.system, load_parameters(self.params), list(self.fit), bounds, self.settings())
+
+    @staticmethod
+    def fit_summary(result: Any) -> dict[str, Any]:
+        """``result.summary()`` and the fitted set, the solve time and the fit's date under ``timing``."""
         summary = result.summary()
         timing = {"solve_s": summary.pop("solve_time_s")}
         fitted = result.parameters.to_dict()
         if isinstance(fitted.get("provenance"), dict) and "date" in fitted["provenance"]:
             timing["fitted_at"] = fitted["provenance"].pop("date")  # when, not what: kept out of the comparison
-        return jsonable({**summary, "fitted_set": fitted, "timing": timing})
+        return {**summary, "fitted_set": fitted, "timing": timing}
+
+    def run(self) -> dict[str, Any]:
+        return jsonable(self.fit_summary(self.fit_logs(self.read_logs())))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# leave_one_out
+
+@dataclass(frozen=True)
+class LeaveOneOutTask(FitTask):
+    """One fold of a leave-one-out: the fit (as a ``fit`` task) on every log but ``held_out``, which it then predicts.
+
+    Fields
+    ------
+    held_out : int
+        Index in ``logs`` of the log left out of the fit and predicted from its constants (0 to len(logs) - 1);
+        the other fields are the ``fit`` task's (``logs`` needs at least two).
+
+    Result: the fit's (as ``fit``), plus ``held_out`` (the log's path and name) and ``held_out_rms`` (RMS residual
+    per channel of :func:`~sma_opt.identify.fit.predict` of the held-out log at the fitted constants, SI).
+    A campaign of one such task per index is the whole leave-one-out (``sweep`` of ``held_out``).
+    """
+
+    type: ClassVar[str] = "leave_one_out"
+    held_out: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.logs) < 2:
+            raise CampaignError(f"leave_one_out.logs must list at least two logs (one is held out), got {len(self.logs)}")
+        _check_int("leave_one_out.held_out", self.held_out, 0, len(self.logs) - 1)
+
+    @property
+    def label(self) -> str:
+        return f"leave_one_out {self.system} without {Path(self.logs[self.held_out]).stem}"
+
+    def run(self) -> dict[str, Any]:
+        from sma_opt.identify.fit import predict
+
+        logs = self.read_logs()
+        test = logs[self.held_out]
+        result = self.fit_logs([log for i, log in enumerate(logs) if i != self.held_out])
+        prediction = predict(test, self.system, result.parameters, self.settings())
+        return jsonable({**self.fit_summary(result), "held_out": {"path": self.logs[self.held_out], "name": test.name},
+                         "held_out_rms": prediction["rms"][test.name]})
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -533,13 +612,19 @@ class DesignTask(Task):
         Ipopt multi-starts (1 to 1000).
     seed : int
         Seed of the random starts.
+    infeasible : str
+        ``error`` (default): a problem without a feasible design is the task's error; ``record``: it is the task's
+        result, ``{"feasible": false, "reason": ...}`` (a Pareto front's infeasible end is an answer, not a failure;
+        feasible results then carry ``"feasible": true``).
     """
 
     type: ClassVar[str] = "design"
+    omitted_at_default: ClassVar[tuple[str, ...]] = ("infeasible",)
     problem: str = "bat"
     settings: dict[str, Any] = field(default_factory=dict)
     starts: int = 16
     seed: int = 1
+    infeasible: str = "error"
 
     def __post_init__(self) -> None:
         _check_choice("design.problem", self.problem, DESIGN_PROBLEMS)
@@ -552,6 +637,7 @@ class DesignTask(Task):
                                     f"{', '.join(known)}")
         _check_int("design.starts", self.starts, 1, 1000)
         _check_int("design.seed", self.seed, 0)
+        _check_choice("design.infeasible", self.infeasible, ("error", "record"))
 
     @property
     def label(self) -> str:
@@ -572,16 +658,79 @@ class DesignTask(Task):
         self._problem()
 
     def run(self) -> dict[str, Any]:
-        if self.problem == "bat":
-            from sma_opt.design.bat import solve_bat
+        from sma_opt.design.bat import DesignError
 
-            result = solve_bat(self._problem(), self.starts, self.seed).to_dict()
-        else:
-            from sma_opt.design.nozzle import solve_nozzle
+        try:
+            if self.problem == "bat":
+                from sma_opt.design.bat import solve_bat
 
-            result = solve_nozzle(self._problem(), self.starts, self.seed)
+                result = solve_bat(self._problem(), self.starts, self.seed).to_dict()
+            else:
+                from sma_opt.design.nozzle import solve_nozzle
+
+                result = solve_nozzle(self._problem(), self.starts, self.seed)
+        except DesignError as exc:
+            if self.infeasible == "error":
+                raise
+            return {"feasible": False, "reason": str(exc)}
         solve_time = result.pop("solve_time_s")
-        return jsonable({**result, "timing": {"solve_s": solve_time}})
+        extra = {"feasible": True} if self.infeasible == "record" else {}
+        return jsonable({**result, **extra, "timing": {"solve_s": solve_time}})
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# joint_sweep
+
+@dataclass(frozen=True)
+class JointSweepTask(Task):
+    """A joint parameter study (1.2.3.1, Fig. 15-18): the bending and radius as one geometry value is swept.
+
+    Fields
+    ------
+    base : dict
+        The geometry, every one of :data:`sma_opt.design.studies.GEOMETRY_FIELDS` (mm; ``eps_pre`` and ``eps`` as
+        strains); default the study's base.
+    parameter : str
+        The swept field (one of the geometry's).
+    values : list of float
+        Its values (1 to 100000).
+
+    Result: ``rows``, ``[value, bending deg, radius mm]`` per value (:func:`sma_opt.design.studies.sweep_rows`;
+    NaN where the strain is out of reach, infinite radius at zero bending).
+    """
+
+    type: ClassVar[str] = "joint_sweep"
+    base: dict[str, float] = field(default_factory=dict)
+    parameter: str = "eps"
+    values: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        from sma_opt.design.studies import BASE, GEOMETRY_FIELDS
+
+        if not isinstance(self.base, dict):
+            raise CampaignError(f"joint_sweep.base must be an object of geometry field -> value, got {self.base!r}")
+        for name, value in self.base.items():
+            _check_choice("joint_sweep.base field", name, GEOMETRY_FIELDS)
+            _check_number(f"joint_sweep.base.{name}", value, -1e6, 1e6)
+        if not self.base:
+            object.__setattr__(self, "base", dict(BASE))
+        missing = [n for n in GEOMETRY_FIELDS if n not in self.base]
+        if missing:
+            raise CampaignError(f"joint_sweep.base misses {', '.join(missing)} (give all of {', '.join(GEOMETRY_FIELDS)})")
+        _check_choice("joint_sweep.parameter", self.parameter, GEOMETRY_FIELDS)
+        if not (isinstance(self.values, tuple) and 1 <= len(self.values) <= 100_000):
+            raise CampaignError(f"joint_sweep.values must be a list of 1 to 100000 numbers, got {self.values!r}")
+        for value in self.values:
+            _check_number(f"joint_sweep.values ({self.parameter})", value, -1e6, 1e6)
+
+    @property
+    def label(self) -> str:
+        return f"joint_sweep {self.parameter} ({len(self.values)} values)"
+
+    def run(self) -> dict[str, Any]:
+        from sma_opt.design.studies import sweep_rows
+
+        return jsonable({"parameter": self.parameter, "rows": sweep_rows(self.base, self.parameter, self.values)})
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -648,8 +797,8 @@ class ProbeTask(Task):
 
 
 #: Task type name -> class: the only place task types are named.
-TASK_TYPES: dict[str, type[Task]] = {cls.type: cls for cls in (ClosedLoopTask, SimulateTask, FitTask, DesignTask,
-                                                              ProbeTask)}
+TASK_TYPES: dict[str, type[Task]] = {cls.type: cls for cls in (ClosedLoopTask, SimulateTask, FitTask, LeaveOneOutTask,
+                                                              DesignTask, JointSweepTask, ProbeTask)}
 
 
 def task_fields(cls: type[Task]) -> tuple[str, ...]:
