@@ -129,15 +129,22 @@ def _say(message: str) -> None:
 
 def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_wires: int | None = None,
                      systems: tuple[str, ...] | None = None, progress: bool = True, plan: dict | None = None,
-                     on_row=None) -> tuple[list[dict], dict]:
+                     on_row=None, workers: int = 0, scheduler: str | None = None,
+                     store: str | Path | None = None) -> tuple[list[dict], dict]:
     """The Monte-Carlo rows (see the module docstring) and the tuned gains per system and estimator.
 
     ``plan`` (default :data:`QUICK` or :data:`FULL`): systems, wires, ``duration_s`` per set point,
     ``calibration_cycles``, ``tuning_scenarios``, ``refine_evaluations``, ``grids`` ("full" or "quick"),
     ``polycrystal`` (the plants: polycrystals of :mod:`mpc.population` or single crystals), ``scenarios``
     (default all of a system's) and ``converged_scenarios`` per system (the converged NMPC's rows; the others
-    are written as skipped). ``on_row(rows, tuning)`` after every row (the benchmark saves partial results).
+    are written as skipped), ``compute_delay`` (default true: the measured computation time delays the powers).
+    ``on_row(rows, tuning)`` after every row (the benchmark saves partial results).
     Progress: a line per row on stderr (set point, configuration, median true error, wall time).
+
+    ``workers`` (a local dask cluster of that many processes) or ``scheduler`` (a running one's address): the test
+    wires run as campaign tasks (:mod:`mpc.mc_campaign`; ``store``: their results folder, a rerun skips finished
+    wires), the training wires and the tuning here as before; the rows are the serial rows (exactly so without the
+    computation delay; ``wall_s`` then sums the runs' wall times in the tasks).
     """
     from mpc import montecarlo as mc
     from mpc.population import WireSpread, draw
@@ -147,6 +154,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     test_wires = test_wires or plan["test_wires"]
     train_wires = train_wires or plan["train_wires"]
     cycles, duration = plan["calibration_cycles"], plan["duration_s"]
+    compute_delay = plan.get("compute_delay", True)
+    campaign = bool(workers) or scheduler is not None
     grids = mc.GRIDS if plan["grids"] == "full" else mc.QUICK_GRIDS
     rows, tuning, rejected = [], {}, {}
     for system in systems:
@@ -158,7 +167,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         started = time.perf_counter()
         task = mc.nominal_task(system, cycles)
         train, test = [], []
-        for group, n, seed in ((train, train_wires, TRAIN_SEED), (test, test_wires, TEST_SEED)):
+        groups = [(train, train_wires, TRAIN_SEED)] + ([] if campaign else [(test, test_wires, TEST_SEED)])
+        for group, n, seed in groups:  # a campaign's tasks calibrate the test wires
             # a wire whose calibration finds no stroke (its preparation left it twinned) is rejected, as at
             # incoming inspection, and the next one drawn: at most REJECTION_FACTOR times n draws
             for wire in draw(system, REJECTION_FACTOR * n, seed, spread):
@@ -188,16 +198,28 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                 _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
                      f"{plan['refine_evaluations']} refinements, {len(train)} training wires)")
             gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
-                                       plan["refine_evaluations"], True)
+                                       plan["refine_evaluations"], compute_delay)
+        if campaign:
+            from mpc.mc_campaign import test_rows
+
+            settings = {"system": system, "seed": TEST_SEED, "polycrystal": bool(polycrystal),
+                        "calibration_cycles": cycles, "duration_s": float(duration), "compute_delay": compute_delay,
+                        "gains": {k: list(v.gains) for k, v in gains.items()},
+                        "converged_compile": plan.get("converged_compile", {}).get(system, True),
+                        "scenarios": scenarios, "converged_scenarios": converged_scenarios,
+                        "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires}
+            by_run, rejected_test = test_rows(system, plan, settings, workers, scheduler, store, progress,
+                                              _say if progress else None)
+            rejected.setdefault(system, []).extend(rejected_test)
         tuning[system] = {k: v.to_dict() for k, v in gains.items()}
         tuning[system]["rejected_wires"] = rejected.get(system, [])
-        if progress:
+        if progress and not campaign:
             _say(f"{system}: building the NMPCs")
-        mpcs = mc.model_controllers(task, ("rti",))
+        mpcs = {} if campaign else mc.model_controllers(task, ("rti",))
         # the converged NMPC's rows last (the slowest: a cut run keeps every other row)
         passes = [[c for c in mc.CONFIGS if c[1] != "converged"], [c for c in mc.CONFIGS if c[1] == "converged"]]
         for configs in passes:
-            if configs == passes[1] and converged_scenarios:
+            if configs == passes[1] and converged_scenarios and not campaign:
                 from mpc.converged import ConvergedMPC, system_settings
                 from mpc.population import nominal_lock
                 from sma_opt.parameters import load_parameters
@@ -218,6 +240,11 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                                                 f"{', '.join(converged_scenarios) or 'no set point'} only)"})
                         continue
                     begin = time.perf_counter()
+                    if campaign:
+                        rows.append(_stored_row(system, scenario, estimator, controller, by_run, gains))
+                        if on_row is not None:
+                            on_row(rows, tuning)
+                        continue
                     results = []
                     failures_before = 0 if controller == "pid" else mpcs[controller].failures
                     wires = test[:converged_wires] if controller == "converged" and converged_wires else test
@@ -226,7 +253,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                             control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
                         else:
                             control = mpcs[controller]
-                        results.append(mc.run_one(rig, task, estimator, control, scenario, duration, True))
+                        results.append(mc.run_one(rig, task, estimator, control, scenario, duration, compute_delay))
                     row = {"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
                            **mc.summarise(results), "wall_s": time.perf_counter() - begin}
                     if controller == "pid":
@@ -246,6 +273,23 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             _say(f"{system}: done in {time.perf_counter() - started:.0f} s")
     _sort_rows(rows, systems)
     return rows, tuning
+
+
+def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_run: dict, gains: dict) -> dict:
+    """A row from the campaign tasks' runs of its test wires (:func:`mpc.mc_campaign.test_rows`), as the serial row."""
+    from mpc import montecarlo as mc
+    from mpc.mc_campaign import stored_runs
+
+    runs = by_run[(scenario, estimator, controller)]
+    row = {"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
+           **mc.summarise(stored_runs(runs)), "wall_s": sum(r["timing"]["wall_s"] for r in runs)}
+    if controller == "pid":
+        row["gains"] = list(gains[estimator].gains)
+    else:
+        row["failures"] = sum(r["failures"] for r in runs)
+        if controller == "converged":
+            row["compiled"] = runs[0]["compiled"]
+    return row
 
 
 def _sort_rows(rows: list[dict], systems) -> None:
@@ -336,12 +380,14 @@ def _details(plan: dict, quick: bool, tuning: dict, began: float) -> dict:
 
 def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_DIR, progress: bool = True,
         test_wires: int | None = None, plan: dict | None = None, systems: tuple[str, ...] | None = None,
-        write: bool = True) -> MpcBenchResult:
+        write: bool = True, workers: int = 0, scheduler: str | None = None,
+        store: str | Path | None = None) -> MpcBenchResult:
     """The benchmark of the module docstring; ``quick`` for the smoke-test size (reports/ untouched then).
 
     The full run writes ``report_dir``/mpc.json after every row (``details.partial`` true until the end).
     ``systems``: a part of the plan's systems (:func:`run_parts` runs the parts side by side); ``write=False``
-    leaves the report out (a part's JSON is all it writes)."""
+    leaves the report out (a part's JSON is all it writes). ``workers`` / ``scheduler`` / ``store``: the test wires
+    as campaign tasks (:func:`closed_loop_rows`; the default, 0 and None, runs everything here as before)."""
     from mpc.peers import peer_rows
     from sma_opt.atomic import write_json_atomic
 
@@ -355,7 +401,7 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                               Path(report_dir) / "mpc.json")
 
     rows, tuning = closed_loop_rows(quick, test_wires, systems=systems, progress=progress, plan=plan,
-                                    on_row=save_partial)
+                                    on_row=save_partial, workers=workers, scheduler=scheduler, store=store)
     peer_systems = plan.get("peer_systems", plan["systems"])
     peers = peer_rows(peer_systems, plan["peer_steps"], compile_dompc=plan["compile_dompc"],
                       compile_nlp=plan["compile_peers"], progress=_say if progress else None) if peer_systems else {}

@@ -289,7 +289,12 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 @click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported).")
 @click.option("--scenario", default=None, help="closed-loop only: single_spring, opposing, nozzle or sensor (default all).")
 @click.option("--quick", is_flag=True, help="mpc only: the smoke-test size (minutes, not the tables).")
-def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, quick: bool) -> None:
+@click.option("--workers", type=click.IntRange(1, 1024), default=None,
+              help="mpc only: the test wires' closed-loop runs as campaign tasks on a local dask cluster of N worker "
+              "processes (default: all in this process).")
+@click.option("--scheduler", default=None, help="mpc only: the same on a running dask cluster (tcp://HOST:8786).")
+def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, quick: bool, workers: int | None,
+          scheduler: str | None) -> None:
     """Run the benchmark NAME (ours and its baseline, same run) and print a table.
 
     NAME: model (wire right-hand side and Jacobian vs numpy), simulate (100 s of the opposing pair vs
@@ -314,6 +319,13 @@ def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, 
         if name != "mpc":
             raise click.BadParameter("--quick applies to the mpc benchmark only", param_hint="--quick")
         options["quick"] = True
+    if workers is not None or scheduler is not None:
+        if name != "mpc":
+            raise click.BadParameter("--workers and --scheduler apply to the mpc benchmark only", param_hint="--workers")
+        if workers is not None and scheduler is not None:
+            raise click.BadParameter("give --workers (a local cluster) or --scheduler (a running one), not both",
+                                     param_hint="--workers")
+        options.update(workers=workers or 0, scheduler=scheduler)
     result = _or_exit(run_benchmark, name, repeats=repeats, json_path=json_path, **options)
     click.echo(result.table())
     if json_path:

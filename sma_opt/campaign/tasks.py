@@ -18,6 +18,9 @@ Task types (:data:`TASK_TYPES`):
     One closed-loop run of one wire of the :mod:`mpc.population` draw (or the nominal rig) per set
     point, through :mod:`mpc.montecarlo`'s public functions (the ``mpc`` package is loaded when the
     task runs, never when ``sma_opt`` is imported).
+``mc_wire``
+    One test wire of ``sma-opt bench mpc``'s Monte-Carlo: calibrated, then every run of the plan on it, in the
+    serial benchmark's order (:mod:`mpc.mc_campaign`).
 ``simulate``
     A protocol on a parameter set (:func:`sma_opt.simulate.simulate`), summarised per column.
 ``fit``
@@ -307,6 +310,114 @@ class ClosedLoopTask(Task):
                          "factors": {} if wire is None else wire.factors,
                          "sensor_seed": None if wire is None else wire.sensor.seed,
                          "task_limits_W": task.limits, "runs": runs, "timing": timing})
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# mc_wire
+
+@dataclass(frozen=True)
+class MonteCarloWireTask(Task):
+    """One test wire of ``sma-opt bench mpc``: calibrated, then its runs in the serial benchmark's order (:mod:`mpc.mc_campaign`).
+
+    Fields
+    ------
+    system : str
+        ``single_spring``, ``opposing`` or ``nozzle``.
+    seed : int
+        The population's seed; the wire is index ``wire`` of :func:`mpc.population.draw` (0 to 9999).
+    wire : int
+        The wire's index in the draw.
+    polycrystal : bool
+        Polycrystalline plants (the population's default spread) or single crystals, as the plan says.
+    calibration_cycles : int
+        0.1 Hz calibration triangles (2 to 10).
+    duration_s : float
+        Seconds per set point (0.05 to 600; the nozzle's three times as long).
+    compute_delay : bool
+        Delay the powers by the measured computation time (the benchmark's default; off, the runs are exactly
+        reproducible).
+    gains : dict
+        Estimator -> [kp, ki, kd] of the tuned PI/PID (needed for every estimator a ``pid`` run uses).
+    converged_compile : bool
+        The converged NMPC's NLP compiled (or in CasADi's virtual machine).
+    runs : list of [set point, estimator, controller]
+        The runs, in order, on the one calibrated rig (the plant's sensor noise goes on from run to run).
+
+    Result: ``rejected`` (None, or why the calibration found no stroke: then no runs), ``runs`` (per run its set
+    point, configuration, metrics without timing, control period; an NMPC's failures and compilation), the wire's
+    ``factors``; ``timing``: the calibration's and each run's wall time, time per sample and timing metrics.
+    """
+
+    type: ClassVar[str] = "mc_wire"
+    system: str = "single_spring"
+    seed: int = 2
+    wire: int = 0
+    polycrystal: bool = False
+    calibration_cycles: int = 2
+    duration_s: float = 2.0
+    compute_delay: bool = True
+    gains: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    converged_compile: bool = True
+    runs: tuple[tuple[str, str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        _check_choice("mc_wire.system", self.system, CLOSED_LOOP_SYSTEMS)
+        _check_int("mc_wire.seed", self.seed, 0)
+        _check_int("mc_wire.wire", self.wire, 0, 9999)
+        for name in ("polycrystal", "compute_delay", "converged_compile"):
+            _check_bool(f"mc_wire.{name}", getattr(self, name))
+        _check_int("mc_wire.calibration_cycles", self.calibration_cycles, 2, 10)
+        _check_number("mc_wire.duration_s", self.duration_s, 0.05, 600.0)
+        if not isinstance(self.gains, dict):
+            raise CampaignError(f"mc_wire.gains must be an object of estimator -> [kp, ki, kd], got {self.gains!r}")
+        for estimator, gains in self.gains.items():
+            _check_choice("mc_wire.gains estimator", estimator, ESTIMATORS)
+            if not (isinstance(gains, (list, tuple)) and len(gains) == 3):
+                raise CampaignError(f"mc_wire.gains.{estimator} must be [kp, ki, kd], got {gains!r}")
+            for name, value in zip(("kp", "ki", "kd"), gains):
+                _check_number(f"mc_wire.gains.{estimator} {name}", value, 0.0, 1e9)
+        if not (isinstance(self.runs, tuple) and self.runs):
+            raise CampaignError(f"mc_wire.runs must be a non-empty list of [set point, estimator, controller], got "
+                                f"{self.runs!r}")
+        runs = []
+        for run in self.runs:
+            if not (isinstance(run, (list, tuple)) and len(run) == 3 and all(isinstance(v, str) for v in run)):
+                raise CampaignError(f"mc_wire.runs: each run is [set point, estimator, controller], got {run!r}")
+            _check_choice("mc_wire.runs estimator", run[1], ESTIMATORS)
+            _check_choice("mc_wire.runs controller", run[2], CONTROLLERS)
+            if run[2] == "pid" and run[1] not in self.gains:
+                raise CampaignError(f"mc_wire.runs: a pid run on the {run[1]} needs mc_wire.gains.{run[1]}")
+            runs.append(tuple(run))
+        object.__setattr__(self, "runs", tuple(runs))
+
+    @property
+    def label(self) -> str:
+        return f"mc_wire {self.system} seed {self.seed} wire {self.wire} ({len(self.runs)} runs)"
+
+    def check(self) -> None:
+        known = _mpc("montecarlo").SCENARIOS[self.system]
+        for scenario, _, _ in self.runs:
+            _check_choice(f"mc_wire.runs set point of {self.system}", scenario, known)
+
+    def run(self) -> dict[str, Any]:
+        mc, campaign = _mpc("montecarlo"), _mpc("mc_campaign")
+        population = _mpc("population")
+        task = worker_cached("nominal_task", (self.system, self.calibration_cycles),
+                             lambda: mc.nominal_task(self.system, self.calibration_cycles))
+        spread = population.WireSpread() if self.polycrystal else population.WireSpread(polycrystal_stress_spread=None)
+        wire = population.draw(self.system, self.wire + 1, self.seed, spread)[self.wire]  # depends on (seed, wire)
+        begin = time.perf_counter()
+        try:
+            rig = mc.prepare_rig(self.system, wire, self.calibration_cycles)
+        except ValueError as exc:  # no stroke found: rejected, as at incoming inspection
+            return jsonable({"rejected": str(exc), "runs": [], "factors": wire.factors,
+                             "timing": {"calibration_s": time.perf_counter() - begin, "runs": []}})
+        calibration_s = time.perf_counter() - begin
+        plan = {"duration_s": self.duration_s, "calibration_cycles": self.calibration_cycles,
+                "compute_delay": self.compute_delay, "gains": self.gains, "converged_compile": self.converged_compile}
+        runs, timings = campaign.wire_runs(plan, list(self.runs), rig, task)
+        return jsonable({"rejected": None, "runs": runs, "factors": wire.factors,
+                         "timing": {"calibration_s": calibration_s, "runs": timings}})
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -797,8 +908,8 @@ class ProbeTask(Task):
 
 
 #: Task type name -> class: the only place task types are named.
-TASK_TYPES: dict[str, type[Task]] = {cls.type: cls for cls in (ClosedLoopTask, SimulateTask, FitTask, LeaveOneOutTask,
-                                                              DesignTask, JointSweepTask, ProbeTask)}
+TASK_TYPES: dict[str, type[Task]] = {cls.type: cls for cls in (ClosedLoopTask, MonteCarloWireTask, SimulateTask, FitTask,
+                                                              LeaveOneOutTask, DesignTask, JointSweepTask, ProbeTask)}
 
 
 def task_fields(cls: type[Task]) -> tuple[str, ...]:
