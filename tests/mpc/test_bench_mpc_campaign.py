@@ -61,3 +61,39 @@ def test_a_wire_runs_the_serial_order():
                      ("Step", "mapping", "pid"), ("Step", "observer", "pid"), ("Step", "observer", "rti"),
                      ("Step", "observer", "converged")]
     assert run_order(("0.2 Hz", "Step"), ("Step",), False) == order[:-1]
+
+
+def test_rejected_wires_shift_the_converged_nmpc_to_the_next(monkeypatch):
+    """Wire 1 finds no stroke: wires 0, 2, 3 are the test wires, and wire 2 (now second) reruns with the converged
+    NMPC; rounds of campaigns (run_campaign faked: each task answers with its wire and runs)."""
+    import sma_opt.campaign as campaign_package
+    from mpc.mc_campaign import test_rows
+
+    rounds = []
+
+    class Report:
+        errors = {}
+
+        def __init__(self, results):
+            self.results = results
+
+    def fake_run_campaign(campaign, store, workers, scheduler, progress):
+        rounds.append([(t.wire, len(t.runs)) for t in campaign.tasks])
+        results = {}
+        for t in campaign.tasks:
+            runs = [{"scenario": s, "estimator": e, "controller": c, "wire": t.wire} for s, e, c in t.runs]
+            results[t.key] = {"result": {"rejected": "no stroke" if t.wire == 1 else None,
+                                         "runs": [] if t.wire == 1 else runs,
+                                         "timing": {"runs": [{} for _ in ([] if t.wire == 1 else runs)]}}}
+        return Report(results)
+
+    monkeypatch.setattr(campaign_package, "run_campaign", fake_run_campaign)
+    settings = {"system": "single_spring", "seed": 2, "polycrystal": False, "calibration_cycles": 2, "duration_s": 1.0,
+                "compute_delay": False, "gains": {"mapping": [1.0, 2.0, 0.0], "observer": [1.0, 2.0, 0.0]},
+                "converged_compile": False, "scenarios": ("1.0 Hz",), "converged_scenarios": ("1.0 Hz",),
+                "converged_wires": 2, "wires": 3, "draws": 9}
+    by_run, rejected = test_rows("single_spring", {}, settings, workers=2, progress=False)
+    assert rounds == [[(0, 4), (1, 4), (2, 3)], [(2, 4), (3, 3)]]
+    assert [r["wire"] for r in by_run[("1.0 Hz", "mapping", "pid")]] == [0, 2, 3]
+    assert [r["wire"] for r in by_run[("1.0 Hz", "observer", "converged")]] == [0, 2]
+    assert rejected == [{"seed": 2, "index": 1, "why": "no stroke"}]
