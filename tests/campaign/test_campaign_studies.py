@@ -9,7 +9,6 @@ task code, and every comparison is exact (canonical JSON text, so NaN and infini
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -30,13 +29,6 @@ FOLD = {"type": "leave_one_out", "logs": LOGS, "system": "constant_stress", "par
         "estimate_start": True}
 
 
-def _design_studies():
-    spec = importlib.util.spec_from_file_location("design_studies", ROOT / "problems" / "design_studies.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
 def campaign_run(tmp_path_factory):
     study = study_campaign(SWEPT, LIMITS, STARTS, SEED, BASE)
@@ -46,12 +38,12 @@ def campaign_run(tmp_path_factory):
     return campaign, report
 
 
-def test_design_study_campaign_equals_the_serial_rows(campaign_run):
+def test_design_study_campaign_equals_the_serial_rows(campaign_run, problem_script):
     campaign, report = campaign_run
     assert report.errors == {} and report.complete
     study = campaign_from_dict(study_campaign(SWEPT, LIMITS, STARTS, SEED, BASE))
     sweeps, front = study_from_results(study, report.results)
-    serial_sweeps, serial_front = _design_studies().serial_rows(SWEPT, LIMITS, STARTS, SEED)
+    serial_sweeps, serial_front = problem_script("design_studies").serial_rows(SWEPT, LIMITS, STARTS, SEED)
     assert canonical_json(sweeps) == canonical_json(serial_sweeps)
     assert canonical_json(front) == canonical_json(serial_front)
     assert len(sweeps["eps"]) == 21 and np.isnan(sweeps["c"][0][1])  # real rows, NaN where out of reach

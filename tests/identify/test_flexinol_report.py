@@ -7,7 +7,6 @@ constants are committed beside the full fit's in fit.json (``reduced``).
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -17,20 +16,13 @@ ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "identify" / "flexinol"
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("flexinol_fit", ROOT / "problems" / "flexinol_fit.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
 def committed() -> dict:
     return json.loads((REPORT / "fit.json").read_text())
 
 
-def test_the_reduced_pipeline_reproduces_the_committed_constants(committed):
-    script = _script()
+def test_the_reduced_pipeline_reproduces_the_committed_constants(committed, problem_script):
+    script = problem_script("flexinol_fit")
     if not script.DATA.is_dir():
         pytest.skip(f"the Flexinol data are not at {script.DATA}")
     again = script.reduced_run()
@@ -39,14 +31,14 @@ def test_the_reduced_pipeline_reproduces_the_committed_constants(committed):
         assert again["values"][name] == pytest.approx(value, rel=1e-3), name
 
 
-def test_the_committed_report_is_its_run_and_the_polycrystal_beats_the_single_crystal(committed):
+def test_the_committed_report_is_its_run_and_the_polycrystal_beats_the_single_crystal(committed, problem_script):
     """The README is the script's text of fit.json; the model's ODE confirms the fit's numbers; the physics gain.
 
     The issue's targets (<= 0.10 % per test, held out <= 0.12 / 0.15 %, no constant at a bound, verdict good) are
     not all met by the committed run (50 MPa 0.11 %, 150 MPa held out 0.13 %, the activation volume at its bound):
     see the report; this test pins what holds.
     """
-    script = _script()
+    script = problem_script("flexinol_fit")
     assert (REPORT / "README.md").read_text() == script.readme(committed)
     poly, single = committed["polycrystal"], committed["single_crystal"]
     # the fit's discretisation against scipy's Radau at the fitted constants: measured at most 3.2e-5 strain

@@ -7,7 +7,6 @@ target that releases to each eps_p1; these tests pin the search and the 2.48 % r
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -19,11 +18,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def study():
-    spec = importlib.util.spec_from_file_location("opposing_study", ROOT / "problems" / "opposing_study.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def study(problem_script):
+    return problem_script("opposing_study")
 
 
 @pytest.fixture(scope="module")

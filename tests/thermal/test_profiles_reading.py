@@ -7,7 +7,6 @@ h-and-k reading's numbers against the text's (B.4.1: 400 K, 2 mm, 80 % of 20 mm 
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
 
@@ -21,11 +20,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def study():
-    spec = importlib.util.spec_from_file_location("thermal_profiles_study", ROOT / "problems" / "thermal_profiles_study.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def study(problem_script):
+    return problem_script("thermal_profiles_study")
 
 
 @pytest.fixture(scope="module")
