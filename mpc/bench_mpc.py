@@ -220,14 +220,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         passes = [[c for c in mc.CONFIGS if c[1] != "converged"], [c for c in mc.CONFIGS if c[1] == "converged"]]
         for configs in passes:
             if configs == passes[1] and converged_scenarios and not campaign:
-                from mpc.converged import ConvergedMPC, system_settings
-                from mpc.population import nominal_lock
-                from sma_opt.parameters import load_parameters
-
                 compile_nlp = plan.get("converged_compile", {}).get(system, True)
-                mpcs["converged"] = ConvergedMPC(load_parameters(mc.NOMINAL_SETS[system]), system,
-                                                 nominal_lock(system), list(task.limits),
-                                                 solver=system_settings(system, compile=compile_nlp))
+                mpcs["converged"] = mc.model_controllers(task, ("converged",), compile_nlp)["converged"]
             for number, scenario in enumerate(scenarios):
                 if progress:
                     _say(f"{system}: set point {number + 1}/{len(scenarios)}: {scenario} "

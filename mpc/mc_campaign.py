@@ -25,9 +25,7 @@ from typing import Any
 
 import numpy as np
 
-#: Metrics of a run that depend on timing (kept under the task result's ``timing``).
-TIMING_METRICS = ("compute_median_us", "compute_p99_us", "step_max_ms", "over_period_share", "controller_median_us",
-                  "controller_p99_us")
+from sma_opt.campaign.tasks import CLOSED_LOOP_TIMING_METRICS as TIMING_METRICS  # kept under a result's timing
 
 
 @dataclass(frozen=True)
@@ -77,21 +75,11 @@ def wire_runs(plan: dict[str, Any], runs: list[tuple[str, str, str]], rig: Any,
 
 def nmpc(task: Any, controller: str, cycles: int, compile_nlp: bool) -> Any:
     """The system's RTI or converged NMPC as the serial benchmark builds it, once per process."""
+    from mpc import montecarlo as mc
     from sma_opt.campaign.cache import worker_cached
 
-    def build() -> Any:
-        from mpc import montecarlo as mc
-
-        if controller == "rti":
-            return mc.model_controllers(task, ("rti",))["rti"]
-        from mpc.converged import ConvergedMPC, system_settings
-        from mpc.population import nominal_lock
-        from sma_opt.parameters import load_parameters
-
-        return ConvergedMPC(load_parameters(mc.NOMINAL_SETS[task.system]), task.system, nominal_lock(task.system),
-                            list(task.limits), solver=system_settings(task.system, compile=compile_nlp))
-
-    return worker_cached("bench_nmpc", (task.system, cycles, controller, compile_nlp), build)
+    return worker_cached("bench_nmpc", (task.system, cycles, controller, compile_nlp),
+                         lambda: mc.model_controllers(task, (controller,), compile_nlp)[controller])
 
 
 def run_order(scenarios, converged_scenarios, with_converged: bool) -> list[tuple[str, str, str]]:

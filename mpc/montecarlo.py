@@ -216,8 +216,9 @@ def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, dur
                            position=_position(rig.system), compute_delay=compute_delay)
 
 
-def model_controllers(task: Task, kinds=("rti", "converged")) -> dict:
-    """The NMPCs on the nominal constants and lock, within the task's limits (built once per system)."""
+def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True) -> dict:
+    """The NMPCs on the nominal constants and lock, within the task's limits (built once per system); ``compile_nlp``:
+    the converged NMPC's NLP compiled (else in CasADi's virtual machine)."""
     from mpc.converged import ConvergedMPC, system_settings
     from mpc.nmpc import NonlinearMPC
 
@@ -227,7 +228,7 @@ def model_controllers(task: Task, kinds=("rti", "converged")) -> dict:
         out["rti"] = NonlinearMPC(params, task.system, meta, list(task.limits))
     if "converged" in kinds:
         out["converged"] = ConvergedMPC(params, task.system, meta, list(task.limits),
-                                        solver=system_settings(task.system))
+                                        solver=system_settings(task.system, compile=compile_nlp))
     return out
 
 

@@ -178,8 +178,8 @@ CONTROLLERS = ("pid", "rti", "converged")
 ESTIMATORS = ("mapping", "observer")
 CLOSED_LOOP_SYSTEMS = ("single_spring", "opposing", "nozzle")
 #: Metrics of a closed-loop run that depend on timing (kept under "timing").
-_TIMING_METRICS = ("compute_median_us", "compute_p99_us", "step_max_ms", "over_period_share", "controller_median_us",
-                   "controller_p99_us")
+CLOSED_LOOP_TIMING_METRICS = ("compute_median_us", "compute_p99_us", "step_max_ms", "over_period_share",
+                              "controller_median_us", "controller_p99_us")
 
 
 def _mpc(module: str) -> Any:
@@ -188,6 +188,11 @@ def _mpc(module: str) -> Any:
         return importlib.import_module(f"mpc.{module}")
     except ImportError as exc:  # pragma: no cover - the mpc package ships with sma-opt
         raise CampaignError(f"closed_loop tasks need the mpc package of sma-opt ({exc})") from None
+
+
+def _nominal_task(system: str, cycles: int) -> Any:
+    """The system's task from its nominal rig's calibration (:func:`mpc.montecarlo.nominal_task`), once per worker."""
+    return worker_cached("nominal_task", (system, cycles), lambda: _mpc("montecarlo").nominal_task(system, cycles))
 
 
 @dataclass(frozen=True)
@@ -285,8 +290,7 @@ class ClosedLoopTask(Task):
 
     def run(self) -> dict[str, Any]:
         mc = _mpc("montecarlo")
-        task = worker_cached("nominal_task", (self.system, self.calibration_cycles),
-                             lambda: mc.nominal_task(self.system, self.calibration_cycles))
+        task = _nominal_task(self.system, self.calibration_cycles)
         wire = self._wire()
         begin = time.perf_counter()
         rig = mc.prepare_rig(self.system, wire, self.calibration_cycles)
@@ -298,14 +302,14 @@ class ClosedLoopTask(Task):
             result = mc.run_one(rig, task, self.estimator, controller, scenario, self.duration_s, self.compute_delay)
             metrics = result.metrics()
             runs[scenario] = {
-                **{k: v for k, v in metrics.items() if k not in _TIMING_METRICS},
+                **{k: v for k, v in metrics.items() if k not in CLOSED_LOOP_TIMING_METRICS},
                 "samples": int(result.time_s.size),
                 "final_true_m": jsonable(result.true_m[-1]),
                 # exact fingerprint of the whole run (plant truth, estimate, powers): equal runs, equal digest
                 "digest": hashlib.sha256(b"".join(a.tobytes() for a in (result.true_m, result.measured_m,
                                                                         result.power_W))).hexdigest()[:16]}
             timing["runs"][scenario] = {"wall_s": time.perf_counter() - begin,
-                                        **{k: metrics[k] for k in _TIMING_METRICS if k in metrics}}
+                                        **{k: metrics[k] for k in CLOSED_LOOP_TIMING_METRICS if k in metrics}}
         return jsonable({"system": self.system, "wire": self.wire, "seed": self.seed,
                          "factors": {} if wire is None else wire.factors,
                          "sensor_seed": None if wire is None else wire.sensor.seed,
@@ -402,8 +406,7 @@ class MonteCarloWireTask(Task):
     def run(self) -> dict[str, Any]:
         mc, campaign = _mpc("montecarlo"), _mpc("mc_campaign")
         population = _mpc("population")
-        task = worker_cached("nominal_task", (self.system, self.calibration_cycles),
-                             lambda: mc.nominal_task(self.system, self.calibration_cycles))
+        task = _nominal_task(self.system, self.calibration_cycles)
         spread = population.WireSpread() if self.polycrystal else population.WireSpread(polycrystal_stress_spread=None)
         wire = population.draw(self.system, self.wire + 1, self.seed, spread)[self.wire]  # depends on (seed, wire)
         begin = time.perf_counter()
