@@ -97,3 +97,14 @@ def test_rejected_wires_shift_the_converged_nmpc_to_the_next(monkeypatch):
     assert [r["wire"] for r in by_run[("1.0 Hz", "mapping", "pid")]] == [0, 2, 3]
     assert [r["wire"] for r in by_run[("1.0 Hz", "observer", "converged")]] == [0, 2]
     assert rejected == [{"seed": 2, "index": 1, "why": "no stroke"}]
+
+
+def test_bench_workers_and_scheduler_apply_to_mpc_only():
+    from click.testing import CliRunner
+
+    from sma_opt.cli import main
+
+    done = CliRunner().invoke(main, ["bench", "model", "--workers", "2"])
+    assert done.exit_code == 2 and "--workers and --scheduler apply to the mpc benchmark only" in done.output
+    done = CliRunner().invoke(main, ["bench", "mpc", "--workers", "2", "--scheduler", "tcp://localhost:8786"])
+    assert done.exit_code == 2 and "not both" in done.output
