@@ -200,7 +200,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
                                        plan["refine_evaluations"], compute_delay)
         if campaign:
-            from mpc.mc_campaign import test_rows
+            from mpc.mc_campaign import runs_of_test_wires
 
             settings = {"system": system, "seed": TEST_SEED, "polycrystal": bool(polycrystal),
                         "calibration_cycles": cycles, "duration_s": float(duration), "compute_delay": compute_delay,
@@ -208,7 +208,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         "converged_compile": plan.get("converged_compile", {}).get(system, True),
                         "scenarios": scenarios, "converged_scenarios": converged_scenarios,
                         "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires}
-            by_run, rejected_test = test_rows(system, plan, settings, workers, scheduler, store, progress,
+            by_run, rejected_test = runs_of_test_wires(system, settings, workers, scheduler, store, progress,
                                               _say if progress else None)
             rejected.setdefault(system, []).extend(rejected_test)
         tuning[system] = {k: v.to_dict() for k, v in gains.items()}
@@ -270,7 +270,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
 
 
 def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_run: dict, gains: dict) -> dict:
-    """A row from the campaign tasks' runs of its test wires (:func:`mpc.mc_campaign.test_rows`), as the serial row."""
+    """A row from the campaign tasks' runs of its test wires (:func:`mpc.mc_campaign.runs_of_test_wires`), as the serial row."""
     from mpc import montecarlo as mc
     from mpc.mc_campaign import stored_runs
 

@@ -1,7 +1,7 @@
 """The Monte-Carlo benchmark's test wires as campaign tasks (``sma-opt bench mpc --workers N | --scheduler ADDR``).
 
 :func:`mpc.bench_mpc.closed_loop_rows` tunes the PI/PID on the training wires in its own process, as
-always; with a campaign it then hands the test wires to :func:`test_rows`: one ``mc_wire`` task
+always; with a campaign it then hands the test wires to :func:`runs_of_test_wires`: one ``mc_wire`` task
 (:class:`sma_opt.campaign.tasks.MonteCarloWireTask`) per drawn wire, which calibrates the wire
 (:func:`mpc.montecarlo.prepare_rig`) and runs, on that one rig and in the serial benchmark's order,
 every (set point, configuration) of the plan (:func:`wire_runs`). The serial benchmark runs a rig's
@@ -12,7 +12,7 @@ the stored runs (:class:`StoredRun`).
 
 A wire whose calibration finds no stroke is rejected (as serially) and the next drawn; the converged
 NMPC runs on the first ``converged_wires`` accepted wires only, so a wire's runs depend on how many
-wires before it were rejected: :func:`test_rows` runs rounds, each task given the position it would
+wires before it were rejected: :func:`runs_of_test_wires` runs rounds, each task given the position it would
 have if every wire not yet calibrated were accepted, until the first ``n`` accepted wires have
 results at their true positions (one round when no wire is rejected early).
 """
@@ -93,7 +93,7 @@ def run_order(scenarios, converged_scenarios, with_converged: bool) -> list[tupl
     return first + (second if with_converged else [])
 
 
-def test_rows(system: str, plan: dict[str, Any], settings: dict[str, Any], workers: int = 0,
+def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
               scheduler: str | None = None, store: str | None = None, progress: bool = True,
               say=None) -> tuple[dict[tuple[str, str, str], list[dict[str, Any]]], list[dict[str, Any]]]:
     """The test wires' runs of ``system`` as a campaign: ``({(set point, estimator, controller): [run records of

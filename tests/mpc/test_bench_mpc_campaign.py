@@ -67,7 +67,7 @@ def test_rejected_wires_shift_the_converged_nmpc_to_the_next(monkeypatch):
     """Wire 1 finds no stroke: wires 0, 2, 3 are the test wires, and wire 2 (now second) reruns with the converged
     NMPC; rounds of campaigns (run_campaign faked: each task answers with its wire and runs)."""
     import sma_opt.campaign as campaign_package
-    from mpc.mc_campaign import test_rows
+    from mpc.mc_campaign import runs_of_test_wires
 
     rounds = []
 
@@ -92,7 +92,7 @@ def test_rejected_wires_shift_the_converged_nmpc_to_the_next(monkeypatch):
                 "compute_delay": False, "gains": {"mapping": [1.0, 2.0, 0.0], "observer": [1.0, 2.0, 0.0]},
                 "converged_compile": False, "scenarios": ("1.0 Hz",), "converged_scenarios": ("1.0 Hz",),
                 "converged_wires": 2, "wires": 3, "draws": 9}
-    by_run, rejected = test_rows("single_spring", {}, settings, workers=2, progress=False)
+    by_run, rejected = runs_of_test_wires("single_spring", settings, workers=2, progress=False)
     assert rounds == [[(0, 4), (1, 4), (2, 3)], [(2, 4), (3, 3)]]
     assert [r["wire"] for r in by_run[("1.0 Hz", "mapping", "pid")]] == [0, 2, 3]
     assert [r["wire"] for r in by_run[("1.0 Hz", "observer", "converged")]] == [0, 2]
