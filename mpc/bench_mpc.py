@@ -209,7 +209,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         "scenarios": scenarios, "converged_scenarios": converged_scenarios,
                         "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires}
             by_run, rejected_test = runs_of_test_wires(system, settings, workers, scheduler, store, progress,
-                                              _say if progress else None)
+                                                       _say if progress else None)
             rejected.setdefault(system, []).extend(rejected_test)
         tuning[system] = {k: v.to_dict() for k, v in gains.items()}
         tuning[system]["rejected_wires"] = rejected.get(system, [])
