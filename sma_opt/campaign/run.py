@@ -207,10 +207,11 @@ def run_campaign(campaign: Campaign, store: ResultStore | str | os.PathLike[str]
 
 
 #: Dask settings of the in-process LocalCluster (inherited by its workers): the workers' statistical profiler off.
-#: It samples the task thread's stack every 10 ms, taking the GIL from the task each time: measured on the
-#: benchmark's closed-loop tasks, 0.22 s of CPU in the worker's other threads per 3.8 s task with it, 0.15 s
-#: without (tests/campaign check the setting reaches the workers). A cluster started with ``dask worker`` takes
-#: the same setting from ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` (docs/campaign.md).
+#: It samples the task thread's stack every 10 ms, taking the GIL from the task each time: on the benchmark's
+#: closed-loop tasks (one worker, a loaded machine) 0.22 s of CPU in the worker's other threads per 3.8 s task with
+#: it, 0.15 s without; an A/B of two-worker campaigns on a quiet machine showed no difference in the tasks' wall
+#: time beyond the run-to-run drift (3.5-4.1 s per task either way). Off: nothing of ours reads its profiles. A
+#: cluster started with ``dask worker`` takes the same setting from ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED``.
 LOCAL_CLUSTER_CONFIG: dict[str, Any] = {"distributed.worker.profile.enabled": False}
 
 
