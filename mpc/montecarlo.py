@@ -95,11 +95,18 @@ class Task:
     extras: dict = field(default_factory=dict)
 
 
-def _observer(system: str, plant: Plant):
+@lru_cache(maxsize=8)
+def _fresh_observer(system: str, rate_hz: float):
+    """The observer on the nominal constants at the nominal lock, before any reading: built (its Radau step generated,
+    hashed and loaded from the compiled kernels' disk cache, about 0.08 s) once per process and rate; every rig
+    takes a clone (the same start state, the compiled model shared)."""
     from sma_opt.sensing.observer import ResistanceObserver
 
-    observer = ResistanceObserver(load_parameters(NOMINAL_SETS[system]), system, nominal_lock(system, plant.rate_hz),
-                                  plant.rate_hz)
+    return ResistanceObserver(load_parameters(NOMINAL_SETS[system]), system, nominal_lock(system, rate_hz), rate_hz)
+
+
+def _observer(system: str, plant: Plant):
+    observer = _fresh_observer(system, plant.rate_hz).clone()
     observer.zero(plant.measure())  # the rig is at its lock: zero the offsets there
     return observer
 
@@ -209,8 +216,9 @@ def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, dur
                            position=_position(rig.system), compute_delay=compute_delay)
 
 
-def model_controllers(task: Task, kinds=("rti", "converged")) -> dict:
-    """The NMPCs on the nominal constants and lock, within the task's limits (built once per system)."""
+def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True) -> dict:
+    """The NMPCs on the nominal constants and lock, within the task's limits (built once per system); ``compile_nlp``:
+    the converged NMPC's NLP compiled (else in CasADi's virtual machine)."""
     from mpc.converged import ConvergedMPC, system_settings
     from mpc.nmpc import NonlinearMPC
 
@@ -220,7 +228,7 @@ def model_controllers(task: Task, kinds=("rti", "converged")) -> dict:
         out["rti"] = NonlinearMPC(params, task.system, meta, list(task.limits))
     if "converged" in kinds:
         out["converged"] = ConvergedMPC(params, task.system, meta, list(task.limits),
-                                        solver=system_settings(task.system))
+                                        solver=system_settings(task.system, compile=compile_nlp))
     return out
 
 

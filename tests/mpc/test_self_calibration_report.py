@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -13,11 +12,9 @@ ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "mpc" / "self_calibration.json"
 
 
-def _study():
-    spec = importlib.util.spec_from_file_location("self_calibration_study", ROOT / "problems" / "self_calibration_study.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture(scope="module")
+def study(problem_script):
+    return problem_script("self_calibration_study")
 
 
 @pytest.fixture(scope="module")
@@ -27,14 +24,13 @@ def report():
     return json.loads(REPORT.read_text())
 
 
-def test_rows_are_the_summary_of_the_committed_per_wire_runs(report):
-    study = _study()
+def test_rows_are_the_summary_of_the_committed_per_wire_runs(report, study):
     rows = [row for system, wires in report["wires"].items() for row in study.summarise(system, wires)]
     assert rows == report["rows"]
 
 
-def test_markdown_is_written_from_the_json(report):
-    assert (REPORT.with_suffix(".md")).read_text() == _study().markdown(report)
+def test_markdown_is_written_from_the_json(report, study):
+    assert (REPORT.with_suffix(".md")).read_text() == study.markdown(report)
 
 
 def test_key_numbers_self_calibrated_observer_reads_the_single_spring_within_a_third_of_the_mapping(report):
