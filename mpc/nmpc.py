@@ -278,6 +278,10 @@ class QpBackend:
                                   {"print_iter": False, "print_header": False, "print_info": False,
                                    "error_on_fail": False, "max_iter": max_iter})
 
+    def forget(self) -> None:
+        """Drop the warm start (daqp's active set, OSQP's solver and its last solution): the next solve starts cold."""
+        self._osqp, self._sense = None, None
+
     def solve(self, H, g, A, lba, uba, lbx, ubx) -> np.ndarray | None:
         if self.name == "daqp":
             return self._daqp(H, g, A, lba, uba, lbx, ubx)
@@ -419,6 +423,10 @@ class NonlinearMPC:
         self.U = np.tile(u[:, None], (1, N))
         self.u_prev = u.copy()
         self._search = None
+        # nothing of a previous run carries over (a run's result must not depend on the runs before it)
+        self._qp.forget()
+        self._since_stall_check = STALL_CHECK_EVERY
+        self.last_slack = np.zeros(2)
 
     def attach(self, observer) -> None:
         """Read the state from ``observer`` from now on and restart the iteration at its estimate."""

@@ -2,17 +2,13 @@
 
 A tiny plan (single SMA-spring, 1.0 Hz, 2 test wires, 1 training wire, no converged NMPC, the
 computation delay off so that runs are reproducible) runs serially and with its test wires on a
-LocalCluster of 2 workers (about 80 s together). The tuning and every PI/PID row are identical to
-the bit. The RTI row agrees to 1e-8 relative, not exactly: the serial benchmark shares one RTI NMPC
-across the wires, and its ``reset`` keeps the QP solver's active set (and the stall-check counter)
-from the previous wire, so the second wire's run depends on the first at the 1e-10 level; on two
-workers each wire meets a fresh NMPC. (With one worker the history is the serial one and every row
-is identical, checked by hand.)
+LocalCluster of 2 workers (about 80 s together). The tuning and every row are identical to the bit:
+the serial benchmark shares one RTI NMPC across the wires, and its ``reset`` forgets the previous
+run (QP warm start, stall-check counter, slack); before it did not, and the second wire's RTI row
+depended on the first at the 1e-10 level.
 """
 
 from __future__ import annotations
-
-import math
 
 import pytest
 
@@ -22,7 +18,6 @@ from mpc.mc_campaign import run_order
 TINY = {**b.QUICK, "systems": ("single_spring",), "test_wires": 2, "train_wires": 1, "scenarios": ("1.0 Hz",),
         "compute_delay": False, "converged_scenarios": {"single_spring": ()}, "peer_systems": ()}
 TIMING = ("wall_s", "step_ms", "over_period_share")
-ERRORS = ("true_tracking_rms_mm", "measurement_rms_mm", "estimate_tracking_rms_mm")
 
 
 @pytest.fixture(scope="module")
@@ -42,14 +37,7 @@ def test_campaign_rows_equal_the_serial_rows(both):
     assert [(r["scenario"], r["estimator"], r["controller"]) for r in rows] == \
         [(r["scenario"], r["estimator"], r["controller"]) for r in serial_rows]
     for serial, row in zip(serial_rows, rows):
-        if "skipped" in serial or serial["controller"] == "pid":
-            assert _untimed(row) == _untimed(serial)  # exact
-            continue
-        rest = {k: v for k, v in _untimed(row).items() if k not in ERRORS}
-        assert rest == {k: v for k, v in _untimed(serial).items() if k not in ERRORS}  # wires, powers, failures
-        for key in ERRORS:
-            for stat in ("median", "p90"):
-                assert math.isclose(row[key][stat], serial[key][stat], rel_tol=1e-8, abs_tol=0.0), (key, stat)
+        assert _untimed(row) == _untimed(serial)  # exact, the RTI's rows too
     measured = [r for r in rows if "skipped" not in r]
     assert measured and all(r["wires"] == 2 for r in measured)
     assert all(0.0 < r["true_tracking_rms_mm"]["median"] < 1.0 for r in measured)
