@@ -52,6 +52,22 @@ def hot_hold(plant: Plant, recorder, params: ParameterSet, temperatures_K: tuple
             plant.step(applied)
 
 
+def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dict, cycles: int = 2, forward=None,
+                  estimated: tuple[str, ...] = (), **options):
+    """The mapping's calibration cycling (:mod:`mpc.montecarlo`'s, ``cycles`` of them) recorded from the lock, with
+    ``forward`` (an observer, optional) running along, then :func:`self_calibrate`.
+
+    Returns ``(mapping, calibration, observer)``: the wire's linear mapping, the :class:`ObserverCalibration` and the
+    calibrated observer at the rig's state.
+    """
+    from mpc.montecarlo import _calibrate
+
+    recorder = CalibrationRecorder(plant.rate_hz, forward=forward)
+    mapping = _calibrate(system, plant, recorder, cycles)
+    calibration, observer = self_calibrate(system, plant, recorder, params, metadata, estimated, **options)
+    return mapping, calibration, observer
+
+
 def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, params: ParameterSet, metadata: dict,
                    estimated: tuple[str, ...] = (), **options) -> tuple[ObserverCalibration, object]:
     """After a calibration cycling recorded by ``recorder`` (from the lock on): the hot hold, the fit, and the

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +41,22 @@ RTI_CONFIGS = (("nominal observer", "rti"), ("self-calibrated observer", "rti"))
 BENCH_JSON = Path("reports/bench/mpc.json")
 
 
+@lru_cache(maxsize=1)
+def _bench_details() -> dict:
+    """The committed benchmark's ``details`` (read once)."""
+    return json.loads(BENCH_JSON.read_text())["details"]
+
+
 def _gains(system: str, estimator: str) -> tuple[float, float, float]:
     """The committed benchmark's tuned gains: the mapping's for the mapping, the observer's for every observer."""
-    tuning = json.loads(BENCH_JSON.read_text())["details"]["tuning"][system]["mapping" if estimator == "mapping"
-                                                                          else "observer"]
+    tuning = _bench_details()["tuning"][system]["mapping" if estimator == "mapping" else "observer"]
     return tuning["kp"], tuning["ki"], tuning["kd"]
+
+
+@lru_cache(maxsize=4)
+def _nominal_rti(system: str, cycles: int):
+    """The RTI NMPC on the nominal constants (built once per system; its reset forgets the previous run)."""
+    return mc.model_controllers(mc.nominal_task(system, cycles), ("rti",))["rti"]
 
 
 class _Both:
@@ -75,14 +87,14 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
     mapping = mc._calibrate(system, plant, recorder, cycles)
     begin = time.perf_counter()
     calibration, calibrated = self_calibrate(system, plant, recorder, nominal, meta)
-    calibration_s = time.perf_counter() - begin
+    calibration_s = time.perf_counter() - begin  # the self-calibration alone, not the cycling: not calibrate_rig
     start = (plant.state.copy(), plant.time_s)
     estimators = dict(zip(ESTIMATORS, (None, observer, joint, calibrated)))
     controllers = {}
     if rti:
         from mpc.nmpc import NonlinearMPC
 
-        controllers = {"nominal observer": mc.model_controllers(task, ("rti",))["rti"],
+        controllers = {"nominal observer": _nominal_rti(system, cycles),
                        "self-calibrated observer": NonlinearMPC(calibration.params, system, meta, list(task.limits))}
     runs = {}
     for scenario in mc.SCENARIOS[system]:
@@ -174,7 +186,7 @@ def main(argv=None) -> None:
                         "observer (the latter on the calibrated constants)")
     parser.add_argument("--out", default="reports/mpc", help="output folder (default reports/mpc)")
     args = parser.parse_args(argv)
-    seed = int(json.loads(BENCH_JSON.read_text())["details"]["test_seed"])
+    seed = int(_bench_details()["test_seed"])
     begin = time.perf_counter()
     rows, per_wire, calibration = [], {}, {}
     for system in args.systems:

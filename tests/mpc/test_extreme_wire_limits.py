@@ -15,9 +15,8 @@ from mpc.nmpc import MpcSettings, NonlinearMPC
 from mpc.plant import SensorOptions
 from mpc.population import (NOMINAL_SETS, POLYCRYSTAL_GRAIN_COUNT, POLYCRYSTAL_STRESS_SPREAD, Wire, WireSpread,
                             nominal_lock, wire_plant)
-from mpc.self_calibration import self_calibrate
+from mpc.self_calibration import calibrate_rig
 from sma_opt.parameters import load_parameters
-from sma_opt.sensing.adaptive import CalibrationRecorder
 
 SYSTEM = "single_spring"
 
@@ -41,9 +40,7 @@ def test_rti_on_the_self_calibrated_observer_keeps_every_limit_on_the_extreme_wi
     nominal, meta = load_parameters(NOMINAL_SETS[SYSTEM]), nominal_lock(SYSTEM)
     wire = extreme_wire()
     plant = wire_plant(wire, compiled=True)
-    recorder = CalibrationRecorder(plant.rate_hz)
-    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
-    calibration, observer = self_calibrate(SYSTEM, plant, recorder, nominal, meta)
+    mapping, calibration, observer = calibrate_rig(SYSTEM, plant, nominal, meta)
     task = mc.nominal_task(SYSTEM, 2)
     nmpc = NonlinearMPC(calibration.params, SYSTEM, meta, list(task.limits))
     limits = MpcSettings()

@@ -12,7 +12,7 @@ import pytest
 from mpc import montecarlo as mc
 from mpc.plant import SensorOptions
 from mpc.population import WireSpread, build_plant, nominal_lock, wire_plant
-from mpc.self_calibration import hot_hold, self_calibrate
+from mpc.self_calibration import calibrate_rig, hot_hold
 from sma_opt.parameters import load_parameters
 from sma_opt.sensing.adaptive import CalibrationError, CalibrationRecorder, _thinned, calibrate_observer
 from sma_opt.sensing.observer import STUCK_SAMPLES, ObserverNoise, ResistanceObserver
@@ -78,10 +78,22 @@ def test_joint_estimates_three_sigma_cover_the_error_under_noise(nominal):
 def calibrated(nominal):
     plant = build_plant(SYSTEM, _perturbed(nominal, TRUE_FACTORS),
                         SensorOptions(noise_ohm=0.01, quantisation_ohm=5e-3, offset_ohm=0.05, delay_steps=1, seed=5))
-    recorder = CalibrationRecorder(plant.rate_hz)
-    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
-    calibration, observer = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
+    mapping, calibration, observer = calibrate_rig(SYSTEM, plant, nominal, nominal_lock(SYSTEM))
     return plant, mapping, calibration, observer
+
+
+def _measurement_errors(plant, mapping, observer, duration_s: float, wire=None) -> dict[str, float]:
+    """Measurement error (mm RMS) of the calibrated observer and of the wire's mapping, the PI tracking 1.0 Hz from
+    the rig's current state."""
+    start = (plant.state.copy(), plant.time_s)
+    task = mc.nominal_task(SYSTEM, 2)
+    errors = {}
+    for name, estimator in (("calibrated", observer), ("mapping", None)):
+        rig = mc.Rig(SYSTEM, plant, mapping, estimator, start, wire)
+        run = mc.run_one(rig, task, "observer" if estimator else "mapping", mc.make_pid(task, (1e4, 1e5, 0.0), 400.0),
+                         "1.0 Hz", duration_s)
+        errors[name] = run.metrics()["measurement_rms_mm"]
+    return errors
 
 
 def test_self_calibration_recovers_a_perturbed_wires_resistance_levels(calibrated, nominal):
@@ -99,14 +111,7 @@ def test_self_calibration_recovers_a_perturbed_wires_resistance_levels(calibrate
 
 def test_calibrated_observer_reads_position_far_better_than_the_nominal_one(calibrated, nominal):
     plant, mapping, _, observer = calibrated
-    start = (plant.state.copy(), plant.time_s)
-    task = mc.nominal_task(SYSTEM, 2)
-    errors = {}
-    for name, estimator in (("calibrated", observer), ("mapping", None)):
-        rig = mc.Rig(SYSTEM, plant, mapping, estimator, start)
-        run = mc.run_one(rig, task, "observer" if estimator else "mapping", mc.make_pid(task, (1e4, 1e5, 0.0), 400.0),
-                         "1.0 Hz", 3.0)
-        errors[name] = run.metrics()["measurement_rms_mm"]
+    errors = _measurement_errors(plant, mapping, observer, 3.0)
     assert errors["calibrated"] < errors["mapping"] / 3.0, errors
 
 
@@ -115,35 +120,17 @@ def test_drifting_contact_is_calibrated_and_the_observer_stays_within_a_fifth_of
     plant = build_plant(SYSTEM, _perturbed(nominal, TRUE_FACTORS),
                         SensorOptions(noise_ohm=0.01, quantisation_ohm=5e-3, offset_ohm=0.05, delay_steps=1, seed=5,
                                       drift_ohm_per_s=1e-3))
-    recorder = CalibrationRecorder(plant.rate_hz)
-    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
-    calibration, observer = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
+    mapping, calibration, observer = calibrate_rig(SYSTEM, plant, nominal, nominal_lock(SYSTEM))
     assert calibration.drifts_ohm_per_s[0] == pytest.approx(1e-3, abs=1e-4)
-    start = (plant.state.copy(), plant.time_s)
-    task = mc.nominal_task(SYSTEM, 2)
-    errors = {}
-    for name, estimator in (("calibrated", observer), ("mapping", None)):
-        rig = mc.Rig(SYSTEM, plant, mapping, estimator, start)
-        run = mc.run_one(rig, task, "observer" if estimator else "mapping", mc.make_pid(task, (1e4, 1e5, 0.0), 400.0),
-                         "1.0 Hz", 10.0)
-        errors[name] = run.metrics()["measurement_rms_mm"]
+    errors = _measurement_errors(plant, mapping, observer, 10.0)
     assert errors["calibrated"] < errors["mapping"] / 5.0, errors
 
 
 def test_polycrystal_wire_self_calibrates_to_a_third_of_the_mappings_error(nominal):
     wire = WireSpread().draw(SYSTEM, 1, 1000)[0]  # polycrystalline; nominal observer: 0.046 mm, mapping 0.035 mm
     plant = wire_plant(wire, compiled=True)
-    recorder = CalibrationRecorder(plant.rate_hz)
-    mapping = mc._calibrate(SYSTEM, plant, recorder, 2)
-    _, observer = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
-    start = (plant.state.copy(), plant.time_s)
-    task = mc.nominal_task(SYSTEM, 2)
-    errors = {}
-    for name, estimator in (("calibrated", observer), ("mapping", None)):
-        rig = mc.Rig(SYSTEM, plant, mapping, estimator, start, wire)
-        run = mc.run_one(rig, task, "observer" if estimator else "mapping", mc.make_pid(task, (1e4, 1e5, 0.0), 400.0),
-                         "1.0 Hz", 4.0)
-        errors[name] = run.metrics()["measurement_rms_mm"]
+    mapping, _, observer = calibrate_rig(SYSTEM, plant, nominal, nominal_lock(SYSTEM))
+    errors = _measurement_errors(plant, mapping, observer, 4.0, wire)
     assert errors["calibrated"] < errors["mapping"] / 3.0, errors  # measured 0.008 against 0.035
 
 
