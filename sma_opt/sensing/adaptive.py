@@ -294,12 +294,7 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     used = np.ones(log.time.size * wires, bool)
     for _ in range(PASSES):
         used = used & mask(split(x)[0])
-        try:
-            first = residuals(x)
-        except StepFailure as exc:
-            raise CalibrationError(f"calibration of {system}: the model cannot be run through the cycling: {exc}") \
-                from None
-        if not np.all(np.isfinite(first)):
+        if not np.all(np.isfinite(residuals(x))):  # residuals() answers NaN where a step fails
             raise CalibrationError(f"calibration of {system}: the model cannot be run through the cycling")
         solution = least_squares(residuals, x, jac=jacobian, bounds=(lower, upper), method="trf",
                                  x_scale="jac", max_nfev=max_evaluations, loss="cauchy", f_scale=ROBUST_SCALE)

@@ -144,6 +144,7 @@ class ResistanceObserver:
         self._n = n
         self._z = np.tile(x0, problem.degree)
         self.dropouts, self.status = 0, "ok"
+        self._previous_readings, self._repeats = None, 0  # the stuck-reading check's memory
 
     @property
     def factors(self) -> dict[str, float]:
@@ -224,8 +225,8 @@ class ResistanceObserver:
 
     def _dropout(self, readings: np.ndarray) -> bool:
         """Whether ``readings`` are a dropout (see :meth:`update`); keeps :attr:`dropouts` and :attr:`status`."""
-        previous = getattr(self, "_previous_readings", None)
-        repeats = getattr(self, "_repeats", 0) + 1 if previous is not None and np.array_equal(readings, previous) else 0
+        previous = self._previous_readings
+        repeats = self._repeats + 1 if previous is not None and np.array_equal(readings, previous) else 0
         self._previous_readings, self._repeats = readings.copy(), repeats
         if readings.shape != (self._wires,) or not np.all(np.isfinite(readings)):
             why = f"reading {readings.tolist()} is not {self._wires} finite resistance(s)"
@@ -234,7 +235,7 @@ class ResistanceObserver:
         else:
             self.status = "ok"
             return False
-        self.dropouts = getattr(self, "dropouts", 0) + 1
+        self.dropouts += 1
         self.status = f"dropout: {why}; predicting on the model alone"
         return True
 
