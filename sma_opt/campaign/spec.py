@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import copy
 import itertools
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from sma_opt.campaign.tasks import TASK_TYPES, CampaignError, Task, task_from_dict
+from sma_opt.jsonfile import read_json
 
 #: Top-level fields of a campaign file.
 CAMPAIGN_FIELDS = ("name", "description", "tasks")
@@ -181,12 +181,7 @@ def campaign_from_dict(data: Any, origin: str = "<campaign>", base: Path | None 
 def load_campaign(path: str | os.PathLike[str], check: bool = True) -> Campaign:
     """Read and validate a campaign file (relative paths in it are taken from its folder)."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CampaignError(f"campaign file '{path}' does not exist") from None
-    except json.JSONDecodeError as exc:
-        raise CampaignError(f"{path}: not valid JSON ({exc})") from None
+    data = read_json(path, CampaignError, "campaign file")
     if isinstance(data, dict) and "name" not in data:
         data = {**data, "name": path.stem}
     return campaign_from_dict(data, str(path), path.resolve().parent, check)

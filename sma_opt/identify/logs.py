@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import difflib
-import json
 import math
 import os
 import re
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from sma_opt.errors import SmaOptError
+from sma_opt.jsonfile import read_json
 
 #: Quantities of the log format and their SI units (the column is ``quantity_unit[_i]``).
 QUANTITY_UNITS = {
@@ -270,14 +270,7 @@ def read_log(path: str | os.PathLike[str]) -> LoggedTest:
     metadata = {}
     sidecar = path.with_suffix(".json")
     if sidecar.is_file():
-        try:
-            metadata = json.loads(sidecar.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise LogError(f"{sidecar}: not valid JSON ({exc})") from None
-        except UnicodeDecodeError as exc:
-            raise LogError(f"{sidecar}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-        except RecursionError:
-            raise LogError(f"{sidecar}: JSON nested too deeply") from None
+        metadata = read_json(sidecar, LogError, "sidecar")
         if not isinstance(metadata, dict):
             raise LogError(f"{sidecar}: the sidecar must be a JSON object")
         metadata = validate_metadata(metadata, str(sidecar))

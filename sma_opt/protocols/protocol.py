@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from sma_opt.errors import SmaOptError
+from sma_opt.jsonfile import read_json
 from sma_opt.protocols.steps import STEP_TYPES, Segment, Step
 
 
@@ -71,20 +71,7 @@ class Protocol:
 
     @classmethod
     def from_file(cls, path: str | os.PathLike[str]) -> Protocol:
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ProtocolError(f"protocol file '{path}' does not exist") from None
-        except json.JSONDecodeError as exc:
-            raise ProtocolError(f"{path}: not valid JSON ({exc})") from None
-        except UnicodeDecodeError as exc:
-            raise ProtocolError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-        except RecursionError:
-            raise ProtocolError(f"{path}: JSON nested too deeply") from None
-        except OSError as exc:
-            raise ProtocolError(f"protocol file '{path}' cannot be read ({exc.strerror or exc})") from None
-        return cls.from_dict(data, origin=str(path))
+        return cls.from_dict(read_json(path, ProtocolError, "protocol file"), origin=str(path))
 
 
 def _tuples(value: Any) -> Any:
