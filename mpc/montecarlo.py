@@ -111,7 +111,9 @@ def _observer(system: str, plant: Plant):
     return observer
 
 
-def _calibrate(system: str, plant: Plant, observer, cycles: int):
+def calibrate_wire(system: str, plant: Plant, observer, cycles: int):
+    """The system's calibration cycling on ``plant`` (``cycles`` triangles), ``observer`` (or a recorder, or None)
+    updated at every sample; returns the wire's mapping (the dissertation's procedure per system)."""
     from mpc.nozzle_scenarios import calibrate_nozzle
     from mpc.scenarios import calibrate_on_plant, calibrate_opposing
     from sma_opt.protocols import per_length
@@ -128,7 +130,7 @@ def _calibrate(system: str, plant: Plant, observer, cycles: int):
 def nominal_task(system: str, cycles: int = 5) -> Task:
     """The task of ``system`` from its nominal rig's calibration (cached)."""
     plant = build_plant(system)
-    mapping = _calibrate(system, plant, None, cycles)
+    mapping = calibrate_wire(system, plant, None, cycles)
     if system == "single_spring":
         centre = 0.5 * (mapping.displacement_min_m + mapping.displacement_max_m)
         return Task(system, ((mapping.power_min_W, mapping.power_max_W),), centre, 0.35 * mapping.full_scale_m)
@@ -144,7 +146,7 @@ def prepare_rig(system: str, wire: Wire | None, cycles: int = 5, compiled: bool 
     crystal) to 10x (polycrystal) faster per step after a compile once per process."""
     plant = wire_plant(wire, compiled=compiled) if wire is not None else build_plant(system)
     observer = _observer(system, plant)
-    mapping = _calibrate(system, plant, observer, cycles)
+    mapping = calibrate_wire(system, plant, observer, cycles)
     return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire)
 
 

@@ -54,16 +54,16 @@ def hot_hold(plant: Plant, recorder, params: ParameterSet, temperatures_K: tuple
 
 def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dict, cycles: int = 2, forward=None,
                   estimated: tuple[str, ...] = (), **options):
-    """The mapping's calibration cycling (:mod:`mpc.montecarlo`'s, ``cycles`` of them) recorded from the lock, with
+    """The mapping's calibration cycling (:func:`mpc.montecarlo.calibrate_wire`, ``cycles`` of them) recorded from the lock, with
     ``forward`` (an observer, optional) running along, then :func:`self_calibrate`.
 
     Returns ``(mapping, calibration, observer)``: the wire's linear mapping, the :class:`ObserverCalibration` and the
     calibrated observer at the rig's state.
     """
-    from mpc.montecarlo import _calibrate
+    from mpc.montecarlo import calibrate_wire
 
     recorder = CalibrationRecorder(plant.rate_hz, forward=forward)
-    mapping = _calibrate(system, plant, recorder, cycles)
+    mapping = calibrate_wire(system, plant, recorder, cycles)
     calibration, observer = self_calibrate(system, plant, recorder, params, metadata, estimated, **options)
     return mapping, calibration, observer
 

@@ -84,7 +84,7 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
     observer.zero(reading)
     joint.zero(reading)
     recorder = CalibrationRecorder(plant.rate_hz, forward=_Both(observer, joint))
-    mapping = mc._calibrate(system, plant, recorder, cycles)
+    mapping = mc.calibrate_wire(system, plant, recorder, cycles)
     begin = time.perf_counter()
     calibration, calibrated = self_calibrate(system, plant, recorder, nominal, meta)
     calibration_s = time.perf_counter() - begin  # the self-calibration alone, not the cycling: not calibrate_rig

@@ -36,7 +36,7 @@ def _perturbed(nominal, factors):
 def _cycled(plant, observer, nominal):
     """The mapping's calibration cycling (2 cycles) and the hot hold, with ``observer`` running along; the recorder."""
     recorder = CalibrationRecorder(plant.rate_hz, forward=observer)
-    mc._calibrate(SYSTEM, plant, recorder, 2)
+    mc.calibrate_wire(SYSTEM, plant, recorder, 2)
     hot_hold(plant, recorder, nominal)
     return recorder
 
