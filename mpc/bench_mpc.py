@@ -44,6 +44,20 @@ REPORT_DIR = Path("reports") / "mpc"
 TRAIN_SEED, TEST_SEED = 1, 2
 #: Wires drawn at most per wire needed (those whose calibration finds no stroke are rejected).
 REJECTION_FACTOR = 3
+#: Issue 17's targets: the RTI NMPC on the self-calibrated observer against the tuned PI/PID on the wire's calibrated
+#: mapping (true tracking, at most), against the converged NMPC on a perfectly known plant (opposing pair), the
+#: self-calibrated observer's measurement error against the mapping's, and the p99 of estimator plus controller (ms).
+TARGETS = {"ratio_to_tuned_baseline": 0.5, "ratio_to_converged_known_plant": 1.5,
+           "measurement_ratio_to_mapping": 1.0 / 3.0,
+           "step_ms_p99": {"single_spring": 1.25, "opposing": 1.25, "nozzle": 2.5}}
+#: The set points the tracking targets apply to (the measurement target applies to every set point).
+TRACKING_TARGET_SCENARIOS = {"single_spring": ("1.0 Hz", "2.0 Hz", "Step"), "opposing": ("1.0 Hz", "2.0 Hz", "Step"),
+                             "nozzle": ("Mercedes star", "circle")}
+#: The converged NMPC on a perfectly known plant (:func:`mpc.montecarlo.known_plant_run`) per system: the set points
+#: of the targets that compare with it.
+KNOWN_PLANT_SCENARIOS = {"opposing": ("1.0 Hz", "2.0 Hz", "Step")}
+
+
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
@@ -60,7 +74,8 @@ FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "t
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ()},
         "converged_wires": {"opposing": 10},
-        "converged_compile": {"opposing": False}}
+        "converged_compile": {"opposing": False},
+        "known_plant": KNOWN_PLANT_SCENARIOS, "quiet_timing_wires": 3}
 
 
 def _per_system(plan: dict, key: str, system: str, default):
@@ -72,9 +87,12 @@ def _per_system(plan: dict, key: str, system: str, default):
 def plan_reductions(plan: dict) -> tuple[str, ...]:
     """What ``plan`` leaves out of :data:`SPECIFIED`, in words, from the plan's own values."""
     systems = plan["systems"]
-    said = [f"{plan['duration_s']:g} s per set point (the issue: {SPECIFIED['duration_s']:g} s; the nozzle's three "
-            "times as long); the RMS over the last three quarters is less than one period of the 0.2 Hz sinusoid "
-            "and of the nozzle's 10 s circle",
+    from mpc.montecarlo import run_duration
+
+    said = [f"{plan['duration_s']:g} s per set point (the issue: {SPECIFIED['duration_s']:g} s); a sinusoid runs at "
+            f"least until the RMS window (the last three quarters) holds one whole period (0.2 Hz: "
+            f"{run_duration('single_spring', '0.2 Hz', plan['duration_s']):.2f} s); the nozzle's set points three "
+            "times as long, less than one of its 10 s circles",
             f"{plan['calibration_cycles']} calibration cycles per wire (the text: {SPECIFIED['calibration_cycles']})",
             f"{plan['train_wires']} training wires, the PI/PID gains tuned on "
             + "; ".join(f"{s}: {', '.join(_per_system(plan, 'tuning_scenarios', s, None) or ('every set point',))}"
@@ -96,6 +114,12 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
                         + ("; its NLP in CasADi's virtual machine (expanded, not compiled: gcc -O1 did not finish "
                            "the expanded NLP within a session's budget)"
                            if not plan.get("converged_compile", {}).get(s, True) else ""))
+    from mpc.montecarlo import SELF_CALIBRATING
+
+    without = [s for s in systems if s not in SELF_CALIBRATING]
+    if without:
+        said.append(f"no self-calibrated observer (its rows skipped) on {', '.join(without)}: its self-calibration "
+                    "is not built")
     if not plan.get("peer_systems", systems):
         said.append("peers not run in this campaign: those of the previous benchmark JSON (state feedback on the "
                     "nominal rigs, independent of the plants; details.peers_from)")
@@ -116,12 +140,150 @@ QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires
 
 @dataclass(frozen=True)
 class MpcBenchResult(BenchResult):
-    """:class:`sma_opt.bench.BenchResult` with the peers' table beside the rows."""
+    """:class:`sma_opt.bench.BenchResult` with the peers' table, the known-plant references and the targets."""
 
     peers: dict[str, Any] = field(default_factory=dict)
+    known_plant: dict[str, Any] = field(default_factory=dict)
+    quiet_timing: dict[str, Any] = field(default_factory=dict)
+    targets_measured: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return {**super().to_dict(), "peers": self.peers}
+        return {**super().to_dict(), "peers": self.peers, "known_plant": self.known_plant,
+                "quiet_timing": self.quiet_timing, "targets_measured": self.targets_measured}
+
+
+def known_plant_rows(scenarios: dict[str, tuple[str, ...]], duration_s: float, cycles: int,
+                     compile_nlp: dict | bool = True, progress: bool = True) -> dict:
+    """``{system: {set point: {"true_tracking_rms_mm", "step_ms"...}}}``: the converged NMPC on the nominal rig with
+    its true state fed back, no computation delay (:func:`mpc.montecarlo.known_plant_run`), per set point of
+    ``scenarios`` (system -> set points); ``compile_nlp`` one flag or per system."""
+    import numpy as np
+
+    from mpc import montecarlo as mc
+
+    out: dict = {}
+    for system, names in scenarios.items():
+        compiled = compile_nlp.get(system, True) if isinstance(compile_nlp, dict) else bool(compile_nlp)
+        controller = mc.model_controllers(mc.nominal_task(system, cycles), ("converged",), compiled)["converged"]
+        for scenario in names:
+            begin = time.perf_counter()
+            result = mc.known_plant_run(system, scenario, duration_s, controller, cycles)
+            metrics = result.metrics()
+            out.setdefault(system, {})[scenario] = {
+                "true_tracking_rms_mm": float(metrics["true_tracking_rms_mm"]),
+                "step_ms": {"median": 1e3 * float(np.median(result.compute_s)),
+                            "p99": 1e3 * float(np.percentile(result.compute_s, 99))},
+                "compiled": bool(controller.compiled), "failures": int(controller.failures),
+                "wall_s": time.perf_counter() - begin}
+            if progress:
+                _say(f"known plant {system} {scenario}: converged NMPC, state feedback: true tracking "
+                     f"{metrics['true_tracking_rms_mm']:.4f} mm ({time.perf_counter() - begin:.0f} s)")
+    return out
+
+
+#: Configurations timed alone on a quiet machine (:func:`quiet_timing`), per system with self-calibration.
+QUIET_TIMING_CONFIGS = (("observer", "pid"), ("adaptive", "pid"), ("observer", "rti"), ("adaptive", "rti"))
+
+
+def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: float, scenario: str = "1.0 Hz",
+                 progress: bool = True) -> dict:
+    """``{system: {"estimator/controller": {"median", "p99", "max", "over_period_share", "samples"}}}``: the estimator
+    plus controller time per sample (ms) of :data:`QUIET_TIMING_CONFIGS` on the first ``wires`` test wires, run one
+    after another in this process alone (the campaign's workers stopped): the rows' timing shares the machine with
+    the other worker and its tails are mostly the neighbour's; this is the real-time figure. Each configuration's
+    samples pooled over the wires; the controllers as in the rows (the tuned gains are irrelevant to timing: the
+    PI/PID's cost is the estimator's)."""
+    import numpy as np
+
+    from mpc import montecarlo as mc
+    from mpc.population import WireSpread, draw
+
+    out: dict = {}
+    for system in systems:
+        task = mc.nominal_task(system, cycles)
+        shared = mc.model_controllers(task, ("rti",))
+        samples: dict[str, list] = {f"{e}/{c}": [] for e, c in QUIET_TIMING_CONFIGS}
+        rigs = []
+        for wire in draw(system, REJECTION_FACTOR * wires, TEST_SEED, WireSpread()):
+            if len(rigs) == wires:
+                break
+            try:
+                rigs.append(mc.prepare_rig(system, wire, cycles, self_calibrate=True))
+            except ValueError:
+                continue
+        for rig in rigs:
+            for estimator, controller in QUIET_TIMING_CONFIGS:
+                control = mc.controller_for(rig, task, estimator, controller,
+                                            {"observer": (1e3, 1e4, 0.0), "adaptive": (1e3, 1e4, 0.0)}, shared)
+                result = mc.run_one(rig, task, estimator, control, scenario, duration_s, True)
+                samples[f"{estimator}/{controller}"].append(result.compute_s)
+        period = 1.0 / rigs[0].plant.rate_hz
+        out[system] = {}
+        for name, runs in samples.items():
+            t = np.concatenate(runs)
+            out[system][name] = {"median": 1e3 * float(np.median(t)), "p99": 1e3 * float(np.percentile(t, 99)),
+                                 "max": 1e3 * float(np.max(t)), "over_period_share": float(np.mean(t > period)),
+                                 "samples": int(t.size), "wires": len(rigs), "scenario": scenario}
+            if progress:
+                v = out[system][name]
+                _say(f"quiet timing {system} {name}: median {v['median']:.2f} ms, p99 {v['p99']:.2f} ms, "
+                     f"max {v['max']:.2f} ms")
+    return out
+
+
+def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = None) -> list[dict]:
+    """Issue 17's targets per system and set point, from the rows' per-wire errors: each ratio is per wire (the same
+    test wires, in order, in every row of a system), then its median and 90th percentile over the wires."""
+    import numpy as np
+
+    from mpc import montecarlo as mc
+
+    by_key = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in rows}
+
+    def spread(values) -> dict:
+        values = np.asarray(values, dtype=float)
+        return {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
+
+    out = []
+    for system in [s for s in mc.SCENARIOS if any(r["system"] == s for r in rows)]:
+        for scenario in mc.SCENARIOS[system]:
+            entry: dict = {"system": system, "scenario": scenario,
+                           "tracking_target_applies": scenario in TRACKING_TARGET_SCENARIOS[system]}
+            ours = by_key.get((system, scenario, "adaptive", "rti"), {})
+            base = by_key.get((system, scenario, "mapping", "pid"), {})
+            if not ours and not base:  # a set point the plan does not have
+                continue
+            if not ours.get("wires") or not base.get("wires") or "per_wire" not in ours:
+                entry["skipped"] = ours.get("skipped") or base.get("skipped") or "rows without per-wire errors"
+                out.append(entry)
+                continue
+            mine, theirs = ours["per_wire"], base["per_wire"]
+            tracking = np.asarray(mine["true_tracking_rms_mm"])
+            entry["ratio_to_tuned_baseline"] = spread(tracking / np.asarray(theirs["true_tracking_rms_mm"]))
+            entry["measurement_ratio_to_mapping"] = spread(np.asarray(mine["measurement_rms_mm"])
+                                                           / np.asarray(theirs["measurement_rms_mm"]))
+            known = known_plant.get(system, {}).get(scenario)
+            if known is not None:
+                entry["ratio_to_converged_known_plant"] = spread(tracking / known["true_tracking_rms_mm"])
+            entry["step_ms_p99"] = float(ours["step_ms"]["p99"])  # in the campaign, beside the other worker
+            alone = (quiet or {}).get(system, {}).get("adaptive/rti")
+            if alone is not None:  # the same configuration alone on the machine (quiet_timing): the target's figure
+                entry["step_ms_p99_campaign"] = entry["step_ms_p99"]
+                entry["step_ms_p99"] = float(alone["p99"])
+                entry["step_ms_p99_source"] = f"alone on the machine, {alone['scenario']}, {alone['wires']} wires"
+            entry["wires"] = int(ours["wires"])
+            met = {"measurement_ratio_to_mapping":
+                   entry["measurement_ratio_to_mapping"]["median"] <= TARGETS["measurement_ratio_to_mapping"],
+                   "step_ms_p99": entry["step_ms_p99"] <= TARGETS["step_ms_p99"][system]}
+            if entry["tracking_target_applies"]:
+                met["ratio_to_tuned_baseline"] = (entry["ratio_to_tuned_baseline"]["median"]
+                                                  <= TARGETS["ratio_to_tuned_baseline"])
+                if known is not None:
+                    met["ratio_to_converged_known_plant"] = (entry["ratio_to_converged_known_plant"]["median"]
+                                                             <= TARGETS["ratio_to_converged_known_plant"])
+            entry["met"] = met
+            out.append(entry)
+    return out
 
 
 def _say(message: str) -> None:
@@ -176,7 +338,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                 if len(group) == n:
                     break
                 try:
-                    group.append(mc.prepare_rig(system, wire, cycles))
+                    group.append(mc.prepare_rig(system, wire, cycles, self_calibrate=True))
                 except ValueError as error:
                     rejected.setdefault(system, []).append({"seed": seed, "index": wire.index, "why": str(error)})
                     if progress:
@@ -194,7 +356,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         if unknown:
             raise ValueError(f"plan: set points {unknown} are not {system}'s ({', '.join(mc.SCENARIOS[system])})")
         gains = {}
-        for estimator in ("mapping", "observer"):
+        for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e) is None]:
             if progress:
                 _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
                      f"{plan['refine_evaluations']} refinements, {len(train)} training wires)")
@@ -228,6 +390,11 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                     _say(f"{system}: set point {number + 1}/{len(scenarios)}: {scenario} "
                          f"({', '.join(c for _, c in configs)})")
                 for estimator, controller in configs:
+                    why = mc.skip_reason(system, estimator)
+                    if why is not None:
+                        rows.append({"system": system, "scenario": scenario, "estimator": estimator,
+                                     "controller": controller, "wires": 0, "skipped": why})
+                        continue
                     if controller == "converged" and scenario not in converged_scenarios:
                         rows.append({"system": system, "scenario": scenario, "estimator": estimator,
                                      "controller": controller, "wires": 0,
@@ -240,22 +407,21 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         if on_row is not None:
                             on_row(rows, tuning)
                         continue
-                    results = []
-                    failures_before = 0 if controller == "pid" else mpcs[controller].failures
+                    results, failures = [], 0
                     wires = test[:converged_wires] if controller == "converged" and converged_wires else test
+                    tuned = {k: v.gains for k, v in gains.items()}
                     for rig in progress_bar(wires, f"{system} {scenario}: {controller} on the {estimator}", "wire",
                                             progress):
-                        if controller == "pid":
-                            control = mc.make_pid(task, gains[estimator].gains, rig.plant.rate_hz)
-                        else:
-                            control = mpcs[controller]
+                        control = mc.controller_for(rig, task, estimator, controller, tuned, mpcs)
+                        before = getattr(control, "failures", 0)
                         results.append(mc.run_one(rig, task, estimator, control, scenario, duration, compute_delay))
+                        failures += getattr(control, "failures", 0) - before  # this row's samples
                     row = {"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
                            **mc.summarise(results), "wall_s": time.perf_counter() - begin}
                     if controller == "pid":
                         row["gains"] = list(gains[estimator].gains)
                     else:
-                        row["failures"] = int(mpcs[controller].failures - failures_before)  # this row's samples
+                        row["failures"] = int(failures)
                         if controller == "converged":
                             row["compiled"] = bool(mpcs[controller].compiled)
                     rows.append(row)
@@ -307,10 +473,13 @@ def _skip_missing_rows(rows: list[dict], systems, note: str) -> None:
             for estimator, controller in mc.CONFIGS:
                 if (system, scenario, estimator, controller) not in done:
                     rows.append({"system": system, "scenario": scenario, "estimator": estimator,
-                                 "controller": controller, "wires": 0, "skipped": note})
+                                 "controller": controller, "wires": 0,
+                                 "skipped": mc.skip_reason(system, estimator) or note})
 
 
-def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, details: dict) -> None:
+def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, details: dict,
+                 known_plant: dict | None = None, targets: list[dict] | None = None,
+                 quiet: dict | None = None) -> None:
     from sma_opt.atomic import write_json_atomic, write_text_atomic
 
     lines = ["# Model predictive control of the wire systems: Monte-Carlo tables", "",
@@ -329,6 +498,7 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
         lines.append(f"| {r['system']} | {r['scenario']} | {r['estimator']} | {r['controller']} | {r['wires']} | "
                      f"{t['median']:.3f} / {t['p90']:.3f} | {m['median']:.4f} / {m['p90']:.4f} | "
                      f"{s['median']:.2f} / {s['p99']:.2f} / {s['max']:.2f} | {100 * r['over_period_share']:.1f} % |")
+    lines += [""] + target_lines(targets or [], known_plant or {}, quiet or {})
     lines += ["", "## Reductions against the specified benchmark (issue 16; mpc/bench_mpc.py SPECIFIED)", ""]
     lines += [f"- {why}" for why in details.get("reductions", ())] or ["- none"]
     lines += ["", "## Tuned PI/PID gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires)",
@@ -353,8 +523,56 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
         cells = [f"{p[f'{n}_ms']:.2f} ms; {p[f'{n}_cost']:.3g}; {p[f'{n}_true_tracking_rms_mm']:.4f}" for n in PEERS]
         lines.append(f"| {system} | " + " | ".join(cells) + " |")
     write_text_atomic("\n".join(lines) + "\n", Path(report_dir) / "mpc.md")
-    write_json_atomic({"rows": rows, "peers": peers, "tuning": tuning, "details": details},
+    write_json_atomic({"rows": rows, "peers": peers, "tuning": tuning, "details": details,
+                       "known_plant": known_plant or {}, "quiet_timing": quiet or {},
+                       "targets_measured": targets or []},
                       Path(report_dir) / "mpc.json")
+
+
+def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = None) -> list[str]:
+    """The markdown of issue 17's targets (:func:`targets_measured`), the known-plant references and the timing
+    alone on the machine (:func:`quiet_timing`)."""
+    def cell(entry, key, target):
+        if key not in entry:
+            return "-"
+        value = entry[key]
+        said = f"{value['median']:.2f} / {value['p90']:.2f}" if isinstance(value, dict) else f"{value:.2f}"
+        met = entry.get("met", {}).get(key)
+        return said + ("" if met is None else (" (met)" if met else f" (target {target:.3g}: not met)"))
+
+    lines = ["## Targets (issue 17): RTI NMPC on the self-calibrated observer", "",
+             "Per-wire ratios, median / 90th percentile over the test wires; the tracking targets apply to the set "
+             "points marked; the measurement target to every set point; p99 of estimator plus controller per sample.",
+             "", "| system | set point | tracking / tuned PI/PID on the mapping | tracking / converged NMPC, known "
+             "plant | measurement / mapping's | step p99 (ms) |", "|---|---|---|---|---|---|"]
+    for e in targets:
+        if "skipped" in e:
+            lines.append(f"| {e['system']} | {e['scenario']} | skipped: {e['skipped']} | | | |")
+            continue
+        mark = "" if e["tracking_target_applies"] else " (no tracking target)"
+        lines.append(f"| {e['system']} | {e['scenario']}{mark} | "
+                     f"{cell(e, 'ratio_to_tuned_baseline', TARGETS['ratio_to_tuned_baseline'])} | "
+                     f"{cell(e, 'ratio_to_converged_known_plant', TARGETS['ratio_to_converged_known_plant'])} | "
+                     f"{cell(e, 'measurement_ratio_to_mapping', TARGETS['measurement_ratio_to_mapping'])} | "
+                     f"{cell(e, 'step_ms_p99', TARGETS['step_ms_p99'].get(e['system'], float('nan')))} |")
+    if not targets:
+        lines.append("| - | none measured | | | | |")
+    lines += ["", "Converged NMPC on a perfectly known plant (the nominal rig, its own model; true state fed back; no "
+              "computation delay): true tracking mm RMS.", ""]
+    for system, by in known_plant.items():
+        lines += [f"- {system}, {sc}: {v['true_tracking_rms_mm']:.4f} mm (compiled: {v['compiled']})"
+                  for sc, v in by.items()]
+    if not known_plant:
+        lines.append("- none run")
+    lines += ["", "Estimator plus controller per sample, alone on the machine (the campaign's workers stopped; ms, "
+              "median / p99 / max; share of samples over the 2.5 ms period):", ""]
+    for system, by in (quiet or {}).items():
+        lines += [f"- {system}, {name} ({v['scenario']}, {v['wires']} wires, {v['samples']} samples): "
+                  f"{v['median']:.2f} / {v['p99']:.2f} / {v['max']:.2f}, {100 * v['over_period_share']:.2f} %"
+                  for name, v in by.items()]
+    if not quiet:
+        lines.append("- not measured")
+    return lines
 
 
 def peer_agreement(peers: dict) -> dict:
@@ -398,20 +616,31 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
 
     rows, tuning = closed_loop_rows(quick, test_wires, systems=systems, progress=progress, plan=plan,
                                     on_row=save_partial, workers=workers, scheduler=scheduler, store=store)
+    known_scenarios = {s: v for s, v in plan.get("known_plant", {}).items() if s in (systems or plan["systems"])}
+    known = known_plant_rows(known_scenarios, plan["duration_s"], plan["calibration_cycles"],
+                             plan.get("converged_compile", {}), progress) if known_scenarios else {}
+    from mpc.montecarlo import SELF_CALIBRATING
+
+    timed = tuple(s for s in (systems or plan["systems"]) if s in SELF_CALIBRATING)
+    quiet = quiet_timing(timed, plan["quiet_timing_wires"], plan["calibration_cycles"], plan["duration_s"],
+                         progress=progress) if plan.get("quiet_timing_wires") and timed else {}
     peer_systems = plan.get("peer_systems", plan["systems"])
     peers = peer_rows(peer_systems, plan["peer_steps"], compile_dompc=plan["compile_dompc"],
                       compile_nlp=plan["compile_peers"], progress=_say if progress else None) if peer_systems else {}
     details = _details(plan, quick, tuning, began)
+    result = _bench_result(rows, peers, details, known, quiet)
     if not quick and write:
-        write_report(Path(report_dir), rows, peers, tuning, details)
+        write_report(Path(report_dir), rows, peers, tuning, details, known, result.targets_measured, quiet)
     elif not quick:  # a part: its finished rows (details.partial false), for merge_parts
-        write_json_atomic({"rows": rows, "peers": peers, "tuning": tuning, "details": details},
+        write_json_atomic({"rows": rows, "peers": peers, "tuning": tuning, "details": details, "known_plant": known,
+                           "quiet_timing": quiet, "targets_measured": result.targets_measured},
                           Path(report_dir) / "mpc.json")
-    return _bench_result(rows, peers, details)
+    return result
 
 
-def _bench_result(rows: list[dict], peers: dict, details: dict) -> MpcBenchResult:
-    """The benchmark's result from its rows and peers: the headline timing and the agreement figures."""
+def _bench_result(rows: list[dict], peers: dict, details: dict, known_plant: dict | None = None,
+                  quiet: dict | None = None) -> MpcBenchResult:
+    """The benchmark's result from its rows and peers: the headline timing, the agreement figures, the targets."""
     agreement = peer_agreement(peers)
     measured = [r for r in rows if "skipped" not in r]
     agreement["max_time_beyond_power_limit_s"] = float(max(r["time_beyond_power_limit_s"] for r in measured))
@@ -423,17 +652,20 @@ def _bench_result(rows: list[dict], peers: dict, details: dict) -> MpcBenchResul
         baseline = (f"do-mpc 5 at its best (same OCP, Ipopt to 1e-6 warm-started with multipliers, compiled: "
                     f"{p['dompc_best_compiled']}), {headline}, median time per sample against our RTI's")
     else:  # no peers in the plan: our converged NMPC against our RTI, the rows' estimator plus controller time
-        timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == "1.0 Hz"}
+        timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured
+                 if r["scenario"] == "1.0 Hz" and r["estimator"] == "observer"}
         if not timed:  # a part without the 1.0 Hz sinusoid (the nozzle's): its first set point's rows
             first = measured[0]["scenario"]
-            timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == first}
+            timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured
+                     if r["scenario"] == first and r["estimator"] == "observer"}
         system = "opposing" if ("opposing", "converged") in timed else measured[0]["system"]
         ours_s = timed[(system, "rti")] * 1e-3
         baseline_s = timed.get((system, "converged"), float("nan")) * 1e-3
         baseline = (f"our converged NMPC (Ipopt, compiled), {system}, 1.0 Hz rows: median estimator plus controller "
                     f"time per sample against the RTI's (no peers in this plan)")
     return MpcBenchResult(name="mpc", ours_s=ours_s, baseline=baseline, baseline_s=baseline_s, agreement=agreement,
-                          rows=rows, details=details, peers=peers)
+                          rows=rows, details=details, peers=peers, known_plant=known_plant or {},
+                          quiet_timing=quiet or {}, targets_measured=targets_measured(rows, known_plant or {}, quiet))
 
 
 def run_parts(parts: tuple[tuple[str, ...], ...], work_dir: str | Path, plan: dict | None = None,
@@ -478,22 +710,53 @@ def merge_parts(paths: list[Path], plan: dict, peers_from: str | Path | None, re
         note = "rows not reached: their part of the run was stopped before its end (details.parts)"
         _skip_missing_rows(rows, sorted({r["system"] for part in stopped for r in part["rows"]}), note)
         plan = {**plan, "reductions": (*plan.get("reductions", ()), note)}
+    carried = [part["details"]["carried"]["note"] for part in loaded if "carried" in part["details"]]
+    if carried:  # parts carried from an earlier run (carry_part): said among the reductions
+        plan = {**plan, "reductions": (*plan.get("reductions", ()), *carried)}
     tuning = {k: v for part in loaded for k, v in part["tuning"].items()}
+    known = {k: v for part in loaded for k, v in part.get("known_plant", {}).items()}
+    quiet = {k: v for part in loaded for k, v in part.get("quiet_timing", {}).items()}
     _sort_rows(rows, plan["systems"])
     details = {**_details(plan, False, tuning, time.perf_counter()),
                "runtime_s": max(part["details"]["runtime_s"] for part in loaded),
                "parts": [{"systems": sorted({r["system"] for r in part["rows"]}),
                           "runtime_s": part["details"]["runtime_s"], "machine": part["details"]["machine"],
-                          "partial": bool(part["details"].get("partial", False))} for part in loaded]}
+                          "partial": bool(part["details"].get("partial", False)),
+                          **({"carried": part["details"]["carried"]} if "carried" in part["details"] else {})}
+                         for part in loaded]}
     peers = {}
     if peers_from is not None:
         previous = json.loads(Path(peers_from).read_text())
         peers = previous.get("peers", {})
         details["peers_from"] = {"path": str(peers_from), "peers_added": previous["details"].get("peers_added", [])}
-    write_report(Path(report_dir), rows, peers, tuning, details)
-    result = _bench_result(rows, peers, details)
+    result = _bench_result(rows, peers, details, known, quiet)
+    write_report(Path(report_dir), rows, peers, tuning, details, known, result.targets_measured, quiet)
     write_json_atomic(result.to_dict(), json_path)
     return result
+
+
+def carry_part(previous_json: str | Path, systems: tuple[str, ...], out_path: str | Path, note: str) -> Path:
+    """A part JSON (for :func:`merge_parts`) of ``systems`` from a previous benchmark JSON: its rows, tunings and
+    known-plant references of those systems, every configuration it lacks written as skipped (with
+    :func:`mpc.montecarlo.skip_reason`, or ``note``), and ``note`` (why they are carried, from which run) in its
+    ``details.carried``; :func:`merge_parts` puts that into the reductions."""
+    import json
+
+    from sma_opt.atomic import write_json_atomic
+
+    previous = json.loads(Path(previous_json).read_text())
+    rows = [r for r in previous["rows"] if r["system"] in systems]
+    _skip_missing_rows(rows, systems, note)
+    _sort_rows(rows, systems)
+    tuning = {k: v for k, v in previous["details"].get("tuning", {}).items() if k in systems}
+    parts = [p for p in previous["details"].get("parts", []) if set(p["systems"]) <= set(systems)]
+    runtime = max((p["runtime_s"] for p in parts), default=previous["details"].get("runtime_s", 0.0))
+    machine = parts[0]["machine"] if parts else previous["details"].get("machine", {})
+    part = {"rows": rows, "peers": {}, "tuning": tuning,
+            "known_plant": {k: v for k, v in previous.get("known_plant", {}).items() if k in systems},
+            "details": {"runtime_s": runtime, "machine": machine, "partial": False,
+                        "carried": {"from": str(previous_json), "systems": list(systems), "note": note}}}
+    return write_json_atomic(part, out_path)
 
 
 def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400, compile_nlp: bool = False,
@@ -535,7 +798,8 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
     _sort_rows(rows, details["plan"]["systems"])
     details["reductions"] = list(details.get("reductions", ())) + [note]
     measured = [r for r in rows if "skipped" not in r]
-    timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured if r["scenario"] == "1.0 Hz"}
+    timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured
+                 if r["scenario"] == "1.0 Hz" and r["estimator"] == "observer"}
     with_rti = [s for s, c in timed if c == "rti"]
     system = "opposing" if ("opposing", "converged") in timed else (
         "single_spring" if ("single_spring", "converged") in timed else with_rti[0])
@@ -546,7 +810,8 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
         baseline_s=timed.get((system, "converged"), float("nan")) * 1e-3,
         agreement={"max_time_beyond_power_limit_s": float(max(r["time_beyond_power_limit_s"] for r in measured)),
                    "max_over_period_share": float(max(r["over_period_share"] for r in measured))},
-        rows=rows, details=details, peers=data.get("peers", {}))
+        rows=rows, details=details, peers=data.get("peers", {}), known_plant=data.get("known_plant", {}),
+        targets_measured=targets_measured(rows, data.get("known_plant", {})))
     write_json_atomic(result.to_dict(), json_path)
     return result
 

@@ -54,8 +54,10 @@ def wire_runs(plan: dict[str, Any], runs: list[tuple[str, str, str]], rig: Any,
 
     records, timings = [], []
     for scenario, estimator, controller in runs:
-        control = (mc.make_pid(task, tuple(plan["gains"][estimator]), rig.plant.rate_hz) if controller == "pid"
-                   else nmpc(task, controller, plan["calibration_cycles"], plan["converged_compile"]))
+        own = controller == "pid" or (controller, estimator) == ("rti", "adaptive")  # not the system's shared NMPC
+        shared = {} if own else {controller: nmpc(task, controller, plan["calibration_cycles"],
+                                                  plan["converged_compile"])}
+        control = mc.controller_for(rig, task, estimator, controller, plan["gains"], shared)
         failures = 0 if controller == "pid" else control.failures
         begin = time.perf_counter()
         result = mc.run_one(rig, task, estimator, control, scenario, plan["duration_s"], plan["compute_delay"])
@@ -82,14 +84,15 @@ def nmpc(task: Any, controller: str, cycles: int, compile_nlp: bool) -> Any:
                          lambda: mc.model_controllers(task, (controller,), compile_nlp)[controller])
 
 
-def run_order(scenarios, converged_scenarios, with_converged: bool) -> list[tuple[str, str, str]]:
-    """The (set point, estimator, controller) a test wire runs, in the serial benchmark's order: every configuration
-    but the converged NMPC per set point, then the converged NMPC's set points (``with_converged``: this wire is
-    one of the converged NMPC's)."""
+def run_order(system: str, scenarios, converged_scenarios, with_converged: bool) -> list[tuple[str, str, str]]:
+    """The (set point, estimator, controller) a test wire of ``system`` runs, in the serial benchmark's order: every
+    configuration that runs on the system (:func:`mpc.montecarlo.skip_reason`) but the converged NMPC per set point,
+    then the converged NMPC's set points (``with_converged``: this wire is one of the converged NMPC's)."""
     from mpc import montecarlo as mc
 
-    first = [(s, e, c) for s in scenarios for e, c in mc.CONFIGS if c != "converged"]
-    second = [(s, e, c) for s in scenarios for e, c in mc.CONFIGS if c == "converged" and s in converged_scenarios]
+    configs = [(e, c) for e, c in mc.CONFIGS if mc.skip_reason(system, e) is None]
+    first = [(s, e, c) for s in scenarios for e, c in configs if c != "converged"]
+    second = [(s, e, c) for s in scenarios for e, c in configs if c == "converged" and s in converged_scenarios]
     return first + (second if with_converged else [])
 
 
@@ -117,7 +120,7 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
                 break
             if status.get(index, "accepted") != "accepted":
                 continue
-            runs = run_order(settings["scenarios"], settings["converged_scenarios"],
+            runs = run_order(system, settings["scenarios"], settings["converged_scenarios"],
                              not converged_wires or position < converged_wires)
             wanted.append((index, runs))
             position += 1

@@ -24,7 +24,9 @@ from pathlib import Path
 from mpc.montecarlo import CONFIGS, SCENARIOS
 
 LABELS = {("mapping", "pid"): "tuned PI/PID, mapping", ("observer", "pid"): "tuned PI/PID, observer",
-          ("observer", "rti"): "RTI NMPC, observer", ("observer", "converged"): "converged NMPC, observer"}
+          ("adaptive", "pid"): "tuned PI/PID, self-calibrated observer", ("observer", "rti"): "RTI NMPC, observer",
+          ("adaptive", "rti"): "RTI NMPC, self-calibrated observer",
+          ("observer", "converged"): "converged NMPC, observer"}
 SYSTEM_NAMES = {"single_spring": "single SMA-spring", "opposing": "opposing pair, pre-strained",
                 "nozzle": "nozzle (three wires)"}
 BEGIN, END = "<!-- monte-carlo:begin -->", "<!-- monte-carlo:end -->"
@@ -93,6 +95,11 @@ def tables(data: dict) -> str:
             lines.append(f"| {LABELS[config]} | {len(run)} | {median:.2f} / {worst['step_ms']['p99']:.2f} / "
                          f"{max(r['step_ms']['max'] for r in run):.2f} | up to {100 * share:.1f} % | {failures} |")
         lines.append("")
+    from mpc.bench_mpc import target_lines
+
+    lines += [line.replace("## ", "#### ", 1) if line.startswith("## ") else line
+              for line in target_lines(data.get("targets_measured", []), data.get("known_plant", {}),
+                                       data.get("quiet_timing", {}))] + [""]
     reductions = details.get("reductions") or []
     if reductions:
         lines += ["Reductions against the benchmark the issue specifies (`SPECIFIED` in mpc/bench_mpc.py):", ""]
@@ -142,7 +149,8 @@ def write_all(json_path: str | Path = "reports/bench/mpc.json", root: str | Path
     data = json.loads(Path(json_path).read_text())
     data.setdefault("details", {})["source"] = str(json_path)
     write_report(root / "reports" / "mpc", data["rows"], data.get("peers", {}), data["details"].get("tuning", {}),
-                  data["details"])
+                 data["details"], data.get("known_plant", {}), data.get("targets_measured", []),
+                 data.get("quiet_timing", {}))
     body = tables(data)
     write_text_atomic("# Closed-loop Monte-Carlo tables (issue 16)\n\n" + body.replace("#### ", "## "),
                       root / "reports" / "closed_loop" / "monte_carlo.md")

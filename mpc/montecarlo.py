@@ -7,7 +7,11 @@ Per system (``single_spring``, ``opposing`` pre-strained, ``nozzle``):
    pair's ceiling is the NMPC's 0.35 W for the PID too, burst and ceiling alike);
 2. each wire of :mod:`mpc.population` is built, its observer (nominal constants) started at the
    nominal lock and zeroed there, and the wire calibrated by the dissertation's procedure (its
-   own linear mapping) with the observer running along;
+   own linear mapping) with the observer running along; on the single SMA-spring and the opposing
+   pair (:data:`SELF_CALIBRATING`) the cycling is recorded and followed by the observer's
+   self-calibration (:func:`mpc.self_calibration.self_calibrate`: a hot hold, the fit of the wire's
+   constants to powers and resistances alone, no laser), which gives the ``adaptive`` estimator
+   and the per-wire RTI NMPC on the calibrated constants;
 3. from the state after calibration each set point is run with every configuration of
    :data:`CONFIGS` (estimator, controller), the measured estimator plus controller time delaying
    the powers (``compute_delay``).
@@ -35,9 +39,17 @@ from sma_opt.parameters import load_parameters
 SCENARIOS = {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
              "opposing": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
              "nozzle": ("Mercedes star", "circle")}
-#: (estimator, controller) of every row: the tuned PI/PID on the linear mapping and on the observer, the
-#: real-time-iteration NMPC and the converged NMPC on the observer.
-CONFIGS = (("mapping", "pid"), ("observer", "pid"), ("observer", "rti"), ("observer", "converged"))
+#: (estimator, controller) of every row: the tuned PI/PID on the linear mapping, on the observer (nominal
+#: constants) and on the self-calibrated observer (``adaptive``); the real-time-iteration NMPC on the observer
+#: (nominal constants) and on the self-calibrated observer (the wire's calibrated constants); the converged NMPC on
+#: the observer.
+CONFIGS = (("mapping", "pid"), ("observer", "pid"), ("adaptive", "pid"), ("observer", "rti"), ("adaptive", "rti"),
+           ("observer", "converged"))
+ESTIMATORS = ("mapping", "observer", "adaptive")
+#: Systems with the observer's self-calibration (the ``adaptive`` estimator); the nozzle's is not built.
+SELF_CALIBRATING = ("single_spring", "opposing")
+#: Sinusoids run at least long enough that the RMS window (the last three quarters) holds one whole period.
+WINDOW_PERIODS = 1.0
 #: The opposing pair's power ceiling (W), the NMPC's and the tuned PID's.
 OPPOSING_CEILING_W = 0.35
 #: The documented gain grids (W/m, W/(m s), W s/m) of the full benchmark and of ``--quick``.
@@ -79,9 +91,26 @@ class Rig:
     observer: object
     start: tuple[np.ndarray, float]
     wire: Wire | None = None
+    #: The self-calibrated observer and its :class:`~sma_opt.sensing.adaptive.ObserverCalibration` (None on a
+    #: system without self-calibration).
+    adaptive: object = None
+    calibration: object = None
+    _adaptive_rti: object = field(default=None, repr=False)
 
     def restart(self) -> None:
         self.plant.state, self.plant.time_s = self.start[0].copy(), self.start[1]
+
+    def adaptive_rti(self, task: Task):
+        """The RTI NMPC on this wire's calibrated constants (built, about 4 s of compile, on first use)."""
+        if self.calibration is None:
+            raise ValueError(f"the {self.system} rig has no self-calibration (systems with one: "
+                             f"{', '.join(SELF_CALIBRATING)})")
+        if self._adaptive_rti is None:
+            from mpc.nmpc import NonlinearMPC
+
+            self._adaptive_rti = NonlinearMPC(self.calibration.params, self.system, nominal_lock(self.system),
+                                              list(task.limits))
+        return self._adaptive_rti
 
 
 @dataclass(frozen=True)
@@ -139,15 +168,29 @@ def nominal_task(system: str, cycles: int = 5) -> Task:
     return Task(system, tuple((c.power_min_W, c.power_max_W) for c in mapping.channels), 0.0, 4e-3)
 
 
-def prepare_rig(system: str, wire: Wire | None, cycles: int = 5, compiled: bool = True) -> Rig:
+def prepare_rig(system: str, wire: Wire | None, cycles: int = 5, compiled: bool = True,
+                self_calibrate: bool = False) -> Rig:
     """Build the wire's plant (``None``: the nominal rig), start its observer at the nominal lock, calibrate.
 
+    With ``self_calibrate`` (the benchmark's rigs), on a system of :data:`SELF_CALIBRATING`, the cycling is recorded and followed by the
+    observer's self-calibration (:func:`mpc.self_calibration.self_calibrate`: the hot hold and rest, the fit, the
+    replay), with the nominal observer running along; every run then starts after it.
     ``compiled``: the population's plants share one compiled integrator (:class:`mpc.plant.Plant`), 3x (single
     crystal) to 10x (polycrystal) faster per step after a compile once per process."""
     plant = wire_plant(wire, compiled=compiled) if wire is not None else build_plant(system)
     observer = _observer(system, plant)
-    mapping = calibrate_wire(system, plant, observer, cycles)
-    return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire)
+    if not (self_calibrate and system in SELF_CALIBRATING):
+        mapping = calibrate_wire(system, plant, observer, cycles)
+        return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire)
+    from mpc import self_calibration
+    from sma_opt.sensing.adaptive import CalibrationRecorder
+
+    recorder = CalibrationRecorder(plant.rate_hz, forward=observer)
+    mapping = calibrate_wire(system, plant, recorder, cycles)
+    calibration, adaptive = self_calibration.self_calibrate(system, plant, recorder,
+                                                            load_parameters(NOMINAL_SETS[system]),
+                                                            nominal_lock(system))
+    return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire, adaptive, calibration)
 
 
 def reference(task: Task, scenario: str, start_s: float) -> Callable[[float], object]:
@@ -188,8 +231,13 @@ def make_estimator(rig: Rig, estimator: str):
 
     if estimator == "observer":
         return rig.observer.clone()
+    if estimator == "adaptive":
+        if rig.adaptive is None:
+            raise ValueError(f"the {rig.system} rig has no self-calibrated observer (systems with one: "
+                             f"{', '.join(SELF_CALIBRATING)})")
+        return rig.adaptive.clone()
     if estimator != "mapping":
-        raise ValueError(f"estimator must be 'mapping' or 'observer', got '{estimator}'")
+        raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got '{estimator}'")
     if rig.system == "single_spring":
         mapping = rig.mapping
         return lambda readings, powers: float(mapping(readings[0]))
@@ -204,9 +252,20 @@ def _position(system: str):
     return lambda p: np.array([p.truth()["tip_x_m"], p.truth()["tip_y_m"]])
 
 
+def run_duration(system: str, scenario: str, duration_s: float) -> float:
+    """Seconds a run of ``scenario`` lasts: ``duration_s`` (the nozzle's three times as long), and a sinusoid at least
+    long enough that the last three quarters (the RMS window) hold :data:`WINDOW_PERIODS` of its periods."""
+    if system == "nozzle":
+        return 3.0 * duration_s
+    if scenario.endswith(" Hz"):
+        return max(duration_s, WINDOW_PERIODS / float(scenario.split()[0]) / 0.75)
+    return duration_s
+
+
 def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, duration_s: float,
             compute_delay: bool = True) -> ClosedLoopResult:
-    """One closed-loop run of ``controller`` (a PI/PID or an MPC to attach) on the rig from its start."""
+    """One closed-loop run of ``controller`` (a PI/PID or an MPC to attach) on the rig from its start, for
+    :func:`run_duration` of ``duration_s``."""
     rig.restart()
     estimate = make_estimator(rig, estimator)
     if hasattr(controller, "attach"):
@@ -214,8 +273,58 @@ def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, dur
     lo = min(lo for lo, _ in task.limits)
     hi = max(hi for _, hi in task.limits)
     return run_closed_loop(rig.plant, estimate, controller, reference(task, scenario, rig.start[1]),
-                           duration_s * (3 if rig.system == "nozzle" else 1), (lo, hi),
+                           run_duration(rig.system, scenario, duration_s), (lo, hi),
                            position=_position(rig.system), compute_delay=compute_delay)
+
+
+def skip_reason(system: str, estimator: str) -> str | None:
+    """Why (estimator) does not run on ``system``, or None when it does."""
+    if estimator == "adaptive" and system not in SELF_CALIBRATING:
+        return f"no self-calibration of the observer on the {system} (built for {', '.join(SELF_CALIBRATING)})"
+    return None
+
+
+def controller_for(rig: Rig, task: Task, estimator: str, controller: str, gains: dict, shared: dict):
+    """The controller of one run: the PI/PID with the gains tuned for ``estimator``; the RTI NMPC on the nominal
+    constants (``shared["rti"]``, one per system) for the observer, on the wire's calibrated constants
+    (:meth:`Rig.adaptive_rti`) for the self-calibrated observer; the converged NMPC (``shared["converged"]``)."""
+    if controller == "pid":
+        return make_pid(task, tuple(gains[estimator]), rig.plant.rate_hz)
+    if controller == "rti" and estimator == "adaptive":
+        return rig.adaptive_rti(task)
+    return shared[controller]
+
+
+class PlantState:
+    """Perfect state feedback for an NMPC on a plant that is its model: the plant's own state as the observer's
+    ``x``, its true position as the estimate (the "perfectly known plant" of :func:`known_plant_run`)."""
+
+    def __init__(self, plant: Plant, system: str) -> None:
+        self.plant = plant
+        self._position = _position(system) or (lambda p: p.truth()["displacement_m"] - p.origin_m)
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.plant.state
+
+    def __call__(self, readings, powers):
+        return self._position(self.plant)
+
+
+def known_plant_run(system: str, scenario: str, duration_s: float, controller, cycles: int = 2) -> ClosedLoopResult:
+    """``controller`` (an NMPC on the nominal constants) on the nominal rig, its own model, with the true state fed
+    back and no computation delay: the reference of what an NMPC does on a perfectly known plant. The rig is
+    prepared as every test wire (calibration cycling, self-calibration), so the run starts from the same protocol."""
+    rig = prepare_rig(system, None, cycles, self_calibrate=True)
+    task = nominal_task(system, cycles)
+    rig.restart()
+    feed = PlantState(rig.plant, system)
+    controller.attach(feed)
+    lo = min(lo for lo, _ in task.limits)
+    hi = max(hi for _, hi in task.limits)
+    return run_closed_loop(rig.plant, feed, controller, reference(task, scenario, rig.start[1]),
+                           run_duration(system, scenario, duration_s), (lo, hi), position=_position(system),
+                           compute_delay=False)
 
 
 def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True) -> dict:
@@ -262,6 +371,8 @@ def summarise(results: list[ClosedLoopResult]) -> dict:
 
     return {"true_tracking_rms_mm": spread("true_tracking_rms_mm"), "measurement_rms_mm": spread("measurement_rms_mm"),
             "estimate_tracking_rms_mm": spread("estimate_tracking_rms_mm"), "wires": len(results),
+            # each wire's errors, in the wires' order (the same in every row of a system): per-wire ratios
+            "per_wire": {k: [float(m[k]) for m in metrics] for k in ("true_tracking_rms_mm", "measurement_rms_mm")},
             "step_ms": {"median": 1e3 * float(np.median(compute)), "p99": 1e3 * float(np.percentile(compute, 99)),
                         "max": 1e3 * float(np.max(compute))},
             "over_period_share": float(np.mean(compute > period)), "period_ms": 1e3 * period,

@@ -176,6 +176,8 @@ class Task:
 #: Controllers of a closed-loop task: the PI/PID with given gains, the RTI NMPC, the converged NMPC.
 CONTROLLERS = ("pid", "rti", "converged")
 ESTIMATORS = ("mapping", "observer")
+#: The Monte-Carlo benchmark's estimators (mpc.montecarlo.ESTIMATORS): also the self-calibrated observer.
+MC_ESTIMATORS = ("mapping", "observer", "adaptive")
 CLOSED_LOOP_SYSTEMS = ("single_spring", "opposing", "nozzle")
 #: Metrics of a closed-loop run that depend on timing (kept under "timing").
 CLOSED_LOOP_TIMING_METRICS = ("compute_median_us", "compute_p99_us", "step_max_ms", "over_period_share",
@@ -375,7 +377,7 @@ class MonteCarloWireTask(Task):
         if not isinstance(self.gains, dict):
             raise CampaignError(f"mc_wire.gains must be an object of estimator -> [kp, ki, kd], got {self.gains!r}")
         for estimator, gains in self.gains.items():
-            _check_choice("mc_wire.gains estimator", estimator, ESTIMATORS)
+            _check_choice("mc_wire.gains estimator", estimator, MC_ESTIMATORS)
             if not (isinstance(gains, (list, tuple)) and len(gains) == 3):
                 raise CampaignError(f"mc_wire.gains.{estimator} must be [kp, ki, kd], got {gains!r}")
             for name, value in zip(("kp", "ki", "kd"), gains):
@@ -387,7 +389,7 @@ class MonteCarloWireTask(Task):
         for run in self.runs:
             if not (isinstance(run, (list, tuple)) and len(run) == 3 and all(isinstance(v, str) for v in run)):
                 raise CampaignError(f"mc_wire.runs: each run is [set point, estimator, controller], got {run!r}")
-            _check_choice("mc_wire.runs estimator", run[1], ESTIMATORS)
+            _check_choice("mc_wire.runs estimator", run[1], MC_ESTIMATORS)
             _check_choice("mc_wire.runs controller", run[2], CONTROLLERS)
             if run[2] == "pid" and run[1] not in self.gains:
                 raise CampaignError(f"mc_wire.runs: a pid run on the {run[1]} needs mc_wire.gains.{run[1]}")
@@ -411,7 +413,7 @@ class MonteCarloWireTask(Task):
         wire = population.draw(self.system, self.wire + 1, self.seed, spread)[self.wire]  # depends on (seed, wire)
         begin = time.perf_counter()
         try:
-            rig = mc.prepare_rig(self.system, wire, self.calibration_cycles)
+            rig = mc.prepare_rig(self.system, wire, self.calibration_cycles, self_calibrate=True)
         except ValueError as exc:  # no stroke found: rejected, as at incoming inspection
             return jsonable({"rejected": str(exc), "runs": [], "factors": wire.factors,
                              "timing": {"calibration_s": time.perf_counter() - begin, "runs": []}})

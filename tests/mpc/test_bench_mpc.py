@@ -53,12 +53,19 @@ def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_pat
     rows = []
     for scenario in ("1.0 Hz", "Step"):
         for estimator, controller in mc.CONFIGS:
+            ours = (estimator, controller) == ("adaptive", "rti")  # half and a fifth of the others' errors
             rows.append({"system": "opposing", "scenario": scenario, "estimator": estimator, "controller": controller,
-                         **mc.summarise([_result(2e-4, 1e-3), _result(3e-4, 2e-3)])})
+                         **mc.summarise([_result(1e-4, 1e-3), _result(0.6e-4, 1e-3)] if ours else
+                                        [_result(2e-4, 1e-3), _result(3e-4, 2e-3)])})
     tuning = {"opposing": {"mapping": {"kp": 1.0, "ki": 2.0, "kd": 0.0, "cost": 0.1, "evaluations": 4, "grid": {}},
                            "observer": {"kp": 3.0, "ki": 4.0, "kd": 0.0, "cost": 0.2, "evaluations": 4, "grid": {}}}}
     monkeypatch.setattr(bench_mpc, "closed_loop_rows", lambda *a, **k: (rows, tuning))
     monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
+    known = {"opposing": {sc: {"true_tracking_rms_mm": 0.1, "compiled": False} for sc in ("1.0 Hz", "2.0 Hz", "Step")}}
+    monkeypatch.setattr(bench_mpc, "known_plant_rows", lambda *a, **k: known)
+    alone = {"median": 0.5, "p99": 1.1, "max": 2.0, "over_period_share": 0.0, "samples": 800, "wires": 3,
+             "scenario": "1.0 Hz"}
+    monkeypatch.setattr(bench_mpc, "quiet_timing", lambda *a, **k: {"opposing": {"adaptive/rti": alone}})
     plan = {**bench_mpc.FULL, "peer_systems": ("single_spring", "opposing")}
     result = bench_mpc.run(quick=False, report_dir=tmp_path, progress=False, plan=plan)
     data = json.loads(json.dumps(result.to_dict()))
@@ -78,7 +85,19 @@ def test_run_writes_the_json_schema_and_every_report_column(monkeypatch, tmp_pat
     for column in ("true tracking (mm)", "measurement (mm)", "step median / p99 / max (ms)", "over 2.5 ms",
                    "ours RTI", "ours converged", "CasADi sqpmethod 1 it.", "do-mpc default", "do-mpc best"):
         assert column in report
-    assert report.count("| opposing | ") == len(rows) + 1  # every row, and the peers' line
+    table, targets = report.split("## Targets")
+    assert table.count("| opposing | ") == len(rows) and targets.count("| opposing | ") == 2 + 1  # the peers' line
+    # the targets from the per-wire errors: RTI on the self-calibrated observer 0.1 and 0.06 mm, the mapping's PI/PID
+    # 0.2 and 0.3 mm (ratios 0.5 and 0.2), the known plant's converged NMPC 0.1 mm (ratios 1.0 and 0.6); measurement
+    # errors 0.01 mm everywhere (ratio 1); the RTI's samples 1 ms
+    entry = {(e["system"], e["scenario"]): e for e in data["targets_measured"]}[("opposing", "1.0 Hz")]
+    assert entry["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.35)
+    assert entry["ratio_to_converged_known_plant"]["median"] == pytest.approx(0.8)
+    assert entry["measurement_ratio_to_mapping"]["median"] == pytest.approx(1.0)
+    # the p99 target judged on the timing alone on the machine (1.1 ms), the campaign row's (2 ms) kept beside it
+    assert entry["step_ms_p99"] == pytest.approx(1.1) and entry["step_ms_p99_campaign"] == pytest.approx(1.0, abs=1e-9)
+    assert entry["met"] == {"measurement_ratio_to_mapping": False, "step_ms_p99": True,
+                            "ratio_to_tuned_baseline": True, "ratio_to_converged_known_plant": True}
     assert "| opposing | 1.0 Hz | observer | converged | 2 | 0.250 / 0.290 |" in report
     assert json.loads((tmp_path / "mpc.json").read_text())["rows"][0]["wires"] == 2
     assert "## Reductions against the specified benchmark" in report and plan["reductions"][0] in report
@@ -104,7 +123,7 @@ def test_quick_benchmark_runs_and_fills_every_field(tmp_path):
 
 def test_a_stopped_run_is_finished_with_its_missing_rows_named_and_peers_merged(monkeypatch, tmp_path):
     rows = [{"system": "opposing", "scenario": "1.0 Hz", "estimator": e, "controller": c,
-             **mc.summarise([_result(2e-4, 1e-3 * (k + 1))])} for k, (e, c) in enumerate(mc.CONFIGS[:3])]
+             **mc.summarise([_result(2e-4, 1e-3 * (k + 1))])} for k, (e, c) in enumerate((("mapping", "pid"), ("observer", "pid"), ("observer", "rti")))]
     partial = tmp_path / "partial.json"
     partial.write_text(json.dumps({"rows": rows, "tuning": {}, "details": {
         "plan": {"systems": ["opposing"]}, "reductions": ["fewer wires"], "partial": True}}))
@@ -148,7 +167,8 @@ def test_parts_merge_in_the_plans_order_with_rejections_and_the_previous_peers(t
     out = tmp_path / "bench.json"
     result = bench_mpc.merge_parts(paths, plan, previous, tmp_path / "report", out)
     data = json.loads(out.read_text())
-    assert [r["system"] for r in data["rows"]] == ["single_spring"] * 4 + ["nozzle"] * 4  # the plan's order
+    n = len(mc.CONFIGS)
+    assert [r["system"] for r in data["rows"]] == ["single_spring"] * n + ["nozzle"] * n  # the plan's order
     assert data["peers"] == _peers() and data["details"]["peers_from"]["peers_added"] == [{"steps": 9}]
     assert data["details"]["runtime_s"] == pytest.approx(10.0 + 3e-4)  # the parts ran side by side: the longest
     assert result.ours_s == pytest.approx(_peers()["opposing"]["ours_rti_ms"] * 1e-3)
@@ -168,3 +188,28 @@ def test_plan_reductions_follow_the_plans_values():
     assert any(s == "no converged NMPC on nozzle" for s in said)
     assert bench_mpc._per_system(plan, "polycrystal", "opposing", False) is True
     assert bench_mpc._per_system({"polycrystal": False}, "polycrystal", "opposing", True) is False
+
+
+def test_a_carried_part_keeps_its_rows_skips_what_it_lacks_and_says_so(tmp_path):
+    """carry_part: the nozzle's rows of an earlier JSON (which had no self-calibrated observer) merged with a new part."""
+    previous = _part("nozzle", "circle", 3e-4, [])
+    previous["rows"] = [r for r in previous["rows"] if r["estimator"] != "adaptive"]  # an older run's configurations
+    previous["details"]["tuning"] = previous.pop("tuning")
+    previous["details"]["parts"] = [{"systems": ["nozzle"], "runtime_s": 7.0, "machine": {"cpus": 2}}]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(previous))
+    carried = bench_mpc.carry_part(old, ("nozzle",), tmp_path / "carried.json", "nozzle rows of the old run")
+    new = tmp_path / "new.json"
+    new.write_text(json.dumps(_part("single_spring", "1.0 Hz", 1e-4, [])))
+    plan = {**bench_mpc.FULL, "systems": ("single_spring", "nozzle")}
+    result = bench_mpc.merge_parts([new, carried], plan, None, tmp_path / "report", tmp_path / "bench.json")
+    nozzle = [r for r in result.rows if r["system"] == "nozzle"]
+    assert len(nozzle) == 2 * len(mc.CONFIGS)  # both set points, the star's not in the old part: skipped
+    skipped = {(r["scenario"], r["estimator"], r["controller"]): r["skipped"] for r in nozzle if "skipped" in r}
+    assert skipped[("circle", "adaptive", "pid")] == mc.skip_reason("nozzle", "adaptive")
+    assert skipped[("Mercedes star", "mapping", "pid")] == "nozzle rows of the old run"
+    assert ("circle", "mapping", "pid") not in skipped
+    assert "nozzle rows of the old run" in result.details["reductions"]
+    assert result.details["parts"][1]["carried"]["from"] == str(old) and result.details["parts"][1]["runtime_s"] == 7.0
+    assert {(e["system"], e.get("skipped")) for e in result.targets_measured if e["system"] == "nozzle"} == {
+        ("nozzle", mc.skip_reason("nozzle", "adaptive"))}

@@ -44,11 +44,15 @@ def test_campaign_rows_equal_the_serial_rows(both):
 
 
 def test_a_wire_runs_the_serial_order():
-    order = run_order(("0.2 Hz", "Step"), ("Step",), True)
-    assert order == [("0.2 Hz", "mapping", "pid"), ("0.2 Hz", "observer", "pid"), ("0.2 Hz", "observer", "rti"),
-                     ("Step", "mapping", "pid"), ("Step", "observer", "pid"), ("Step", "observer", "rti"),
-                     ("Step", "observer", "converged")]
-    assert run_order(("0.2 Hz", "Step"), ("Step",), False) == order[:-1]
+    order = run_order("single_spring", ("0.2 Hz", "Step"), ("Step",), True)
+    per_set_point = [("mapping", "pid"), ("observer", "pid"), ("adaptive", "pid"), ("observer", "rti"),
+                     ("adaptive", "rti")]
+    assert order == [("0.2 Hz", *c) for c in per_set_point] + [("Step", *c) for c in per_set_point] + \
+        [("Step", "observer", "converged")]
+    assert run_order("single_spring", ("0.2 Hz", "Step"), ("Step",), False) == order[:-1]
+    # the nozzle has no self-calibration: no run on the self-calibrated observer
+    nozzle = run_order("nozzle", ("circle",), (), False)
+    assert nozzle == [("circle", "mapping", "pid"), ("circle", "observer", "pid"), ("circle", "observer", "rti")]
 
 
 def test_rejected_wires_shift_the_converged_nmpc_to_the_next(monkeypatch):
@@ -77,11 +81,12 @@ def test_rejected_wires_shift_the_converged_nmpc_to_the_next(monkeypatch):
 
     monkeypatch.setattr(campaign_package, "run_campaign", fake_run_campaign)
     settings = {"system": "single_spring", "seed": 2, "polycrystal": False, "calibration_cycles": 2, "duration_s": 1.0,
-                "compute_delay": False, "gains": {"mapping": [1.0, 2.0, 0.0], "observer": [1.0, 2.0, 0.0]},
+                "compute_delay": False, "gains": {e: [1.0, 2.0, 0.0] for e in ("mapping", "observer", "adaptive")},
                 "converged_compile": False, "scenarios": ("1.0 Hz",), "converged_scenarios": ("1.0 Hz",),
                 "converged_wires": 2, "wires": 3, "draws": 9}
     by_run, rejected = runs_of_test_wires("single_spring", settings, workers=2, progress=False)
-    assert rounds == [[(0, 4), (1, 4), (2, 3)], [(2, 4), (3, 3)]]
+    n = 6  # runs per wire at 1.0 Hz: five configurations and the converged NMPC (on the first two accepted wires)
+    assert rounds == [[(0, n), (1, n), (2, n - 1)], [(2, n), (3, n - 1)]]
     assert [r["wire"] for r in by_run[("1.0 Hz", "mapping", "pid")]] == [0, 2, 3]
     assert [r["wire"] for r in by_run[("1.0 Hz", "observer", "converged")]] == [0, 2]
     assert rejected == [{"seed": 2, "index": 1, "why": "no stroke"}]
