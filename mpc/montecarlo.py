@@ -96,8 +96,19 @@ class Rig:
     adaptive: object = None
     calibration: object = None
     _adaptive_rti: object = field(default=None, repr=False)
+    #: The plant's :meth:`~mpc.plant.Plant.snapshot` at ``start`` (None: only the state and time are restarted).
+    snapshot: dict | None = None
+
+    def __post_init__(self) -> None:
+        if self.snapshot is None and hasattr(self.plant, "snapshot"):
+            self.snapshot = self.plant.snapshot()
 
     def restart(self) -> None:
+        """Back to the start for the next run: the plant's state and time, and with :attr:`snapshot` its last powers
+        and its sensor's noise generator and delay line too, so every configuration of a wire is run on the same
+        sensor noise (paired comparisons) and a run does not depend on the runs before it."""
+        if self.snapshot is not None:
+            self.plant.restore(self.snapshot)
         self.plant.state, self.plant.time_s = self.start[0].copy(), self.start[1]
 
     def adaptive_rti(self, task: Task):

@@ -98,6 +98,20 @@ class Plant:
         #: Displacement (m) at the lock: the origin of the dissertation's delta (eq. 2.43).
         self.origin_m = self.truth()["displacement_m"]
 
+    def snapshot(self) -> dict:
+        """Everything a run changes: the state and time, the last powers, and the sensor's memory (its noise
+        generator and the readings in its delay line). :meth:`restore` puts it back, so runs from one snapshot see
+        the same plant and the same sensor noise, whatever ran before (common random numbers)."""
+        return {"state": self.state.copy(), "time_s": self.time_s, "powers": self._powers.copy(),
+                "rng": self._rng.bit_generator.state, "pending": [r.copy() for r in self._pending]}
+
+    def restore(self, snapshot: dict) -> None:
+        """Return to a :meth:`snapshot`."""
+        self.state, self.time_s = snapshot["state"].copy(), snapshot["time_s"]
+        self._powers = snapshot["powers"].copy()
+        self._rng.bit_generator.state = snapshot["rng"]
+        self._pending = deque(r.copy() for r in snapshot["pending"])
+
     def _parameters(self, powers: np.ndarray) -> np.ndarray:
         return np.concatenate([powers, np.asarray(self.lock, dtype=float), self._shared])
 

@@ -41,6 +41,13 @@ def test_campaign_rows_equal_the_serial_rows(both):
     measured = [r for r in rows if "skipped" not in r]
     assert measured and all(r["wires"] == 2 for r in measured)
     assert all(0.0 < r["true_tracking_rms_mm"]["median"] < 1.0 for r in measured)
+    # the self-calibrated observer's rows are there, and it reads the wire better than the nominal observer does
+    # (TINY's plants are single crystals with the population's constant spread)
+    by = {(r["estimator"], r["controller"]): r for r in measured}
+    assert {("adaptive", "pid"), ("adaptive", "rti")} <= set(by)
+    for controller in ("pid", "rti"):
+        assert by[("adaptive", controller)]["measurement_rms_mm"]["median"] < \
+            0.5 * by[("observer", controller)]["measurement_rms_mm"]["median"]
 
 
 def test_a_wire_runs_the_serial_order():
