@@ -55,6 +55,21 @@ class MpcSettings:
     ``recover_stalls``: when the plan stops moving while it predicts an error above
     ``stall_error_m`` at the end of the horizon, judge constant-power candidate plans by a rollout
     and restart the iteration from a better one (see :meth:`NonlinearMPC._stall_search_step`).
+
+    ``tracking_integral_per_s`` (1/s, 0 = off): offset-free tracking. The controller's model is not
+    the plant (a polycrystal, other constants), so a plan that is optimal for the model can leave the
+    estimate ``y(x_hat)`` off its set point; the controller integrates that error of its own
+    estimate, ``q += k T (r - y(x_hat))`` (m; ``T`` = ``sample_period_s`` (s), the period it is
+    called at), and asks the plan for ``r + q`` along the whole horizon. The shift stops growing
+    while the plan has a power at one of its limits anywhere along the horizon (anti-windup) and is
+    held within +-``tracking_integral_max_m`` (m); it integrates only errors within
+    ``tracking_integral_band_m`` (m): the large errors of a fast set point (the lag at a reversal, the
+    transient after a step) are not an offset, and integrating them winds the shift up against the
+    next half-cycle (the default, 10 mm, integrates every error). :meth:`NonlinearMPC.reset` sets the
+    shift back to zero. Off by default: measured (reports/mpc/rti_tracking_gap.md; k = 10 1/s, clamp
+    0.1 mm, band 0.05 mm) it removes the single spring's 0.2 Hz offset (0.033 -> 0.013 mm median true
+    tracking) but makes its 1 Hz worse (0.043 -> 0.048 mm) and the opposing pair's 0.2 Hz (0.016 ->
+    0.045 mm).
     """
 
     horizon: int = 20
@@ -72,6 +87,10 @@ class MpcSettings:
     compile: bool = True
     recover_stalls: bool = True
     stall_error_m: float = 2e-4
+    tracking_integral_per_s: float = 0.0
+    tracking_integral_max_m: float = 1e-4
+    tracking_integral_band_m: float = 1e-2
+    sample_period_s: float = 1.0 / 400.0
 
     def __post_init__(self) -> None:
         checks = {"horizon": (self.horizon, 1, 500), "interval_s": (self.interval_s, 1e-4, 1.0),
@@ -80,7 +99,11 @@ class MpcSettings:
                   "power_scale_W": (self.power_scale_W, 1e-6, 1e3), "power_weight": (self.power_weight, 0.0, 1e6),
                   "stress_max_Pa": (self.stress_max_Pa, 1e6, 5e9), "temperature_max_K": (self.temperature_max_K, 273.0, 1500.0),
                   "qp_tolerance": (self.qp_tolerance, 1e-12, 1e-2), "qp_max_iter": (self.qp_max_iter, 1, 100000),
-                  "stall_error_m": (self.stall_error_m, 1e-9, 1.0)}
+                  "stall_error_m": (self.stall_error_m, 1e-9, 1.0),
+                  "tracking_integral_per_s": (self.tracking_integral_per_s, 0.0, 1e3),
+                  "tracking_integral_max_m": (self.tracking_integral_max_m, 0.0, 1e-2),
+                  "tracking_integral_band_m": (self.tracking_integral_band_m, 0.0, 1e-2),
+                  "sample_period_s": (self.sample_period_s, 1e-5, 1.0)}
         for name, (value, lo, hi) in checks.items():
             if not lo <= value <= hi:
                 raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
@@ -427,6 +450,8 @@ class NonlinearMPC:
         self._qp.forget()
         self._since_stall_check = STALL_CHECK_EVERY
         self.last_slack = np.zeros(2)
+        self.reference_shift = np.zeros(self.data.ny)  # the offset-free integral (m)
+        self._saturated = False
 
     def attach(self, observer) -> None:
         """Read the state from ``observer`` from now on and restart the iteration at its estimate."""
@@ -438,12 +463,32 @@ class NonlinearMPC:
         self._preview = reference_ahead
 
     def _references(self, target) -> np.ndarray:
-        return preview_references(self._preview, target, self.settings)
+        return preview_references(self._preview, target, self.settings) + self.reference_shift[:, None]
+
+    def _integrate_tracking_error(self, state: np.ndarray, target) -> None:
+        """Offset-free tracking: add the estimate's tracking error to the reference shift (``tracking_integral_per_s``)."""
+        s = self.settings
+        if s.tracking_integral_per_s <= 0.0 or self._saturated:
+            return
+        estimate = np.array(self.data.state_outputs(state)[0]).ravel()
+        error = np.atleast_1d(np.asarray(target, dtype=float)) - estimate
+        if float(np.linalg.norm(error)) > s.tracking_integral_band_m:
+            return
+        self.reference_shift = np.clip(self.reference_shift + s.tracking_integral_per_s * s.sample_period_s * error,
+                                       -s.tracking_integral_max_m, s.tracking_integral_max_m)
 
     def control(self, state: np.ndarray, target) -> np.ndarray:
         """One real-time iteration from ``state``; the powers (W) to apply now (remembered as the last applied)."""
+        state = checked_state(state, self.data.ns)
+        self._integrate_tracking_error(state, target)
         powers = self.iterate(state, target)
         self.u_prev = powers.copy()
+        # anti-windup: the shift is held while the plan has a power at a limit anywhere along the horizon (holding
+        # it only while the first powers were saturated let it wind up at 1-2 Hz: in a 3-wire pilot the 2 Hz errors
+        # were larger still)
+        margin = 1e-6 * (self.data.power_max - self.data.power_min)
+        lo, hi = (self.data.power_min + margin)[:, None], (self.data.power_max - margin)[:, None]
+        self._saturated = bool(np.any((self.U <= lo) | (self.U >= hi)))
         return powers
 
     def iterate(self, state: np.ndarray, target) -> np.ndarray:
