@@ -66,10 +66,9 @@ class MpcSettings:
     ``tracking_integral_band_m`` (m): the large errors of a fast set point (the lag at a reversal, the
     transient after a step) are not an offset, and integrating them winds the shift up against the
     next half-cycle (the default, 10 mm, integrates every error). :meth:`NonlinearMPC.reset` sets the
-    shift back to zero. Off by default: measured (reports/mpc/rti_tracking_gap.md; k = 10 1/s, clamp
-    0.1 mm, band 0.05 mm) it removes the single spring's 0.2 Hz offset (0.033 -> 0.013 mm median true
-    tracking) but makes its 1 Hz worse (0.043 -> 0.048 mm) and the opposing pair's 0.2 Hz (0.016 ->
-    0.045 mm).
+    shift back to zero. Off by default: measured in reports/mpc/rti_tracking_gap.md (written by
+    problems/rti_tracking_gap_study.py), it removes the single spring's 0.2 Hz offset but makes its
+    1 Hz and the opposing pair's 0.2 Hz worse.
     """
 
     horizon: int = 20

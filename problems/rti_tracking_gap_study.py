@@ -86,13 +86,7 @@ def run_system(system: str, n_wires: int, gains: list[float], duration_s: float,
         rig = mc.Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire)
         base = default_settings(system)
         rti = NonlinearMPC(calibration.params, system, meta, list(task.limits), settings=base)
-        for j, scenario in enumerate(mc.SCENARIOS[system]):
-            def same_noise():
-                # common random numbers: every run of this wire and set point reads the same sensor noise (the
-                # plant's generator is not restarted by Rig.restart, so the runs' order changed their noise)
-                plant._rng = np.random.default_rng(1000 * i + j)
-
-            same_noise()
+        for scenario in mc.SCENARIOS[system]:
             pid = mc.make_pid(task, pid_gains, plant.rate_hz)
             m = mc.run_one(rig, task, "mapping", pid, scenario, duration_s, compute_delay=False).metrics()
             rows.append({"system": system, "wire": i, "scenario": scenario, "controller": "PI/PID (mapping)",
@@ -101,7 +95,6 @@ def run_system(system: str, n_wires: int, gains: list[float], duration_s: float,
                 rate, extra = variant(k)
                 rti.settings = replace(base, tracking_integral_per_s=rate, sample_period_s=1.0 / plant.rate_hz, **extra)
                 reseeds = rti.reseeds
-                same_noise()
                 result = mc.run_one(rig, task, "observer", rti, scenario, duration_s, compute_delay=False)
                 rows.append({"system": system, "wire": i, "scenario": scenario, "controller": "RTI", "gain": k,
                              **result.metrics(), **diagnose(result, task, scenario),
@@ -129,10 +122,9 @@ def report(rows: list[dict], gains: list[float], args, elapsed_s: float) -> str:
              "(1/s; 0 = the plain RTI), `k:c:b` the same with `tracking_integral_max_m` = c mm and "
              "`tracking_integral_band_m` = b mm (only estimate errors within b mm are integrated; 10 mm: all). The computation time does "
              "not delay the plant here (`compute_delay=False`, unlike the benchmark): with the delay the runs depend on "
-             "the machine's load, and `Rig.restart` does not restart the plant's noise generator, so a run's noise "
-             "depended on the runs before it (seen: one opposing Step run, same settings, 0.132 and 0.037 mm with the "
-             "delay, 0.140 and 0.036 mm without it). Here every run of a wire and set point reads the same noise and "
-             "the delay is off: the runs are repeatable and the columns differ only by the setting.",
+             "the machine's load. `Rig.restart` restores the plant's sensor (noise generator, delay line) with its "
+             "state, so every run of a wire reads the same noise: with the delay off the runs are repeatable and the "
+             "columns differ only by the setting.",
              "",
              "## True tracking",
              "",
