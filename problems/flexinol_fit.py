@@ -164,8 +164,8 @@ def plot(logs, single: dict, poly: dict, count: int, path: Path) -> None:
     save_figure(fig, path)
 
 
-def _held_out(left: int) -> dict:
-    """Fit the other two levels from their own estimate, predict ``left`` (one task of the pool)."""
+def held_out_fold(left: int) -> dict:
+    """Fit the other two levels from their own estimate, predict ``left`` (one task of the campaign)."""
     partial = fit_polycrystal(logs_for([s for s in STRESSES if s != left], EVERY), COUNTS)
     test = logs_for([left], EVERY)[0]
     print(f"held out {left} MPa: done", flush=True)
@@ -174,8 +174,8 @@ def _held_out(left: int) -> dict:
             "held_out_reference_rms": rms(constant_stress_strain(test, partial.parameters), test)}
 
 
-def _full() -> dict:
-    """The reported fits on all three levels: the polycrystal, the single crystal, their ODE strains."""
+def full_fits() -> dict:
+    """The reported fits on all three levels: the polycrystal, the single crystal, their ODE strains (one task)."""
     logs = logs_for(STRESSES, EVERY)
     poly = fit_polycrystal(logs, COUNTS)
     single = fit(logs, "constant_stress", start_values(logs), SINGLE_CRYSTAL, {n: BOUNDS[n] for n in SINGLE_CRYSTAL},
@@ -190,13 +190,32 @@ def _full() -> dict:
             "poly_strain": poly_strain, "single_strain": single_strain, "free_volume": volume}
 
 
-def main(argv: list[str] | None = None) -> int:
-    from concurrent.futures import ProcessPoolExecutor
+def fits(workers: int, store: str | None = None) -> tuple[dict, dict, dict]:
+    """The five independent fits (all levels, the reduced pipeline, three leave-one-out folds) as ``call`` tasks of
+    a campaign (:mod:`sma_opt.campaign`): ``workers`` local dask processes (0: here, one after another), ``store``
+    a results folder (a rerun skips the finished fits). Returns ``(full, reduced, held_out by level)``."""
+    from sma_opt.campaign import campaign_from_dict, run_campaign
 
+    module = Path(__file__).stem
+    calls = [("full", "full_fits", {}), ("reduced", "reduced_run", {})]
+    calls += [(str(left), "held_out_fold", {"left": left}) for left in STRESSES]
+    campaign = campaign_from_dict({"name": "flexinol-fit", "tasks": [
+        {"type": "call", "function": f"{module}:{name}", "kwargs": kwargs} for _, name, kwargs in calls]})
+    report = run_campaign(campaign, store, workers)
+    if report.errors:
+        raise FitError(report.summary())
+    values = {label: report.results[task.key]["result"]["value"] for (label, _, _), task in zip(calls, campaign.tasks)}
+    return values.pop("full"), values.pop("reduced"), values
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reduced", action="store_true", help="run the reduced pipeline only and print its constants")
     parser.add_argument("--readme-only", action="store_true", help="rewrite README.md from the committed fit.json")
-    parser.add_argument("--workers", type=int, default=2, help="processes for the five independent fits (default 2)")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="local dask worker processes for the five independent fits (default 2; 0: serially)")
+    parser.add_argument("--store", default=None, help="results folder of the fits' campaign (a rerun skips the "
+                        "finished fits; default: none kept)")
     args = parser.parse_args(argv)
     if args.reduced:
         print(reduced_run())
@@ -205,12 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         write_text_atomic(readme(json.loads((REPORT_DIR / "fit.json").read_text())), REPORT_DIR / "README.md")
         return 0
     REPORT_DIR.mkdir(parents=True, exist_ok=True)
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        full = pool.submit(_full)
-        reduced = pool.submit(reduced_run)
-        held = {left: pool.submit(_held_out, left) for left in STRESSES}
-        full, reduced = full.result(), reduced.result()
-        held_out = {str(left): future.result() for left, future in held.items()}
+    full, reduced, held_out = fits(args.workers, args.store)
     poly, single = ParameterSet.from_dict(full["poly"]), ParameterSet.from_dict(full["single"])
     poly.save(REPORT_DIR / "flexinol_polycrystal.json")
     single.save(REPORT_DIR / "flexinol_single_crystal.json")
@@ -220,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
                "activation_volume_held_m3": ACTIVATION_VOLUME, "free_volume": full["free_volume"]}
     write_json_atomic(numbers, REPORT_DIR / "fit.json")
     logs = logs_for(STRESSES, EVERY)
-    plot(logs, full["single_strain"], full["poly_strain"], COUNTS[-1], REPORT_DIR / "fit.png")
+    strains = [{name: np.asarray(v) for name, v in full[key].items()} for key in ("single_strain", "poly_strain")]
+    plot(logs, *strains, COUNTS[-1], REPORT_DIR / "fit.png")
     write_text_atomic(readme(numbers), REPORT_DIR / "README.md")
     print(readme(numbers))
     return 0

@@ -14,7 +14,6 @@ Run: ``python problems/thermal_tensile_study.py`` (a few minutes).
 from __future__ import annotations
 
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -32,9 +31,9 @@ LENGTHS_MM = (18.7, 29.4, 47.8, 100.5, 148.8)
 POWERS_W_PER_MM = (0.0, 0.003, 0.004, 0.0045)
 
 
-def run(case: tuple) -> dict:
-    """One tensile test: the second cycle's strain, stress (MPa), resistance per length (ohm/mm) and state."""
-    length_mm, power, end, h_factor = case
+def run(length_mm: float, power: float, end: str, h_factor: float) -> dict:
+    """One tensile test (wire length mm, power W/mm, the ends' condition, convection factor): the second cycle's
+    strain, stress (MPa), resistance per length (ohm/mm) and state (one ``call`` task of :func:`run_cases`)."""
     params = load_parameters("furst2012_tensile_100um")
     params = params.with_values(wire_length=length_mm * 1e-3, convection_coefficient=h_factor * params["convection_coefficient"])
     system = ClampedSingleWire(params, end=end)
@@ -70,6 +69,25 @@ def residual_strain(run_result: dict) -> float:
     return float(e[below[0]]) if below.size else 0.0
 
 
+def run_cases(cases: list[tuple], workers: int = 2) -> list[dict]:
+    """:func:`run` of every (length mm, power W/mm, end, convection factor) as ``call`` tasks of a campaign on
+    ``workers`` local dask processes (0: here); the results in the cases' order, their curves as arrays."""
+    from sma_opt.campaign import campaign_from_dict, run_campaign
+
+    names = ("length_mm", "power", "end", "h_factor")
+    campaign = campaign_from_dict({"name": "thermal-tensile", "tasks": [
+        {"type": "call", "function": f"{Path(__file__).stem}:run", "kwargs": dict(zip(names, case))}
+        for case in cases]})
+    report = run_campaign(campaign, None, workers)
+    if report.errors:
+        raise RuntimeError(report.summary())
+    out = []
+    for task in campaign.tasks:
+        value = report.results[task.key]["result"]["value"]
+        out.append({k: np.asarray(v) if k in ("strain", "stress_MPa", "ohm_per_mm") else v for k, v in value.items()})
+    return out
+
+
 def main() -> int:
     import matplotlib
 
@@ -80,8 +98,7 @@ def main() -> int:
     cases += [(L, 0.004, "adiabatic", 1.0) for L in LENGTHS_MM]
     # the open doubt on Table 17's h: the key trends again with the convection doubled
     cases += [(L, p, "isothermal", 2.0) for L in LENGTHS_MM for p in (0.004, 0.0045)]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        everything = list(pool.map(run, cases))
+    everything = run_cases(cases, workers=2)
     results = {(r["length_mm"], r["power"], r["end"]): r for r in everything if r["h_factor"] == 1.0}
     doubled = {(r["length_mm"], r["power"]): r for r in everything if r["h_factor"] == 2.0}
 

@@ -32,6 +32,9 @@ Task types (:data:`TASK_TYPES`):
     e.g. one point of a Pareto front or a grid.
 ``joint_sweep``
     A joint parameter study: bending and radius over one swept geometry value (:mod:`sma_opt.design.studies`).
+``call``
+    A function of a module or study script called with keyword arguments (JSON values), its return value the
+    result: the units of work of a study that are its own functions (the Flexinol fit's five fits).
 ``probe``
     A diagnostic: returns a function of its value, optionally after sleeping, raising, recording its
     execution or killing its own worker process once (how the tests exercise the machinery; also a
@@ -850,6 +853,70 @@ class JointSweepTask(Task):
 
 
 # ---------------------------------------------------------------------------------------------------------------
+# call
+
+@dataclass(frozen=True)
+class CallTask(Task):
+    """A function called with keyword arguments; its return value (JSON values) is the result.
+
+    Fields
+    ------
+    function : str
+        ``module:name``, e.g. ``flexinol_fit:held_out_fold``: a function of an importable module. The worker
+        imports it: a study script under ``problems/`` is importable when its folder is on the path (a local
+        cluster's workers inherit this process's path; on a running cluster, start the workers with it on
+        ``PYTHONPATH``).
+    kwargs : dict
+        Its keyword arguments (JSON values; the key hashes them).
+
+    Result: ``value`` (the return value; numpy arrays become lists), ``timing``: the call's wall time (s).
+    """
+
+    type: ClassVar[str] = "call"
+    function: str = ""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        module, _, name = self.function.partition(":") if isinstance(self.function, str) else ("", "", "")
+        if not (name and all(p.isidentifier() for p in module.split(".") + [name])):
+            raise CampaignError(f"call.function must be 'module:name' (e.g. 'flexinol_fit:held_out_fold'), got "
+                                f"{self.function!r}")
+        if not (isinstance(self.kwargs, dict) and all(isinstance(k, str) and k.isidentifier() for k in self.kwargs)):
+            raise CampaignError(f"call.kwargs must be an object of argument name -> JSON value, got {self.kwargs!r}")
+        try:
+            canonical_json(self.kwargs)
+        except (TypeError, ValueError) as exc:
+            raise CampaignError(f"call.kwargs must hold JSON values only: {exc}") from None
+
+    @property
+    def label(self) -> str:
+        return f"call {self.function}({', '.join(f'{k}={v!r}' for k, v in self.kwargs.items())})"
+
+    def resolve(self) -> Any:
+        """The function named by :attr:`function` (a :class:`CampaignError` naming the field if it is not one)."""
+        module, _, name = self.function.partition(":")
+        try:
+            target = getattr(importlib.import_module(module), name)
+        except ImportError as exc:
+            raise CampaignError(f"call.function '{self.function}': module '{module}' cannot be imported ({exc})") \
+                from None
+        except AttributeError:
+            raise CampaignError(f"call.function '{self.function}': module '{module}' has no '{name}'") from None
+        if not callable(target):
+            raise CampaignError(f"call.function '{self.function}' is not a function")
+        return target
+
+    def check(self) -> None:
+        self.resolve()
+
+    def run(self) -> dict[str, Any]:
+        target = self.resolve()
+        begin = time.perf_counter()
+        value = target(**self.kwargs)
+        return {"value": jsonable(value), "timing": {"wall_s": time.perf_counter() - begin}}
+
+
+# ---------------------------------------------------------------------------------------------------------------
 # probe
 
 @dataclass(frozen=True)
@@ -914,7 +981,8 @@ class ProbeTask(Task):
 
 #: Task type name -> class: the only place task types are named.
 TASK_TYPES: dict[str, type[Task]] = {cls.type: cls for cls in (ClosedLoopTask, MonteCarloWireTask, SimulateTask, FitTask,
-                                                              LeaveOneOutTask, DesignTask, JointSweepTask, ProbeTask)}
+                                                              LeaveOneOutTask, DesignTask, JointSweepTask, CallTask,
+                                                              ProbeTask)}
 
 
 def task_fields(cls: type[Task]) -> tuple[str, ...]:
