@@ -237,6 +237,7 @@ def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = N
     import numpy as np
 
     from mpc import montecarlo as mc
+    from mpc.nmpc import MpcSettings
 
     by_key = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in rows}
 
@@ -272,9 +273,17 @@ def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = N
                 entry["step_ms_p99"] = float(alone["p99"])
                 entry["step_ms_p99_source"] = f"alone on the machine, {alone['scenario']}, {alone['wires']} wires"
             entry["wires"] = int(ours["wires"])
+            limits = MpcSettings()  # the NMPC's limits (the defaults every system uses)
+            if ours.get("peak_temperature_K") is not None:  # rows of a run that recorded the plant's limits
+                entry["peak_temperature_K"], entry["peak_stress_MPa"] = ours["peak_temperature_K"], ours["peak_stress_MPa"]
+            entry["time_beyond_power_limit_s"] = float(ours["time_beyond_power_limit_s"])
             met = {"measurement_ratio_to_mapping":
                    entry["measurement_ratio_to_mapping"]["median"] <= TARGETS["measurement_ratio_to_mapping"],
                    "step_ms_p99": entry["step_ms_p99"] <= TARGETS["step_ms_p99"][system]}
+            if "peak_temperature_K" in entry:  # issue 17 item 4: every wire within the NMPC's limits
+                met["limits"] = bool(entry["peak_temperature_K"] <= limits.temperature_max_K
+                                     and entry["peak_stress_MPa"] <= 1e-6 * limits.stress_max_Pa
+                                     and entry["time_beyond_power_limit_s"] == 0.0)
             if entry["tracking_target_applies"]:
                 met["ratio_to_tuned_baseline"] = (entry["ratio_to_tuned_baseline"]["median"]
                                                   <= TARGETS["ratio_to_tuned_baseline"])
@@ -544,19 +553,23 @@ def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = No
              "Per-wire ratios, median / 90th percentile over the test wires; the tracking targets apply to the set "
              "points marked; the measurement target to every set point; p99 of estimator plus controller per sample.",
              "", "| system | set point | tracking / tuned PI/PID on the mapping | tracking / converged NMPC, known "
-             "plant | measurement / mapping's | step p99 (ms) |", "|---|---|---|---|---|---|"]
+             "plant | measurement / mapping's | step p99 (ms) | hottest wire K / highest stress MPa |",
+             "|---|---|---|---|---|---|---|"]
     for e in targets:
         if "skipped" in e:
-            lines.append(f"| {e['system']} | {e['scenario']} | skipped: {e['skipped']} | | | |")
+            lines.append(f"| {e['system']} | {e['scenario']} | skipped: {e['skipped']} | | | | |")
             continue
         mark = "" if e["tracking_target_applies"] else " (no tracking target)"
         lines.append(f"| {e['system']} | {e['scenario']}{mark} | "
                      f"{cell(e, 'ratio_to_tuned_baseline', TARGETS['ratio_to_tuned_baseline'])} | "
                      f"{cell(e, 'ratio_to_converged_known_plant', TARGETS['ratio_to_converged_known_plant'])} | "
                      f"{cell(e, 'measurement_ratio_to_mapping', TARGETS['measurement_ratio_to_mapping'])} | "
-                     f"{cell(e, 'step_ms_p99', TARGETS['step_ms_p99'].get(e['system'], float('nan')))} |")
+                     f"{cell(e, 'step_ms_p99', TARGETS['step_ms_p99'].get(e['system'], float('nan')))} | "
+                     + (f"{e['peak_temperature_K']:.0f} / {e['peak_stress_MPa']:.0f}"
+                        + (" (met)" if e["met"]["limits"] else " (a limit exceeded)")
+                        if "peak_temperature_K" in e else "not recorded") + " |")
     if not targets:
-        lines.append("| - | none measured | | | | |")
+        lines.append("| - | none measured | | | | | |")
     lines += ["", "Converged NMPC on a perfectly known plant (the nominal rig, its own model; true state fed back; no "
               "computation delay): true tracking mm RMS.", ""]
     for system, by in known_plant.items():

@@ -43,6 +43,9 @@ class ClosedLoopResult:
     power_limits_W: tuple[float, float]
     feedback_m: np.ndarray | None = None  # what the controller saw, if not measured_m (laser feedback)
     controller_s: np.ndarray | None = None  # the controller's share of compute_s
+    #: The plant's hottest wire (K) and highest wire stress (Pa) at each sample (NaN where not recorded).
+    peak_temperature_K: np.ndarray | None = None
+    peak_stress_Pa: np.ndarray | None = None
 
     def _tail(self) -> slice:
         return slice(self.time_s.size // 4, None)  # the last three quarters
@@ -110,6 +113,9 @@ class ClosedLoopResult:
             "compute_p99_us": 1e6 * float(np.percentile(self.compute_s, 99)),
             "step_max_ms": timing["max_ms"],
             "over_period_share": timing["over_period_share"],
+            **({} if self.peak_temperature_K is None else {
+                "peak_temperature_K": float(np.max(self.peak_temperature_K)),
+                "peak_stress_MPa": 1e-6 * float(np.max(self.peak_stress_Pa))}),
             **({} if self.controller_s is None else {
                 "controller_median_us": 1e6 * float(np.median(self.controller_s)),
                 "controller_p99_us": 1e6 * float(np.percentile(self.controller_s, 99))}),
@@ -142,6 +148,11 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
         def position(p: Plant) -> float:
             return p.truth()["displacement_m"] - origin
     n = plant.system.n_wires
+    # the plant's limits as a test rig would log them, where its model has them (a wire system's temperatures and
+    # stresses; a toy plant has neither)
+    names = plant.system.state_names() if hasattr(plant.system, "state_names") else []
+    hot = [i for i, name in enumerate(names) if name.startswith("temperature")]
+    peak_temperature, peak_stress = np.full(steps, np.nan), np.full(steps, np.nan)
     times, compute, controller_time = np.empty(steps), np.empty(steps), np.empty(steps)
     signals: dict[str, list] = {"reference": [], "measured": [], "true": [], "fed_back": []}
     powers = np.empty((steps, n))
@@ -151,6 +162,9 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
         t = plant.time_s
         reading = plant.measure()
         true = np.asarray(position(plant), dtype=float)  # the laser or camera: not the controller's time
+        if hot:
+            peak_temperature[k] = float(np.max(plant.state[hot]))
+            peak_stress[k] = max(v for name, v in plant.truth().items() if name.startswith("stress_Pa"))
         target = np.asarray(reference(t), dtype=float)
         begin = time.perf_counter()
         measured = np.asarray(estimate(reading, last), dtype=float)
@@ -172,4 +186,5 @@ def run_closed_loop(plant: Plant, estimate: Callable, controller: Callable, refe
     return ClosedLoopResult(times, arrays["reference"], arrays["measured"], arrays["true"],
                             powers[:, 0] if n == 1 else powers,
                             resistances[:, 0] if n == 1 else resistances, compute, power_limits_W,
-                            None if feedback == "resistance" else arrays["fed_back"], controller_time)
+                            None if feedback == "resistance" else arrays["fed_back"], controller_time,
+                            peak_temperature if hot else None, peak_stress if hot else None)

@@ -388,7 +388,10 @@ def summarise(results: list[ClosedLoopResult]) -> dict:
                         "max": 1e3 * float(np.max(compute))},
             "over_period_share": float(np.mean(compute > period)), "period_ms": 1e3 * period,
             "peak_power_W": float(max(m["peak_power_W"] for m in metrics)),
-            "time_beyond_power_limit_s": float(max(m["time_beyond_power_limit_s"] for m in metrics))}
+            "time_beyond_power_limit_s": float(max(m["time_beyond_power_limit_s"] for m in metrics)),
+            # the plant's hottest wire and highest stress over every wire and sample (None if not recorded)
+            **{key: float(max(m[key] for m in metrics)) if all(key in m for m in metrics) else None
+               for key in ("peak_temperature_K", "peak_stress_MPa")}}
 
 
 def settings_for(quick: bool) -> MonteCarloSettings:

@@ -109,3 +109,26 @@ def test_sensor_offsets_per_wire():
         opposing_plant(sensor=SensorOptions(offset_ohm=(0.1, 0.2, 0.3))).measure()
     with pytest.raises(ValueError, match="SensorOptions.drift_ohm_per_s must be finite"):
         SensorOptions(drift_ohm_per_s=float("nan"))
+
+
+def test_the_plants_hottest_wire_and_highest_stress_are_logged():
+    """A constant power that transforms the nominal single SMA-spring: the run's peak temperature and stress are the
+    plant's own (its state's temperature, its output stress), sample by sample, and reach the metrics."""
+    from mpc.population import build_plant
+
+    plant = build_plant("single_spring")
+    result = run_closed_loop(plant, lambda readings, powers: 0.0, lambda target, measured: [0.3], lambda t: 0.0,
+                             0.5, (0.0, 0.43))
+    # the independent log: the same constant power on a fresh rig, read from the plant after each step
+    other, temperatures, stresses = build_plant("single_spring"), [], []
+    for _ in range(result.time_s.size):
+        temperatures.append(float(other.state[other.system.state_names().index("temperature")]))
+        stresses.append(other.truth()["stress_Pa"])
+        other.step([0.3])
+    assert np.allclose(result.peak_temperature_K, temperatures, rtol=0, atol=1e-9)
+    assert np.allclose(result.peak_stress_Pa, stresses, rtol=1e-12)
+    m = result.metrics()
+    assert m["peak_temperature_K"] == pytest.approx(max(temperatures)) and m["peak_temperature_K"] > 330.0
+    assert m["peak_stress_MPa"] == pytest.approx(1e-6 * max(stresses))
+    toy = run_closed_loop(ToyPlant(), lambda r, p: 0.0, lambda t, m: [0.1], lambda t: 0.0, 0.1, (0.0, 1.0))
+    assert toy.peak_temperature_K is None and "peak_temperature_K" not in toy.metrics()
