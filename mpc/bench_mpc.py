@@ -91,7 +91,7 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
 
     said = [f"{plan['duration_s']:g} s per set point (the issue: {SPECIFIED['duration_s']:g} s); a sinusoid runs at "
             f"least until the RMS window (the last three quarters) holds one whole period (0.2 Hz: "
-            f"{run_duration('single_spring', '0.2 Hz', plan['duration_s']):.2f} s); the nozzle's set points three "
+            f"{run_duration('single_spring', '0.2 Hz', plan['duration_s'], whole_period=True):.2f} s); the nozzle's set points three "
             "times as long, less than one of its 10 s circles",
             f"{plan['calibration_cycles']} calibration cycles per wire (the text: {SPECIFIED['calibration_cycles']})",
             f"{plan['train_wires']} training wires, the PI/PID gains tuned on "
@@ -133,7 +133,10 @@ QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires
          "polycrystal": False, "peer_systems": ("single_spring",),
          "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ()},
          "converged_compile": {"single_spring": False, "opposing": False},
+         "self_calibrate": {"single_spring": True, "opposing": False},
          "reductions": ("quick: the machinery only, not the tables",
+                        "the self-calibrated observer on the single SMA-spring only (the opposing pair's "
+                        "self-calibration, about a minute per wire, would double the quick run)",
                         "the converged NMPC on the single SMA-spring only, its NLP in the virtual machine (no compile "
                         "on a cold cache); on the opposing pair skipped")}
 
@@ -215,7 +218,7 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
             for estimator, controller in QUIET_TIMING_CONFIGS:
                 control = mc.controller_for(rig, task, estimator, controller,
                                             {"observer": (1e3, 1e4, 0.0), "adaptive": (1e3, 1e4, 0.0)}, shared)
-                result = mc.run_one(rig, task, estimator, control, scenario, duration_s, True)
+                result = mc.run_one(rig, task, estimator, control, scenario, duration_s, True, whole_period=True)
                 samples[f"{estimator}/{controller}"].append(result.compute_s)
         period = 1.0 / rigs[0].plant.rate_hz
         out[system] = {}
@@ -336,6 +339,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         scenarios = _per_system(plan, "scenarios", system, None) or mc.SCENARIOS[system]
         converged_scenarios = plan.get("converged_scenarios", {}).get(system, scenarios)
         converged_wires = _per_system(plan, "converged_wires", system, None)
+        self_calibrate = bool(_per_system(plan, "self_calibrate", system, True))
         started = time.perf_counter()
         task = mc.nominal_task(system, cycles)
         train, test = [], []
@@ -347,7 +351,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                 if len(group) == n:
                     break
                 try:
-                    group.append(mc.prepare_rig(system, wire, cycles, self_calibrate=True))
+                    group.append(mc.prepare_rig(system, wire, cycles, self_calibrate=self_calibrate))
                 except ValueError as error:
                     rejected.setdefault(system, []).append({"seed": seed, "index": wire.index, "why": str(error)})
                     if progress:
@@ -365,7 +369,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         if unknown:
             raise ValueError(f"plan: set points {unknown} are not {system}'s ({', '.join(mc.SCENARIOS[system])})")
         gains = {}
-        for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e) is None]:
+        for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e, self_calibrate) is None]:
             if progress:
                 _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
                      f"{plan['refine_evaluations']} refinements, {len(train)} training wires)")
@@ -379,7 +383,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         "gains": {k: list(v.gains) for k, v in gains.items()},
                         "converged_compile": plan.get("converged_compile", {}).get(system, True),
                         "scenarios": scenarios, "converged_scenarios": converged_scenarios,
-                        "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires}
+                        "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires,
+                        "self_calibrate": self_calibrate}
             by_run, rejected_test = runs_of_test_wires(system, settings, workers, scheduler, store, progress,
                                                        _say if progress else None)
             rejected.setdefault(system, []).extend(rejected_test)
@@ -399,7 +404,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                     _say(f"{system}: set point {number + 1}/{len(scenarios)}: {scenario} "
                          f"({', '.join(c for _, c in configs)})")
                 for estimator, controller in configs:
-                    why = mc.skip_reason(system, estimator)
+                    why = mc.skip_reason(system, estimator, self_calibrate)
                     if why is not None:
                         rows.append({"system": system, "scenario": scenario, "estimator": estimator,
                                      "controller": controller, "wires": 0, "skipped": why})
@@ -423,7 +428,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                                             progress):
                         control = mc.controller_for(rig, task, estimator, controller, tuned, mpcs)
                         before = getattr(control, "failures", 0)
-                        results.append(mc.run_one(rig, task, estimator, control, scenario, duration, compute_delay))
+                        results.append(mc.run_one(rig, task, estimator, control, scenario, duration, compute_delay,
+                                                  whole_period=True))
                         failures += getattr(control, "failures", 0) - before  # this row's samples
                     row = {"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
                            **mc.summarise(results), "wall_s": time.perf_counter() - begin}

@@ -60,7 +60,8 @@ def wire_runs(plan: dict[str, Any], runs: list[tuple[str, str, str]], rig: Any,
         control = mc.controller_for(rig, task, estimator, controller, plan["gains"], shared)
         failures = 0 if controller == "pid" else control.failures
         begin = time.perf_counter()
-        result = mc.run_one(rig, task, estimator, control, scenario, plan["duration_s"], plan["compute_delay"])
+        result = mc.run_one(rig, task, estimator, control, scenario, plan["duration_s"], plan["compute_delay"],
+                            whole_period=True)
         wall = time.perf_counter() - begin
         metrics = result.metrics()
         record = {"scenario": scenario, "estimator": estimator, "controller": controller,
@@ -84,13 +85,14 @@ def nmpc(task: Any, controller: str, cycles: int, compile_nlp: bool) -> Any:
                          lambda: mc.model_controllers(task, (controller,), compile_nlp)[controller])
 
 
-def run_order(system: str, scenarios, converged_scenarios, with_converged: bool) -> list[tuple[str, str, str]]:
+def run_order(system: str, scenarios, converged_scenarios, with_converged: bool,
+              self_calibrate: bool = True) -> list[tuple[str, str, str]]:
     """The (set point, estimator, controller) a test wire of ``system`` runs, in the serial benchmark's order: every
     configuration that runs on the system (:func:`mpc.montecarlo.skip_reason`) but the converged NMPC per set point,
     then the converged NMPC's set points (``with_converged``: this wire is one of the converged NMPC's)."""
     from mpc import montecarlo as mc
 
-    configs = [(e, c) for e, c in mc.CONFIGS if mc.skip_reason(system, e) is None]
+    configs = [(e, c) for e, c in mc.CONFIGS if mc.skip_reason(system, e, self_calibrate) is None]
     first = [(s, e, c) for s in scenarios for e, c in configs if c != "converged"]
     second = [(s, e, c) for s in scenarios for e, c in configs if c == "converged" and s in converged_scenarios]
     return first + (second if with_converged else [])
@@ -111,6 +113,9 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
     n, draws, converged_wires = settings["wires"], settings["draws"], settings["converged_wires"]
     fields = {k: settings[k] for k in ("system", "seed", "polycrystal", "calibration_cycles", "duration_s",
                                        "compute_delay", "gains", "converged_compile")}
+    self_calibrate = settings.get("self_calibrate", True)
+    if not self_calibrate:  # the task's field is left out at its default (the keys of earlier stores stay)
+        fields["self_calibrate"] = False
     records: dict[int, dict[str, Any]] = {}  # draw index -> the result of its task at the position it has now
     status: dict[int, str] = {}  # draw index -> "accepted" / the rejection's reason, once calibrated
     while True:
@@ -121,7 +126,7 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
             if status.get(index, "accepted") != "accepted":
                 continue
             runs = run_order(system, settings["scenarios"], settings["converged_scenarios"],
-                             not converged_wires or position < converged_wires)
+                             not converged_wires or position < converged_wires, self_calibrate)
             wanted.append((index, runs))
             position += 1
         missing = [(i, r) for i, r in wanted if i not in records or records[i]["runs_asked"] != r]

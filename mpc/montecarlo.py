@@ -263,20 +263,21 @@ def _position(system: str):
     return lambda p: np.array([p.truth()["tip_x_m"], p.truth()["tip_y_m"]])
 
 
-def run_duration(system: str, scenario: str, duration_s: float) -> float:
-    """Seconds a run of ``scenario`` lasts: ``duration_s`` (the nozzle's three times as long), and a sinusoid at least
-    long enough that the last three quarters (the RMS window) hold :data:`WINDOW_PERIODS` of its periods."""
+def run_duration(system: str, scenario: str, duration_s: float, whole_period: bool = False) -> float:
+    """Seconds a run of ``scenario`` lasts: ``duration_s`` (the nozzle's three times as long); with ``whole_period``
+    (the benchmark's runs) a sinusoid at least long enough that the last three quarters (the RMS window) hold
+    :data:`WINDOW_PERIODS` of its periods."""
     if system == "nozzle":
         return 3.0 * duration_s
-    if scenario.endswith(" Hz"):
+    if whole_period and scenario.endswith(" Hz"):
         return max(duration_s, WINDOW_PERIODS / float(scenario.split()[0]) / 0.75)
     return duration_s
 
 
 def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, duration_s: float,
-            compute_delay: bool = True) -> ClosedLoopResult:
+            compute_delay: bool = True, whole_period: bool = False) -> ClosedLoopResult:
     """One closed-loop run of ``controller`` (a PI/PID or an MPC to attach) on the rig from its start, for
-    :func:`run_duration` of ``duration_s``."""
+    :func:`run_duration` of ``duration_s`` (``whole_period``: a sinusoid's window holds a whole period)."""
     rig.restart()
     estimate = make_estimator(rig, estimator)
     if hasattr(controller, "attach"):
@@ -284,14 +285,17 @@ def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, dur
     lo = min(lo for lo, _ in task.limits)
     hi = max(hi for _, hi in task.limits)
     return run_closed_loop(rig.plant, estimate, controller, reference(task, scenario, rig.start[1]),
-                           run_duration(rig.system, scenario, duration_s), (lo, hi),
+                           run_duration(rig.system, scenario, duration_s, whole_period), (lo, hi),
                            position=_position(rig.system), compute_delay=compute_delay)
 
 
-def skip_reason(system: str, estimator: str) -> str | None:
-    """Why (estimator) does not run on ``system``, or None when it does."""
+def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str | None:
+    """Why (estimator) does not run on ``system`` (``self_calibrate`` false: a plan without the self-calibration),
+    or None when it does."""
     if estimator == "adaptive" and system not in SELF_CALIBRATING:
         return f"no self-calibration of the observer on the {system} (built for {', '.join(SELF_CALIBRATING)})"
+    if estimator == "adaptive" and not self_calibrate:
+        return f"not in this plan (no self-calibration on the {system})"
     return None
 
 
@@ -334,7 +338,7 @@ def known_plant_run(system: str, scenario: str, duration_s: float, controller, c
     lo = min(lo for lo, _ in task.limits)
     hi = max(hi for _, hi in task.limits)
     return run_closed_loop(rig.plant, feed, controller, reference(task, scenario, rig.start[1]),
-                           run_duration(system, scenario, duration_s), (lo, hi), position=_position(system),
+                           run_duration(system, scenario, duration_s, True), (lo, hi), position=_position(system),
                            compute_delay=False)
 
 
@@ -355,14 +359,14 @@ def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool 
 
 
 def tune(task: Task, rigs: list[Rig], estimator: str, grid: GainGrid, scenarios: tuple[str, ...], duration_s: float,
-         refine_evaluations: int, compute_delay: bool = True):
+         refine_evaluations: int, compute_delay: bool = True, whole_period: bool = True):
     """The gains minimising the mean true tracking error (mm RMS) of the PI/PID on ``rigs`` (training wires)."""
     def cost(gains):
         values = []
         for rig in rigs:
             for scenario in scenarios:
                 pid = make_pid(task, gains, rig.plant.rate_hz)
-                values.append(run_one(rig, task, estimator, pid, scenario, duration_s, compute_delay)
+                values.append(run_one(rig, task, estimator, pid, scenario, duration_s, compute_delay, whole_period)
                               .metrics()["true_tracking_rms_mm"])
         return float(np.mean(values))
 

@@ -350,7 +350,9 @@ class MonteCarloWireTask(Task):
     converged_compile : bool
         The converged NMPC's NLP compiled (or in CasADi's virtual machine).
     runs : list of [set point, estimator, controller]
-        The runs, in order, on the one calibrated rig (the plant's sensor noise goes on from run to run).
+        The runs, in order, on the one calibrated rig (each from the rig's start, on the same sensor noise).
+    self_calibrate : bool
+        The observer's self-calibration after the cycling (the ``adaptive`` estimator's runs need it; default true).
 
     Result: ``rejected`` (None, or why the calibration found no stroke: then no runs), ``runs`` (per run its set
     point, configuration, metrics without timing, control period; an NMPC's failures and compilation), the wire's
@@ -368,12 +370,14 @@ class MonteCarloWireTask(Task):
     gains: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     converged_compile: bool = True
     runs: tuple[tuple[str, str, str], ...] = ()
+    self_calibrate: bool = True
+    omitted_at_default: ClassVar[tuple[str, ...]] = ("self_calibrate",)
 
     def __post_init__(self) -> None:
         _check_choice("mc_wire.system", self.system, CLOSED_LOOP_SYSTEMS)
         _check_int("mc_wire.seed", self.seed, 0)
         _check_int("mc_wire.wire", self.wire, 0, 9999)
-        for name in ("polycrystal", "compute_delay", "converged_compile"):
+        for name in ("polycrystal", "compute_delay", "converged_compile", "self_calibrate"):
             _check_bool(f"mc_wire.{name}", getattr(self, name))
         _check_int("mc_wire.calibration_cycles", self.calibration_cycles, 2, 10)
         _check_number("mc_wire.duration_s", self.duration_s, 0.05, 600.0)
@@ -416,7 +420,7 @@ class MonteCarloWireTask(Task):
         wire = population.draw(self.system, self.wire + 1, self.seed, spread)[self.wire]  # depends on (seed, wire)
         begin = time.perf_counter()
         try:
-            rig = mc.prepare_rig(self.system, wire, self.calibration_cycles, self_calibrate=True)
+            rig = mc.prepare_rig(self.system, wire, self.calibration_cycles, self_calibrate=self.self_calibrate)
         except ValueError as exc:  # no stroke found: rejected, as at incoming inspection
             return jsonable({"rejected": str(exc), "runs": [], "factors": wire.factors,
                              "timing": {"calibration_s": time.perf_counter() - begin, "runs": []}})

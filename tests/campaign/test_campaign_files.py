@@ -37,7 +37,7 @@ def test_sweeps_expand_to_the_cartesian_product_in_order():
 
 
 @pytest.mark.parametrize("entry, message", [
-    ({"type": "closed_lop"}, "unknown task type 'closed_lop'; known: closed_loop, mc_wire, simulate, fit, leave_one_out, design, joint_sweep, probe"),
+    ({"type": "closed_lop"}, "unknown task type 'closed_lop'; known: closed_loop, mc_wire, simulate, fit, leave_one_out, design, joint_sweep, call, probe"),
     ({**PID, "wires": 3}, "unknown field 'wires' of a closed_loop task; fields: system, seed, wire"),
     ({**PID, "controller": "lqr"}, "closed_loop.controller must be one of pid, rti, converged, got 'lqr'"),
     ({**PID, "gains": None}, "closed_loop.gains must be \\[kp, ki, kd\\]"),
