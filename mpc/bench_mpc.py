@@ -169,14 +169,14 @@ def known_plant_rows(scenarios: dict[str, tuple[str, ...]], duration_s: float, c
         compiled = compile_nlp.get(system, True) if isinstance(compile_nlp, dict) else bool(compile_nlp)
         controller = mc.model_controllers(mc.nominal_task(system, cycles), ("converged",), compiled)["converged"]
         for scenario in names:
-            begin = time.perf_counter()
+            begin, failures = time.perf_counter(), controller.failures
             result = mc.known_plant_run(system, scenario, duration_s, controller, cycles)
             metrics = result.metrics()
             out.setdefault(system, {})[scenario] = {
                 "true_tracking_rms_mm": float(metrics["true_tracking_rms_mm"]),
                 "step_ms": {"median": 1e3 * float(np.median(result.compute_s)),
                             "p99": 1e3 * float(np.percentile(result.compute_s, 99))},
-                "compiled": bool(controller.compiled), "failures": int(controller.failures),
+                "compiled": bool(controller.compiled), "failures": int(controller.failures - failures),  # this run's
                 "wall_s": time.perf_counter() - begin}
             if progress:
                 _say(f"known plant {system} {scenario}: converged NMPC, state feedback: true tracking "
