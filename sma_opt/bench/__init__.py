@@ -49,8 +49,9 @@ BENCH_DURATIONS: dict[str, tuple[str, str]] = {
     "campaign": ("4 min", "reports/bench/campaign.json: 137 s serial + 93 s on 2 workers"),
     "closed-loop": ("8 min", "measured 2026-12-16 per --scenario: single_spring 25 s, opposing 126 s, nozzle 255 s, "
                              "sensor 89 s"),
-    "mpc": ("1.7 h", "reports/bench/mpc.json: runtime_s of its two parts, 3975 s + 2081 s; --quick 2 min, "
-                     "mpc_quick.json: 109 s"),
+    "mpc": ("2.5 h", "reports/bench/mpc.json of 2026-12-17: single SMA-spring and opposing pair 4493 s on 2 "
+                     "workers, the known plant 1873 s, the quiet timing 275 s, the nozzle 2081 s (run before); "
+                     "--quick 2 min, mpc_quick.json: 109 s"),
 }
 
 

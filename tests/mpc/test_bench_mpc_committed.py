@@ -43,3 +43,37 @@ def test_every_row_of_the_two_self_calibrating_systems_has_thirty_test_wires(dat
     for row in data["rows"]:
         if row["system"] in mc.SELF_CALIBRATING and "skipped" not in row and row["controller"] != "converged":
             assert row["wires"] == 30 and len(row["per_wire"]["true_tracking_rms_mm"]) == 30
+
+
+def _targets(data) -> dict:
+    return {(e["system"], e["scenario"]): e for e in data["targets_measured"]}
+
+
+def test_key_numbers_the_self_calibrated_observer_reads_every_wire_within_a_third_of_the_mapping(data):
+    # issue 17's measurement target, as measured (30 wires per system, seed 2): median per-wire ratio 0.10 to 0.19
+    for (system, scenario), entry in _targets(data).items():
+        if system in mc.SELF_CALIBRATING:
+            assert entry["measurement_ratio_to_mapping"]["median"] < 0.25, (system, scenario)
+            assert entry["met"]["measurement_ratio_to_mapping"]
+
+
+def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(data):
+    # as measured: the RTI on the self-calibrated observer halves the mapping's tuned PI/PID on the opposing pair at
+    # 1 Hz (per-wire median 0.23) and on the single SMA-spring at 2 Hz (0.49), but not at the single SMA-spring's
+    # 1 Hz (1.34: the PI/PID on the mapping tracks the slow sinusoids better); against the converged NMPC on the
+    # perfectly known plant the opposing pair's 1 Hz is 4.9x (the target: 1.5x)
+    t = _targets(data)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.23, abs=0.05)
+    assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.49, abs=0.05)
+    assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 1.0
+    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(4.9, rel=0.2)
+
+
+def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_observer_beats_the_rti_on_it(data):
+    # a finding of this run, said in docs/mpc.md: on the sinusoids the self-calibration, not the NMPC, carries the
+    # opposing pair's gain (the steps: the RTI on it slightly ahead, 0.102 against 0.107 mm median)
+    rows = {(r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"] if r["system"] == "opposing"}
+    for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz"):
+        pid = rows[(scenario, "adaptive", "pid")]["true_tracking_rms_mm"]["median"]
+        assert pid < rows[(scenario, "adaptive", "rti")]["true_tracking_rms_mm"]["median"], scenario
+        assert pid < 0.5 * rows[(scenario, "mapping", "pid")]["true_tracking_rms_mm"]["median"], scenario
