@@ -51,7 +51,7 @@ BENCH_DURATIONS: dict[str, tuple[str, str]] = {
                              "sensor 89 s"),
     "mpc": ("2.5 h", "reports/bench/mpc.json of 2026-12-17: single SMA-spring and opposing pair 4493 s on 2 "
                      "workers, the known plant 1873 s, the quiet timing 275 s, the nozzle 2081 s (run before); "
-                     "--quick 2 min, mpc_quick.json: 109 s"),
+                     "--quick 2 min, mpc_quick.json of 2026-12-17: 115 s beside the CI"),
 }
 
 
