@@ -30,6 +30,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from mpc.calibration import calibrate_wire  # noqa: F401  (part of this module's interface)
 from mpc.harness import ClosedLoopResult, run_closed_loop
 from mpc.plant import Plant
 from mpc.population import NOMINAL_SETS, Wire, build_plant, nominal_lock, wire_plant
@@ -149,21 +150,6 @@ def _observer(system: str, plant: Plant):
     observer = _fresh_observer(system, plant.rate_hz).clone()
     observer.zero(plant.measure())  # the rig is at its lock: zero the offsets there
     return observer
-
-
-def calibrate_wire(system: str, plant: Plant, observer, cycles: int):
-    """The system's calibration cycling on ``plant`` (``cycles`` triangles), ``observer`` (or a recorder, or None)
-    updated at every sample; returns the wire's mapping (the dissertation's procedure per system)."""
-    from mpc.nozzle_scenarios import calibrate_nozzle
-    from mpc.scenarios import calibrate_on_plant, calibrate_opposing
-    from sma_opt.protocols import per_length
-
-    if system == "single_spring":
-        peak = per_length(0.008, load_parameters(NOMINAL_SETS[system])["wire_length"])
-        return calibrate_on_plant(plant, peak, cycles=cycles, observer=observer)
-    if system == "opposing":
-        return calibrate_opposing(plant, observer, cycles=cycles)
-    return calibrate_nozzle(plant, cycles=cycles, observer=observer)
 
 
 @lru_cache(maxsize=8)

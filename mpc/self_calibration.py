@@ -54,13 +54,13 @@ def hot_hold(plant: Plant, recorder, params: ParameterSet, temperatures_K: tuple
 
 def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dict, cycles: int = 2, forward=None,
                   estimated: tuple[str, ...] = (), **options):
-    """The mapping's calibration cycling (:func:`mpc.montecarlo.calibrate_wire`, ``cycles`` of them) recorded from the lock, with
+    """The mapping's calibration cycling (:func:`mpc.calibration.calibrate_wire`, ``cycles`` of them) recorded from the lock, with
     ``forward`` (an observer, optional) running along, then :func:`self_calibrate`.
 
     Returns ``(mapping, calibration, observer)``: the wire's linear mapping, the :class:`ObserverCalibration` and the
     calibrated observer at the rig's state.
     """
-    from mpc.montecarlo import calibrate_wire
+    from mpc.calibration import calibrate_wire
 
     recorder = CalibrationRecorder(plant.rate_hz, forward=forward)
     mapping = calibrate_wire(system, plant, recorder, cycles)
