@@ -217,7 +217,8 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
         for rig in rigs:
             for estimator, controller in QUIET_TIMING_CONFIGS:
                 control = mc.controller_for(rig, task, estimator, controller,
-                                            {"observer": (1e3, 1e4, 0.0), "adaptive": (1e3, 1e4, 0.0)}, shared)
+                                            {"observer": (1e3, 1e4, 0.0), "adaptive": (1e3, 1e4, 0.0)},
+                                            shared.__getitem__)
                 result = mc.run_one(rig, task, estimator, control, scenario, duration_s, True, whole_period=True)
                 samples[f"{estimator}/{controller}"].append(result.compute_s)
         period = 1.0 / rigs[0].plant.rate_hz
@@ -426,7 +427,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                     tuned = {k: v.gains for k, v in gains.items()}
                     for rig in progress_bar(wires, f"{system} {scenario}: {controller} on the {estimator}", "wire",
                                             progress):
-                        control = mc.controller_for(rig, task, estimator, controller, tuned, mpcs)
+                        control = mc.controller_for(rig, task, estimator, controller, tuned, mpcs.__getitem__)
                         before = getattr(control, "failures", 0)
                         results.append(mc.run_one(rig, task, estimator, control, scenario, duration, compute_delay,
                                                   whole_period=True))

@@ -54,10 +54,8 @@ def wire_runs(plan: dict[str, Any], runs: list[tuple[str, str, str]], rig: Any,
 
     records, timings = [], []
     for scenario, estimator, controller in runs:
-        own = controller == "pid" or (controller, estimator) == ("rti", "adaptive")  # not the system's shared NMPC
-        shared = {} if own else {controller: nmpc(task, controller, plan["calibration_cycles"],
-                                                  plan["converged_compile"])}
-        control = mc.controller_for(rig, task, estimator, controller, plan["gains"], shared)
+        control = mc.controller_for(rig, task, estimator, controller, plan["gains"],
+                                    lambda kind: nmpc(task, kind, plan["calibration_cycles"], plan["converged_compile"]))
         failures = 0 if controller == "pid" else control.failures
         begin = time.perf_counter()
         result = mc.run_one(rig, task, estimator, control, scenario, plan["duration_s"], plan["compute_delay"],

@@ -265,14 +265,20 @@ def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, dur
     """One closed-loop run of ``controller`` (a PI/PID or an MPC to attach) on the rig from its start, for
     :func:`run_duration` of ``duration_s`` (``whole_period``: a sinusoid's window holds a whole period)."""
     rig.restart()
-    estimate = make_estimator(rig, estimator)
+    return _run_from_start(rig, task, make_estimator(rig, estimator), controller, scenario,
+                           run_duration(rig.system, scenario, duration_s, whole_period), compute_delay)
+
+
+def _run_from_start(rig: Rig, task: Task, estimate, controller, scenario: str, duration_s: float,
+                    compute_delay: bool) -> ClosedLoopResult:
+    """The closed loop of ``estimate`` and ``controller`` (attached to it if it is an MPC) on the restarted rig, within
+    the task's limits, for ``duration_s``."""
     if hasattr(controller, "attach"):
         controller.attach(estimate)
     lo = min(lo for lo, _ in task.limits)
     hi = max(hi for _, hi in task.limits)
-    return run_closed_loop(rig.plant, estimate, controller, reference(task, scenario, rig.start[1]),
-                           run_duration(rig.system, scenario, duration_s, whole_period), (lo, hi),
-                           position=_position(rig.system), compute_delay=compute_delay)
+    return run_closed_loop(rig.plant, estimate, controller, reference(task, scenario, rig.start[1]), duration_s,
+                           (lo, hi), position=_position(rig.system), compute_delay=compute_delay)
 
 
 def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str | None:
@@ -285,15 +291,17 @@ def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str
     return None
 
 
-def controller_for(rig: Rig, task: Task, estimator: str, controller: str, gains: dict, shared: dict):
+def controller_for(rig: Rig, task: Task, estimator: str, controller: str, gains: dict,
+                   shared: Callable[[str], object]):
     """The controller of one run: the PI/PID with the gains tuned for ``estimator``; the RTI NMPC on the nominal
-    constants (``shared["rti"]``, one per system) for the observer, on the wire's calibrated constants
-    (:meth:`Rig.adaptive_rti`) for the self-calibrated observer; the converged NMPC (``shared["converged"]``)."""
+    constants (``shared("rti")``, one per system) for the observer, on the wire's calibrated constants
+    (:meth:`Rig.adaptive_rti`) for the self-calibrated observer; the converged NMPC (``shared("converged")``).
+    ``shared(kind)`` is called only for the system's shared NMPCs (it may build them)."""
     if controller == "pid":
         return make_pid(task, tuple(gains[estimator]), rig.plant.rate_hz)
     if controller == "rti" and estimator == "adaptive":
         return rig.adaptive_rti(task)
-    return shared[controller]
+    return shared(controller)
 
 
 class PlantState:
@@ -317,15 +325,9 @@ def known_plant_run(system: str, scenario: str, duration_s: float, controller, c
     back and no computation delay: the reference of what an NMPC does on a perfectly known plant. The rig is
     prepared as every test wire (calibration cycling, self-calibration), so the run starts from the same protocol."""
     rig = prepare_rig(system, None, cycles, self_calibrate=True)
-    task = nominal_task(system, cycles)
     rig.restart()
-    feed = PlantState(rig.plant, system)
-    controller.attach(feed)
-    lo = min(lo for lo, _ in task.limits)
-    hi = max(hi for _, hi in task.limits)
-    return run_closed_loop(rig.plant, feed, controller, reference(task, scenario, rig.start[1]),
-                           run_duration(system, scenario, duration_s, True), (lo, hi), position=_position(system),
-                           compute_delay=False)
+    return _run_from_start(rig, nominal_task(system, cycles), PlantState(rig.plant, system), controller, scenario,
+                           run_duration(system, scenario, duration_s, True), compute_delay=False)
 
 
 def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True) -> dict:
