@@ -62,14 +62,15 @@ KNOWN_PLANT_SCENARIOS = {"opposing": ("1.0 Hz", "2.0 Hz", "Step")}
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
              "compile_dompc": True, "compile_peers": True, "duration_s": 10.0, "calibration_cycles": 5,
-             "tuning_scenarios": None, "refine_evaluations": 20, "grids": "full", "polycrystal": True}
+             "tuning_scenarios": None, "refine_evaluations": 20, "edge_steps": 3, "grids": "full",
+             "polycrystal": True}
 #: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` reduced to fit a session on this shared 2-core
 #: machine (:func:`run_parts` runs the nozzle beside the other two); every reduction is named in ``reductions`` (and
 #: goes into the JSON's details and the report).
 FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 2, "peer_steps": 400,
         "compile_dompc": True, "compile_peers": True, "duration_s": 2.0, "calibration_cycles": 2,
         "tuning_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ("circle",)},
-        "refine_evaluations": 0, "grids": "full",
+        "refine_evaluations": 0, "edge_steps": 3, "grids": "full",
         "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ()},
@@ -97,7 +98,9 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
             f"{plan['train_wires']} training wires, the PI/PID gains tuned on "
             + "; ".join(f"{s}: {', '.join(_per_system(plan, 'tuning_scenarios', s, None) or ('every set point',))}"
                         for s in systems)
-            + ("" if plan["refine_evaluations"] else ", the full grid without Nelder-Mead refinement")]
+            + ("" if plan["refine_evaluations"] else ", the full grid"
+               + (f" and up to {plan['edge_steps']} steps beyond each of its edges" if plan.get("edge_steps") else "")
+               + " without Nelder-Mead refinement")]
     single = [s for s in systems if not _per_system(plan, "polycrystal", s, False)]
     if single:
         said.append(f"single-crystal plants for {', '.join(single)} (the others: polycrystals of "
@@ -310,7 +313,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     """The Monte-Carlo rows (see the module docstring) and the tuned gains per system and estimator.
 
     ``plan`` (default :data:`QUICK` or :data:`FULL`): systems, wires, ``duration_s`` per set point,
-    ``calibration_cycles``, ``tuning_scenarios``, ``refine_evaluations``, ``grids`` ("full" or "quick"),
+    ``calibration_cycles``, ``tuning_scenarios``, ``refine_evaluations``, ``edge_steps``, ``grids`` ("full" or "quick"),
     ``polycrystal`` (the plants: polycrystals of :mod:`mpc.population` or single crystals), ``scenarios``
     (default all of a system's) and ``converged_scenarios`` per system (the converged NMPC's rows; the others
     are written as skipped), ``compute_delay`` (default true: the measured computation time delays the powers).
@@ -373,9 +376,10 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e, self_calibrate) is None]:
             if progress:
                 _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
-                     f"{plan['refine_evaluations']} refinements, {len(train)} training wires)")
+                     f"up to {plan.get('edge_steps', 0)} steps beyond each edge, {plan['refine_evaluations']} refinements, "
+                     f"{len(train)} training wires)")
             gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
-                                       plan["refine_evaluations"], compute_delay)
+                                       plan["refine_evaluations"], compute_delay, edge_steps=plan.get("edge_steps", 0))
         if campaign:
             from mpc.mc_campaign import runs_of_test_wires
 

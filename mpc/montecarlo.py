@@ -347,8 +347,9 @@ def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool 
 
 
 def tune(task: Task, rigs: list[Rig], estimator: str, grid: GainGrid, scenarios: tuple[str, ...], duration_s: float,
-         refine_evaluations: int, compute_delay: bool = True, whole_period: bool = True):
-    """The gains minimising the mean true tracking error (mm RMS) of the PI/PID on ``rigs`` (training wires)."""
+         refine_evaluations: int, compute_delay: bool = True, whole_period: bool = True, edge_steps: int = 0):
+    """The gains minimising the mean true tracking error (mm RMS) of the PI/PID on ``rigs`` (training wires): the
+    grid, ``edge_steps`` steps beyond its edges, then ``refine_evaluations`` of Nelder-Mead (:mod:`mpc.tuning`)."""
     def cost(gains):
         values = []
         for rig in rigs:
@@ -358,7 +359,7 @@ def tune(task: Task, rigs: list[Rig], estimator: str, grid: GainGrid, scenarios:
                               .metrics()["true_tracking_rms_mm"])
         return float(np.mean(values))
 
-    return search_gains(cost, grid, refine_evaluations)
+    return search_gains(cost, grid, refine_evaluations, edge_steps=edge_steps)
 
 
 def summarise(results: list[ClosedLoopResult]) -> dict:

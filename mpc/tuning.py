@@ -6,9 +6,15 @@ tables report on. Procedure (:func:`search_gains`):
 
 1. evaluate every point of the grid (:class:`GainGrid`: the product of the listed ``kp``, ``ki``,
    ``kd`` values; zero is allowed and means that term off);
-2. from the best grid point, Nelder-Mead on the logarithms of its non-zero gains (the zero gains
-   stay off), ``refine_evaluations`` cost evaluations at most (0: the grid alone);
-3. the best gains seen anywhere, with every evaluation, are returned.
+2. beyond the grid's edges (``edge_steps``): while the best gain of one term sits on its grid's largest
+   value, or on its smallest when that is not zero, step it outward by the grid's ratio at that edge
+   (:data:`EDGE_RATIO` next to a zero), the other gains held, as long as the cost falls, ``edge_steps``
+   steps per edge at most; the terms in turn until none moves. A grid whose optimum lies outside it
+   thus still ends at a point with a worse neighbour on every side it was extended (``at_edge`` names
+   the terms still on an outer value, if the step budget ran out or the step did not improve);
+3. from the best point so far, Nelder-Mead on the logarithms of its non-zero gains (the zero gains
+   stay off), ``refine_evaluations`` cost evaluations at most (0: none);
+4. the best gains seen anywhere, with every evaluation, are returned.
 
 A cost that is not finite (an unstable loop, a failed run) counts as +inf.
 """
@@ -20,6 +26,10 @@ from dataclasses import dataclass, field
 from itertools import product
 
 import numpy as np
+
+#: The outward step (a factor) at a grid edge whose neighbour is zero (e.g. ``kd=(0, 10)``): the grids' spacing.
+EDGE_RATIO = 3.0
+TERMS = ("kp", "ki", "kd")
 
 
 @dataclass(frozen=True)
@@ -52,14 +62,37 @@ class TuningResult:
     cost: float
     evaluations: list[tuple[tuple[float, float, float], float]] = field(default_factory=list)
     grid: dict = field(default_factory=dict)
+    edge_steps: int = 0
+
+    def at_edge(self) -> list[str]:
+        """The terms whose best gain is the largest, or the smallest non-zero, value evaluated for that term
+        (with more than one value evaluated): where a wider search could still find better gains."""
+        out = []
+        for i, name in enumerate(TERMS):
+            seen = sorted({g[i] for g, _ in self.evaluations})
+            if len(seen) > 1 and (self.gains[i] == seen[-1] or (self.gains[i] == seen[0] and seen[0] > 0)):
+                out.append(name)
+        return out
 
     def to_dict(self) -> dict:
         return {"kp": self.gains[0], "ki": self.gains[1], "kd": self.gains[2], "cost": self.cost,
-                "evaluations": len(self.evaluations), "grid": self.grid}
+                "evaluations": len(self.evaluations), "grid": self.grid, "edge_steps": self.edge_steps,
+                "at_edge": self.at_edge()}
+
+
+def _outward_steps(values: tuple[float, ...]) -> tuple[float | None, float | None]:
+    """The factors one step beyond ``values``' largest and smallest (None: no step there: one value, or zero)."""
+    ordered = sorted(set(values))
+    if len(ordered) < 2:
+        return None, None
+    up = ordered[-1] / ordered[-2] if ordered[-2] > 0 else EDGE_RATIO
+    down = ordered[1] / ordered[0] if ordered[0] > 0 else None
+    return up, down
 
 
 def search_gains(cost: Callable[[tuple[float, float, float]], float], grid: GainGrid,
-                 refine_evaluations: int = 0, progress: Callable[[str], None] | None = None) -> TuningResult:
+                 refine_evaluations: int = 0, progress: Callable[[str], None] | None = None,
+                 edge_steps: int = 0) -> TuningResult:
     """Minimise ``cost((kp, ki, kd))`` over ``grid``, then refine (see the module docstring).
 
     Parameters
@@ -71,9 +104,13 @@ def search_gains(cost: Callable[[tuple[float, float, float]], float], grid: Gain
         At most this many Nelder-Mead evaluations after the grid (0 to 10000).
     progress : callable, optional
         Called with a one-line note after each evaluation.
+    edge_steps : int
+        At most this many steps beyond each edge of the grid (0 to 100; 0: none).
     """
     if not (isinstance(refine_evaluations, int) and 0 <= refine_evaluations <= 10000):
         raise ValueError(f"refine_evaluations must be an integer in [0, 10000], got {refine_evaluations!r}")
+    if not (isinstance(edge_steps, int) and 0 <= edge_steps <= 100):
+        raise ValueError(f"edge_steps must be an integer in [0, 100], got {edge_steps!r}")
     evaluations: list[tuple[tuple[float, float, float], float]] = []
 
     def judged(gains: tuple[float, float, float]) -> float:
@@ -87,6 +124,8 @@ def search_gains(cost: Callable[[tuple[float, float, float]], float], grid: Gain
     for point in grid.points():
         judged(point)
     best = min(evaluations, key=lambda e: e[1])
+    if edge_steps and np.isfinite(best[1]):
+        best = _beyond_edges(judged, evaluations, grid, best, edge_steps)
     free = [i for i, g in enumerate(best[0]) if g > 0]
     if refine_evaluations > 0 and free and np.isfinite(best[1]):
         from scipy.optimize import minimize
@@ -104,4 +143,37 @@ def search_gains(cost: Callable[[tuple[float, float, float]], float], grid: Gain
                           "initial_simplex": np.vstack([start] + [start + 0.3 * np.eye(len(free))[j]
                                                                   for j in range(len(free))])})
     gains, value = min(evaluations, key=lambda e: e[1])
-    return TuningResult(gains, value, evaluations, grid.describe())
+    return TuningResult(gains, value, evaluations, grid.describe(), edge_steps)
+
+
+def _beyond_edges(judged: Callable[[tuple[float, float, float]], float],
+                  evaluations: list[tuple[tuple[float, float, float], float]], grid: GainGrid,
+                  best: tuple[tuple[float, float, float], float], edge_steps: int):
+    """Step 2 of the module docstring: the best (gains, cost) after stepping past the grid's edges (a point
+    evaluated before is not evaluated again)."""
+    steps = [_outward_steps(getattr(grid, name)) for name in TERMS]
+    top = [max(getattr(grid, name)) for name in TERMS]
+    bottom = [min(getattr(grid, name)) for name in TERMS]
+    taken = {(i, side): 0 for i in range(3) for side in ("up", "down")}
+    moved = True
+    while moved:
+        moved = False
+        for i in range(3):
+            gains = best[0]
+            up, down = steps[i]
+            if up is not None and gains[i] >= top[i]:
+                side, factor = "up", up
+            elif down is not None and gains[i] <= bottom[i]:
+                side, factor = "down", 1.0 / down
+            else:
+                continue
+            candidate = tuple(float(g * factor) if j == i else g for j, g in enumerate(gains))
+            if any(np.allclose(candidate, g, rtol=1e-9, atol=0.0) for g, _ in evaluations):
+                continue
+            if taken[(i, side)] >= edge_steps:
+                continue
+            taken[(i, side)] += 1
+            value = judged(candidate)
+            if value < best[1]:
+                best, moved = (candidate, value), True
+    return best

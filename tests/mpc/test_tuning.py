@@ -41,3 +41,42 @@ def test_grid_settings_are_checked():
         search_gains(lambda g: 0.0, GainGrid(kp=(1.0,)), refine_evaluations=-1)
     result = search_gains(lambda g: np.nan if g[0] > 1 else g[0], GainGrid(kp=(0.5, 2.0)))
     assert result.gains[0] == 0.5 and result.evaluations[1][1] == np.inf
+
+
+def _bowl(optimum):
+    """A smooth cost of the gains' logarithms with its minimum at ``optimum`` (kp, ki, kd), zeros held at zero."""
+    def cost(gains):
+        return float(sum((np.log(g) - np.log(o)) ** 2 for g, o in zip(gains, optimum) if o > 0 and g > 0)
+                     + sum(1.0 for g, o in zip(gains, optimum) if (g > 0) != (o > 0)))
+    return cost
+
+
+def test_edge_steps_follow_an_optimum_beyond_the_grid():
+    """kp's optimum 9x above the grid's top (two steps of its ratio 3), ki's 9x below its bottom: found exactly."""
+    grid = GainGrid(kp=(1e3, 3e3, 9e3), ki=(1e4, 3e4, 1e5), kd=(0.0, 10.0))
+    cost = _bowl((8.1e4, 1e4 / 9, 0.0))
+    plain = search_gains(cost, grid)
+    assert plain.gains == (9e3, 1e4, 0.0) and set(plain.at_edge()) == {"kp", "ki"}
+    result = search_gains(cost, grid, edge_steps=3)
+    assert result.gains[0] == pytest.approx(8.1e4, rel=1e-9)
+    assert result.gains[1] == pytest.approx(1e4 / 9, rel=1e-9)
+    assert result.gains[2] == 0.0
+    assert result.at_edge() == [] and result.to_dict()["at_edge"] == []
+    # two improving steps and one failed per edge it left: 6 beyond the 18 of the grid, none repeated
+    assert len(result.evaluations) == 18 + 6
+    assert len({g for g, _ in result.evaluations}) == len(result.evaluations)
+
+
+def test_edge_steps_stop_at_their_budget_and_say_so():
+    grid = GainGrid(kp=(1e3, 3e3))
+    result = search_gains(_bowl((1e6, 0.0, 0.0)), grid, edge_steps=2)
+    assert result.gains[0] == pytest.approx(3e3 * 9, rel=1e-9)
+    assert result.at_edge() == ["kp"]
+    with pytest.raises(ValueError, match=r"edge_steps must be an integer in \[0, 100\]"):
+        search_gains(lambda g: 0.0, grid, edge_steps=101)
+
+
+def test_kd_steps_up_from_a_zero_neighbour_by_the_edge_ratio():
+    grid = GainGrid(kp=(1.0,), kd=(0.0, 10.0))
+    result = search_gains(_bowl((1.0, 0.0, 25.0)), grid, edge_steps=2)
+    assert result.gains == (1.0, 0.0, pytest.approx(30.0))
