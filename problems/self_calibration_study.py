@@ -10,8 +10,11 @@ observer, the joint EKF, the self-calibrated observer, the joint EKF. Errors are
 the plant (measurement).
 
     python problems/self_calibration_study.py [--systems single_spring opposing] [--wires 30] [--out DIR]
+                                              [--drift-ohm-per-s 1e-3]
 
-writes ``DIR/self_calibration.json`` and ``DIR/self_calibration.md`` (default ``reports/mpc``).
+writes ``DIR/self_calibration.json`` and ``DIR/self_calibration.md`` (default ``reports/mpc``). With
+``--drift-ohm-per-s D`` every wire's contact resistance drifts by D on every channel (instead of the population's
+U(-0.5, +0.5) mohm/s; the issue's case is 1 mohm/s), and the files are ``self_calibration_drift.*``.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -115,6 +119,16 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
             "factor_errors": {k: calibration.factors[k] - wire.factors.get(k, 1.0) for k in calibration.factors}}
 
 
+def with_drift(wire, drift_ohm_per_s: float | None):
+    """``wire`` with its contact resistance drifting by ``drift_ohm_per_s`` (ohm/s) on every channel (None: as drawn)."""
+    if drift_ohm_per_s is None:
+        return wire
+    if not abs(drift_ohm_per_s) <= 0.01:
+        raise ValueError(f"--drift-ohm-per-s must lie in [-0.01, 0.01] ohm/s, got {drift_ohm_per_s}")
+    channels = len(wire.sensor.drift_ohm_per_s)
+    return replace(wire, sensor=replace(wire.sensor, drift_ohm_per_s=(float(drift_ohm_per_s),) * channels))
+
+
 def summarise(system: str, wires: list[dict]) -> list[dict]:
     """Rows per (scenario, estimator): median and p90 over the wires, and the per-wire ratio of the measurement
     error to the mapping's."""
@@ -141,9 +155,15 @@ def summarise(system: str, wires: list[dict]) -> list[dict]:
 
 
 def markdown(result: dict) -> str:
-    lines = ["# Self-calibrating observer against the calibrated mapping", "",
-             f"Written by `python problems/self_calibration_study.py` ({result['runtime_s'] / 60:.0f} min). "
-             f"Test wires of the closed-loop benchmark (seed {result['seed']}, polycrystalline plants), "
+    drift = result.get("drift_ohm_per_s")
+    lines = ["# Self-calibrating observer against the calibrated mapping"
+             + (f", contacts drifting {drift * 1e3:g} mohm/s" if drift is not None else ""), "",
+             "Written by `python problems/self_calibration_study.py"
+             + (f" --drift-ohm-per-s {drift:g}" if drift is not None else "")
+             + f"` ({result['runtime_s'] / 60:.0f} min). "
+             + (f"Every wire's contact resistance drifts by {drift * 1e3:g} mohm/s on every channel (the population's "
+                "own drift replaced). " if drift is not None else "")
+             + f"Test wires of the closed-loop benchmark (seed {result['seed']}, polycrystalline plants), "
              f"{result['duration_s']:g} s per set point, {result['cycles']} calibration cycles; hot hold at "
              f"{', '.join(f'{t:g}' for t in result['hold_temperatures_K'])} K (nominal wire), {result['hold_s']:g} s each. "
              "The tuned PI/PID of reports/bench/mpc.json drives the pid runs, the RTI NMPC (nominal constants on the "
@@ -185,7 +205,11 @@ def main(argv=None) -> None:
     parser.add_argument("--rti", action="store_true", help="also the RTI NMPC on the nominal and the self-calibrated "
                         "observer (the latter on the calibrated constants)")
     parser.add_argument("--out", default="reports/mpc", help="output folder (default reports/mpc)")
+    parser.add_argument("--drift-ohm-per-s", type=float, default=None, help="every wire's contact resistance drifts "
+                        "by this (ohm/s) on every channel (default: the population's own drift); files *_drift.*")
     args = parser.parse_args(argv)
+    stem = "self_calibration" if args.drift_ohm_per_s is None else "self_calibration_drift"
+    with_drift(WireSpread().draw(args.systems[0], 1, 0)[0], args.drift_ohm_per_s)  # a bad value fails before any run
     seed = int(_bench_details()["test_seed"])
     begin = time.perf_counter()
     rows, per_wire, calibration = [], {}, {}
@@ -193,7 +217,7 @@ def main(argv=None) -> None:
         n = args.opposing_wires if system == "opposing" and args.opposing_wires else args.wires
         wires = []
         for wire in tqdm(WireSpread().draw(system, n, seed), desc=f"{system} wires", unit="wire"):
-            wires.append(run_wire(system, wire, args.duration, args.cycles, args.rti))
+            wires.append(run_wire(system, with_drift(wire, args.drift_ohm_per_s), args.duration, args.cycles, args.rti))
         per_wire[system] = wires
         rows += summarise(system, wires)
         calibration[system] = {
@@ -206,12 +230,13 @@ def main(argv=None) -> None:
             "hold_steady_temperature_max_K": float(max(w["hold_steady_temperature_K"] for w in wires)),
             "factor_error_median_abs": {k: float(np.median([abs(w["factor_errors"][k]) for w in wires]))
                                         for k in wires[0]["factor_errors"]}}
-        result = {"name": "self_calibration", "seed": seed, "duration_s": args.duration, "cycles": args.cycles,
+        result = {"name": stem, "seed": seed, "duration_s": args.duration, "cycles": args.cycles,
+                  "drift_ohm_per_s": args.drift_ohm_per_s,
                   "hold_temperatures_K": list(HOLD_TEMPERATURES_K), "hold_s": HOLD_S, "rows": rows,
                   "calibration": calibration, "wires": per_wire, "runtime_s": time.perf_counter() - begin}
         out = Path(args.out)  # written after every system: a long run keeps what it finished
-        print(f"wrote {write_json_atomic(result, out / 'self_calibration.json')}")
-        print(f"wrote {write_text_atomic(markdown(result), out / 'self_calibration.md')}")
+        print(f"wrote {write_json_atomic(result, out / f'{stem}.json')}")
+        print(f"wrote {write_text_atomic(markdown(result), out / f'{stem}.md')}")
 
 
 if __name__ == "__main__":

@@ -47,3 +47,15 @@ def test_key_numbers_self_calibrated_observer_reads_the_single_spring_within_a_t
         assert calibrated < 1.0 / 3.0, scenario
         assert calibrated < rows[(scenario, "joint EKF observer")] < rows[(scenario, "nominal observer")], scenario
     assert np.isfinite([r["true_tracking_rms_mm"]["p90"] for r in report["rows"]]).all()
+
+
+def test_drift_option_sets_every_channel_and_refuses_a_wild_value(study):
+    from mpc.population import WireSpread
+
+    wire = WireSpread().draw("opposing", 1, 2)[0]
+    drifted = study.with_drift(wire, 1e-3)
+    assert drifted.sensor.drift_ohm_per_s == (1e-3, 1e-3)
+    assert drifted.sensor.offset_ohm == wire.sensor.offset_ohm and drifted.params is wire.params
+    assert study.with_drift(wire, None) is wire
+    with pytest.raises(ValueError, match=r"--drift-ohm-per-s must lie in \[-0.01, 0.01\] ohm/s"):
+        study.with_drift(wire, 0.5)
