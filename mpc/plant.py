@@ -116,9 +116,16 @@ class Plant:
         return np.concatenate([powers, np.asarray(self.lock, dtype=float), self._shared])
 
     def truth(self) -> dict[str, float]:
-        """Every output of the system at the current state (SI)."""
-        values = self._outputs(self.state, self._parameters(self._powers))[0].ravel()
-        return dict(zip(self.output_names, map(float, values)))
+        """Every output of the system at the current state (SI).
+
+        Evaluated once per state: the sensor, the harness's position and its limit log all read it each sample;
+        the cache is keyed by the values of the state, the powers, the lock and the time: any change refreshes it."""
+        key = (self.time_s, self.state.tobytes(), self._powers.tobytes(), tuple(self.lock))
+        cached = getattr(self, "_truth_cache", None)
+        if cached is None or cached[0] != key:
+            values = self._outputs(self.state, self._parameters(self._powers))[0].ravel()
+            cached = self._truth_cache = (key, dict(zip(self.output_names, map(float, values))))
+        return dict(cached[1])
 
     def measure(self) -> np.ndarray:
         """Resistances (ohm) as the sensor reports them now (noisy, quantised, drifting, delayed)."""
