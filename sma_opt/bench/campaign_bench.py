@@ -10,6 +10,10 @@ the computation delay off (so the runs are deterministic). Each task is about 5 
 - Ours: :func:`~sma_opt.campaign.run.run_campaign` with ``workers=2`` (an in-process LocalCluster
   of two worker processes), from this process (wall time: cluster start, the workers' imports and
   cold caches, and the cluster's shutdown included).
+- Repeats: up to :data:`MAX_PAIRS` (3) pairs of the two, the order alternating from pair to pair; the
+  headline times are the medians over the pairs (the machine is shared: a single pair once measured 1.68x
+  with the first half of its distributed phase slow on both workers, 1.25x their serial task time, and
+  the second half at 1.03x). Every store is checked against the first serial one.
 
 The compiled kernels' disk cache is warmed first by one untimed task (wire 40, not in the
 campaign), so neither side pays gcc. Then :func:`parallel_ceiling` runs four tasks (wires 41-44, the
@@ -228,19 +232,68 @@ def _max_tracking_difference(a: dict[str, Any], b: dict[str, Any]) -> float:
     return worst
 
 
+#: Serial/distributed pairs the benchmark runs at most (each pair about 4 minutes), whatever ``repeats`` asks.
+MAX_PAIRS = 3
+
+
+def _serial_phase(run_file: Path, store: Path) -> dict[str, Any]:
+    """The campaign serially in a fresh process (``sma-opt campaign --workers 0``): wall s, others' CPU, records."""
+    from sma_opt.campaign import ResultStore
+
+    marks = _cpu_marks()
+    begin = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "sma_opt.cli", "campaign", str(run_file), "--workers", "0", "--store",
+                           str(store), "--no-progress"], capture_output=True, text=True)
+    wall = time.perf_counter() - begin
+    if done.returncode != 0:
+        raise RuntimeError(f"serial campaign failed (exit {done.returncode}): {done.stderr.strip()[-2000:]}")
+    return {"wall_s": wall, "cpu": _others_share(marks, _cpu_marks(), wall), "load_after": _load(),
+            "records": ResultStore(store).results()}
+
+
+def _distributed_phase(campaign, store: Path, workers: int) -> dict[str, Any]:
+    """The campaign on a LocalCluster of ``workers`` processes from this process: wall s, overhead, records."""
+    from sma_opt.campaign import ResultStore, run_campaign
+
+    marks = _cpu_marks()
+    begin = time.perf_counter()
+    report = run_campaign(campaign, store, workers=workers, progress=True)
+    wall = time.perf_counter() - begin
+    cpu = _others_share(marks, _cpu_marks(), wall)  # the workers are reaped children once the cluster closed
+    end = time.time()
+    if report.errors:
+        raise RuntimeError("distributed campaign failed: " + report.summary())
+    records = ResultStore(store).results()
+    return {"wall_s": wall, "cpu": cpu, "load_after": _load(), "records": records,
+            "overhead": worker_overhead(list(records.values()), report.details["submitted"], end),
+            "cluster_start_s": report.details["cluster_start_s"]}
+
+
+def _median(values: list[float]) -> float:
+    ordered = sorted(values)
+    middle = len(ordered) // 2
+    return ordered[middle] if len(ordered) % 2 else 0.5 * (ordered[middle - 1] + ordered[middle])
+
+
 def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.PathLike[str] | None = None) -> BenchResult:
-    """Run the benchmark (``repeats`` is ignored: each mode runs once, minutes each); ``keep``: folder for the stores."""
-    from sma_opt.campaign import ResultStore, campaign_from_dict, deterministic, execute, run_campaign
+    """Run the benchmark: ``min(repeats, MAX_PAIRS)`` pairs of a serial and a distributed campaign, the order
+    alternating from pair to pair (serial first in the first), so that a slow spell of the shared machine falls on
+    both modes alike; the headline times are the medians over the pairs. ``keep``: folder for the stores."""
+    from sma_opt.campaign import campaign_from_dict, deterministic, execute
 
     if not (isinstance(wires, int) and 2 <= wires <= 10000):
         raise ValueError(f"wires must be an integer in [2, 10000], got {wires!r}")
+    if not (isinstance(repeats, int) and repeats >= 1):
+        raise ValueError(f"repeats must be a positive integer, got {repeats!r}")
+    pairs = min(repeats, MAX_PAIRS)
     folder = Path(keep) if keep is not None else Path(tempfile.mkdtemp(prefix="sma_opt_bench_campaign_"))
     folder.mkdir(parents=True, exist_ok=True)
     spec = bench_campaign(wires)
     campaign = campaign_from_dict(spec, "bench-campaign")
     load_before = _load()
     others_before = busy_processes()
-    print(f"bench campaign: {wires} closed-loop tasks; load averages {load_before}", file=sys.stderr, flush=True)
+    print(f"bench campaign: {wires} closed-loop tasks, {pairs} serial/distributed pairs; load averages {load_before}",
+          file=sys.stderr, flush=True)
 
     warm = execute({**TASK, "wire": wires})  # fills the compiled kernels' disk cache; not timed, not compared
     if warm["status"] != "ok":
@@ -252,72 +305,83 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
 
     run_file = folder / "campaign.json"
     run_file.write_text(json.dumps(spec, indent=2) + "\n", encoding="utf-8")
-    serial_store, dist_store = folder / "serial", folder / "distributed"
-    for store in (serial_store, dist_store):
+    stores = [(folder / f"serial_{i}", folder / f"distributed_{i}") for i in range(pairs)]
+    for store in (s for pair in stores for s in pair):
         if store.exists():
             raise FileExistsError(f"{store} exists: the benchmark needs empty stores (remove it or choose another keep)")
-    marks = _cpu_marks()
-    begin = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "sma_opt.cli", "campaign", str(run_file), "--workers", "0", "--store",
-                           str(serial_store), "--no-progress"], capture_output=True, text=True)
-    serial_s = time.perf_counter() - begin
-    serial_cpu = _others_share(marks, _cpu_marks(), serial_s)
-    if done.returncode != 0:
-        raise RuntimeError(f"serial campaign failed (exit {done.returncode}): {done.stderr.strip()[-2000:]}")
-    load_middle = _load()
-
-    marks = _cpu_marks()
-    begin = time.perf_counter()
-    report = run_campaign(campaign, dist_store, workers=workers, progress=True)
-    dist_s = time.perf_counter() - begin
-    dist_cpu = _others_share(marks, _cpu_marks(), dist_s)  # the workers are reaped children once the cluster closed
-    end = time.time()
-    load_after = _load()
+    measured = []
+    for i, (serial_store, dist_store) in enumerate(stores):
+        phases = {}
+        for mode in (("serial", "distributed") if i % 2 == 0 else ("distributed", "serial")):
+            phases[mode] = (_serial_phase(run_file, serial_store) if mode == "serial"
+                            else _distributed_phase(campaign, dist_store, workers))
+        phases["order"] = "serial first" if i % 2 == 0 else "distributed first"
+        print(f"bench campaign: pair {i + 1} of {pairs} ({phases['order']}): serial {phases['serial']['wall_s']:.1f} s, "
+              f"{workers} workers {phases['distributed']['wall_s']:.1f} s", file=sys.stderr, flush=True)
+        measured.append(phases)
     others_after = busy_processes()
-    if report.errors:
-        raise RuntimeError("distributed campaign failed: " + report.summary())
 
-    serial = ResultStore(serial_store).results()
-    distributed = ResultStore(dist_store).results()
-    a = {k: deterministic(r["result"]) for k, r in serial.items()}
-    b = {k: deterministic(r["result"]) for k, r in distributed.items()}
-    identical = sum(a[k] == b.get(k) for k in a)
-    overhead = worker_overhead(list(distributed.values()), report.details["submitted"], end)
-    serial_mean = sum(r["elapsed_s"] for r in serial.values()) / len(serial)
-    dist_mean = sum(r["elapsed_s"] for r in distributed.values()) / len(distributed)
-    rows = [{"mode": "serial (one process, sma-opt campaign --workers 0)", "wall_s": serial_s, "tasks": len(serial),
-             "mean_task_s": serial_mean, "sum_task_s": sum(r["elapsed_s"] for r in serial.values())},
-            {"mode": f"dask LocalCluster, {workers} worker processes", "wall_s": dist_s, "tasks": len(distributed),
-             "mean_task_s": dist_mean, "sum_task_s": sum(r["elapsed_s"] for r in distributed.values())}]
+    reference = {k: deterministic(r["result"]) for k, r in measured[0]["serial"]["records"].items()}
+    compared = identical = 0
+    worst = 0.0
+    for phases in measured:
+        for mode in ("serial", "distributed"):
+            other = {k: deterministic(r["result"]) for k, r in phases[mode]["records"].items()}
+            compared += len(reference)
+            identical += sum(reference[k] == other.get(k) for k in reference)
+            worst = max(worst, _max_tracking_difference(reference, other))
+
+    def mean_task(records: dict[str, dict[str, Any]]) -> float:
+        return sum(r["elapsed_s"] for r in records.values()) / len(records)
+
+    pair_rows = []
+    for i, phases in enumerate(measured):
+        s, d = phases["serial"], phases["distributed"]
+        pair_rows.append({"pair": i + 1, "order": phases["order"], "serial_s": s["wall_s"], "distributed_s": d["wall_s"],
+                          "speedup": s["wall_s"] / d["wall_s"],
+                          "per_task_overhead_share": d["overhead"]["per_task_overhead_share"],
+                          "task_time_ratio_distributed_over_serial": mean_task(d["records"]) / mean_task(s["records"]),
+                          "overhead": d["overhead"], "cluster_start_s": d["cluster_start_s"],
+                          "task_times": task_time_comparison(s["records"], d["records"]),
+                          "cpu_during": {"serial": s["cpu"], "distributed": d["cpu"]},
+                          "load_after": {"serial": s["load_after"], "distributed": d["load_after"]}})
+    serial_s = _median([p["serial_s"] for p in pair_rows])
+    dist_s = _median([p["distributed_s"] for p in pair_rows])
+    overhead_share = _median([p["per_task_overhead_share"] for p in pair_rows])
     speedup = serial_s / dist_s
+    rows = [{"mode": "serial (one process, sma-opt campaign --workers 0)", "wall_s": serial_s, "tasks": wires,
+             "mean_task_s": _median([mean_task(p["serial"]["records"]) for p in measured]),
+             "wall_s_per_pair": [round(p["serial_s"], 1) for p in pair_rows]},
+            {"mode": f"dask LocalCluster, {workers} worker processes", "wall_s": dist_s, "tasks": wires,
+             "mean_task_s": _median([mean_task(p["distributed"]["records"]) for p in measured]),
+             "wall_s_per_pair": [round(p["distributed_s"], 1) for p in pair_rows]}]
     return BenchResult(
         name="campaign",
         ours_s=dist_s,
         baseline="the same campaign serially in one process (sma-opt campaign --workers 0, fresh Python process)",
         baseline_s=serial_s,
-        agreement={"identical_results_share": identical / len(a), "tasks_compared": float(len(a)),
-                   "max_true_tracking_difference_mm": _max_tracking_difference(a, b)},
+        agreement={"identical_results_share": identical / compared, "tasks_compared": float(compared),
+                   "max_true_tracking_difference_mm": worst},
         rows=rows,
-        details={"wires": wires, "workers": workers, "task": TASK,
-                 "per_task_overhead_share": overhead["per_task_overhead_share"], "overhead": overhead,
-                 "cluster_start_s": report.details["cluster_start_s"],
+        details={"wires": wires, "workers": workers, "task": TASK, "pairs": pair_rows,
+                 "pair_speedups": [p["speedup"] for p in pair_rows],
+                 "per_task_overhead_share": overhead_share,
                  "parallel_ceiling": ceiling,
-                 "task_time_ratio_distributed_over_serial": dist_mean / serial_mean,
-                 "task_times": task_time_comparison(serial, distributed),
                  "targets": TARGETS,
                  "meets_targets": {"speedup": speedup >= TARGETS["speedup_at_least"],
-                                   "per_task_overhead": overhead["per_task_overhead_share"]
-                                   <= TARGETS["per_task_overhead_share_at_most"]},
-                 "load_averages": {"before": load_before, "after_serial": load_middle, "after_distributed": load_after,
-                                   "note": "1, 5 and 15 minute load averages of the machine (2 cores, shared)"},
+                                   "per_task_overhead": overhead_share <= TARGETS["per_task_overhead_share_at_most"]},
+                 "load_averages": {"before": load_before,
+                                   "note": "1, 5 and 15 minute load averages of the machine (2 cores, shared); after "
+                                           "each phase in pairs[].load_after"},
                  "other_busy_processes": {"before": others_before, "after": others_after,
                                           "note": "other users' processes above 30 % of a core (1 s sample)"},
-                 "cpu_during": {"serial": serial_cpu, "distributed": dist_cpu,
-                                "note": "busy CPU of the whole machine (psutil) minus ours (getrusage of this process "
-                                        "and its reaped children), over cores x wall time: what other users' processes "
-                                        "took from the 2 cores during each phase"},
+                 "cpu_during_note": "pairs[].cpu_during: busy CPU of the whole machine (psutil) minus ours (getrusage "
+                                    "of this process and its reaped children), over cores x wall time: what other "
+                                    "users' processes took from the 2 cores during each phase",
                  "stores": str(folder),
-                 "note": "wall times include process or cluster start, imports and cold caches; the overhead share is "
-                         "the workers' idle time between consecutive tasks over the summed task time",
+                 "note": f"headline times: medians over {pairs} pairs (order alternating); agreement: every store "
+                         "against the first serial one; wall times include process or cluster start, imports and "
+                         "cold caches; the overhead share is the workers' idle time between consecutive tasks over "
+                         "the summed task time",
                  "machine": machine_info()},
     )
