@@ -92,6 +92,16 @@ def system_settings(system: str, **changes) -> ConvergedSettings:
     return replace(base, **changes)
 
 
+def _outputs_only(function: ca.Function, outputs: tuple[int, ...]) -> ca.Function:
+    """``function`` (an SX Function) with only its ``outputs``: MX derivatives of a call are taken of all the
+    called function's outputs, so the interval's Jacobian outputs (the RTI's) would bring second and third
+    derivatives of the model into the NLP's derivative functions."""
+    inputs = function.sx_in()
+    results = function.call(inputs)
+    return ca.Function(f"{function.name()}_{'_'.join(map(str, outputs))}", inputs, [results[i] for i in outputs],
+                       function.name_in(), [function.name_out(i) for i in outputs])
+
+
 def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",), build: bool = True) -> str | None:
     """The C code of ``solver``'s NLP functions compiled to a shared library (path), kept in the codegen cache.
 
@@ -181,8 +191,8 @@ class ConvergedMPC:
         slack = ca.MX.sym("slack", 2)
         x_hat, refs, u_prev = ca.MX.sym("x_hat", ns), ca.MX.sym("refs", ny, N), ca.MX.sym("u_prev", nu)
         t = data.temperature_rows
-        residuals = data.interval.map(N)(Z, X[:, :N], U, s.interval_s)[0]
-        _, _, sigma, _ = data.state_outputs.map(N)(X[:, 1:])
+        residuals = _outputs_only(data.interval, (0,)).map(N)(Z, X[:, :N], U, s.interval_s)
+        sigma = _outputs_only(data.state_outputs, (2,)).map(N)(X[:, 1:])
         continuity = Z[ns * (d - 1):, :] - X[:, 1:]
         stress = sigma / 1e8 - slack[0]
         heat = X[t, 1:] / 100.0 - slack[1]
@@ -193,7 +203,9 @@ class ConvergedMPC:
                np.full(len(t) * N, s.temperature_max_K / 100.0)]
         w = ca.vertcat(ca.vec(X), ca.vec(Z), ca.vec(U), slack)
         p = ca.vertcat(x_hat, ca.vec(refs), u_prev)
-        objective = data.cost(X, U, refs, u_prev) + SLACK_LINEAR * ca.sum1(slack) + 0.5 * SLACK_QUADRATIC * ca.sumsqr(slack)
+        positions = _outputs_only(data.state_outputs, (0,))
+        objective = data.cost(X, U, refs, u_prev, positions) + SLACK_LINEAR * ca.sum1(slack) \
+            + 0.5 * SLACK_QUADRATIC * ca.sumsqr(slack)
         c = self.solver_settings
         if c.method == "ipopt":
             options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": c.tolerance,

@@ -169,12 +169,15 @@ class OcpData:
         s = self.settings
         return 1.0 / s.position_scale_m ** 2, 1.0 / s.power_change_scale_W ** 2, s.power_weight / s.power_scale_W ** 2
 
-    def cost(self, X, U, refs, u_prev):
-        """The objective (symbolic or numeric) on the states ``X`` (ns x N+1) and powers ``U`` (nu x N)."""
+    def cost(self, X, U, refs, u_prev, positions: ca.Function | None = None):
+        """The objective (symbolic or numeric) on the states ``X`` (ns x N+1) and powers ``U`` (nu x N).
+
+        ``positions``: ``x -> y`` (default: the first output of ``state_outputs``; an MX graph's derivatives
+        of that call take in its Jacobian outputs too)."""
         wy, wdu, wu = self.weights()
         total = 0
         for k in range(self.settings.horizon):
-            y = self.state_outputs(X[:, k + 1])[0]
+            y = positions(X[:, k + 1]) if positions is not None else self.state_outputs(X[:, k + 1])[0]
             e = y - refs[:, k]
             du = U[:, k] - (u_prev if k == 0 else U[:, k - 1])
             total = total + wy * ca.sumsqr(e) + wdu * ca.sumsqr(du) + wu * ca.sumsqr(U[:, k])
