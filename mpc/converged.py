@@ -6,7 +6,9 @@ same Radau IIA collocation, cost, bounds and slacked stress and temperature limi
 parametric NLP in the estimate, the set points and the last powers; each sample Ipopt starts from
 the previous sample's primal solution and bound and constraint multipliers
 (``warm_start_init_point``), its functions generated as C and compiled (gcc -O1, cached by a hash
-of the code; ``compile=True``) or run in CasADi's virtual machine (``compile=False``).
+of the code; ``compile=True``) or run in CasADi's virtual machine (``compile=False``): expanded to SX on
+the single SMA-spring, kept an MX graph on the opposing pair, whose expanded C gcc does not compile in
+reasonable time (:func:`system_settings`).
 
 The NLP is not convex and has poor local minima where the plan leaves the wires inside their
 hysteresis loops: the position does not respond to the powers there, and the optimum only trades
@@ -46,8 +48,11 @@ class ConvergedSettings:
     previous primal solution only, Ipopt estimating the multipliers); ``compile``: generate the NLP's
     functions as C and compile them (gcc ``-O1``, :func:`compiled_nlp`); ``mu_init``: the barrier parameter
     Ipopt begins with; ``expand``: the NLP's functions as SX (scalar) graphs, expanded from the MX
-    build (in the virtual machine 5.7 times faster per sample on the single SMA-spring; the generated
-    C is the SX code); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs;
+    build (measured 5.7 times faster per sample in the virtual machine on the single SMA-spring when the MX
+    graph still called the interval's function with the RTI's Jacobian outputs, :func:`_outputs_only`); the
+    generated C is then the SX code, every interval written out (False: the MX graph's C, the mapped
+    interval's function and derivatives once with a loop; N times smaller, what makes the opposing pair's
+    NLP compile, :func:`system_settings`); ``ipopt_options``: further Ipopt options, ``(name, value)`` pairs;
     ``compile_missing=False``: use a compiled library only if the cache has it (else the virtual machine;
     ``compiled`` says which; the RTI alongside and the rollouts of the restarts are compiled as the RTI's,
     by ``MpcSettings.compile``); ``rti_start``: each sample also solve from the plan of a real-time iteration
@@ -87,8 +92,25 @@ def system_settings(system: str, **changes) -> ConvergedSettings:
     1e-3 it converges in 11 to 13. (Measured before the escapes from poor local minima, on a run that sat in
     one: reports/mpc/converged_timing.md is to be regenerated; with the escapes the opposing pair's run
     tracks and needs more iterations per sample.)
+
+    The opposing pair's NLP stays an MX graph (``expand=False``) so that it can be compiled: its generated C
+    holds the interval's equations and their derivatives once, looped over the mapped intervals, 2.7 MB
+    against 30.6 MB expanded to SX (horizon 20), and gcc ``-O1`` compiles it in 10 s where it had not
+    finished the expanded code in ten CPU minutes (``-O0`` compiles the expanded code in 77 s and 4.5 GB
+    but runs no faster than the virtual machine). Measured on the known plant (2026-12-17, the nominal task,
+    sequences of 40 to 120 samples of the 2 Hz, 1 Hz and step set points, recorded once and replayed to each
+    variant; median per sample in Ipopt): compiled MX 83, 76 and 227 ms against 257, 200 and 509 ms for the
+    expanded NLP in the virtual machine (2.7 against 6.6 ms per Ipopt iteration; the MX graph in the virtual
+    machine as the expanded one; the expanded one compiled at ``-O0`` 239 ms on 2 Hz); ``-O2``/``-O3`` are
+    no faster than ``-O1``. The same Ipopt call from the same start gives the same solution (on the 1 Hz
+    replay 106 of the 110 calls both solve agree within 3e-7 in every variable, all within 7e-5 in the
+    objective, relative, one of them at another point of that objective; the applied powers along the 2 Hz
+    replay within 3.3e-5 W) except where Ipopt needs 50 to 100 iterations
+    and rounding takes it elsewhere (4 of 155 calls converge in one and reach the iteration limit in the other).
+    The single SMA-spring keeps the expanded NLP (compiled as before).
     """
-    base = ConvergedSettings(warm_start=False, mu_init=1e-3) if system == "opposing" else ConvergedSettings()
+    base = (ConvergedSettings(warm_start=False, mu_init=1e-3, expand=False) if system == "opposing"
+            else ConvergedSettings())
     return replace(base, **changes)
 
 

@@ -5,7 +5,9 @@ peers' nominal rigs (:func:`mpc.peers.nominal_rig`: warm-up, then the 1 Hz sinus
 
 - ``before``: the NLP as an MX graph (not expanded), warm start from the previous primal solution and
   multipliers, in CasADi's virtual machine (the committed code before the fix compiled this graph; its
-  library is used if cached, else the row says "virtual machine");
+  library is used if cached, else the row says "virtual machine"; since the graph calls the interval's
+  function with the residuals alone, :func:`mpc.converged._outputs_only`, this is no longer the graph of
+  reports/mpc/converged_timing.md's "before" row, which called it with the RTI's Jacobian outputs too);
 - ``expanded``: the same NLP expanded to SX, multipliers warm start, virtual machine;
 - ``expanded, primal``: expanded, warm start from the previous primal solution only, ``mu_init`` 1e-3;
 - ``expanded, compiled`` and ``expanded, primal, compiled``: as above with the generated C compiled,

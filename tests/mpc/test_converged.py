@@ -1,11 +1,14 @@
-"""The converged NMPC: its NLP expanded to SX, the per-system warm start, the compile cache."""
+"""The converged NMPC: its NLP expanded to SX or kept MX per system, the per-system warm start, the compile cache."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from mpc.converged import ConvergedMPC, ConvergedSettings, compiled_nlp, system_settings
+from mpc.nmpc import default_settings
 from mpc.peers import nominal_rig
 
 
@@ -39,7 +42,9 @@ def test_the_nlp_is_expanded_to_sx_by_default_and_solves_the_same_problem_as_the
 def test_each_system_has_its_measured_warm_start():
     assert system_settings("single_spring").warm_start and system_settings("nozzle").warm_start
     opposing = system_settings("opposing")
-    assert not opposing.warm_start and opposing.mu_init == 1e-3 and opposing.expand
+    assert not opposing.warm_start and opposing.mu_init == 1e-3
+    # the opposing pair's NLP kept MX so that its C compiles (seconds, not tens of minutes); the spring's expanded
+    assert not opposing.expand and system_settings("single_spring").expand
     assert system_settings("opposing", compile=False).compile is False
 
 
@@ -63,3 +68,40 @@ def test_a_missing_library_is_not_built_when_asked_not_to(spring, monkeypatch, t
                                solver=ConvergedSettings(compile=True, compile_missing=False))
     # the NLP's library (the RTI alongside may have compiled its own QP data there: MpcSettings.compile)
     assert not cached_only.compiled and not list(tmp_path.glob("sma_opt_codegen/nlp_*.so"))
+
+
+@pytest.fixture(scope="module")
+def pair():
+    plant, meta, limits, warm, reference = nominal_rig("opposing")
+    for _ in range(200):
+        plant.step(warm)
+    return plant, meta, limits, warm, reference
+
+
+def test_the_opposing_pairs_nlp_generates_code_small_enough_to_compile(pair, tmp_path, monkeypatch):
+    plant, meta, limits, _, _ = pair
+    controller = ConvergedMPC(plant.system.params, "opposing", meta, limits,
+                              solver=system_settings("opposing", compile=False))
+    assert controller.settings.horizon == 20
+    monkeypatch.chdir(tmp_path)
+    controller._solver.generate_dependencies("nlp.c")
+    # 2.7 MB, gcc -O1 in 10 s; expanded to SX 30.6 MB (gcc -O1 over ten CPU minutes), the MX graph calling the
+    # interval's function with its Jacobian outputs 23 MB (third derivatives of the model in the Hessian)
+    assert (tmp_path / "nlp.c").stat().st_size < 5_000_000
+
+
+def test_the_opposing_pairs_mx_nlp_solves_as_the_expanded_one(pair):
+    plant, meta, limits, warm, reference = pair
+    settings = replace(default_settings("opposing"), horizon=4, compile=False)
+    out = []
+    for expand in (False, True):
+        controller = ConvergedMPC(plant.system.params, "opposing", meta, limits, settings=settings,
+                                  solver=system_settings("opposing", compile=False, expand=expand, rti_start=False))
+        controller.reset(plant.state, warm)
+        controller.set_preview(lambda ahead: reference(ahead))
+        out.append((controller, controller.control(plant.state.copy(), reference(0.0))))
+    (graph, u_mx), (expanded, u_sx) = out
+    assert graph._solver.get_function("nlp_hess_l").class_name() == "MXFunction"
+    assert graph.failures == expanded.failures == 0 and graph.iterations == expanded.iterations
+    np.testing.assert_allclose(u_mx, u_sx, atol=1e-7)
+    np.testing.assert_allclose(graph.plan()["U"], expanded.plan()["U"], atol=1e-6)
