@@ -73,9 +73,8 @@ FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "t
         "refine_evaluations": 0, "edge_steps": 3, "grids": "full",
         "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
         "peer_systems": (),
-        "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ()},
-        "converged_wires": {"opposing": 10},
-        "converged_compile": {"opposing": False},
+        "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
+                                "opposing": ("1.0 Hz", "2.0 Hz", "Step"), "nozzle": ()},
         "known_plant": KNOWN_PLANT_SCENARIOS, "quiet_timing_wires": 3}
 
 
@@ -88,7 +87,7 @@ def _per_system(plan: dict, key: str, system: str, default):
 def plan_reductions(plan: dict) -> tuple[str, ...]:
     """What ``plan`` leaves out of :data:`SPECIFIED`, in words, from the plan's own values."""
     systems = plan["systems"]
-    from mpc.montecarlo import run_duration
+    from mpc.montecarlo import SCENARIOS as SCENARIOS_OF, run_duration
 
     said = [f"{plan['duration_s']:g} s per set point (the issue: {SPECIFIED['duration_s']:g} s); a sinusoid runs at "
             f"least until the RMS window (the last three quarters) holds one whole period (0.2 Hz: "
@@ -111,7 +110,7 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
         wires = _per_system(plan, "converged_wires", s, None)
         if scenarios == ():
             said.append(f"no converged NMPC on {s}")
-        elif scenarios is not None:
+        elif scenarios is not None and (set(scenarios) != set(SCENARIOS_OF[s]) or wires):
             said.append(f"{s}: the converged NMPC on {', '.join(scenarios)} only (its other rows skipped)"
                         + (f", on the first {wires} test wires" if wires else "")
                         + ("; its NLP in CasADi's virtual machine (expanded, not compiled: gcc -O1 did not finish "
