@@ -186,8 +186,8 @@ def test_plan_reductions_follow_the_plans_values():
     assert any("opposing: the converged NMPC on 1.0 Hz, 2.0 Hz, Step only" in s and "first 4 test wires" in s
                for s in said)
     assert not any(s.startswith("single_spring: the converged NMPC") for s in said)  # every set point, every wire
-    said = bench_mpc.plan_reductions({**plan, "converged_scenarios": {"single_spring": ("1.0 Hz",)}})
-    assert any(s.startswith("single_spring: the converged NMPC on 1.0 Hz only") for s in said)
+    partial = bench_mpc.plan_reductions({**plan, "converged_scenarios": {"single_spring": ("1.0 Hz",)}})
+    assert any(s.startswith("single_spring: the converged NMPC on 1.0 Hz only") for s in partial)
     assert any(s.startswith("single-crystal plants for nozzle") for s in said)
     assert any(s == "no converged NMPC on nozzle" for s in said)
     assert bench_mpc._per_system(plan, "polycrystal", "opposing", False) is True
