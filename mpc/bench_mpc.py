@@ -75,6 +75,7 @@ FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "t
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
                                 "opposing": ("1.0 Hz", "2.0 Hz", "Step"), "nozzle": ()},
+        "converged_wires": {"opposing": 10},
         "known_plant": KNOWN_PLANT_SCENARIOS, "quiet_timing_wires": 3}
 
 
