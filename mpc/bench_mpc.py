@@ -191,6 +191,37 @@ def known_plant_rows(scenarios: dict[str, tuple[str, ...]], duration_s: float, c
 QUIET_TIMING_CONFIGS = (("observer", "pid"), ("adaptive", "pid"), ("observer", "rti"), ("adaptive", "rti"))
 
 
+def calibrated_rigs(system: str, n: int, seed: int, spread, cycles: int, self_calibrate: bool, progress: bool = False,
+                    kind: str = "test", started: float | None = None) -> tuple[list, list[dict]]:
+    """The first ``n`` wires of the draw (``seed``, ``spread``) whose calibration succeeds, as prepared rigs
+    (:func:`mpc.montecarlo.prepare_rig`), and the rejected ones (``{"seed", "index", "why"}``).
+
+    A wire whose calibration finds no stroke (its preparation left it twinned) is rejected, as at incoming
+    inspection, and the next one drawn: at most :data:`REJECTION_FACTOR` times ``n`` draws, else a RuntimeError.
+    ``progress``: a line per wire on stderr (``kind`` of wire, seconds since ``started``)."""
+    from mpc import montecarlo as mc
+    from mpc.population import draw
+
+    started = time.perf_counter() if started is None else started
+    rigs, rejected = [], []
+    for wire in draw(system, REJECTION_FACTOR * n, seed, spread):
+        if len(rigs) == n:
+            break
+        try:
+            rigs.append(mc.prepare_rig(system, wire, cycles, self_calibrate=self_calibrate))
+        except ValueError as error:
+            rejected.append({"seed": seed, "index": wire.index, "why": str(error)})
+            if progress:
+                _say(f"{system}: wire {wire.index} of seed {seed} rejected: {error}")
+            continue
+        if progress:
+            _say(f"{system}: calibrated {kind} wire {len(rigs)}/{n} ({time.perf_counter() - started:.0f} s)")
+    if len(rigs) < n:
+        raise RuntimeError(f"{system}: only {len(rigs)} of {REJECTION_FACTOR * n} wires of seed {seed} calibrated "
+                           f"({n} needed)")
+    return rigs, rejected
+
+
 def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: float, scenario: str = "1.0 Hz",
                  progress: bool = True) -> dict:
     """``{system: {"estimator/controller": {"median", "p99", "max", "over_period_share", "samples"}}}``: the estimator
@@ -202,21 +233,14 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
     import numpy as np
 
     from mpc import montecarlo as mc
-    from mpc.population import WireSpread, draw
+    from mpc.population import WireSpread
 
     out: dict = {}
     for system in systems:
         task = mc.nominal_task(system, cycles)
         shared = mc.model_controllers(task, ("rti",))
         samples: dict[str, list] = {f"{e}/{c}": [] for e, c in QUIET_TIMING_CONFIGS}
-        rigs = []
-        for wire in draw(system, REJECTION_FACTOR * wires, TEST_SEED, WireSpread()):
-            if len(rigs) == wires:
-                break
-            try:
-                rigs.append(mc.prepare_rig(system, wire, cycles, self_calibrate=True))
-            except ValueError:
-                continue
+        rigs, _ = calibrated_rigs(system, wires, TEST_SEED, WireSpread(), cycles, True)
         for rig in rigs:
             for estimator, controller in QUIET_TIMING_CONFIGS:
                 control = mc.controller_for(rig, task, estimator, controller,
@@ -326,7 +350,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     computation delay; ``wall_s`` then sums the runs' wall times in the tasks).
     """
     from mpc import montecarlo as mc
-    from mpc.population import WireSpread, draw
+    from mpc.population import WireSpread
 
     plan = plan or (QUICK if quick else FULL)
     systems = systems or plan["systems"]
@@ -349,24 +373,11 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         train, test = [], []
         groups = [(train, train_wires, TRAIN_SEED)] + ([] if campaign else [(test, test_wires, TEST_SEED)])
         for group, n, seed in groups:  # a campaign's tasks calibrate the test wires
-            # a wire whose calibration finds no stroke (its preparation left it twinned) is rejected, as at
-            # incoming inspection, and the next one drawn: at most REJECTION_FACTOR times n draws
-            for wire in draw(system, REJECTION_FACTOR * n, seed, spread):
-                if len(group) == n:
-                    break
-                try:
-                    group.append(mc.prepare_rig(system, wire, cycles, self_calibrate=self_calibrate))
-                except ValueError as error:
-                    rejected.setdefault(system, []).append({"seed": seed, "index": wire.index, "why": str(error)})
-                    if progress:
-                        _say(f"{system}: wire {wire.index} of seed {seed} rejected: {error}")
-                    continue
-                if progress:
-                    _say(f"{system}: calibrated {'training' if seed == TRAIN_SEED else 'test'} wire {len(group)}/{n} "
-                         f"({time.perf_counter() - started:.0f} s)")
-            if len(group) < n:
-                raise RuntimeError(f"{system}: only {len(group)} of {REJECTION_FACTOR * n} wires of seed {seed} "
-                                   f"calibrated ({n} needed)")
+            kind = "training" if seed == TRAIN_SEED else "test"
+            rigs, why = calibrated_rigs(system, n, seed, spread, cycles, self_calibrate, progress, kind, started)
+            group.extend(rigs)
+            if why:
+                rejected.setdefault(system, []).extend(why)
         grid = grids[system]
         tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
         unknown = [sc for sc in (*scenarios, *tuning_scenarios) if sc not in mc.SCENARIOS[system]]
