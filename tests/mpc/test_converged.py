@@ -12,12 +12,17 @@ from mpc.nmpc import default_settings
 from mpc.peers import nominal_rig
 
 
-@pytest.fixture(scope="module")
-def spring():
-    plant, meta, limits, warm, reference = nominal_rig("single_spring")
+def _warmed_rig(system: str):
+    """The nominal rig after 200 samples at its warm-up powers: (plant, metadata, limits, powers, reference)."""
+    plant, meta, limits, warm, reference = nominal_rig(system)
     for _ in range(200):
         plant.step(warm)
     return plant, meta, limits, warm, reference
+
+
+@pytest.fixture(scope="module")
+def spring():
+    return _warmed_rig("single_spring")
 
 
 def _first_powers(spring, **settings):
@@ -72,10 +77,7 @@ def test_a_missing_library_is_not_built_when_asked_not_to(spring, monkeypatch, t
 
 @pytest.fixture(scope="module")
 def pair():
-    plant, meta, limits, warm, reference = nominal_rig("opposing")
-    for _ in range(200):
-        plant.step(warm)
-    return plant, meta, limits, warm, reference
+    return _warmed_rig("opposing")
 
 
 def test_the_opposing_pairs_nlp_generates_code_small_enough_to_compile(pair, tmp_path, monkeypatch):
