@@ -58,19 +58,24 @@ TRACKING_TARGET_SCENARIOS = {"single_spring": ("1.0 Hz", "2.0 Hz", "Step"), "opp
 KNOWN_PLANT_SCENARIOS = {"opposing": ("1.0 Hz", "2.0 Hz", "Step")}
 
 
+#: The RTI NMPC's settings tried on the training wires per estimator (:func:`mpc.montecarlo.tune_nmpc`): the
+#: defaults, a lighter and a heavier penalty on the power changes, and offset-free tracking (the gains of
+#: reports/mpc/rti_tracking_gap.md's best column: 10/s, within 0.1 mm, on estimate errors within 0.05 mm).
+NMPC_CANDIDATES = ({}, {"power_change_scale_W": 0.1}, {"power_change_scale_W": 0.5},
+                   {"tracking_integral_per_s": 10.0, "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5})
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
              "compile_dompc": True, "compile_peers": True, "duration_s": 10.0, "calibration_cycles": 5,
              "tuning_scenarios": None, "refine_evaluations": 20, "edge_steps": 3, "grids": "full",
-             "polycrystal": True}
+             "polycrystal": True, "nmpc_candidates": NMPC_CANDIDATES}
 #: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` reduced to fit a session on this shared 2-core
 #: machine (:func:`run_parts` runs the nozzle beside the other two); every reduction is named in ``reductions`` (and
 #: goes into the JSON's details and the report).
 FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 2, "peer_steps": 400,
         "compile_dompc": True, "compile_peers": True, "duration_s": 2.0, "calibration_cycles": 2,
         "tuning_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ("circle",)},
-        "refine_evaluations": 0, "edge_steps": 3, "grids": "full",
+        "refine_evaluations": 0, "edge_steps": 3, "grids": "full", "nmpc_candidates": NMPC_CANDIDATES,
         "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
@@ -101,6 +106,9 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
             + ("" if plan["refine_evaluations"] else ", the full grid"
                + (f" and up to {plan['edge_steps']} steps beyond each of its edges" if plan.get("edge_steps") else "")
                + " without Nelder-Mead refinement")]
+    if not plan.get("nmpc_candidates"):
+        said.append("the RTI NMPC's settings not tuned on the training wires (the defaults of mpc.nmpc.MpcSettings; "
+                    f"SPECIFIED tries {len(SPECIFIED['nmpc_candidates'])} candidates per estimator)")
     single = [s for s in systems if not _per_system(plan, "polycrystal", s, False)]
     if single:
         said.append(f"single-crystal plants for {', '.join(single)} (the others: polycrystals of "
@@ -338,6 +346,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
 
     ``plan`` (default :data:`QUICK` or :data:`FULL`): systems, wires, ``duration_s`` per set point,
     ``calibration_cycles``, ``tuning_scenarios``, ``refine_evaluations``, ``edge_steps``, ``grids`` ("full" or "quick"),
+    ``nmpc_candidates`` (the RTI's settings changes tried per estimator on the training wires, tuned as the gains),
     ``polycrystal`` (the plants: polycrystals of :mod:`mpc.population` or single crystals), ``scenarios``
     (default all of a system's) and ``converged_scenarios`` per system (the converged NMPC's rows; the others
     are written as skipped), ``compute_delay`` (default true: the measured computation time delays the powers).
@@ -391,6 +400,16 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                      f"{len(train)} training wires)")
             gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
                                        plan["refine_evaluations"], compute_delay, edge_steps=plan.get("edge_steps", 0))
+        candidates = _per_system(plan, "nmpc_candidates", system, None)
+        nmpc_tuned = {}
+        for estimator in [e for e in ("observer", "adaptive") if candidates
+                          and mc.skip_reason(system, e, self_calibrate) is None]:
+            if progress:
+                _say(f"{system}: tuning the RTI NMPC's settings on the {estimator} ({len(candidates)} candidates, "
+                     f"{len(train)} training wires)")
+            nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates), tuning_scenarios, duration,
+                                                 compute_delay)
+        nmpc_changes = {e: t["changes"] for e, t in nmpc_tuned.items() if t["changes"]}
         if campaign:
             from mpc.mc_campaign import runs_of_test_wires
 
@@ -400,15 +419,27 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         "converged_compile": plan.get("converged_compile", {}).get(system, True),
                         "scenarios": scenarios, "converged_scenarios": converged_scenarios,
                         "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires,
-                        "self_calibrate": self_calibrate}
+                        "self_calibrate": self_calibrate, "nmpc_settings": nmpc_changes}
             by_run, rejected_test = runs_of_test_wires(system, settings, workers, scheduler, store, progress,
                                                        _say if progress else None)
             rejected.setdefault(system, []).extend(rejected_test)
         tuning[system] = {k: v.to_dict() for k, v in gains.items()}
         tuning[system]["rejected_wires"] = rejected.get(system, [])
+        if nmpc_tuned:
+            tuning[system]["nmpc"] = nmpc_tuned
         if progress and not campaign:
             _say(f"{system}: building the NMPCs")
         mpcs = {} if campaign else mc.model_controllers(task, ("rti",))
+
+        def shared(kind: str, changes: dict | None = None, mpcs=mpcs, task=task):
+            """The system's shared NMPCs; an RTI with settings changes built once per changes."""
+            if not changes:
+                return mpcs[kind]
+            key = ("rti", tuple(sorted(changes.items())))
+            if key not in mpcs:
+                mpcs[key] = mc.model_controllers(task, ("rti",), rti_changes=changes)["rti"]
+            return mpcs[key]
+
         # the converged NMPC's rows last (the slowest: a cut run keeps every other row)
         passes = [[c for c in mc.CONFIGS if c[1] != "converged"], [c for c in mc.CONFIGS if c[1] == "converged"]]
         for configs in passes:
@@ -433,7 +464,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         continue
                     begin = time.perf_counter()
                     if campaign:
-                        rows.append(_stored_row(system, scenario, estimator, controller, by_run, gains))
+                        rows.append(_stored_row(system, scenario, estimator, controller, by_run, gains, nmpc_changes))
                         if on_row is not None:
                             on_row(rows, tuning)
                         continue
@@ -442,7 +473,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                     tuned = {k: v.gains for k, v in gains.items()}
                     for rig in progress_bar(wires, f"{system} {scenario}: {controller} on the {estimator}", "wire",
                                             progress):
-                        control = mc.controller_for(rig, task, estimator, controller, tuned, mpcs.__getitem__)
+                        control = mc.controller_for(rig, task, estimator, controller, tuned, shared, nmpc_changes)
                         before = getattr(control, "failures", 0)
                         results.append(mc.run_one(rig, task, estimator, control, scenario, duration, compute_delay,
                                                   whole_period=True))
@@ -453,6 +484,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         row["gains"] = list(gains[estimator].gains)
                     else:
                         row["failures"] = int(failures)
+                        if controller == "rti" and nmpc_changes.get(estimator):
+                            row["nmpc_settings"] = nmpc_changes[estimator]
                         if controller == "converged":
                             row["compiled"] = bool(mpcs[controller].compiled)
                     rows.append(row)
@@ -468,7 +501,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     return rows, tuning
 
 
-def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_run: dict, gains: dict) -> dict:
+def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_run: dict, gains: dict,
+                nmpc_changes: dict | None = None) -> dict:
     """A row from the campaign tasks' runs of its test wires (:func:`mpc.mc_campaign.runs_of_test_wires`), as the serial row."""
     from mpc import montecarlo as mc
     from mpc.mc_campaign import stored_runs
@@ -482,6 +516,8 @@ def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_
         row["failures"] = sum(r["failures"] for r in runs)
         if controller == "converged":
             row["compiled"] = runs[0]["compiled"]
+        if controller == "rti" and (nmpc_changes or {}).get(estimator):
+            row["nmpc_settings"] = nmpc_changes[estimator]
     return row
 
 
@@ -506,6 +542,21 @@ def _skip_missing_rows(rows: list[dict], systems, note: str) -> None:
                     rows.append({"system": system, "scenario": scenario, "estimator": estimator,
                                  "controller": controller, "wires": 0,
                                  "skipped": mc.skip_reason(system, estimator) or note})
+
+
+def nmpc_tuning_lines(tuning: dict) -> list[str]:
+    """Markdown lines of the RTI NMPC's tuned settings per system and estimator (none when nothing was tuned)."""
+    lines = []
+    for system, by_estimator in tuning.items():
+        for estimator, t in by_estimator.get("nmpc", {}).items():
+            tried = "; ".join(f"{_changes_text(e['changes'])}: {e['cost']:.4f} mm" for e in t["evaluations"])
+            lines.append(f"- {system}, RTI on the {estimator}: {_changes_text(t['changes'])}, {t['cost']:.4f} mm "
+                         f"(tried: {tried})")
+    return (["", "RTI NMPC settings tuned on the training wires (mean true tracking error):", ""] + lines) if lines else []
+
+
+def _changes_text(changes: dict) -> str:
+    return ", ".join(f"{k} = {v:g}" for k, v in sorted(changes.items())) or "defaults"
 
 
 def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, details: dict,
@@ -536,10 +587,11 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
               ""]
     for system, by_estimator in tuning.items():
         for estimator, t in by_estimator.items():
-            if estimator == "rejected_wires":  # the wires calibration rejected, listed below
+            if estimator in ("rejected_wires", "nmpc"):  # the wires calibration rejected, listed below; the NMPC's
                 continue
             lines.append(f"- {system}, {estimator}: ({t['kp']:.4g}, {t['ki']:.4g}, {t['kd']:.4g}), {t['cost']:.4f} mm "
                          f"after {t['evaluations']} evaluations")
+    lines += nmpc_tuning_lines(tuning)
     rejected = [f"- {system}: wire {w['index']} of seed {w['seed']}: {w['why']}" for system, by in tuning.items()
                 for w in by.get("rejected_wires", [])]
     lines += ["", "## Wires rejected at calibration (no stroke found; the next wire drawn instead)", ""]

@@ -44,8 +44,8 @@ def wire_runs(plan: dict[str, Any], runs: list[tuple[str, str, str]], rig: Any,
               task: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run ``runs`` (set point, estimator, controller), in order, on ``rig``: ``(records, timings)``, one each per run.
 
-    ``plan``: ``duration_s``, ``calibration_cycles``, ``compute_delay``, ``gains`` (estimator -> [kp, ki, kd]) and
-    ``converged_compile``; the NMPCs are built once per process (:func:`nmpc`) and attached (restarted) at every
+    ``plan``: ``duration_s``, ``calibration_cycles``, ``compute_delay``, ``gains`` (estimator -> [kp, ki, kd]),
+    ``converged_compile`` and optionally ``nmpc_settings`` (estimator -> the RTI's settings changes); the NMPCs are built once per process (:func:`nmpc`) and attached (restarted) at every
     run, as the serial benchmark shares one per system. A record holds what does not depend on timing (the run's
     metrics but :data:`TIMING_METRICS`, its control period, an NMPC's failures and whether it is compiled); its
     timing the run's wall time, the time per sample (``compute_s``) and the timing metrics.
@@ -55,7 +55,9 @@ def wire_runs(plan: dict[str, Any], runs: list[tuple[str, str, str]], rig: Any,
     records, timings = [], []
     for scenario, estimator, controller in runs:
         control = mc.controller_for(rig, task, estimator, controller, plan["gains"],
-                                    lambda kind: nmpc(task, kind, plan["calibration_cycles"], plan["converged_compile"]))
+                                    lambda kind, changes=None: nmpc(task, kind, plan["calibration_cycles"],
+                                                                    plan["converged_compile"], changes),
+                                    plan.get("nmpc_settings"))
         failures = 0 if controller == "pid" else control.failures
         begin = time.perf_counter()
         result = mc.run_one(rig, task, estimator, control, scenario, plan["duration_s"], plan["compute_delay"],
@@ -74,13 +76,15 @@ def wire_runs(plan: dict[str, Any], runs: list[tuple[str, str, str]], rig: Any,
     return records, timings
 
 
-def nmpc(task: Any, controller: str, cycles: int, compile_nlp: bool) -> Any:
-    """The system's RTI or converged NMPC as the serial benchmark builds it, once per process."""
+def nmpc(task: Any, controller: str, cycles: int, compile_nlp: bool, changes: dict | None = None) -> Any:
+    """The system's RTI or converged NMPC as the serial benchmark builds it, once per process and settings
+    (``changes``: the RTI's, :func:`mpc.montecarlo.nmpc_settings`)."""
     from mpc import montecarlo as mc
     from sma_opt.campaign.cache import worker_cached
 
-    return worker_cached("bench_nmpc", (task.system, cycles, controller, compile_nlp),
-                         lambda: mc.model_controllers(task, (controller,), compile_nlp)[controller])
+    key = (task.system, cycles, controller, compile_nlp) + ((tuple(sorted(changes.items())),) if changes else ())
+    return worker_cached("bench_nmpc", key,
+                         lambda: mc.model_controllers(task, (controller,), compile_nlp, changes)[controller])
 
 
 def run_order(system: str, scenarios, converged_scenarios, with_converged: bool,
@@ -103,7 +107,7 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
     the accepted wires, in order]}, rejected wires)``.
 
     ``settings``: the ``mc_wire`` task's fields but ``wire`` and ``runs`` (system, seed, polycrystal, calibration
-    cycles, duration, compute delay, gains, converged compile) plus ``scenarios``, ``converged_scenarios``,
+    cycles, duration, compute delay, gains, converged compile, optionally self_calibrate and nmpc_settings) plus ``scenarios``, ``converged_scenarios``,
     ``converged_wires`` (None: all), ``wires`` (how many test wires) and ``draws`` (at most this many drawn).
     """
     from sma_opt.campaign import campaign_from_dict, run_campaign
@@ -114,6 +118,8 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
     self_calibrate = settings.get("self_calibrate", True)
     if not self_calibrate:  # the task's field is left out at its default (the keys of earlier stores stay)
         fields["self_calibrate"] = False
+    if settings.get("nmpc_settings"):  # likewise
+        fields["nmpc_settings"] = settings["nmpc_settings"]
     records: dict[int, dict[str, Any]] = {}  # draw index -> the result of its task at the position it has now
     status: dict[int, str] = {}  # draw index -> "accepted" / the rejection's reason, once calibrated
     while True:

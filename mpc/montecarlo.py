@@ -96,7 +96,7 @@ class Rig:
     #: system without self-calibration).
     adaptive: object = None
     calibration: object = None
-    _adaptive_rti: object = field(default=None, repr=False)
+    _adaptive_rti: dict = field(default_factory=dict, repr=False)
     #: The plant's :meth:`~mpc.plant.Plant.snapshot` at ``start`` (None: only the state and time are restarted).
     snapshot: dict | None = None
 
@@ -112,17 +112,19 @@ class Rig:
             self.plant.restore(self.snapshot)
         self.plant.state, self.plant.time_s = self.start[0].copy(), self.start[1]
 
-    def adaptive_rti(self, task: Task):
-        """The RTI NMPC on this wire's calibrated constants (built, about 4 s of compile, on first use)."""
+    def adaptive_rti(self, task: Task, changes: dict | None = None):
+        """The RTI NMPC on this wire's calibrated constants, its settings the system's defaults with ``changes``
+        (:func:`nmpc_settings`); built (about 4 s of compile) on first use, once per ``changes``."""
         if self.calibration is None:
             raise ValueError(f"the {self.system} rig has no self-calibration (systems with one: "
                              f"{', '.join(SELF_CALIBRATING)})")
-        if self._adaptive_rti is None:
+        key = tuple(sorted((changes or {}).items()))
+        if key not in self._adaptive_rti:
             from mpc.nmpc import NonlinearMPC
 
-            self._adaptive_rti = NonlinearMPC(self.calibration.params, self.system, nominal_lock(self.system),
-                                              list(task.limits))
-        return self._adaptive_rti
+            self._adaptive_rti[key] = NonlinearMPC(self.calibration.params, self.system, nominal_lock(self.system),
+                                                   list(task.limits), settings=nmpc_settings(self.system, changes))
+        return self._adaptive_rti[key]
 
 
 @dataclass(frozen=True)
@@ -291,17 +293,75 @@ def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str
     return None
 
 
+#: The RTI NMPC's settings the benchmark may tune per estimator (:func:`tune_nmpc`): the tracking weight against
+#: the power changes' (``power_change_scale_W``) and the offset-free tracking (``tracking_integral_*``).
+TUNABLE_NMPC_SETTINGS = ("power_change_scale_W", "power_weight", "position_scale_m", "tracking_integral_per_s",
+                         "tracking_integral_max_m", "tracking_integral_band_m")
+
+
+def nmpc_settings(system: str, changes: dict | None = None):
+    """The system's default NMPC settings (:func:`mpc.nmpc.default_settings`) with ``changes`` (names of
+    :data:`TUNABLE_NMPC_SETTINGS` -> values, SI); a name outside them or a value out of range is a ValueError."""
+    from dataclasses import replace
+
+    from mpc.nmpc import default_settings
+
+    changes = dict(changes or {})
+    unknown = sorted(set(changes) - set(TUNABLE_NMPC_SETTINGS))
+    if unknown:
+        raise ValueError(f"NMPC settings {unknown} cannot be tuned; allowed: {', '.join(TUNABLE_NMPC_SETTINGS)}")
+    return replace(default_settings(system), **{k: float(v) for k, v in changes.items()})
+
+
 def controller_for(rig: Rig, task: Task, estimator: str, controller: str, gains: dict,
-                   shared: Callable[[str], object]):
+                   shared: Callable[..., object], nmpc_changes: dict | None = None):
     """The controller of one run: the PI/PID with the gains tuned for ``estimator``; the RTI NMPC on the nominal
-    constants (``shared("rti")``, one per system) for the observer, on the wire's calibrated constants
-    (:meth:`Rig.adaptive_rti`) for the self-calibrated observer; the converged NMPC (``shared("converged")``).
-    ``shared(kind)`` is called only for the system's shared NMPCs (it may build them)."""
+    constants (``shared("rti", changes)``, one per system and settings) for the observer, on the wire's calibrated
+    constants (:meth:`Rig.adaptive_rti`) for the self-calibrated observer, each with the settings tuned for its
+    estimator (``nmpc_changes``: estimator -> settings changes, :func:`nmpc_settings`; none: the defaults); the
+    converged NMPC (``shared("converged")``, default settings). ``shared(kind[, changes])`` is called only for the
+    system's shared NMPCs (it may build them)."""
     if controller == "pid":
         return make_pid(task, tuple(gains[estimator]), rig.plant.rate_hz)
+    changes = (nmpc_changes or {}).get(estimator) if controller == "rti" else None
     if controller == "rti" and estimator == "adaptive":
-        return rig.adaptive_rti(task)
-    return shared(controller)
+        return rig.adaptive_rti(task, changes)
+    return shared(controller, changes) if changes else shared(controller)
+
+
+def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict], scenarios: tuple[str, ...],
+              duration_s: float, compute_delay: bool = True, whole_period: bool = True) -> dict:
+    """The RTI NMPC's settings on ``estimator`` ("observer": the NMPC on the nominal constants; "adaptive": on each
+    wire's calibrated constants) minimising the mean true tracking error (mm RMS) on ``rigs`` (training wires) over
+    ``candidates`` (each a dict of :func:`nmpc_settings` changes; ``{}`` is the defaults), as the PI/PID's gains are
+    searched. Returns ``{"changes", "cost", "evaluations": [{"changes", "cost"}, ...]}`` (a cost that is not finite
+    counts as +inf)."""
+    if estimator not in ("observer", "adaptive"):
+        raise ValueError(f"tune_nmpc estimator must be 'observer' or 'adaptive', got '{estimator}'")
+    if not candidates:
+        raise ValueError("tune_nmpc needs at least one candidate")
+    for changes in candidates:
+        nmpc_settings(task.system, changes)  # a bad candidate fails before any run
+    built: dict = {}
+
+    def shared(kind: str, changes: dict | None = None):
+        key = tuple(sorted((changes or {}).items()))
+        if key not in built:
+            built[key] = model_controllers(task, ("rti",), rti_changes=changes)["rti"]
+        return built[key]
+
+    evaluations = []
+    for changes in candidates:
+        values = []
+        for rig in rigs:
+            for scenario in scenarios:
+                control = controller_for(rig, task, estimator, "rti", {}, shared, {estimator: changes})
+                values.append(run_one(rig, task, estimator, control, scenario, duration_s, compute_delay, whole_period)
+                              .metrics()["true_tracking_rms_mm"])
+        cost = float(np.mean(values))
+        evaluations.append({"changes": dict(changes), "cost": cost if np.isfinite(cost) else float("inf")})
+    best = min(evaluations, key=lambda e: e["cost"])
+    return {"changes": best["changes"], "cost": best["cost"], "evaluations": evaluations}
 
 
 class PlantState:
@@ -330,16 +390,19 @@ def known_plant_run(system: str, scenario: str, duration_s: float, controller, c
                            run_duration(system, scenario, duration_s, True), compute_delay=False)
 
 
-def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True) -> dict:
+def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True,
+                      rti_changes: dict | None = None) -> dict:
     """The NMPCs on the nominal constants and lock, within the task's limits (built once per system); ``compile_nlp``:
-    the converged NMPC's NLP compiled (else in CasADi's virtual machine)."""
+    the converged NMPC's NLP compiled (else in CasADi's virtual machine); ``rti_changes``: the RTI's settings changes
+    (:func:`nmpc_settings`)."""
     from mpc.converged import ConvergedMPC, system_settings
     from mpc.nmpc import NonlinearMPC
 
     params, meta = load_parameters(NOMINAL_SETS[task.system]), nominal_lock(task.system)
     out = {}
     if "rti" in kinds:
-        out["rti"] = NonlinearMPC(params, task.system, meta, list(task.limits))
+        out["rti"] = NonlinearMPC(params, task.system, meta, list(task.limits),
+                                  settings=nmpc_settings(task.system, rti_changes))
     if "converged" in kinds:
         out["converged"] = ConvergedMPC(params, task.system, meta, list(task.limits),
                                         solver=system_settings(task.system, compile=compile_nlp))

@@ -353,6 +353,9 @@ class MonteCarloWireTask(Task):
         The runs, in order, on the one calibrated rig (each from the rig's start, on the same sensor noise).
     self_calibrate : bool
         The observer's self-calibration after the cycling (the ``adaptive`` estimator's runs need it; default true).
+    nmpc_settings : dict
+        Estimator -> the RTI NMPC's settings changes on that estimator (names of
+        ``mpc.montecarlo.TUNABLE_NMPC_SETTINGS`` -> values, SI; default none: the defaults).
 
     Result: ``rejected`` (None, or why the calibration found no stroke: then no runs), ``runs`` (per run its set
     point, configuration, metrics without timing, control period; an NMPC's failures and compilation), the wire's
@@ -371,7 +374,8 @@ class MonteCarloWireTask(Task):
     converged_compile: bool = True
     runs: tuple[tuple[str, str, str], ...] = ()
     self_calibrate: bool = True
-    omitted_at_default: ClassVar[tuple[str, ...]] = ("self_calibrate",)
+    nmpc_settings: dict[str, dict[str, float]] = field(default_factory=dict)
+    omitted_at_default: ClassVar[tuple[str, ...]] = ("self_calibrate", "nmpc_settings")
 
     def __post_init__(self) -> None:
         _check_choice("mc_wire.system", self.system, CLOSED_LOOP_SYSTEMS)
@@ -389,6 +393,18 @@ class MonteCarloWireTask(Task):
                 raise CampaignError(f"mc_wire.gains.{estimator} must be [kp, ki, kd], got {gains!r}")
             for name, value in zip(("kp", "ki", "kd"), gains):
                 _check_number(f"mc_wire.gains.{estimator} {name}", value, 0.0, 1e9)
+        if not isinstance(self.nmpc_settings, dict):
+            raise CampaignError(f"mc_wire.nmpc_settings must be an object of estimator -> settings, got "
+                                f"{self.nmpc_settings!r}")
+        tunable = _mpc("montecarlo").TUNABLE_NMPC_SETTINGS if self.nmpc_settings else ()
+        for estimator, changes in self.nmpc_settings.items():
+            _check_choice("mc_wire.nmpc_settings estimator", estimator, MC_ESTIMATORS)
+            if not isinstance(changes, dict):
+                raise CampaignError(f"mc_wire.nmpc_settings.{estimator} must be an object of setting -> value, got "
+                                    f"{changes!r}")
+            for name, value in changes.items():
+                _check_choice(f"mc_wire.nmpc_settings.{estimator} setting", name, tunable)
+                _check_number(f"mc_wire.nmpc_settings.{estimator}.{name}", value, 0.0, 1e6)
         if not (isinstance(self.runs, tuple) and self.runs):
             raise CampaignError(f"mc_wire.runs must be a non-empty list of [set point, estimator, controller], got "
                                 f"{self.runs!r}")
@@ -426,7 +442,8 @@ class MonteCarloWireTask(Task):
                              "timing": {"calibration_s": time.perf_counter() - begin, "runs": []}})
         calibration_s = time.perf_counter() - begin
         plan = {"duration_s": self.duration_s, "calibration_cycles": self.calibration_cycles,
-                "compute_delay": self.compute_delay, "gains": self.gains, "converged_compile": self.converged_compile}
+                "compute_delay": self.compute_delay, "gains": self.gains, "converged_compile": self.converged_compile,
+                "nmpc_settings": self.nmpc_settings}
         runs, timings = campaign.wire_runs(plan, list(self.runs), rig, task)
         return jsonable({"rejected": None, "runs": runs, "factors": wire.factors,
                          "timing": {"calibration_s": calibration_s, "runs": timings}})

@@ -1,0 +1,104 @@
+"""The RTI NMPC's settings tuned like the PI/PID's gains: the search, its plumbing to the controllers and tasks."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from mpc import montecarlo as mc
+from sma_opt.campaign.tasks import CampaignError, task_from_dict
+
+
+class _Stub:
+    """An NMPC stand-in that remembers its settings."""
+
+    def __init__(self, settings) -> None:
+        self.settings = settings
+
+
+def _fake_runs(monkeypatch, best_scale: float):
+    """Stub the NMPC builds and the runs: a run's error is |power_change_scale_W - best_scale| + 0.01 mm."""
+    monkeypatch.setattr(mc, "model_controllers",
+                        lambda task, kinds, compile_nlp=True, rti_changes=None:
+                        {"rti": _Stub(mc.nmpc_settings(task.system, rti_changes))})
+    runs = []
+
+    def run_one(rig, task, estimator, control, scenario, duration_s, compute_delay=True, whole_period=False):
+        runs.append((rig, estimator, control, scenario))
+        error = abs(control.settings.power_change_scale_W - best_scale) + 0.01
+        return SimpleNamespace(metrics=lambda: {"true_tracking_rms_mm": error})
+
+    monkeypatch.setattr(mc, "run_one", run_one)
+    return runs
+
+
+class _Rig:
+    """A rig stand-in whose adaptive RTI is the stub on its settings (as Rig.adaptive_rti builds them)."""
+
+    system = "single_spring"
+
+    def __init__(self) -> None:
+        self.asked = []
+
+    def adaptive_rti(self, task, changes=None):
+        self.asked.append(changes)
+        return _Stub(mc.nmpc_settings(self.system, changes))
+
+
+TASK = mc.Task("single_spring", ((0.0, 0.43),))
+CANDIDATES = [{}, {"power_change_scale_W": 0.05}, {"power_change_scale_W": 0.8}]
+
+
+@pytest.mark.parametrize("estimator", ["observer", "adaptive"])
+def test_the_search_picks_the_candidate_of_least_true_error(monkeypatch, estimator):
+    runs = _fake_runs(monkeypatch, best_scale=0.7)
+    rigs = [_Rig(), _Rig()]
+    result = mc.tune_nmpc(TASK, rigs, estimator, CANDIDATES, ("1.0 Hz", "Step"), 2.0)
+    assert result["changes"] == {"power_change_scale_W": 0.8}
+    assert result["cost"] == pytest.approx(0.1 + 0.01)
+    assert [e["cost"] for e in result["evaluations"]] == pytest.approx([0.51, 0.66, 0.11])
+    assert len(runs) == 3 * 2 * 2  # every candidate on every training wire and set point
+    if estimator == "adaptive":  # each wire's own calibrated NMPC, with the candidate's settings
+        assert rigs[0].asked == [c for c in CANDIDATES for _ in ("1.0 Hz", "Step")]
+    else:  # the shared nominal NMPC, built once per candidate
+        assert rigs[0].asked == [] and len({id(r[2]) for r in runs}) == 3
+
+
+def test_a_candidate_outside_the_tunable_settings_fails_before_any_run(monkeypatch):
+    runs = _fake_runs(monkeypatch, best_scale=0.2)
+    with pytest.raises(ValueError, match=r"NMPC settings \['horizon'\] cannot be tuned; allowed: power_change_scale_W"):
+        mc.tune_nmpc(TASK, [_Rig()], "observer", [{}, {"horizon": 40}], ("1.0 Hz",), 2.0)
+    with pytest.raises(ValueError, match="tune_nmpc estimator must be 'observer' or 'adaptive'"):
+        mc.tune_nmpc(TASK, [_Rig()], "mapping", CANDIDATES, ("1.0 Hz",), 2.0)
+    assert runs == []
+
+
+def test_controller_for_hands_each_estimators_settings_to_its_rti():
+    rig, built = _Rig(), []
+
+    def shared(kind, changes=None):
+        built.append((kind, changes))
+        return _Stub(mc.nmpc_settings("single_spring", changes))
+
+    changes = {"observer": {"power_change_scale_W": 0.4}, "adaptive": {"tracking_integral_per_s": 10.0}}
+    assert mc.controller_for(rig, TASK, "observer", "rti", {}, shared, changes).settings.power_change_scale_W == 0.4
+    assert mc.controller_for(rig, TASK, "adaptive", "rti", {}, shared, changes).settings.tracking_integral_per_s == 10
+    mc.controller_for(rig, TASK, "observer", "converged", {}, shared, changes)
+    mc.controller_for(rig, TASK, "observer", "rti", {}, shared, None)
+    assert built == [("rti", {"power_change_scale_W": 0.4}), ("converged", None), ("rti", None)]
+    assert rig.asked == [{"tracking_integral_per_s": 10.0}]
+
+
+def test_the_mc_wire_task_checks_its_nmpc_settings_and_leaves_them_out_at_default():
+    base = {"type": "mc_wire", "gains": {"mapping": [1.0, 0.0, 0.0]}, "runs": [["1.0 Hz", "mapping", "pid"]]}
+    assert "nmpc_settings" not in task_from_dict(base).to_dict()  # the keys of earlier stores stay
+    tuned = task_from_dict({**base, "nmpc_settings": {"adaptive": {"power_change_scale_W": 0.4}}})
+    assert tuned.to_dict()["nmpc_settings"] == {"adaptive": {"power_change_scale_W": 0.4}}
+    assert tuned.key != task_from_dict(base).key
+    with pytest.raises(CampaignError, match="mc_wire.nmpc_settings.adaptive setting must be one of"):
+        task_from_dict({**base, "nmpc_settings": {"adaptive": {"horizon": 40}}})
+    with pytest.raises(CampaignError, match="mc_wire.nmpc_settings estimator must be one of"):
+        task_from_dict({**base, "nmpc_settings": {"laser": {}}})
+    with pytest.raises(CampaignError, match=r"mc_wire.nmpc_settings.observer.power_weight must"):
+        task_from_dict({**base, "nmpc_settings": {"observer": {"power_weight": -1.0}}})
