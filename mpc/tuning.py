@@ -1,4 +1,4 @@
-"""Gain search for the PI/PID baselines: a logarithmic grid, then Nelder-Mead from its best point.
+"""Gain search for the PI/PID baselines: a logarithmic grid, steps beyond its edges, then Nelder-Mead.
 
 The search minimises a cost of the gains (for the benchmarks: the mean true tracking error, mm RMS,
 over the training wires and set points of :mod:`mpc.montecarlo`); it never sees the wires the
@@ -8,10 +8,11 @@ tables report on. Procedure (:func:`search_gains`):
    ``kd`` values; zero is allowed and means that term off);
 2. beyond the grid's edges (``edge_steps``): while the best gain of one term sits on its grid's largest
    value, or on its smallest when that is not zero, step it outward by the grid's ratio at that edge
-   (:data:`EDGE_RATIO` next to a zero), the other gains held, as long as the cost falls, ``edge_steps``
-   steps per edge at most; the terms in turn until none moves. A grid whose optimum lies outside it
-   thus still ends at a point with a worse neighbour on every side it was extended (``at_edge`` names
-   the terms still on an outer value, if the step budget ran out or the step did not improve);
+   (:data:`EDGE_RATIO` next to a zero), the other gains held, as long as the cost falls: at most
+   ``edge_steps`` improving steps per edge, and a step that failed is tried again once the other
+   gains have moved; the terms in turn until none moves. The search thus ends at a point whose
+   outward neighbour on every edge it sits on was evaluated and is worse, unless the budget ran out
+   (``at_edge`` then names the terms whose outward neighbour at the final gains was not evaluated);
 3. from the best point so far, Nelder-Mead on the logarithms of its non-zero gains (the zero gains
    stay off), ``refine_evaluations`` cost evaluations at most (0: none);
 4. the best gains seen anywhere, with every evaluation, are returned.
@@ -63,16 +64,13 @@ class TuningResult:
     evaluations: list[tuple[tuple[float, float, float], float]] = field(default_factory=list)
     grid: dict = field(default_factory=dict)
     edge_steps: int = 0
+    edge_terms: tuple[str, ...] = ()
 
     def at_edge(self) -> list[str]:
-        """The terms whose best gain is the largest, or the smallest non-zero, value evaluated for that term
-        (with more than one value evaluated): where a wider search could still find better gains."""
-        out = []
-        for i, name in enumerate(TERMS):
-            seen = sorted({g[i] for g, _ in self.evaluations})
-            if len(seen) > 1 and (self.gains[i] == seen[-1] or (self.gains[i] == seen[0] and seen[0] > 0)):
-                out.append(name)
-        return out
+        """The terms whose best gain sits on or beyond an edge of the grid with its outward neighbour (one step
+        of the grid's ratio, the other gains at their best) never evaluated: where a wider search could still
+        find better gains."""
+        return list(self.edge_terms)
 
     def to_dict(self) -> dict:
         return {"kp": self.gains[0], "ki": self.gains[1], "kd": self.gains[2], "cost": self.cost,
@@ -143,37 +141,45 @@ def search_gains(cost: Callable[[tuple[float, float, float]], float], grid: Gain
                           "initial_simplex": np.vstack([start] + [start + 0.3 * np.eye(len(free))[j]
                                                                   for j in range(len(free))])})
     gains, value = min(evaluations, key=lambda e: e[1])
-    return TuningResult(gains, value, evaluations, grid.describe(), edge_steps)
+    unexplored = tuple(TERMS[i] for i in range(3) if (step := _outward_neighbour(grid, gains, i)) is not None
+                       and not _evaluated(step[1], evaluations))
+    return TuningResult(gains, value, evaluations, grid.describe(), edge_steps, unexplored)
+
+
+def _outward_neighbour(grid: GainGrid, gains: tuple[float, float, float], i: int):
+    """``(side, gains one step outward in term i)`` when term ``i`` of ``gains`` sits on or beyond the grid's
+    largest value ("up") or its smallest non-zero one ("down"); else None."""
+    values = getattr(grid, TERMS[i])
+    up, down = _outward_steps(values)
+    if up is not None and gains[i] >= max(values):
+        side, factor = "up", up
+    elif down is not None and gains[i] <= min(values):
+        side, factor = "down", 1.0 / down
+    else:
+        return None
+    return side, tuple(float(g * factor) if j == i else g for j, g in enumerate(gains))
+
+
+def _evaluated(gains: tuple[float, float, float], evaluations) -> bool:
+    return any(np.allclose(gains, g, rtol=1e-9, atol=0.0) for g, _ in evaluations)
 
 
 def _beyond_edges(judged: Callable[[tuple[float, float, float]], float],
                   evaluations: list[tuple[tuple[float, float, float], float]], grid: GainGrid,
                   best: tuple[tuple[float, float, float], float], edge_steps: int):
-    """Step 2 of the module docstring: the best (gains, cost) after stepping past the grid's edges (a point
-    evaluated before is not evaluated again)."""
-    steps = [_outward_steps(getattr(grid, name)) for name in TERMS]
-    top = [max(getattr(grid, name)) for name in TERMS]
-    bottom = [min(getattr(grid, name)) for name in TERMS]
+    """Step 2 of the module docstring: the best (gains, cost) after stepping past the grid's edges. Only improving
+    steps count against ``edge_steps``; a point evaluated before is not evaluated again, so a failed step is
+    retried only from a new point, and the loop ends (the points change only by improving steps)."""
     taken = {(i, side): 0 for i in range(3) for side in ("up", "down")}
     moved = True
     while moved:
         moved = False
         for i in range(3):
-            gains = best[0]
-            up, down = steps[i]
-            if up is not None and gains[i] >= top[i]:
-                side, factor = "up", up
-            elif down is not None and gains[i] <= bottom[i]:
-                side, factor = "down", 1.0 / down
-            else:
+            step = _outward_neighbour(grid, best[0], i)
+            if step is None or _evaluated(step[1], evaluations) or taken[(i, step[0])] >= edge_steps:
                 continue
-            candidate = tuple(float(g * factor) if j == i else g for j, g in enumerate(gains))
-            if any(np.allclose(candidate, g, rtol=1e-9, atol=0.0) for g, _ in evaluations):
-                continue
-            if taken[(i, side)] >= edge_steps:
-                continue
-            taken[(i, side)] += 1
-            value = judged(candidate)
+            value = judged(step[1])
             if value < best[1]:
-                best, moved = (candidate, value), True
+                taken[(i, step[0])] += 1
+                best, moved = (step[1], value), True
     return best

@@ -80,3 +80,30 @@ def test_kd_steps_up_from_a_zero_neighbour_by_the_edge_ratio():
     grid = GainGrid(kp=(1.0,), kd=(0.0, 10.0))
     result = search_gains(_bowl((1.0, 0.0, 25.0)), grid, edge_steps=2)
     assert result.gains == (1.0, 0.0, pytest.approx(30.0))
+
+
+def test_interacting_terms_end_with_every_outward_neighbour_worse_or_flagged():
+    """kp's optimum moves as ki steps down (the terms interact): a kp step that failed before ki moved is tried
+    again, and a term the budget stops is named by at_edge."""
+    from mpc.tuning import _outward_neighbour
+
+    def cost(g):
+        return (np.log10(g[0]) - (7 - np.log10(g[1]))) ** 2 + 0.5 * (np.log10(g[1]) - 2) ** 2
+
+    grid = GainGrid(kp=(1e3, 3e3, 1e4), ki=(1e3, 3e3, 1e4))
+    for budget in (1, 2, 6):
+        result = search_gains(cost, grid, edge_steps=budget)
+        seen = dict(result.evaluations)
+        for i, name in enumerate(("kp", "ki")):
+            step = _outward_neighbour(grid, result.gains, i)
+            if step is None:
+                continue
+            if name in result.at_edge():
+                assert not any(np.allclose(step[1], g) for g in seen), (budget, name)
+            else:
+                assert min(v for g, v in seen.items() if np.allclose(step[1], g)) >= result.cost, (budget, name)
+        if budget == 1:  # kp's step after ki moved would improve: not tried within the budget, so flagged
+            assert result.at_edge() == ["kp", "ki"]
+    # with a larger budget: a point whose outward neighbours are all worse (a coordinate search stops there, off the
+    # diagonal valley's optimum (1e5, 100); the Nelder-Mead refinement is what moves along it)
+    assert result.at_edge() == [] and result.gains[:2] == pytest.approx((1e5 / 3, 1e3 / 3))
