@@ -60,7 +60,9 @@ KNOWN_PLANT_SCENARIOS = {"opposing": ("1.0 Hz", "2.0 Hz", "Step")}
 
 #: The RTI NMPC's settings tried on the training wires per estimator (:func:`mpc.montecarlo.tune_nmpc`): the
 #: defaults, a lighter and a heavier penalty on the power changes, and offset-free tracking (the gains of
-#: reports/mpc/rti_tracking_gap.md's best column: 10/s, within 0.1 mm, on estimate errors within 0.05 mm).
+#: reports/mpc/rti_tracking_gap.md's best column: 10/s, within 0.1 mm, on estimate errors within 0.05 mm). That
+#: study ran on test wires (seed 2): the choice among the candidates is made on the training wires, the list itself
+#: is not free of the test wires (said in docs/mpc.md). The converged NMPC keeps the default settings.
 NMPC_CANDIDATES = ({}, {"power_change_scale_W": 0.1}, {"power_change_scale_W": 0.5},
                    {"tracking_integral_per_s": 10.0, "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5})
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
@@ -400,6 +402,10 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                      f"{len(train)} training wires)")
             gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
                                        plan["refine_evaluations"], compute_delay, edge_steps=plan.get("edge_steps", 0))
+        raw = plan.get("nmpc_candidates")
+        if isinstance(raw, dict) and not set(raw) <= set(mc.SCENARIOS):
+            raise ValueError("plan: nmpc_candidates must be a list of settings changes, or system -> such a list; got "
+                             f"an object with keys {sorted(raw)}")
         candidates = _per_system(plan, "nmpc_candidates", system, None)
         nmpc_tuned = {}
         for estimator in [e for e in ("observer", "adaptive") if candidates

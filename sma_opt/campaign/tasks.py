@@ -405,6 +405,8 @@ class MonteCarloWireTask(Task):
             for name, value in changes.items():
                 _check_choice(f"mc_wire.nmpc_settings.{estimator} setting", name, tunable)
                 _check_number(f"mc_wire.nmpc_settings.{estimator}.{name}", value, 0.0, 1e6)
+        # an estimator without changes means the defaults: dropped, so that it keys the task as the defaults do
+        object.__setattr__(self, "nmpc_settings", {e: dict(c) for e, c in self.nmpc_settings.items() if c})
         if not (isinstance(self.runs, tuple) and self.runs):
             raise CampaignError(f"mc_wire.runs must be a non-empty list of [set point, estimator, controller], got "
                                 f"{self.runs!r}")
@@ -424,9 +426,15 @@ class MonteCarloWireTask(Task):
         return f"mc_wire {self.system} seed {self.seed} wire {self.wire} ({len(self.runs)} runs)"
 
     def check(self) -> None:
-        known = _mpc("montecarlo").SCENARIOS[self.system]
+        mc = _mpc("montecarlo")
+        known = mc.SCENARIOS[self.system]
         for scenario, _, _ in self.runs:
             _check_choice(f"mc_wire.runs set point of {self.system}", scenario, known)
+        for estimator, changes in self.nmpc_settings.items():  # the settings' own ranges, before anything runs
+            try:
+                mc.nmpc_settings(self.system, changes)
+            except (ValueError, TypeError) as exc:
+                raise CampaignError(f"mc_wire.nmpc_settings.{estimator}: {exc}") from None
 
     def run(self) -> dict[str, Any]:
         mc, campaign = _mpc("montecarlo"), _mpc("mc_campaign")

@@ -102,3 +102,41 @@ def test_the_mc_wire_task_checks_its_nmpc_settings_and_leaves_them_out_at_defaul
         task_from_dict({**base, "nmpc_settings": {"laser": {}}})
     with pytest.raises(CampaignError, match=r"mc_wire.nmpc_settings.observer.power_weight must"):
         task_from_dict({**base, "nmpc_settings": {"observer": {"power_weight": -1.0}}})
+    # an estimator without changes is the defaults, and keys the task as they do
+    assert task_from_dict({**base, "nmpc_settings": {"observer": {}}}).key == task_from_dict(base).key
+    # the settings' own ranges are checked before anything runs (the campaign file is refused)
+    from sma_opt.campaign import campaign_from_dict
+
+    with pytest.raises(CampaignError, match=r"mc_wire.nmpc_settings.adaptive: MpcSettings.tracking_integral_max_m "
+                                            r"must lie in \[0, 0.01\]"):
+        campaign_from_dict({"name": "x", "tasks": [{**base, "nmpc_settings": {
+            "adaptive": {"tracking_integral_max_m": 0.5}}}]})
+
+
+def test_a_campaign_task_hands_its_nmpc_settings_to_the_controllers(monkeypatch):
+    """mc_campaign.wire_runs (what an mc_wire task runs) passes the plan's nmpc_settings to controller_for, and the
+    shared RTI it builds is keyed by them."""
+    import numpy as np
+
+    from mpc import mc_campaign
+
+    asked, built = [], []
+
+    def controller_for(rig, task, estimator, controller, gains, shared, nmpc_changes=None):
+        asked.append((estimator, nmpc_changes))
+        return shared("rti", (nmpc_changes or {}).get(estimator))
+
+    def nmpc(task, kind, cycles, compile_nlp, changes=None):
+        built.append(changes)
+        return SimpleNamespace(failures=0, compiled=True)
+
+    monkeypatch.setattr(mc, "controller_for", controller_for)
+    monkeypatch.setattr(mc_campaign, "nmpc", nmpc)
+    monkeypatch.setattr(mc, "run_one", lambda *a, **k: SimpleNamespace(
+        metrics=lambda: {"true_tracking_rms_mm": 0.1}, period_s=0.0025, compute_s=np.zeros(4)))
+    changes = {"adaptive": {"power_change_scale_W": 0.5}}
+    plan = {"duration_s": 1.0, "calibration_cycles": 2, "compute_delay": False, "gains": {},
+            "converged_compile": True, "nmpc_settings": changes}
+    mc_campaign.wire_runs(plan, [("1.0 Hz", "adaptive", "rti"), ("1.0 Hz", "observer", "rti")], None, TASK)
+    assert asked == [("adaptive", changes), ("observer", changes)]
+    assert built == [{"power_change_scale_W": 0.5}, None]
