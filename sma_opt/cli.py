@@ -356,7 +356,7 @@ def predict_command(log, system, params_name, json_path, plot_path, every) -> No
 @main.command("bench")
 @click.argument("name")
 @click.option("--json", "json_path", callback=_not_empty, type=click.Path(dir_okay=False), help="Also write the results as JSON to this file.")
-@click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported).")
+@click.option("--repeats", type=click.IntRange(1, 1000), default=7, show_default=True, help="Timing repeats (the median is reported; campaign: serial/distributed pairs, at most 3).")
 @click.option("--scenario", default=None, help="closed-loop only: single_spring, opposing, nozzle or sensor (default all).")
 @click.option("--quick", is_flag=True, help="mpc only: the smoke-test size (minutes, not the tables).")
 @click.option("--workers", type=click.IntRange(1, 1024), default=None,

@@ -20,19 +20,20 @@ campaign), so neither side pays gcc. Then :func:`parallel_ceiling` runs four tas
 first cold) in a fresh process alone and in two at once: the speedup two workers could reach on the
 machine as it is at that moment, over the warm tasks (``details.parallel_ceiling``; the cold first
 task's own figure beside it). Agreement: the share of tasks whose results (timing removed)
-are identical in the two stores, and the largest difference of the true tracking error.
+are identical to the first serial store's, and the largest difference of the true tracking error.
 
 Overhead: in the distributed run, each worker's idle time between the end of one task and the
 start of its next (scheduling, sending the task, returning and storing the result) over the summed
-task time (``per_task_overhead_share``; target at most 5 %). Also reported: the start-up (cluster
-start to the first task's start), the idle tail (the last worker's end to the end of the run), the
-mean task time in each mode (their ratio shows how much two busy workers slow each other on a
-shared machine), the load averages before and after, and the CPU other processes took from the
-machine during each phase (``cpu_during``: the machine's busy time minus ours). ``task_times``
-compares each task's wall and CPU time (``elapsed_s``, ``cpu_s`` of its record) between the two
-modes, warm tasks only, and in the two halves of the distributed run
-(:func:`task_time_comparison`): wall above CPU means waiting for a core, CPU above serial means the
-same work cost more on a worker.
+task time (``per_task_overhead_share``, the median over the pairs; target at most 5 %). Per pair
+(``details.pairs``): both wall times and their ratio, the start-up (cluster start to the first task's
+start), the idle tail (the last worker's end to the end of the run), the mean task time in each mode
+(their ratio shows how much two busy workers slow each other on a shared machine), the load averages
+after each phase, the CPU other processes took from the machine during each phase (``cpu_during``: the
+machine's busy time minus ours), and ``task_times``, each task's wall and CPU time (``elapsed_s``,
+``cpu_s`` of its record) compared between the two modes, warm tasks only, and in the two halves of
+the distributed run (:func:`task_time_comparison`): wall above CPU means waiting for a core, CPU above
+serial means the same work cost more on a worker. Agreement: every other store against the first
+serial one (``tasks_compared`` tasks in each of ``stores_compared`` stores).
 """
 
 from __future__ import annotations
@@ -322,11 +323,14 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
     others_after = busy_processes()
 
     reference = {k: deterministic(r["result"]) for k, r in measured[0]["serial"]["records"].items()}
-    compared = identical = 0
+    compared = identical = stores = 0
     worst = 0.0
-    for phases in measured:
+    for i, phases in enumerate(measured):
         for mode in ("serial", "distributed"):
+            if i == 0 and mode == "serial":  # the reference itself
+                continue
             other = {k: deterministic(r["result"]) for k, r in phases[mode]["records"].items()}
+            stores += 1
             compared += len(reference)
             identical += sum(reference[k] == other.get(k) for k in reference)
             worst = max(worst, _max_tracking_difference(reference, other))
@@ -360,8 +364,8 @@ def run(repeats: int = 1, wires: int = 40, workers: int = 2, keep: str | os.Path
         ours_s=dist_s,
         baseline="the same campaign serially in one process (sma-opt campaign --workers 0, fresh Python process)",
         baseline_s=serial_s,
-        agreement={"identical_results_share": identical / compared, "tasks_compared": float(compared),
-                   "max_true_tracking_difference_mm": worst},
+        agreement={"identical_results_share": identical / compared, "tasks_compared": float(len(reference)),
+                   "stores_compared": float(stores), "max_true_tracking_difference_mm": worst},
         rows=rows,
         details={"wires": wires, "workers": workers, "task": TASK, "pairs": pair_rows,
                  "pair_speedups": [p["speedup"] for p in pair_rows],
