@@ -107,3 +107,17 @@ def test_the_opposing_pairs_mx_nlp_solves_as_the_expanded_one(pair):
     assert graph.failures == expanded.failures == 0 and graph.iterations == expanded.iterations
     np.testing.assert_allclose(u_mx, u_sx, atol=1e-7)
     np.testing.assert_allclose(graph.plan()["U"], expanded.plan()["U"], atol=1e-6)
+
+
+def test_outputs_only_keeps_the_chosen_outputs_exactly():
+    import casadi as ca
+
+    from mpc.converged import _outputs_only
+
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [x[0] * x[1], ca.jacobian(x[0] * x[1], x), ca.sin(x)], ["x"], ["y", "dy", "s"])
+    kept = _outputs_only(f, (0, 2))
+    point = [0.3, -1.7]
+    assert kept.n_out() == 2 and kept.name_out() == ["y", "s"]
+    assert float(kept(point)[0]) == float(f(point)[0])
+    assert np.array_equal(np.array(kept(point)[1]), np.array(f(point)[2]))
