@@ -3,13 +3,23 @@
 The dissertation's calibration cycling (2.2.1.1, 2.2.2.2) does not take the single SMA-spring to full
 austenite (the nominal model's austenite fraction peaks at 0.80 at its 0.43 W: the spring's load rises
 as the wire contracts), and without a pure austenite level the austenite resistivity cannot be told
-from the transformation's progress by resistance alone. So after the cycling each wire is held for
-:data:`HOLD_S` at the power that keeps the nominal wire at :data:`HOLD_TEMPERATURE_K` (fully
-austenite with a margin for the spread of a real wire's transformation, and below the NMPC's
-423 K ceiling for a wire with 20 % less convection than nominal), the others off, then rested;
+from the transformation's progress by resistance alone. So after the cycling each wire is held at the
+powers that keep the nominal wire at :data:`HOLD_TEMPERATURES_K` for :data:`HOLD_S` each (fully austenite
+with a margin for the spread of a real wire's transformation), the others off, then rested;
 :func:`sma_opt.sensing.adaptive.calibrate_observer` fits the recording of both, and
 :func:`~sma_opt.sensing.adaptive.calibrated_observer` replays it through the observer on the
 calibrated constants, which ends at the rig's state.
+
+The hold's powers can be capped (``temperature_max_K``) so that a wire with :data:`LOW_CONVECTION_FACTOR` of
+the nominal convection (the population's hottest, :class:`mpc.population.WireSpread`) stays below the NMPC's
+423 K ceiling (:class:`mpc.nmpc.MpcSettings`); :data:`HOLD_TEMPERATURE_MAX_K` says on which systems by default.
+Uncapped, the 420 K hold takes such a wire to about 450 K (measured on single-crystal plants with 0.8 of the
+nominal convection: single spring 451 K; nozzle 450 K and 336 MPa, its joint 10 % stiffer). The nozzle's hold is
+capped: the first level becomes 395 K on the nominal wire and, in steady state, 420 K on the hottest. Its
+dissertation cycling heats every wire higher anyway (the 0.25 W erase of all three: 493 K on the nominal rig,
+540 K with 0.8 of the convection), so the cap keeps only the step this module adds within the ceiling. The single
+spring and the opposing pair keep the uncapped hold they were validated with (at 395 K one sub-population of a
+polycrystalline single-spring wire stayed martensite, docs/mpc.md); capping them is not re-measured.
 """
 
 from __future__ import annotations
@@ -28,18 +38,34 @@ HOLD_TEMPERATURES_K = (420.0, 380.0)
 #: Duration (s) of each wire's hot hold (about 20 thermal time constants of the 50 um wires) and the rest after it.
 HOLD_S = 2.0
 REST_S = 4.0
+#: The lowest convection factor of the population (:class:`mpc.population.WireSpread`'s default -20 %): a capped
+#: hold keeps a wire with this share of the nominal convection below its ``temperature_max_K``.
+LOW_CONVECTION_FACTOR = 0.8
+#: Default cap of the hold (K) per system (absent: uncapped): the NMPC's 423 K ceiling less a 3 K margin.
+HOLD_TEMPERATURE_MAX_K = {"nozzle": 420.0}
 
 
 def hot_hold(plant: Plant, recorder, params: ParameterSet, temperatures_K: tuple[float, ...] = HOLD_TEMPERATURES_K,
-             hold_s: float = HOLD_S, rest_s: float = REST_S) -> None:
-    """Hold each wire in turn at the powers that keep a wire of ``params`` at each of ``temperatures_K`` for
-    ``hold_s``, the others off; rest ``rest_s`` after each wire. ``recorder.update(readings, powers)`` sees every
-    sample, as in the calibrations of :mod:`mpc.scenarios`."""
+             hold_s: float = HOLD_S, rest_s: float = REST_S, temperature_max_K: float | None = None,
+             convection_factor: float = LOW_CONVECTION_FACTOR) -> None:
+    """Hold each wire in turn at the powers (W) that keep a wire of ``params`` at each of ``temperatures_K`` (K) for
+    ``hold_s`` (s), the others off; rest ``rest_s`` (s) after each wire. ``recorder.update(readings, powers)`` sees
+    every sample, as in the calibrations of :mod:`mpc.scenarios`.
+
+    ``temperature_max_K`` (K, optional): every power is capped at the one that holds a wire with ``convection_factor``
+    times the nominal convection at this temperature (steady state, no transformation)."""
     if not temperatures_K or not all(300.0 <= t <= 600.0 for t in temperatures_K):
         raise ValueError(f"hot_hold temperatures_K must lie in [300, 600] K, got {temperatures_K}")
     if not (0.1 <= hold_s <= 60.0 and 0.0 <= rest_s <= 60.0):
         raise ValueError(f"hot_hold needs hold_s in [0.1, 60] s and rest_s in [0, 60] s, got {hold_s}, {rest_s}")
-    powers = [WireModel(params).steady_power(t) for t in temperatures_K]
+    if temperature_max_K is not None and not 300.0 <= temperature_max_K <= 600.0:
+        raise ValueError(f"hot_hold temperature_max_K must lie in [300, 600] K, got {temperature_max_K}")
+    if not 0.1 <= convection_factor <= 1.0:
+        raise ValueError(f"hot_hold convection_factor must lie in [0.1, 1], got {convection_factor}")
+    model = WireModel(params)
+    powers = [model.steady_power(t) for t in temperatures_K]
+    if temperature_max_K is not None:  # steady power is proportional to the convection coefficient
+        powers = [min(p, convection_factor * model.steady_power(temperature_max_K)) for p in powers]
     n = plant.system.n_wires
     hold, total = int(round(hold_s * plant.rate_hz)), int(round((len(powers) * hold_s + rest_s) * plant.rate_hz))
     applied = np.zeros(n)
@@ -69,9 +95,13 @@ def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dic
 
 
 def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, params: ParameterSet, metadata: dict,
-                   estimated: tuple[str, ...] = (), **options) -> tuple[ObserverCalibration, object]:
+                   estimated: tuple[str, ...] = (), hold_temperature_max_K: float | None = None,
+                   **options) -> tuple[ObserverCalibration, object]:
     """After a calibration cycling recorded by ``recorder`` (from the lock on): the hot hold, the fit, and the
-    calibrated observer at the rig's state. ``options`` go to :func:`calibrate_observer`."""
-    hot_hold(plant, recorder, params)
+    calibrated observer at the rig's state. ``hold_temperature_max_K`` (K): the hold's cap (default
+    :data:`HOLD_TEMPERATURE_MAX_K` of the system; ``math.inf``: uncapped). ``options`` go to
+    :func:`calibrate_observer`."""
+    cap = HOLD_TEMPERATURE_MAX_K.get(system) if hold_temperature_max_K is None else hold_temperature_max_K
+    hot_hold(plant, recorder, params, temperature_max_K=None if cap == float("inf") else cap)
     calibration = calibrate_observer(params, system, metadata, *recorder.arrays(), **options)
     return calibration, calibrated_observer(calibration, system, metadata, recorder, estimated)
