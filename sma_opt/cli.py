@@ -372,7 +372,7 @@ def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, 
     simulate (~45 s: 100 s of the opposing pair vs scipy solve_ivp), design (~15 s: the bat problem, Ipopt
     vs SLSQP), fit (~15 min, 21 min measured under load: single SMA-spring and Flexinol polycrystal fits vs scipy least squares), thermal
     (~1 min: clamped 1-D wire vs the lumped wire), closed-loop (~8 min: Tables 11-12 on the simulated rigs;
-    --scenario: single_spring 25 s, opposing 2 min, nozzle 4 min, sensor 1.5 min), mpc (~2.5 h from mpc.json's runtimes: Monte-Carlo closed-loop tables; --quick for the
+    --scenario: single_spring 25 s, opposing 2 min, nozzle 4 min, sensor 1.5 min), mpc (~3.5 h, an estimate from mpc.json's runtimes: Monte-Carlo closed-loop tables; --quick for the
     smoke-test size, ~2 min), campaign (~13 min from campaign.json's wall times: 40 closed-loop runs, serial
     vs 2 dask workers, up to 3 pairs by --repeats, the medians reported). Results: reports/bench/NAME.json; every file written is named.
     """

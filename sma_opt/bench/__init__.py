@@ -50,9 +50,10 @@ BENCH_DURATIONS: dict[str, tuple[str, str]] = {
                            "pairs"),
     "closed-loop": ("8 min", "measured 2026-12-16 per --scenario: single_spring 25 s, opposing 126 s, nozzle 255 s, "
                              "sensor 89 s"),
-    "mpc": ("2.5 h", "reports/bench/mpc.json of 2026-12-17: single SMA-spring and opposing pair 4493 s on 2 "
-                     "workers, the known plant 1873 s, the quiet timing 275 s, the nozzle 2081 s (run before); "
-                     "--quick 2 min, mpc_quick.json of 2026-12-17: 115 s beside the CI"),
+    "mpc": ("3.5 h", "an estimate for the FULL plan of 2026-12-17 (the converged NMPC on more set points, the RTI's "
+                     "settings tuned): its last parts ran about 1.8 h (single SMA-spring, 1 worker) and 1.9 h (opposing "
+                     "pair, 2 workers) side by side, the known plant 1873 s and the quiet timing 275 s before, the "
+                     "nozzle 2081 s; --quick 2 min, mpc_quick.json of 2026-12-17: 115 s beside the CI"),
 }
 
 
