@@ -77,3 +77,30 @@ def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_obse
         pid = rows[(scenario, "adaptive", "pid")]["true_tracking_rms_mm"]["median"]
         assert pid < rows[(scenario, "adaptive", "rti")]["true_tracking_rms_mm"]["median"], scenario
         assert pid < 0.5 * rows[(scenario, "mapping", "pid")]["true_tracking_rms_mm"]["median"], scenario
+
+
+def test_key_numbers_the_plants_limits_over_the_population(data):
+    # the first population-wide check (issue 17 item 4), as measured on the run of 2026-12-17 (session 11): the RTI
+    # on the self-calibrated observer keeps every single SMA-spring wire within 423 K and 600 MPa, but not every
+    # opposing wire (hottest 429-439 K, most stressed 658-683 MPa over the set points); the PI/PID has no limits
+    # (up to about 530 K and 1170 MPa on the mapping)
+    t = _targets(data)
+    for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
+        assert t[("single_spring", scenario)]["met"]["limits"], scenario
+        opposing = t[("opposing", scenario)]
+        assert not opposing["met"]["limits"], scenario
+        assert 423.0 < opposing["peak_temperature_K"] < 445.0 and 600.0 < opposing["peak_stress_MPa"] < 700.0
+    rows = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"]}
+    assert rows[("opposing", "1.0 Hz", "mapping", "pid")]["peak_temperature_K"] > 500.0
+
+
+def test_key_numbers_the_converged_nmpc_rows(data):
+    # the converged NMPC on the observer: every single-spring set point on 30 wires, the opposing pair's 1 Hz, 2 Hz
+    # and Step on its first 10 wires, compiled (the MX graph); medians as measured: opposing 0.108 / 0.099 / 0.085 mm
+    rows = {(r["system"], r["scenario"]): r for r in data["rows"] if r["controller"] == "converged"}
+    for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
+        assert rows[("single_spring", scenario)]["wires"] == 30
+    for scenario in ("1.0 Hz", "2.0 Hz", "Step"):
+        row = rows[("opposing", scenario)]
+        assert row["wires"] == 10 and row["compiled"]
+    assert rows[("opposing", "1.0 Hz")]["true_tracking_rms_mm"]["median"] == pytest.approx(0.108, abs=0.01)
