@@ -46,8 +46,8 @@ BENCH_DURATIONS: dict[str, tuple[str, str]] = {
     "fit": ("15 min", "measured 21 min under load; the scipy baseline's step search alone took 509 s in "
                       "reports/bench/fit.json"),
     "thermal": ("1 min", "measured 2026-12-16"),
-    "campaign": ("13 min", "reports/bench/campaign.json of 2026-12-17: 160 s serial + 95 s on 2 workers per pair, 3 "
-                           "pairs"),
+    "campaign": ("13 min", "reports/bench/campaign.json of 2026-12-17 07:27: 3 pairs of 150-167 s serial + 89-91 s "
+                           "on 2 workers, the warm-up and the ceiling probe"),
     "closed-loop": ("8 min", "measured 2026-12-16 per --scenario: single_spring 25 s, opposing 126 s, nozzle 255 s, "
                              "sensor 89 s"),
     "mpc": ("3.5 h", "an estimate for the FULL plan of 2026-12-17 (the converged NMPC on more set points, the RTI's "
