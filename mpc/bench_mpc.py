@@ -436,15 +436,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         if progress and not campaign:
             _say(f"{system}: building the NMPCs")
         mpcs = {} if campaign else mc.model_controllers(task, ("rti",))
-
-        def shared(kind: str, changes: dict | None = None, mpcs=mpcs, task=task):
-            """The system's shared NMPCs; an RTI with settings changes built once per changes."""
-            if not changes:
-                return mpcs[kind]
-            key = ("rti", tuple(sorted(changes.items())))
-            if key not in mpcs:
-                mpcs[key] = mc.model_controllers(task, ("rti",), rti_changes=changes)["rti"]
-            return mpcs[key]
+        shared = mc.shared_nmpcs(task, mpcs)
 
         # the converged NMPC's rows last (the slowest: a cut run keeps every other row)
         passes = [[c for c in mc.CONFIGS if c[1] != "converged"], [c for c in mc.CONFIGS if c[1] == "converged"]]

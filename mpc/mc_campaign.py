@@ -82,7 +82,7 @@ def nmpc(task: Any, controller: str, cycles: int, compile_nlp: bool, changes: di
     from mpc import montecarlo as mc
     from sma_opt.campaign.cache import worker_cached
 
-    key = (task.system, cycles, controller, compile_nlp) + ((tuple(sorted(changes.items())),) if changes else ())
+    key = (task.system, cycles, controller, compile_nlp) + ((mc.settings_key(changes),) if changes else ())
     return worker_cached("bench_nmpc", key,
                          lambda: mc.model_controllers(task, (controller,), compile_nlp, changes)[controller])
 

@@ -118,7 +118,7 @@ class Rig:
         if self.calibration is None:
             raise ValueError(f"the {self.system} rig has no self-calibration (systems with one: "
                              f"{', '.join(SELF_CALIBRATING)})")
-        key = tuple(sorted((changes or {}).items()))
+        key = settings_key(changes)
         if key not in self._adaptive_rti:
             from mpc.nmpc import NonlinearMPC
 
@@ -329,6 +329,30 @@ def controller_for(rig: Rig, task: Task, estimator: str, controller: str, gains:
     return shared(controller, changes) if changes else shared(controller)
 
 
+def settings_key(changes: dict | None) -> tuple:
+    """A hashable key of NMPC settings ``changes`` (the same for ``None`` and ``{}``: the defaults)."""
+    return tuple(sorted((changes or {}).items()))
+
+
+def shared_nmpcs(task: Task, built: dict | None = None) -> Callable[..., object]:
+    """``shared(kind, changes=None)`` for :func:`controller_for`: the system's shared NMPCs from ``built`` (kind ->
+    NMPC), an RTI on the nominal constants with settings ``changes`` built on first use and kept there, once per
+    changes."""
+    built = {} if built is None else built
+
+    def shared(kind: str, changes: dict | None = None):
+        if not changes and kind in built:
+            return built[kind]
+        key = (kind, settings_key(changes))
+        if key not in built:
+            if kind != "rti":
+                raise ValueError(f"the shared '{kind}' NMPC was not built (only the RTI is built on demand)")
+            built[key] = model_controllers(task, ("rti",), rti_changes=changes)["rti"]
+        return built[key]
+
+    return shared
+
+
 def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict], scenarios: tuple[str, ...],
               duration_s: float, compute_delay: bool = True, whole_period: bool = True) -> dict:
     """The RTI NMPC's settings on ``estimator`` ("observer": the NMPC on the nominal constants; "adaptive": on each
@@ -342,14 +366,7 @@ def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict
         raise ValueError("tune_nmpc needs at least one candidate")
     for changes in candidates:
         nmpc_settings(task.system, changes)  # a bad candidate fails before any run
-    built: dict = {}
-
-    def shared(kind: str, changes: dict | None = None):
-        key = tuple(sorted((changes or {}).items()))
-        if key not in built:
-            built[key] = model_controllers(task, ("rti",), rti_changes=changes)["rti"]
-        return built[key]
-
+    shared = shared_nmpcs(task)
     evaluations = []
     for changes in candidates:
         values = []
