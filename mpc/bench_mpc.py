@@ -70,7 +70,7 @@ NMPC_CANDIDATES = ({}, {"power_change_scale_W": 0.1}, {"power_change_scale_W": 0
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
              "compile_dompc": True, "compile_peers": True, "duration_s": 10.0, "calibration_cycles": 5,
              "tuning_scenarios": None, "refine_evaluations": 20, "edge_steps": 3, "grids": "full",
-             "polycrystal": True, "nmpc_candidates": NMPC_CANDIDATES}
+             "polycrystal": True, "nmpc_candidates": NMPC_CANDIDATES, "backoff": True}
 #: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` reduced to fit a session on this shared 2-core
 #: machine (:func:`run_parts` runs the nozzle beside the other two); every reduction is named in ``reductions`` (and
 #: goes into the JSON's details and the report).
@@ -78,7 +78,7 @@ FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "t
         "compile_dompc": True, "compile_peers": True, "duration_s": 2.0, "calibration_cycles": 2,
         "tuning_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ("circle",)},
         "refine_evaluations": 0, "edge_steps": 3, "grids": "full", "nmpc_candidates": NMPC_CANDIDATES,
-        "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
+        "backoff": True, "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
                                 "opposing": ("1.0 Hz", "2.0 Hz", "Step"), "nozzle": ()},
@@ -111,6 +111,8 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
     if not plan.get("nmpc_candidates"):
         said.append("the RTI NMPC's settings not tuned on the training wires (the defaults of mpc.nmpc.MpcSettings; "
                     f"SPECIFIED tries {len(SPECIFIED['nmpc_candidates'])} candidates per estimator)")
+    if not plan.get("backoff"):
+        said.append("no constraint back-off measured: the RTI NMPC plans to the wire's limits (mpc.backoff)")
     single = [s for s in systems if not _per_system(plan, "polycrystal", s, False)]
     if single:
         said.append(f"single-crystal plants for {', '.join(single)} (the others: polycrystals of "
@@ -370,6 +372,17 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     cycles, duration = plan["calibration_cycles"], plan["duration_s"]
     compute_delay = plan.get("compute_delay", True)
     campaign = bool(workers) or scheduler is not None
+    configs = plan.get("configs")
+    if configs is not None:
+        configs = {tuple(c) for c in configs}
+        unknown_configs = sorted(configs - set(mc.CONFIGS))
+        if unknown_configs:
+            raise ValueError(f"plan: configs {unknown_configs} are not the benchmark's ({mc.CONFIGS})")
+        if campaign:
+            raise ValueError("plan: configs (a subset of the rows) is for a serial run, not a campaign")
+
+    def runs(estimator: str, controller: str) -> bool:
+        return configs is None or (estimator, controller) in configs
     grids = mc.GRIDS if plan["grids"] == "full" else mc.QUICK_GRIDS
     rows, tuning, rejected = [], {}, {}
     for system in systems:
@@ -395,7 +408,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         if unknown:
             raise ValueError(f"plan: set points {unknown} are not {system}'s ({', '.join(mc.SCENARIOS[system])})")
         gains = {}
-        for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e, self_calibrate) is None]:
+        for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e, self_calibrate) is None
+                          and runs(e, "pid")]:
             if progress:
                 _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
                      f"up to {plan.get('edge_steps', 0)} steps beyond each edge, {plan['refine_evaluations']} refinements, "
@@ -409,13 +423,20 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         candidates = _per_system(plan, "nmpc_candidates", system, None)
         nmpc_tuned = {}
         for estimator in [e for e in ("observer", "adaptive") if candidates
-                          and mc.skip_reason(system, e, self_calibrate) is None]:
+                          and mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]:
             if progress:
                 _say(f"{system}: tuning the RTI NMPC's settings on the {estimator} ({len(candidates)} candidates, "
                      f"{len(train)} training wires)")
             nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates), tuning_scenarios, duration,
                                                  compute_delay)
         nmpc_changes = {e: t["changes"] for e, t in nmpc_tuned.items() if t["changes"]}
+        backoff = None
+        if (_per_system(plan, "backoff", system, False) and mc.skip_reason(system, "adaptive", self_calibrate) is None
+                and runs("adaptive", "rti")):
+            backoff = backoff_for(system, task, train, spread, cycles, scenarios, duration, nmpc_changes.get("adaptive"),
+                                  compute_delay, progress)
+            if backoff.changes:
+                nmpc_changes["adaptive"] = {**nmpc_changes.get("adaptive", {}), **backoff.changes}
         if campaign:
             from mpc.mc_campaign import runs_of_test_wires
 
@@ -433,14 +454,20 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         tuning[system]["rejected_wires"] = rejected.get(system, [])
         if nmpc_tuned:
             tuning[system]["nmpc"] = nmpc_tuned
+        if backoff is not None:
+            tuning[system]["backoff"] = backoff.to_dict()
         if progress and not campaign:
             _say(f"{system}: building the NMPCs")
-        mpcs = {} if campaign else mc.model_controllers(task, ("rti",))
+        mpcs = {} if campaign or not runs("observer", "rti") else mc.model_controllers(task, ("rti",))
         shared = mc.shared_nmpcs(task, mpcs)
 
         # the converged NMPC's rows last (the slowest: a cut run keeps every other row)
-        passes = [[c for c in mc.CONFIGS if c[1] != "converged"], [c for c in mc.CONFIGS if c[1] == "converged"]]
+        # (a plan's ``configs``: only those rows, the others left to another part)
+        passes = [[c for c in mc.CONFIGS if c[1] != "converged" and runs(*c)],
+                  [c for c in mc.CONFIGS if c[1] == "converged" and runs(*c)]]
         for configs in passes:
+            if not configs:
+                continue
             if configs == passes[1] and converged_scenarios and not campaign:
                 compile_nlp = plan.get("converged_compile", {}).get(system, True)
                 mpcs["converged"] = mc.model_controllers(task, ("converged",), compile_nlp)["converged"]
@@ -499,6 +526,27 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     return rows, tuning
 
 
+def backoff_for(system: str, task, train: list, spread, cycles: int, scenarios: tuple[str, ...], duration_s: float,
+                changes: dict | None, compute_delay: bool, progress: bool):
+    """The RTI NMPC's constraint back-offs on the self-calibrated observer (:func:`mpc.montecarlo.measure_backoff`),
+    measured on the training rigs and the population's extreme corner (:func:`mpc.population.extreme_wire`, with
+    ``spread``'s plants) over ``scenarios``; the corner is left out, and said, if its calibration finds no stroke."""
+    from mpc import montecarlo as mc
+    from mpc.population import extreme_wire
+
+    rigs = list(train)
+    try:
+        rigs.append(mc.prepare_rig(system, extreme_wire(system, spread), cycles, self_calibrate=True))
+    except ValueError as error:
+        if progress:
+            _say(f"{system}: the extreme corner wire is left out of the back-off: {error}")
+    if progress:
+        _say(f"{system}: measuring the RTI NMPC's constraint back-off on {len(rigs)} wires "
+             f"({len(rigs) - len(train)} extreme), {len(scenarios)} set points")
+    return mc.measure_backoff(task, rigs, tuple(scenarios), duration_s, changes, compute_delay,
+                              say=_say if progress else None)
+
+
 def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_run: dict, gains: dict,
                 nmpc_changes: dict | None = None) -> dict:
     """A row from the campaign tasks' runs of its test wires (:func:`mpc.mc_campaign.runs_of_test_wires`), as the serial row."""
@@ -542,6 +590,22 @@ def _skip_missing_rows(rows: list[dict], systems, note: str) -> None:
                                  "skipped": mc.skip_reason(system, estimator) or note})
 
 
+def gain_lines(tuning: dict, names: dict | None = None) -> list[str]:
+    """Markdown lines of the tuned PI/PID gains per system and estimator (``names``: system -> its name in the
+    lines; default the system's key). A tuning's other entries (rejected wires, the NMPC's settings, the back-off)
+    have their own lines."""
+    from mpc.montecarlo import ESTIMATORS
+
+    lines = []
+    for system, by_estimator in tuning.items():
+        for estimator, t in by_estimator.items():
+            if estimator not in ESTIMATORS:
+                continue
+            lines.append(f"- {(names or {}).get(system, system)}, {estimator}: ({t['kp']:.4g}, {t['ki']:.4g}, "
+                         f"{t['kd']:.4g}), {t['cost']:.4f} mm after {t['evaluations']} evaluations")
+    return lines
+
+
 def nmpc_tuning_lines(tuning: dict) -> list[str]:
     """Markdown lines of the RTI NMPC's tuned settings per system and estimator (none when nothing was tuned)."""
     lines = []
@@ -550,7 +614,25 @@ def nmpc_tuning_lines(tuning: dict) -> list[str]:
             tried = "; ".join(f"{_changes_text(e['changes'])}: {e['cost']:.4f} mm" for e in t["evaluations"])
             lines.append(f"- {system}, RTI on the {estimator}: {_changes_text(t['changes'])}, {t['cost']:.4f} mm "
                          f"(tried: {tried})")
-    return (["", "RTI NMPC settings tuned on the training wires (mean true tracking error):", ""] + lines) if lines else []
+    head = (["", "RTI NMPC settings tuned on the training wires (mean true tracking error):", ""] + lines) if lines else []
+    return head + backoff_lines(tuning)
+
+
+def backoff_lines(tuning: dict) -> list[str]:
+    """Markdown lines of the constraint back-offs measured per system (:mod:`mpc.backoff`), round by round."""
+    lines = []
+    for system, by_estimator in tuning.items():
+        b = by_estimator.get("backoff")
+        if b is None:
+            continue
+        rounds = "; ".join(f"{r['temperature_backoff_K']:.1f} K, {1e-6 * r['stress_backoff_Pa']:.0f} MPa -> "
+                           f"{r['peak_temperature_K']:.1f} K, {r['peak_stress_MPa']:.0f} MPa, {r['tracking_rms_mm']:.3f} mm"
+                           for r in b["rounds"])
+        lines.append(f"- {system}: {b['temperature_backoff_K']:.1f} K and {1e-6 * b['stress_backoff_Pa']:.0f} MPa, "
+                     f"{'every limit held' if b['held'] else 'NOT every limit held'} on the training wires and the "
+                     f"extreme corner (rounds: back-offs -> peaks, mean tracking: {rounds})")
+    return (["", "Constraint back-off of the RTI NMPC on the self-calibrated observer (mpc.backoff):", ""] + lines
+            if lines else [])
 
 
 def _changes_text(changes: dict) -> str:
@@ -583,12 +665,7 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
     lines += [f"- {why}" for why in details.get("reductions", ())] or ["- none"]
     lines += ["", "## Tuned PI/PID gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires)",
               ""]
-    for system, by_estimator in tuning.items():
-        for estimator, t in by_estimator.items():
-            if estimator in ("rejected_wires", "nmpc"):  # the wires calibration rejected, listed below; the NMPC's
-                continue
-            lines.append(f"- {system}, {estimator}: ({t['kp']:.4g}, {t['ki']:.4g}, {t['kd']:.4g}), {t['cost']:.4f} mm "
-                         f"after {t['evaluations']} evaluations")
+    lines += gain_lines(tuning)
     lines += nmpc_tuning_lines(tuning)
     rejected = [f"- {system}: wire {w['index']} of seed {w['seed']}: {w['why']}" for system, by in tuning.items()
                 for w in by.get("rejected_wires", [])]
@@ -789,7 +866,13 @@ def merge_parts(paths: list[Path], plan: dict, peers_from: str | Path | None, re
     from sma_opt.atomic import write_json_atomic
 
     loaded = [json.loads(Path(p).read_text()) for p in paths]
-    rows = [r for part in loaded for r in part["rows"]]
+    by_key = {}
+    for part in loaded:  # a row of a later part replaces the same row of an earlier one (a skipped row never does)
+        for r in part["rows"]:
+            key = (r["system"], r["scenario"], r["estimator"], r["controller"])
+            if key not in by_key or "skipped" not in r:
+                by_key[key] = r
+    rows = list(by_key.values())
     stopped = [part for part in loaded if part["details"].get("partial")]
     if stopped:  # a part stopped before its end: the rows it did not reach are written as skipped, and said
         note = "rows not reached: their part of the run was stopped before its end (details.parts)"
@@ -798,7 +881,14 @@ def merge_parts(paths: list[Path], plan: dict, peers_from: str | Path | None, re
     carried = [part["details"]["carried"]["note"] for part in loaded if "carried" in part["details"]]
     if carried:  # parts carried from an earlier run (carry_part): said among the reductions
         plan = {**plan, "reductions": (*plan.get("reductions", ()), *carried)}
-    tuning = {k: v for part in loaded for k, v in part["tuning"].items()}
+    tuning = {}
+    for part in loaded:  # per system: a later part's entries beside or over an earlier one's
+        for system, entries in part["tuning"].items():
+            merged = tuning.setdefault(system, {})
+            rejected = merged.get("rejected_wires", []) + [w for w in entries.get("rejected_wires", [])
+                                                           if w not in merged.get("rejected_wires", [])]
+            merged.update(entries)
+            merged["rejected_wires"] = rejected
     known = {k: v for part in loaded for k, v in part.get("known_plant", {}).items()}
     quiet = {k: v for part in loaded for k, v in part.get("quiet_timing", {}).items()}
     _sort_rows(rows, plan["systems"])

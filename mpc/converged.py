@@ -221,8 +221,8 @@ class ConvergedMPC:
         g = [X[:, 0] - x_hat, ca.vec(residuals), ca.vec(continuity), ca.vec(stress), ca.vec(heat)]
         lbg = [np.zeros(ns), np.zeros(ns * d * N), np.zeros(ns * N), np.full(data.nw * N, -np.inf),
                np.full(len(t) * N, -np.inf)]
-        ubg = [np.zeros(ns), np.zeros(ns * d * N), np.zeros(ns * N), np.full(data.nw * N, s.stress_max_Pa / 1e8),
-               np.full(len(t) * N, s.temperature_max_K / 100.0)]
+        ubg = [np.zeros(ns), np.zeros(ns * d * N), np.zeros(ns * N), np.full(data.nw * N, s.stress_bound_Pa / 1e8),
+               np.full(len(t) * N, s.temperature_bound_K / 100.0)]
         w = ca.vertcat(ca.vec(X), ca.vec(Z), ca.vec(U), slack)
         p = ca.vertcat(x_hat, ca.vec(refs), u_prev)
         positions = _outputs_only(data.state_outputs, (0,))
@@ -379,8 +379,8 @@ class ConvergedMPC:
         N = s.horizon
         sigma = np.column_stack([np.array(data.state_outputs(X[:, k + 1])[2]).ravel() for k in range(N)])
         heat = X[data.temperature_rows, 1:]
-        slack = np.array([max(0.0, (float(sigma.max()) - s.stress_max_Pa) / 1e8),
-                          max(0.0, (float(heat.max()) - s.temperature_max_K) / 100.0)])
+        slack = np.array([max(0.0, (float(sigma.max()) - s.stress_bound_Pa) / 1e8),
+                          max(0.0, (float(heat.max()) - s.temperature_bound_K) / 100.0)])
         objective = cost + SLACK_LINEAR * float(slack.sum()) + 0.5 * SLACK_QUADRATIC * float(slack @ slack)
         return np.concatenate([X.ravel("F"), Z.ravel("F"), U.ravel("F"), slack]), objective
 

@@ -69,9 +69,9 @@ class DoMpcController:
         mpc.bounds["lower", "_u", "u"] = data.power_min
         mpc.bounds["upper", "_u", "u"] = data.power_max
         upper = np.full(ns, np.inf)
-        upper[data.temperature_rows] = s.temperature_max_K
+        upper[data.temperature_rows] = s.temperature_bound_K
         mpc.bounds["upper", "_x", "x"] = upper
-        mpc.set_nl_cons("stress", model.aux["stress"], ub=s.stress_max_Pa / 1e8, soft_constraint=True,
+        mpc.set_nl_cons("stress", model.aux["stress"], ub=s.stress_bound_Pa / 1e8, soft_constraint=True,
                         penalty_term_cons=1e4)
         self._references = np.zeros((ny, s.horizon + 1))
         template = mpc.get_tvp_template()

@@ -127,8 +127,8 @@ class LinearMPC:
         constraints = [dx[:, 0] == self._x0 - self.x_op,
                        dx[:, 1:] == self.A @ dx[:, :-1] + self.B @ (u - column(self.u_op)),
                        u >= column(data.power_min), u <= column(data.power_max),
-                       (column(self.sigma_op) + self.S @ dx[:, 1:]) / 1e8 <= s.stress_max_Pa / 1e8 + slack[0],
-                       (column(self.x_op[t]) + dx[t, 1:]) / 100.0 <= s.temperature_max_K / 100.0 + slack[1]]
+                       (column(self.sigma_op) + self.S @ dx[:, 1:]) / 1e8 <= s.stress_bound_Pa / 1e8 + slack[0],
+                       (column(self.x_op[t]) + dx[t, 1:]) / 100.0 <= s.temperature_bound_K / 100.0 + slack[1]]
         cost = (SLACK_LINEAR * cp.sum(slack) + 0.5 * SLACK_QUADRATIC * cp.sum_squares(slack)
                 + 0.5 * (wy * cp.sum_squares(column(self.y_op) + self.C @ dx[:, 1:] - self._refs)
                          + wdu * cp.sum_squares(u - previous) + wu * cp.sum_squares(u)))

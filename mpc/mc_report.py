@@ -95,7 +95,7 @@ def tables(data: dict) -> str:
             lines.append(f"| {LABELS[config]} | {len(run)} | {median:.2f} / {worst['step_ms']['p99']:.2f} / "
                          f"{max(r['step_ms']['max'] for r in run):.2f} | up to {100 * share:.1f} % | {failures} |")
         lines.append("")
-    from mpc.bench_mpc import nmpc_tuning_lines, target_lines
+    from mpc.bench_mpc import gain_lines, nmpc_tuning_lines, target_lines
 
     lines += [line.replace("## ", "#### ", 1) if line.startswith("## ") else line
               for line in target_lines(data.get("targets_measured", []), data.get("known_plant", {}),
@@ -107,12 +107,7 @@ def tables(data: dict) -> str:
     tuning = details.get("tuning", {})
     if tuning:
         lines += ["Tuned gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires):", ""]
-        for system, by_estimator in tuning.items():
-            for estimator, t in by_estimator.items():
-                if estimator in ("rejected_wires", "nmpc"):  # the wires calibration rejected; the NMPC's, below
-                    continue
-                lines.append(f"- {SYSTEM_NAMES[system]}, {estimator}: ({t['kp']:.4g}, {t['ki']:.4g}, {t['kd']:.4g}), "
-                             f"{t['cost']:.4f} mm, {t['evaluations']} evaluations")
+        lines += gain_lines(tuning, SYSTEM_NAMES)
         lines += nmpc_tuning_lines(tuning)
         lines.append("")
     return "\n".join(lines)

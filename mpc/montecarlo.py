@@ -299,17 +299,23 @@ TUNABLE_NMPC_SETTINGS = ("power_change_scale_W", "power_weight", "position_scale
                          "tracking_integral_max_m", "tracking_integral_band_m")
 
 
+#: The constraint back-offs (:mod:`mpc.backoff`), measured on the training wires after the tuning.
+BACKOFF_SETTINGS = ("temperature_backoff_K", "stress_backoff_Pa")
+#: Every NMPC setting a benchmark run may change from the system's defaults.
+NMPC_SETTING_CHANGES = TUNABLE_NMPC_SETTINGS + BACKOFF_SETTINGS
+
+
 def nmpc_settings(system: str, changes: dict | None = None):
     """The system's default NMPC settings (:func:`mpc.nmpc.default_settings`) with ``changes`` (names of
-    :data:`TUNABLE_NMPC_SETTINGS` -> values, SI); a name outside them or a value out of range is a ValueError."""
+    :data:`NMPC_SETTING_CHANGES` -> values, SI); a name outside them or a value out of range is a ValueError."""
     from dataclasses import replace
 
     from mpc.nmpc import default_settings
 
     changes = dict(changes or {})
-    unknown = sorted(set(changes) - set(TUNABLE_NMPC_SETTINGS))
+    unknown = sorted(set(changes) - set(NMPC_SETTING_CHANGES))
     if unknown:
-        raise ValueError(f"NMPC settings {unknown} cannot be tuned; allowed: {', '.join(TUNABLE_NMPC_SETTINGS)}")
+        raise ValueError(f"NMPC settings {unknown} cannot be changed; allowed: {', '.join(NMPC_SETTING_CHANGES)}")
     return replace(default_settings(system), **{k: float(v) for k, v in changes.items()})
 
 
@@ -379,6 +385,24 @@ def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict
         evaluations.append({"changes": dict(changes), "cost": cost if np.isfinite(cost) else float("inf")})
     best = min(evaluations, key=lambda e: e["cost"])
     return {"changes": best["changes"], "cost": best["cost"], "evaluations": evaluations}
+
+
+def measure_backoff(task: Task, rigs: list[Rig], scenarios: tuple[str, ...], duration_s: float,
+                    changes: dict | None = None, compute_delay: bool = True, whole_period: bool = True, say=None):
+    """The constraint back-offs (:func:`mpc.backoff.measure_backoff`) with which the RTI NMPC on each rig's
+    self-calibrated observer (:meth:`Rig.adaptive_rti`, settings ``changes`` besides the back-offs) keeps every rig's
+    plant within the limits on ``scenarios``; a :class:`mpc.backoff.BackoffResult`."""
+    from mpc import backoff
+
+    base = {k: v for k, v in (changes or {}).items() if k not in BACKOFF_SETTINGS}
+
+    def run_round(backoffs: dict) -> list[dict]:
+        merged = {**base, **{k: v for k, v in backoffs.items() if v > 0.0}}
+        return [run_one(rig, task, "adaptive", rig.adaptive_rti(task, merged), scenario, duration_s, compute_delay,
+                        whole_period).metrics()
+                for rig in rigs for scenario in scenarios]
+
+    return backoff.measure_backoff(run_round, say=say)
 
 
 class PlantState:

@@ -56,6 +56,13 @@ class MpcSettings:
     ``stall_error_m`` at the end of the horizon, judge constant-power candidate plans by a rollout
     and restart the iteration from a better one (see :meth:`NonlinearMPC._stall_search_step`).
 
+    ``stress_max_Pa`` and ``temperature_max_K`` are the wire's limits; the controller plans to them less a back-off,
+    ``stress_backoff_Pa`` (Pa, at most half the limit) and ``temperature_backoff_K`` (K, at most a quarter of the
+    limit's distance from 273 K): the margin for what its model and estimate get wrong about a real wire (its
+    constraints are on the predicted state; the plant's own temperature and stress are what must stay within the
+    limits). ``stress_bound_Pa`` and ``temperature_bound_K`` are the planned bounds. Zero by default;
+    :mod:`mpc.backoff` measures the back-off a wire population needs.
+
     ``tracking_integral_per_s`` (1/s, 0 = off): offset-free tracking. The controller's model is not
     the plant (a polycrystal, other constants), so a plan that is optimal for the model can leave the
     estimate ``y(x_hat)`` off its set point; the controller integrates that error of its own
@@ -80,6 +87,8 @@ class MpcSettings:
     power_weight: float = 1e-3
     stress_max_Pa: float = 600e6
     temperature_max_K: float = 423.0
+    stress_backoff_Pa: float = 0.0
+    temperature_backoff_K: float = 0.0
     qp_tolerance: float = 1e-6
     qp_max_iter: int = 100
     qp_solver: str = "daqp"
@@ -97,6 +106,8 @@ class MpcSettings:
                   "power_change_scale_W": (self.power_change_scale_W, 1e-6, 10.0),
                   "power_scale_W": (self.power_scale_W, 1e-6, 1e3), "power_weight": (self.power_weight, 0.0, 1e6),
                   "stress_max_Pa": (self.stress_max_Pa, 1e6, 5e9), "temperature_max_K": (self.temperature_max_K, 273.0, 1500.0),
+                  "stress_backoff_Pa": (self.stress_backoff_Pa, 0.0, 0.5 * self.stress_max_Pa),
+                  "temperature_backoff_K": (self.temperature_backoff_K, 0.0, 0.25 * (self.temperature_max_K - 273.0)),
                   "qp_tolerance": (self.qp_tolerance, 1e-12, 1e-2), "qp_max_iter": (self.qp_max_iter, 1, 100000),
                   "stall_error_m": (self.stall_error_m, 1e-9, 1.0),
                   "tracking_integral_per_s": (self.tracking_integral_per_s, 0.0, 1e3),
@@ -108,6 +119,16 @@ class MpcSettings:
                 raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
         if self.qp_solver not in QP_SOLVERS:
             raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
+
+    @property
+    def stress_bound_Pa(self) -> float:
+        """The stress the controller plans to (Pa): the wire's limit ``stress_max_Pa`` less the back-off."""
+        return self.stress_max_Pa - self.stress_backoff_Pa
+
+    @property
+    def temperature_bound_K(self) -> float:
+        """The temperature the controller plans to (K): the wire's limit ``temperature_max_K`` less the back-off."""
+        return self.temperature_max_K - self.temperature_backoff_K
 
 
 #: Prediction intervals per system (s): the opposing pair's two wires drive the junction both ways and
@@ -229,9 +250,9 @@ def _qp_data_function(data: OcpData) -> ca.Function:
         H = H + wy * (M.T @ M)
         g = g + wy * (M.T @ m)
         stress_rows.append(dsigma @ Phi / 1e8)
-        stress_upper.append((s.stress_max_Pa - sigma - dsigma @ phi) / 1e8)
+        stress_upper.append((s.stress_bound_Pa - sigma - dsigma @ phi) / 1e8)
         heat_rows.append(Phi[t, :] / 100.0)
-        heat_upper.append((s.temperature_max_K - X[t, k + 1] - phi[t]) / 100.0)
+        heat_upper.append((s.temperature_bound_K - X[t, k + 1] - phi[t]) / 100.0)
     # power changes: (U_k + du_k) - (U_{k-1} + du_{k-1}), with U_{-1} = u_prev fixed
     D = ca.DM(np.eye(nv) - np.eye(nv, k=-nu))
     previous = ca.horzcat(u_prev, U[:, :-1])
@@ -598,7 +619,7 @@ class NonlinearMPC:
             sigma = data.state_outputs(X[:, k + 1])[2]
             g += [sigma / 1e8 - slack[0], X[t, k + 1] / 100.0 - slack[1]]
             lbg += [np.full(data.nw, -np.inf), np.full(len(t), -np.inf)]
-            ubg += [np.full(data.nw, s.stress_max_Pa / 1e8), np.full(len(t), s.temperature_max_K / 100.0)]
+            ubg += [np.full(data.nw, s.stress_bound_Pa / 1e8), np.full(len(t), s.temperature_bound_K / 100.0)]
         w = ca.vertcat(ca.vec(X), ca.vec(Z), ca.vec(U), slack)
         n_x, n_z = ns * (N + 1), ns * d * N
         lbw = np.concatenate([np.full(n_x + n_z, -np.inf), np.tile(data.power_min, N), np.zeros(2)])

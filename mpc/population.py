@@ -194,8 +194,7 @@ def draw(system: str, n: int, seed: int, spread: WireSpread | None = None,
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     spread = spread or WireSpread()
     nominal = nominal or load_parameters(NOMINAL_SETS[system])
-    names = {spread_name: [p for p in parameters if p in nominal.entries]
-             for spread_name, parameters in SPREAD_PARAMETERS.items()}
+    names = {spread_name: _present(spread_name, nominal) for spread_name in SPREAD_PARAMETERS}
     for spread_name, present in names.items():
         if not present:
             raise ValueError(f"parameter set '{nominal.name}' has none of {', '.join(SPREAD_PARAMETERS[spread_name])} "
@@ -214,14 +213,53 @@ def draw(system: str, n: int, seed: int, spread: WireSpread | None = None,
         sensor = SensorOptions(noise_ohm=spread.noise_ohm, quantisation_ohm=spread.quantisation_ohm,
                                drift_ohm_per_s=tuple(map(float, drifts)), delay_steps=spread.delay_steps,
                                seed=int(rng.integers(2 ** 31)), offset_ohm=tuple(map(float, offsets)))
-        values = {k: nominal[k] * f for k, f in factors.items()}
-        if spread.polycrystal_stress_spread is not None:
-            values.update(transformation_stress_spread=spread.polycrystal_stress_spread * values["hysteresis_width"],
-                          grain_count=float(spread.polycrystal_grain_count), transformation_stress_skew=0.0,
-                          transformation_stress_tail=1.0)
-        params = nominal.with_values(source=f"wire population, seed {seed}, wire {i}", **values)
-        wires.append(Wire(system, i, seed, params, sensor, factors, spread.compute_delay))
+        wires.append(_wire(system, i, seed, factors, sensor, spread, nominal, f"wire population, seed {seed}, wire {i}"))
     return wires
+
+
+def _present(spread_name: str, nominal: ParameterSet) -> list[str]:
+    return [p for p in SPREAD_PARAMETERS[spread_name] if p in nominal.entries]
+
+
+def _wire(system: str, index: int, seed: int, factors: dict[str, float], sensor: SensorOptions, spread: WireSpread,
+          nominal: ParameterSet, source: str) -> Wire:
+    """The wire of ``factors`` on ``nominal`` (a polycrystal with the spread's grains, if it has them)."""
+    values = {k: nominal[k] * f for k, f in factors.items()}
+    if spread.polycrystal_stress_spread is not None:
+        values.update(transformation_stress_spread=spread.polycrystal_stress_spread * values["hysteresis_width"],
+                      grain_count=float(spread.polycrystal_grain_count), transformation_stress_skew=0.0,
+                      transformation_stress_tail=1.0)
+    return Wire(system, index, seed, nominal.with_values(source=source, **values), sensor, factors, spread.compute_delay)
+
+
+#: The population's hottest, most loaded corner (:func:`extreme_wire`): each spread's sign, -1 its lowest value,
+#: +1 its highest. Less convection and latent heat heat a wire further for a power; a lower transformation stress
+#: and a wider hysteresis leave more to transform against a stiffer spring or joint; the resistivities at opposite
+#: ends make the resistance's change over the transformation the smallest the observer sees; the temperature
+#: coefficients are nominal.
+EXTREME_CORNER = {"convection": -1, "latent_heat": -1, "transformation_stress": -1, "stiffness": +1,
+                  "hysteresis_width": +1, "resistivity_tempco": 0}
+
+
+def extreme_wire(system: str, spread: WireSpread | None = None, nominal: ParameterSet | None = None) -> Wire:
+    """The wire of ``system`` at the population's :data:`EXTREME_CORNER` (austenite resistivity at its highest,
+    martensite's at its lowest), its sensor the spread's with every contact offset and drift at its highest: the
+    wire a limit check is run on (index 0, seed -1: not a draw)."""
+    if system not in NOMINAL_SETS:
+        raise ValueError(f"system must be one of {', '.join(NOMINAL_SETS)}, got '{system}'")
+    spread = spread or WireSpread()
+    nominal = nominal or load_parameters(NOMINAL_SETS[system])
+    factors = {}
+    for spread_name, sign in EXTREME_CORNER.items():
+        for parameter in _present(spread_name, nominal):
+            factors[parameter] = 1.0 + sign * getattr(spread, spread_name)
+    for parameter in _present("resistivity", nominal):
+        factors[parameter] = 1.0 + (spread.resistivity if parameter.endswith("austenite") else -spread.resistivity)
+    channels = _wires_of(system)
+    sensor = SensorOptions(noise_ohm=spread.noise_ohm, quantisation_ohm=spread.quantisation_ohm,
+                           delay_steps=spread.delay_steps, offset_ohm=(spread.contact_offset_ohm,) * channels,
+                           drift_ohm_per_s=(spread.drift_ohm_per_s,) * channels)
+    return _wire(system, 0, -1, factors, sensor, spread, nominal, "the wire population's extreme corner")
 
 
 def build_plant(system: str, params: ParameterSet | str | None = None, sensor: SensorOptions | None = None,

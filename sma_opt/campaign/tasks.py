@@ -355,7 +355,8 @@ class MonteCarloWireTask(Task):
         The observer's self-calibration after the cycling (the ``adaptive`` estimator's runs need it; default true).
     nmpc_settings : dict
         Estimator -> the RTI NMPC's settings changes on that estimator (names of
-        ``mpc.montecarlo.TUNABLE_NMPC_SETTINGS`` -> values, SI; default none: the defaults).
+        ``mpc.montecarlo.NMPC_SETTING_CHANGES`` -> values, SI: tuned settings and constraint back-offs; default
+        none: the defaults).
 
     Result: ``rejected`` (None, or why the calibration found no stroke: then no runs), ``runs`` (per run its set
     point, configuration, metrics without timing, control period; an NMPC's failures and compilation), the wire's
@@ -396,7 +397,7 @@ class MonteCarloWireTask(Task):
         if not isinstance(self.nmpc_settings, dict):
             raise CampaignError(f"mc_wire.nmpc_settings must be an object of estimator -> settings, got "
                                 f"{self.nmpc_settings!r}")
-        tunable = _mpc("montecarlo").TUNABLE_NMPC_SETTINGS if self.nmpc_settings else ()
+        tunable = _mpc("montecarlo").NMPC_SETTING_CHANGES if self.nmpc_settings else ()
         for estimator, changes in self.nmpc_settings.items():
             _check_choice("mc_wire.nmpc_settings estimator", estimator, MC_ESTIMATORS)
             if not isinstance(changes, dict):
@@ -404,7 +405,7 @@ class MonteCarloWireTask(Task):
                                     f"{changes!r}")
             for name, value in changes.items():
                 _check_choice(f"mc_wire.nmpc_settings.{estimator} setting", name, tunable)
-                _check_number(f"mc_wire.nmpc_settings.{estimator}.{name}", value, 0.0, 1e6)
+                _check_number(f"mc_wire.nmpc_settings.{estimator}.{name}", value, 0.0, 1e9)  # Pa; ranges: MpcSettings'
         # an estimator without changes means the defaults: dropped, so that it keys the task as the defaults do
         object.__setattr__(self, "nmpc_settings", {e: dict(c) for e, c in self.nmpc_settings.items() if c})
         if not (isinstance(self.runs, tuple) and self.runs):

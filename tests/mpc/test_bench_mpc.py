@@ -217,3 +217,40 @@ def test_a_carried_part_keeps_its_rows_skips_what_it_lacks_and_says_so(tmp_path)
     assert result.details["parts"][1]["carried"]["from"] == str(old) and result.details["parts"][1]["runtime_s"] == 7.0
     assert {(e["system"], e.get("skipped")) for e in result.targets_measured if e["system"] == "nozzle"} == {
         ("nozzle", mc.skip_reason("nozzle", "adaptive"))}
+
+
+def test_a_later_part_replaces_the_rows_it_reran_and_adds_its_tuning(tmp_path):
+    """A part of some configurations only (plan ``configs``: the RTI on the self-calibrated observer rerun with a
+    back-off) merged over a carried run: its rows replace those rows, every other row stays the earlier one's, a
+    skipped row never replaces a measured one, and its tuning entries join the system's."""
+    earlier = _part("single_spring", "1.0 Hz", 1e-4, [{"seed": 2, "index": 5, "why": "no stroke"}])
+    later = _part("single_spring", "1.0 Hz", 3e-4, [])
+    later["rows"] = [r for r in later["rows"] if (r["estimator"], r["controller"]) == ("adaptive", "rti")]
+    later["rows"].append({"system": "single_spring", "scenario": "1.0 Hz", "estimator": "mapping", "controller": "pid",
+                          "wires": 0, "skipped": "not in this part"})
+    later["tuning"] = {"single_spring": {"backoff": {"temperature_backoff_K": 5.0, "stress_backoff_Pa": 0.0,
+                                                     "held": True, "rounds": []}, "rejected_wires": []}}
+    paths = [tmp_path / "earlier.json", tmp_path / "later.json"]
+    for path, part in zip(paths, (earlier, later)):
+        path.write_text(json.dumps(part))
+    plan = {**bench_mpc.FULL, "systems": ("single_spring",)}
+    result = bench_mpc.merge_parts(paths, plan, None, tmp_path / "report", tmp_path / "bench.json")
+    rows = {(r["estimator"], r["controller"]): r for r in result.rows}
+    assert len(result.rows) == len(mc.CONFIGS)
+    assert rows[("adaptive", "rti")]["true_tracking_rms_mm"]["median"] == pytest.approx(0.3)
+    assert rows[("mapping", "pid")]["true_tracking_rms_mm"]["median"] == pytest.approx(0.1)
+    assert rows[("observer", "rti")]["true_tracking_rms_mm"]["median"] == pytest.approx(0.1)
+    tuning = result.details["tuning"]["single_spring"]
+    assert tuning["mapping"]["kp"] == 1.0 and tuning["backoff"]["temperature_backoff_K"] == 5.0
+    assert tuning["rejected_wires"] == [{"seed": 2, "index": 5, "why": "no stroke"}]
+    report = (tmp_path / "report" / "mpc.md").read_text()
+    assert "- single_spring: 5.0 K and 0 MPa, every limit held" in report
+
+
+def test_a_plan_of_some_configurations_is_checked():
+    plan = {**bench_mpc.QUICK, "configs": [("adaptive", "mpc")]}
+    with pytest.raises(ValueError, match=r"plan: configs \[\('adaptive', 'mpc'\)\] are not the benchmark's"):
+        bench_mpc.closed_loop_rows(plan=plan, progress=False)
+    with pytest.raises(ValueError, match="for a serial run, not a campaign"):
+        bench_mpc.closed_loop_rows(plan={**bench_mpc.QUICK, "configs": [("adaptive", "rti")]}, progress=False,
+                                   workers=2)

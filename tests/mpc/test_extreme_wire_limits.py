@@ -1,8 +1,8 @@
 """Issue 'Self-sensing ...', item 4: no limit is exceeded in closed loop on the most extreme wire of the population.
 
-The hottest, most loaded corner of :class:`mpc.population.WireSpread` (convection, latent heat and transformation
-stress at their lowest, stiffness and hysteresis width at their highest, the resistivities at opposite ends,
-polycrystalline), self-calibrated, under the RTI NMPC on the calibrated constants: the plant's temperature stays
+The hottest, most loaded corner of :class:`mpc.population.WireSpread` (:func:`mpc.population.extreme_wire`:
+convection, latent heat and transformation stress at their lowest, stiffness and hysteresis width at their highest,
+the resistivities at opposite ends, polycrystalline), self-calibrated, under the RTI NMPC on the calibrated constants: the plant's temperature stays
 below the NMPC's ``temperature_max_K``, its stress below ``stress_max_Pa``, the powers within the task's limits.
 """
 
@@ -12,33 +12,16 @@ import numpy as np
 
 from mpc import montecarlo as mc
 from mpc.nmpc import MpcSettings, NonlinearMPC
-from mpc.plant import SensorOptions
-from mpc.population import (NOMINAL_SETS, POLYCRYSTAL_GRAIN_COUNT, POLYCRYSTAL_STRESS_SPREAD, Wire, WireSpread,
-                            nominal_lock, wire_plant)
+from mpc.population import NOMINAL_SETS, extreme_wire, nominal_lock, wire_plant
 from mpc.self_calibration import calibrate_rig
 from sma_opt.parameters import load_parameters
 
 SYSTEM = "single_spring"
 
 
-def extreme_wire() -> Wire:
-    nominal, spread = load_parameters(NOMINAL_SETS[SYSTEM]), WireSpread()
-    factors = {"convection_coefficient": 1 - spread.convection, "latent_heat": 1 - spread.latent_heat,
-               "transformation_stress_low": 1 - spread.transformation_stress, "spring_stiffness": 1 + spread.stiffness,
-               "hysteresis_width": 1 + spread.hysteresis_width, "resistivity_austenite": 1 + spread.resistivity,
-               "resistivity_martensite": 1 - spread.resistivity, "resistivity_tempco_austenite": 1.0,
-               "resistivity_tempco_martensite": 1.0}
-    values = {k: nominal[k] * f for k, f in factors.items()}
-    values.update(transformation_stress_spread=POLYCRYSTAL_STRESS_SPREAD * values["hysteresis_width"],
-                  grain_count=float(POLYCRYSTAL_GRAIN_COUNT), transformation_stress_skew=0.0, transformation_stress_tail=1.0)
-    sensor = SensorOptions(noise_ohm=spread.noise_ohm, quantisation_ohm=spread.quantisation_ohm, delay_steps=1,
-                           offset_ohm=spread.contact_offset_ohm, drift_ohm_per_s=spread.drift_ohm_per_s)
-    return Wire(SYSTEM, 0, 0, nominal.with_values(source="the population's extreme corner", **values), sensor, factors)
-
-
 def test_rti_on_the_self_calibrated_observer_keeps_every_limit_on_the_extreme_wire():
     nominal, meta = load_parameters(NOMINAL_SETS[SYSTEM]), nominal_lock(SYSTEM)
-    wire = extreme_wire()
+    wire = extreme_wire(SYSTEM)
     plant = wire_plant(wire, compiled=True)
     mapping, calibration, observer = calibrate_rig(SYSTEM, plant, nominal, meta)
     task = mc.nominal_task(SYSTEM, 2)

@@ -67,7 +67,7 @@ def test_the_search_picks_the_candidate_of_least_true_error(monkeypatch, estimat
 
 def test_a_candidate_outside_the_tunable_settings_fails_before_any_run(monkeypatch):
     runs = _fake_runs(monkeypatch, best_scale=0.2)
-    with pytest.raises(ValueError, match=r"NMPC settings \['horizon'\] cannot be tuned; allowed: power_change_scale_W"):
+    with pytest.raises(ValueError, match=r"NMPC settings \['horizon'\] cannot be changed; allowed: power_change_scale_W"):
         mc.tune_nmpc(TASK, [_Rig()], "observer", [{}, {"horizon": 40}], ("1.0 Hz",), 2.0)
     with pytest.raises(ValueError, match="tune_nmpc estimator must be 'observer' or 'adaptive'"):
         mc.tune_nmpc(TASK, [_Rig()], "mapping", CANDIDATES, ("1.0 Hz",), 2.0)
@@ -95,6 +95,8 @@ def test_the_mc_wire_task_checks_its_nmpc_settings_and_leaves_them_out_at_defaul
     assert "nmpc_settings" not in task_from_dict(base).to_dict()  # the keys of earlier stores stay
     tuned = task_from_dict({**base, "nmpc_settings": {"adaptive": {"power_change_scale_W": 0.4}}})
     assert tuned.to_dict()["nmpc_settings"] == {"adaptive": {"power_change_scale_W": 0.4}}
+    backed_off = {"adaptive": {"power_change_scale_W": 0.4, "temperature_backoff_K": 12.0, "stress_backoff_Pa": 8e7}}
+    assert task_from_dict({**base, "nmpc_settings": backed_off}).to_dict()["nmpc_settings"] == backed_off  # Pa too
     assert tuned.key != task_from_dict(base).key
     with pytest.raises(CampaignError, match="mc_wire.nmpc_settings.adaptive setting must be one of"):
         task_from_dict({**base, "nmpc_settings": {"adaptive": {"horizon": 40}}})

@@ -119,3 +119,24 @@ def test_the_default_spread_matches_the_flexinol_fits_interquartile_range():
     fitted = flexinol_interquartile_width()
     assert 0.1 < fitted < 0.4
     assert 1.349 * POLYCRYSTAL_STRESS_SPREAD == pytest.approx(fitted, rel=0.15)
+
+
+def test_the_extreme_wire_sits_at_the_stated_corner_of_every_spread():
+    from mpc.population import EXTREME_CORNER, extreme_wire
+
+    spread = WireSpread()
+    for system in ("single_spring", "opposing", "nozzle"):
+        wire = extreme_wire(system, spread)
+        nominal = load_parameters(wire.params.name)
+        expected = {"convection_coefficient": 0.8, "latent_heat": 0.9, "transformation_stress_low": 0.95,
+                    "hysteresis_width": 1.1, "resistivity_austenite": 1.02, "resistivity_martensite": 0.98,
+                    "resistivity_tempco_austenite": 1.0, "resistivity_tempco_martensite": 1.0}
+        expected.update({p: 1.1 for p in SPREAD_PARAMETERS["stiffness"] if p in nominal.entries})
+        assert wire.factors == pytest.approx(expected), system
+        for name, factor in wire.factors.items():
+            assert wire.params[name] == pytest.approx(factor * nominal[name], rel=1e-12)
+        assert wire.sensor.offset_ohm == (0.1,) * {"single_spring": 1, "opposing": 2, "nozzle": 3}[system]
+        assert wire.params["transformation_stress_spread"] == pytest.approx(0.135 * wire.params["hysteresis_width"])
+    assert set(EXTREME_CORNER) | {"resistivity"} == set(SPREAD_PARAMETERS)  # every spread has its corner
+    with pytest.raises(ValueError, match="system must be one of"):
+        extreme_wire("bat")
