@@ -235,13 +235,14 @@ def calibrated_rigs(system: str, n: int, seed: int, spread, cycles: int, self_ca
 
 
 def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: float, scenario: str = "1.0 Hz",
-                 progress: bool = True) -> dict:
+                 progress: bool = True, nmpc_changes: dict | None = None) -> dict:
     """``{system: {"estimator/controller": {"median", "p99", "max", "over_period_share", "samples"}}}``: the estimator
     plus controller time per sample (ms) of :data:`QUIET_TIMING_CONFIGS` on the first ``wires`` test wires, run one
     after another in this process alone (the campaign's workers stopped): the rows' timing shares the machine with
     the other worker and its tails are mostly the neighbour's; this is the real-time figure. Each configuration's
     samples pooled over the wires; the controllers as in the rows (the tuned gains are irrelevant to timing: the
-    PI/PID's cost is the estimator's)."""
+    PI/PID's cost is the estimator's); the RTIs with the rows' settings, ``nmpc_changes`` (system -> estimator ->
+    changes, :func:`rti_changes`; none: the defaults), which each RTI entry names in ``nmpc_settings``."""
     import numpy as np
 
     from mpc import montecarlo as mc
@@ -250,14 +251,15 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
     out: dict = {}
     for system in systems:
         task = mc.nominal_task(system, cycles)
-        shared = mc.model_controllers(task, ("rti",))
+        shared = mc.shared_nmpcs(task)
+        changes = (nmpc_changes or {}).get(system, {})
         samples: dict[str, list] = {f"{e}/{c}": [] for e, c in QUIET_TIMING_CONFIGS}
         rigs, _ = calibrated_rigs(system, wires, TEST_SEED, WireSpread(), cycles, True)
         for rig in rigs:
             for estimator, controller in QUIET_TIMING_CONFIGS:
                 control = mc.controller_for(rig, task, estimator, controller,
                                             {"observer": (1e3, 1e4, 0.0), "adaptive": (1e3, 1e4, 0.0)},
-                                            shared.__getitem__)
+                                            shared, changes)
                 result = mc.run_one(rig, task, estimator, control, scenario, duration_s, True, whole_period=True)
                 samples[f"{estimator}/{controller}"].append(result.compute_s)
         period = 1.0 / rigs[0].plant.rate_hz
@@ -267,6 +269,9 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
             out[system][name] = {"median": 1e3 * float(np.median(t)), "p99": 1e3 * float(np.percentile(t, 99)),
                                  "max": 1e3 * float(np.max(t)), "over_period_share": float(np.mean(t > period)),
                                  "samples": int(t.size), "wires": len(rigs), "scenario": scenario}
+            estimator, controller = name.split("/")
+            if controller == "rti" and changes.get(estimator):
+                out[system][name]["nmpc_settings"] = changes[estimator]
             if progress:
                 v = out[system][name]
                 _say(f"quiet timing {system} {name}: median {v['median']:.2f} ms, p99 {v['p99']:.2f} ms, "
@@ -429,14 +434,12 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                      f"{len(train)} training wires)")
             nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates), tuning_scenarios, duration,
                                                  compute_delay)
-        nmpc_changes = {e: t["changes"] for e, t in nmpc_tuned.items() if t["changes"]}
         backoff = None
         if (_per_system(plan, "backoff", system, False) and mc.skip_reason(system, "adaptive", self_calibrate) is None
                 and runs("adaptive", "rti")):
-            backoff = backoff_for(system, task, train, spread, cycles, scenarios, duration, nmpc_changes.get("adaptive"),
-                                  compute_delay, progress)
-            if backoff.changes:
-                nmpc_changes["adaptive"] = {**nmpc_changes.get("adaptive", {}), **backoff.changes}
+            backoff = backoff_for(system, task, train, spread, cycles, scenarios, duration,
+                                  rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
+        nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else None)
         if campaign:
             from mpc.mc_campaign import runs_of_test_wires
 
@@ -524,6 +527,18 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             _say(f"{system}: done in {time.perf_counter() - started:.0f} s")
     _sort_rows(rows, systems)
     return rows, tuning
+
+
+def rti_changes(nmpc_tuned: dict, backoff: dict | None = None) -> dict:
+    """Estimator -> the RTI NMPC's settings changes of a system's tuning: the settings tuned per estimator
+    (``tuning[system]["nmpc"]``) and, on the self-calibrated observer, the constraint back-off
+    (``tuning[system]["backoff"]``, :meth:`mpc.backoff.BackoffResult.to_dict`; its zero back-offs left out)."""
+    changes = {e: dict(t["changes"]) for e, t in nmpc_tuned.items() if t["changes"]}
+    margins = {k: float(backoff[k]) for k in ("temperature_backoff_K", "stress_backoff_Pa")
+               if backoff is not None and backoff[k] > 0.0}
+    if margins:
+        changes["adaptive"] = {**changes.get("adaptive", {}), **margins}
+    return changes
 
 
 def backoff_for(system: str, task, train: list, spread, cycles: int, scenarios: tuple[str, ...], duration_s: float,
@@ -785,7 +800,9 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
 
     timed = tuple(s for s in (systems or plan["systems"]) if s in SELF_CALIBRATING)
     quiet = quiet_timing(timed, plan["quiet_timing_wires"], plan["calibration_cycles"], plan["duration_s"],
-                         progress=progress) if plan.get("quiet_timing_wires") and timed else {}
+                         progress=progress,
+                         nmpc_changes={s: rti_changes(tuning.get(s, {}).get("nmpc", {}), tuning.get(s, {}).get("backoff"))
+                                       for s in timed}) if plan.get("quiet_timing_wires") and timed else {}
     peer_systems = plan.get("peer_systems", plan["systems"])
     peers = peer_rows(peer_systems, plan["peer_steps"], compile_dompc=plan["compile_dompc"],
                       compile_nlp=plan["compile_peers"], progress=_say if progress else None) if peer_systems else {}

@@ -130,20 +130,12 @@ def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",), build: 
     The library's name holds a hash of the generated code: an unchanged problem compiles once per machine
     (gcc ``-O1`` on the exact-Hessian code takes minutes). ``build=False``: the cached library or None.
     """
-    import hashlib
     import os
-    import shutil
-    import subprocess
     import tempfile
     from pathlib import Path
 
-    from sma_opt.codegen import CodegenError, cache_folder
+    from sma_opt.codegen import compile_source, flush_denormals_in
 
-    compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    if compiler is None:
-        raise CodegenError("no C compiler found (set CC or install gcc) to compile the NLP")
-    folder = cache_folder()
-    folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as scratch:
         source = Path(scratch) / "nlp.c"
         cwd = os.getcwd()
@@ -152,18 +144,10 @@ def compiled_nlp(solver: ca.Function, flags: tuple[str, ...] = ("-O1",), build: 
             solver.generate_dependencies("nlp.c")
         finally:
             os.chdir(cwd)
-        digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
-        library = folder / f"nlp_{digest}.so"  # by the code alone: the same NLP under another solver shares it
-        if not library.exists():
-            if not build:
-                return None
-            partial = library.with_suffix(f".{os.getpid()}.tmp")
-            done = subprocess.run([compiler, *flags, "-shared", "-fPIC", str(source), "-o", str(partial), "-lm"],
-                                  capture_output=True, text=True)
-            if done.returncode != 0:
-                raise CodegenError(f"compiling {solver.name()} failed:\n{done.stderr[-2000:]}")
-            os.replace(partial, library)
-    return str(library)
+        source.write_text(flush_denormals_in(source.read_text()))  # every NLP function (sma_opt.codegen)
+        # named by the code alone: the same NLP under another solver shares it
+        library = compile_source(source, "nlp", flags, build=build)
+    return None if library is None else str(library)
 
 
 class ConvergedMPC:

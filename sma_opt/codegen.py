@@ -33,7 +33,8 @@ def cache_folder() -> Path:
     return Path(chosen) if chosen else Path(tempfile.gettempdir()) / "sma_opt_codegen"
 
 
-def compile_function(function: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, cache_dir: str | os.PathLike[str] | None = None) -> ca.Function:
+def compile_function(function: ca.Function, flags: tuple[str, ...] = DEFAULT_FLAGS, cache_dir: str | os.PathLike[str] | None = None,
+                     flush_denormals: bool = True) -> ca.Function:
     """Generate C for ``function``, compile it to a shared library, and load it.
 
     Parameters
@@ -46,40 +47,99 @@ def compile_function(function: ca.Function, flags: tuple[str, ...] = DEFAULT_FLA
         Where the library is kept; by default a per-user temporary folder. The
         file name includes a hash of the generated code, so an unchanged
         Function is compiled once (default: :func:`cache_folder`).
+    flush_denormals : bool
+        Evaluate with subnormal numbers flushed to zero (:data:`FLUSH_DENORMALS_PRELUDE`; default true).
 
     Returns
     -------
     casadi.Function
         The compiled Function, with the same inputs and outputs.
     """
-    return compile_functions([function], flags, cache_dir)[0]
+    return compile_functions([function], flags, cache_dir, flush_denormals)[0]
 
 
 def compile_functions(functions: list[ca.Function], flags: tuple[str, ...] = DEFAULT_FLAGS,
-                      cache_dir: str | os.PathLike[str] | None = None) -> list[ca.Function]:
+                      cache_dir: str | os.PathLike[str] | None = None, flush_denormals: bool = True) -> list[ca.Function]:
     """Like :func:`compile_function` for several Functions in one library (one compiler run)."""
-    compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    if compiler is None:
-        raise CodegenError("no C compiler found (set CC or install gcc) to compile CasADi code")
-    folder = Path(cache_dir) if cache_dir else cache_folder()
-    folder.mkdir(parents=True, exist_ok=True)
     stem = functions[0].name()
     with tempfile.TemporaryDirectory() as scratch:
         generator = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
         for function in functions:
             generator.add(function)
         c_path = Path(generator.generate(scratch + os.sep))
-        source = c_path.read_bytes()
-        digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:16]
-        library = folder / f"{stem}_{digest}.so"
-        if not library.exists():
-            tmp_library = library.with_suffix(f".{os.getpid()}.tmp")
-            command = [compiler, *flags, "-shared", "-fPIC", str(c_path), "-o", str(tmp_library), "-lm"]
-            done = subprocess.run(command, capture_output=True, text=True)
-            if done.returncode != 0:
-                raise CodegenError(f"compiling {stem} failed:\n{done.stderr[-2000:]}")
-            os.replace(tmp_library, library)
+        if flush_denormals:
+            c_path.write_text(flush_denormals_in(c_path.read_text(), [f.name() for f in functions]))
+        library = compile_source(c_path, stem, flags, cache_dir)
     return [ca.external(function.name(), str(library)) for function in functions]
+
+
+def compile_source(c_path: Path, stem: str, flags: tuple[str, ...] = DEFAULT_FLAGS,
+                   cache_dir: str | os.PathLike[str] | None = None, build: bool = True) -> Path | None:
+    """The shared library of the C file ``c_path``, ``<cache>/<stem>_<hash>.so`` (the hash of the code and the
+    flags): compiled unless it is there (written under a temporary name, then renamed: never half-written).
+    ``build=False``: the cached library or None."""
+    compiler = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        raise CodegenError("no C compiler found (set CC or install gcc) to compile CasADi code")
+    folder = Path(cache_dir) if cache_dir else cache_folder()
+    folder.mkdir(parents=True, exist_ok=True)
+    digest = hashlib.sha256(Path(c_path).read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    library = folder / f"{stem}_{digest}.so"
+    if not library.exists():
+        if not build:
+            return None
+        tmp_library = library.with_suffix(f".{os.getpid()}.tmp")
+        command = [compiler, *flags, "-shared", "-fPIC", str(c_path), "-o", str(tmp_library), "-lm"]
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise CodegenError(f"compiling {stem} failed:\n{done.stderr[-2000:]}")
+        os.replace(tmp_library, library)
+    return library
+
+
+#: Prepended to generated code: flush-to-zero and denormals-are-zero (x86 SSE) for the duration of a call. The
+#: models' transition probabilities are exponentials of large negative numbers; their products with other small
+#: terms reach subnormal numbers (below 2.2e-308), which x86 processors handle in microcode at about a hundred times
+#: the cost of a normal operation: the opposing pair's RTI QP data took 0.81 ms per evaluation against 0.22 ms with
+#: them flushed, the same results to the last bit on a recorded state (session 12). The processor's mode is saved on
+#: entry and restored on exit, so nothing outside the call changes (what ``-ffast-math``'s crtfastmath.o does for a
+#: whole process). Elsewhere than on x86 the macros do nothing.
+FLUSH_DENORMALS_PRELUDE = """
+#if defined(__SSE2__) || defined(__x86_64__)
+#include <xmmintrin.h>
+#define SMA_OPT_FLUSH_BEGIN unsigned int sma_opt_csr = _mm_getcsr(); _mm_setcsr(sma_opt_csr | 0x8040);
+#define SMA_OPT_FLUSH_END _mm_setcsr(sma_opt_csr);
+#else
+#define SMA_OPT_FLUSH_BEGIN
+#define SMA_OPT_FLUSH_END
+#endif
+"""
+
+
+def flush_denormals_in(source: str, names: list[str] | None = None) -> str:
+    """``source`` (CasADi's generated C) with each entry point of ``names`` (default: every one) evaluating in
+    flush-to-zero mode (:data:`FLUSH_DENORMALS_PRELUDE`); CodegenError if an entry point is not in the form CasADi
+    generates."""
+    import re
+
+    if names is None:
+        names = re.findall(r"CASADI_SYMBOL_EXPORT int (\w+)\(const casadi_real\*\* arg,", source)
+        if not names:
+            raise CodegenError("flush_denormals: no entry point in the generated code")
+    out = source
+    for name in names:
+        pattern = re.compile(r"(CASADI_SYMBOL_EXPORT int " + re.escape(name) + r"\(const casadi_real\*\* arg, "
+                             r"casadi_real\*\* res, casadi_int\* iw, casadi_real\* w, int mem\)\{\n)"
+                             r"  return (casadi_f\d+\(arg, res, iw, w, mem\));\n\}")
+        out, count = pattern.subn(r"\1  SMA_OPT_FLUSH_BEGIN\n  int flag = \2;\n  SMA_OPT_FLUSH_END\n  return flag;\n}",
+                                  out)
+        if count != 1:
+            raise CodegenError(f"flush_denormals: the entry point of {name} is not in the form CasADi generates "
+                               f"({count} matches); compile with flush_denormals=False")
+    head, marker, tail = out.partition("#include <math.h>\n")
+    if not marker:
+        raise CodegenError("flush_denormals: no '#include <math.h>' in the generated code")
+    return head + marker + FLUSH_DENORMALS_PRELUDE + tail
 
 
 class BufferedFunction:

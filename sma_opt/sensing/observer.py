@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+from scipy.linalg.lapack import dgesv
 
 from sma_opt.parameters import ParameterSet, ParameterView
 from sma_opt.statespace.locked import model_class
@@ -173,7 +174,7 @@ class ResistanceObserver:
         return self.x[self._ns:self._ns + self._nq]
 
     def _outputs(self, state: np.ndarray, powers: np.ndarray):
-        y, dy_dx, dy_dq = (np.array(a) for a in self._kernel.outputs(state, powers, self._theta()))
+        y, dy_dx, dy_dq = (np.array(a) for a in self._kernel.buffered_outputs(state, powers, self._theta()))
         return y.ravel(), np.hstack([dy_dx, dy_dq.reshape(y.size, self._nq)])
 
     def _jacobian(self, rows: list[int], dy_dxq: np.ndarray, offsets: bool) -> np.ndarray:
@@ -195,8 +196,11 @@ class ResistanceObserver:
             self.P = self.P + self.Q  # keep the state, widen the uncertainty
             return
         dg_dp = self._kernel.sensitivity(z, p)
-        theta_columns = list(range(p.size - nq, p.size))
-        dz_dxq = -np.linalg.solve(J, dg_dp[:, list(range(ns)) + theta_columns])
+        # LAPACK directly: numpy.linalg.solve's checks cost several times these small solves (the per-sample budget)
+        _, _, dz_dxq, info = dgesv(J, -dg_dp[:, np.r_[0:ns, p.size - nq:p.size]])
+        if info != 0:
+            self.P = self.P + self.Q
+            return
         F = np.eye(self._n)
         F[:ns, :ns + nq] = dz_dxq[-ns:]
         self._z = z
@@ -248,7 +252,10 @@ class ResistanceObserver:
     def _correct(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
         """The Kalman update with measurement Jacobian ``H`` and noise covariance ``R`` (Joseph form)."""
         S = H @ self.P @ H.T + R
-        K = np.linalg.solve(S, H @ self.P).T
+        _, _, gain, info = dgesv(S, H @ self.P)
+        if info != 0:  # a singular innovation covariance (R is positive: not on finite inputs)
+            raise FloatingPointError("ResistanceObserver: singular innovation covariance")
+        K = gain.T
         self.x = self.x + K @ innovation
         # keep fractions in [0, 1] (the estimate, not the model, may overshoot) and temperature physical
         for i, name in enumerate(self._state_names):

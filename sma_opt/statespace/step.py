@@ -75,7 +75,9 @@ class StepKernel:
     -----
     ``p`` stacks the interval's start state, inputs at both ends, step (s) and the constants
     ``theta``, as :func:`~sma_opt.statespace.radau.step_parameters` builds it. :attr:`outputs` is
-    ``(x, u, theta) -> (y, dy/dx, dy/dtheta)``.
+    ``(x, u, theta) -> (y, dy/dx, dy/dtheta)`` (a CasADi Function: mappable); :attr:`buffered_outputs` the same
+    as a :class:`~sma_opt.codegen.BufferedFunction` for one state at a time (a few us against tens through DMs;
+    its arrays are overwritten by the next call: copy what you keep).
     """
 
     def __init__(self, problem: RadauProblem, compile: bool = True, tolerance: float = NEWTON_TOLERANCE) -> None:
@@ -96,6 +98,7 @@ class StepKernel:
             functions = compile_functions(functions, KERNEL_FLAGS)
         self._newton, self._sensitivity = BufferedFunction(functions[0]), BufferedFunction(functions[1])
         self.outputs = functions[2]
+        self.buffered_outputs = BufferedFunction(functions[2])
         self.ns, self.nu, self.degree = problem.ns, problem.nu, problem.degree
         self._tolerance = tolerance * np.tile(problem.model.state_scale(), problem.degree)
 

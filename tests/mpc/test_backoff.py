@@ -103,3 +103,15 @@ def test_measure_backoff_says_when_the_limits_cannot_be_kept():
         backoff.measure_backoff(run_round, rounds=0)
     with pytest.raises(ValueError, match="ran no closed loop"):
         backoff.measure_backoff(lambda changes: [])
+
+
+def test_the_rows_rti_settings_join_the_tuned_settings_and_the_back_off():
+    from mpc.bench_mpc import rti_changes
+
+    tuned = {"observer": {"changes": {"power_change_scale_W": 0.5}}, "adaptive": {"changes": {}}}
+    backed = {"temperature_backoff_K": 14.0, "stress_backoff_Pa": 0.0, "held": True, "rounds": []}
+    assert rti_changes(tuned) == {"observer": {"power_change_scale_W": 0.5}}
+    assert rti_changes(tuned, backed) == {"observer": {"power_change_scale_W": 0.5},
+                                          "adaptive": {"temperature_backoff_K": 14.0}}  # the zero one left out
+    tuned["adaptive"]["changes"] = {"power_change_scale_W": 0.1}
+    assert rti_changes(tuned, backed)["adaptive"] == {"power_change_scale_W": 0.1, "temperature_backoff_K": 14.0}
