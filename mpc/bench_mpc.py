@@ -111,8 +111,12 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
     if not plan.get("nmpc_candidates"):
         said.append("the RTI NMPC's settings not tuned on the training wires (the defaults of mpc.nmpc.MpcSettings; "
                     f"SPECIFIED tries {len(SPECIFIED['nmpc_candidates'])} candidates per estimator)")
-    if not plan.get("backoff"):
-        said.append("no constraint back-off measured: the RTI NMPC plans to the wire's limits (mpc.backoff)")
+    from mpc.montecarlo import SELF_CALIBRATING
+
+    unbacked = [s for s in systems if s in SELF_CALIBRATING and not _per_system(plan, "backoff", s, False)]
+    if unbacked:
+        said.append(f"no constraint back-off measured on {', '.join(unbacked)}: the RTI NMPC on the self-calibrated "
+                    "observer plans to the wire's limits (mpc.backoff)")
     single = [s for s in systems if not _per_system(plan, "polycrystal", s, False)]
     if single:
         said.append(f"single-crystal plants for {', '.join(single)} (the others: polycrystals of "
@@ -129,8 +133,6 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
                         + ("; its NLP in CasADi's virtual machine (expanded, not compiled: gcc -O1 did not finish "
                            "the expanded NLP within a session's budget)"
                            if not plan.get("converged_compile", {}).get(s, True) else ""))
-    from mpc.montecarlo import SELF_CALIBRATING
-
     without = [s for s in systems if s not in SELF_CALIBRATING]
     if without:
         said.append(f"no self-calibrated observer (its rows skipped) on {', '.join(without)}: its self-calibration "

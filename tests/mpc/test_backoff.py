@@ -115,3 +115,37 @@ def test_the_rows_rti_settings_join_the_tuned_settings_and_the_back_off():
                                           "adaptive": {"temperature_backoff_K": 14.0}}  # the zero one left out
     tuned["adaptive"]["changes"] = {"power_change_scale_W": 0.1}
     assert rti_changes(tuned, backed)["adaptive"] == {"power_change_scale_W": 0.1, "temperature_backoff_K": 14.0}
+
+
+def test_the_population_back_off_runs_the_self_calibrated_rti_with_its_settings_and_the_back_offs(monkeypatch):
+    """mpc.montecarlo.measure_backoff: every rig and set point per round, the RTI of each rig on the tuned settings
+    plus the round's back-offs (the zero ones left out), the plant's peaks falling 0.5 K per K of back-off."""
+    from types import SimpleNamespace
+
+    from mpc import montecarlo as mc
+
+    asked, runs = [], []
+
+    class Rig:
+        def __init__(self, hot_K):
+            self.hot_K = hot_K
+
+        def adaptive_rti(self, task, changes=None):
+            asked.append(dict(changes or {}))
+            return SimpleNamespace(settings=mc.nmpc_settings("opposing", changes), rig=self)
+
+    def run_one(rig, task, estimator, control, scenario, duration_s, compute_delay=True, whole_period=False):
+        runs.append((estimator, scenario))
+        peak = rig.hot_K - 0.5 * control.settings.temperature_backoff_K
+        return SimpleNamespace(metrics=lambda: {"peak_temperature_K": peak, "peak_stress_MPa": 500.0,
+                                                "true_tracking_rms_mm": 0.05})
+
+    monkeypatch.setattr(mc, "run_one", run_one)
+    task = mc.Task("opposing", ((0.0, 0.35), (0.0, 0.35)))
+    result = mc.measure_backoff(task, [Rig(430.0), Rig(420.0)], ("1.0 Hz", "Step"), 2.0,
+                                {"power_change_scale_W": 0.5, "temperature_backoff_K": 99.0})
+    # 7 K over: 9 K of back-off takes the hotter wire to 425.5 K; the response 0.5: +(2.5 + 2) / 0.5 -> 18 K: 421 K
+    assert result.held and result.temperature_backoff_K == pytest.approx(18.0) and result.stress_backoff_Pa == 0.0
+    assert len(runs) == 3 * 2 * 2 and {e for e, _ in runs} == {"adaptive"}
+    assert asked[0] == {"power_change_scale_W": 0.5}  # the tuned settings; a back-off in them is the rounds' to set
+    assert asked[-1] == {"power_change_scale_W": 0.5, "temperature_backoff_K": pytest.approx(18.0)}
