@@ -840,7 +840,8 @@ def _bench_result(rows: list[dict], peers: dict, details: dict, known_plant: dic
             timed = {(r["system"], r["controller"]): r["step_ms"]["median"] for r in measured
                      if r["scenario"] == first and r["estimator"] == "observer"}
         system = "opposing" if ("opposing", "converged") in timed else measured[0]["system"]
-        ours_s = timed[(system, "rti")] * 1e-3
+        # a part without the RTI on the observer (a plan's configs): no headline timing (NaN; the merged JSON has one)
+        ours_s = timed.get((system, "rti"), float("nan")) * 1e-3
         baseline_s = timed.get((system, "converged"), float("nan")) * 1e-3
         baseline = (f"our converged NMPC (Ipopt, compiled), {system}, 1.0 Hz rows: median estimator plus controller "
                     f"time per sample against the RTI's (no peers in this plan)")

@@ -480,7 +480,9 @@ def summarise(results: list[ClosedLoopResult]) -> dict:
     return {"true_tracking_rms_mm": spread("true_tracking_rms_mm"), "measurement_rms_mm": spread("measurement_rms_mm"),
             "estimate_tracking_rms_mm": spread("estimate_tracking_rms_mm"), "wires": len(results),
             # each wire's errors, in the wires' order (the same in every row of a system): per-wire ratios
-            "per_wire": {k: [float(m[k]) for m in metrics] for k in ("true_tracking_rms_mm", "measurement_rms_mm")},
+            "per_wire": {k: [float(m[k]) for m in metrics] for k in ("true_tracking_rms_mm", "measurement_rms_mm",
+                                                                     "peak_temperature_K", "peak_stress_MPa")
+                         if all(k in m for m in metrics)},
             "step_ms": {"median": 1e3 * float(np.median(compute)), "p99": 1e3 * float(np.percentile(compute, 99)),
                         "max": 1e3 * float(np.max(compute))},
             "over_period_share": float(np.mean(compute > period)), "period_ms": 1e3 * period,
