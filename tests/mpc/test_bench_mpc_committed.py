@@ -80,10 +80,10 @@ def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_obse
 
 
 def test_key_numbers_the_plants_limits_over_the_population(data):
-    # the first population-wide check (issue 17 item 4), as measured on the run of 2026-12-17 (session 11): the RTI
-    # on the self-calibrated observer keeps every single SMA-spring wire within 423 K and 600 MPa, but not every
-    # opposing wire (hottest 429-439 K, most stressed 658-683 MPa over the set points); the PI/PID has no limits
-    # (up to about 530 K and 1170 MPa on the mapping)
+    # the population-wide check (issue 17 item 4), as measured: the RTI on the self-calibrated observer keeps every
+    # single SMA-spring wire within 423 K and 600 MPa (session 11), but not every opposing wire, even with the
+    # back-off measured on the training wires and the extreme corner (session 12: hottest 432-438 K, most stressed
+    # 644-666 MPa over the set points); the PI/PID has no limits (up to about 530 K and 1170 MPa on the mapping)
     t = _targets(data)
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
         assert t[("single_spring", scenario)]["met"]["limits"], scenario
@@ -104,3 +104,33 @@ def test_key_numbers_the_converged_nmpc_rows(data):
         row = rows[("opposing", scenario)]
         assert row["wires"] == 10 and row["compiled"]
     assert rows[("opposing", "1.0 Hz")]["true_tracking_rms_mm"]["median"] == pytest.approx(0.108, abs=0.01)
+
+
+def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test_wires(data):
+    # session 12 (issue 17 items 3 and 4): the opposing pair's RTI on the self-calibrated observer, its settings tuned
+    # (power_change_scale_W 0.5 of the four candidates) and its back-off measured on 3 training wires and the extreme
+    # corner: they peaked at 421 K and 603 MPa with none, so the back-off is 0 K and 13 MPa, and held there; on the
+    # 30 test wires the limits are still exceeded: the training set has no wire whose estimate runs as cool as the
+    # worst test wires' (docs/mpc.md)
+    tuning = data["details"]["tuning"]["opposing"]
+    backoff = tuning["backoff"]
+    assert backoff["held"] and backoff["temperature_backoff_K"] == 0.0
+    assert backoff["stress_backoff_Pa"] == pytest.approx(13.2e6, abs=1e6)
+    assert backoff["rounds"][0]["peak_temperature_K"] < 423.0 < _targets(data)[("opposing", "2.0 Hz")]["peak_temperature_K"]
+    assert tuning["nmpc"]["adaptive"]["changes"] == {"power_change_scale_W": 0.5}
+    for row in data["rows"]:
+        if row["system"] == "opposing" and (row["estimator"], row["controller"]) == ("adaptive", "rti"):
+            assert row["nmpc_settings"] == {"power_change_scale_W": 0.5, "stress_backoff_Pa": backoff["stress_backoff_Pa"]}
+
+
+def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
+    # session 12's quiet timing (subnormals flushed in the compiled kernels, the observer's outputs through buffers):
+    # estimator plus controller p99 0.94 ms on the single SMA-spring (target 1.25 ms: met; session 11: 1.51 ms) and
+    # 1.32 ms on the opposing pair (not met; session 11: 2.08 ms), the RTI on the self-calibrated observer
+    quiet = data["quiet_timing"]
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.94, abs=0.2)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.32, abs=0.25)
+    assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"]["power_change_scale_W"] == 0.5  # the rows' settings
+    t = _targets(data)
+    assert all(t[("single_spring", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+    assert not any(t[("opposing", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
