@@ -358,6 +358,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     ``plan`` (default :data:`QUICK` or :data:`FULL`): systems, wires, ``duration_s`` per set point,
     ``calibration_cycles``, ``tuning_scenarios``, ``refine_evaluations``, ``edge_steps``, ``grids`` ("full" or "quick"),
     ``nmpc_candidates`` (the RTI's settings changes tried per estimator on the training wires, tuned as the gains),
+    ``backoff`` (measure the constraint back-off of the RTI on the self-calibrated observer, :func:`backoff_for`) on
+    ``backoff_train_wires`` training wires (default ``train_wires``; the tuning keeps the first ``train_wires``),
     ``polycrystal`` (the plants: polycrystals of :mod:`mpc.population` or single crystals), ``scenarios``
     (default all of a system's) and ``converged_scenarios`` per system (the converged NMPC's rows; the others
     are written as skipped), ``compute_delay`` (default true: the measured computation time delays the powers).
@@ -385,8 +387,6 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         unknown_configs = sorted(configs - set(mc.CONFIGS))
         if unknown_configs:
             raise ValueError(f"plan: configs {unknown_configs} are not the benchmark's ({mc.CONFIGS})")
-        if campaign:
-            raise ValueError("plan: configs (a subset of the rows) is for a serial run, not a campaign")
 
     def runs(estimator: str, controller: str) -> bool:
         return configs is None or (estimator, controller) in configs
@@ -402,13 +402,19 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         started = time.perf_counter()
         task = mc.nominal_task(system, cycles)
         train, test = [], []
-        groups = [(train, train_wires, TRAIN_SEED)] + ([] if campaign else [(test, test_wires, TEST_SEED)])
+        measures_backoff = (_per_system(plan, "backoff", system, False) and runs("adaptive", "rti")
+                            and mc.skip_reason(system, "adaptive", self_calibrate) is None)
+        # the back-off may be measured on more training wires than the tuning (a tail needs more wires than a mean)
+        backoff_wires = max(train_wires, int(_per_system(plan, "backoff_train_wires", system, 0) or 0)) \
+            if measures_backoff else train_wires
+        groups = [(train, backoff_wires, TRAIN_SEED)] + ([] if campaign else [(test, test_wires, TEST_SEED)])
         for group, n, seed in groups:  # a campaign's tasks calibrate the test wires
             kind = "training" if seed == TRAIN_SEED else "test"
             rigs, why = calibrated_rigs(system, n, seed, spread, cycles, self_calibrate, progress, kind, started)
             group.extend(rigs)
             if why:
                 rejected.setdefault(system, []).extend(why)
+        backoff_rigs, train = train, train[:train_wires]  # the tuning's training wires: the first of the draw
         grid = grids[system]
         tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
         unknown = [sc for sc in (*scenarios, *tuning_scenarios) if sc not in mc.SCENARIOS[system]]
@@ -437,9 +443,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates), tuning_scenarios, duration,
                                                  compute_delay)
         backoff = None
-        if (_per_system(plan, "backoff", system, False) and mc.skip_reason(system, "adaptive", self_calibrate) is None
-                and runs("adaptive", "rti")):
-            backoff = backoff_for(system, task, train, spread, cycles, scenarios, duration,
+        if measures_backoff:
+            backoff = backoff_for(system, task, backoff_rigs, spread, cycles, scenarios, duration,
                                   rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
         nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else None)
         if campaign:
@@ -451,7 +456,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         "converged_compile": plan.get("converged_compile", {}).get(system, True),
                         "scenarios": scenarios, "converged_scenarios": converged_scenarios,
                         "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires,
-                        "self_calibrate": self_calibrate, "nmpc_settings": nmpc_changes}
+                        "self_calibrate": self_calibrate, "nmpc_settings": nmpc_changes,
+                        **({"configs": sorted(configs)} if configs is not None else {})}
             by_run, rejected_test = runs_of_test_wires(system, settings, workers, scheduler, store, progress,
                                                        _say if progress else None)
             rejected.setdefault(system, []).extend(rejected_test)

@@ -88,13 +88,15 @@ def nmpc(task: Any, controller: str, cycles: int, compile_nlp: bool, changes: di
 
 
 def run_order(system: str, scenarios, converged_scenarios, with_converged: bool,
-              self_calibrate: bool = True) -> list[tuple[str, str, str]]:
+              self_calibrate: bool = True, only=None) -> list[tuple[str, str, str]]:
     """The (set point, estimator, controller) a test wire of ``system`` runs, in the serial benchmark's order: every
-    configuration that runs on the system (:func:`mpc.montecarlo.skip_reason`) but the converged NMPC per set point,
-    then the converged NMPC's set points (``with_converged``: this wire is one of the converged NMPC's)."""
+    configuration that runs on the system (:func:`mpc.montecarlo.skip_reason`; ``only``: of those (estimator,
+    controller) pairs) but the converged NMPC per set point, then the converged NMPC's set points
+    (``with_converged``: this wire is one of the converged NMPC's)."""
     from mpc import montecarlo as mc
 
-    configs = [(e, c) for e, c in mc.CONFIGS if mc.skip_reason(system, e, self_calibrate) is None]
+    configs = [(e, c) for e, c in mc.CONFIGS if mc.skip_reason(system, e, self_calibrate) is None
+               and (only is None or (e, c) in {tuple(o) for o in only})]
     first = [(s, e, c) for s in scenarios for e, c in configs if c != "converged"]
     second = [(s, e, c) for s in scenarios for e, c in configs if c == "converged" and s in converged_scenarios]
     return first + (second if with_converged else [])
@@ -108,7 +110,8 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
 
     ``settings``: the ``mc_wire`` task's fields but ``wire`` and ``runs`` (system, seed, polycrystal, calibration
     cycles, duration, compute delay, gains, converged compile, optionally self_calibrate and nmpc_settings) plus ``scenarios``, ``converged_scenarios``,
-    ``converged_wires`` (None: all), ``wires`` (how many test wires) and ``draws`` (at most this many drawn).
+    ``converged_wires`` (None: all), ``wires`` (how many test wires), ``draws`` (at most this many drawn) and
+    optionally ``configs`` (the (estimator, controller) pairs to run; default all).
     """
     from sma_opt.campaign import campaign_from_dict, run_campaign
 
@@ -130,7 +133,7 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
             if status.get(index, "accepted") != "accepted":
                 continue
             runs = run_order(system, settings["scenarios"], settings["converged_scenarios"],
-                             not converged_wires or position < converged_wires, self_calibrate)
+                             not converged_wires or position < converged_wires, self_calibrate, settings.get("configs"))
             wanted.append((index, runs))
             position += 1
         missing = [(i, r) for i, r in wanted if i not in records or records[i]["runs_asked"] != r]

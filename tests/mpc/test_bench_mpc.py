@@ -251,6 +251,48 @@ def test_a_plan_of_some_configurations_is_checked():
     plan = {**bench_mpc.QUICK, "configs": [("adaptive", "mpc")]}
     with pytest.raises(ValueError, match=r"plan: configs \[\('adaptive', 'mpc'\)\] are not the benchmark's"):
         bench_mpc.closed_loop_rows(plan=plan, progress=False)
-    with pytest.raises(ValueError, match="for a serial run, not a campaign"):
-        bench_mpc.closed_loop_rows(plan={**bench_mpc.QUICK, "configs": [("adaptive", "rti")]}, progress=False,
-                                   workers=2)
+    from mpc.mc_campaign import run_order
+
+    assert run_order("opposing", ("1.0 Hz", "Step"), ("Step",), True, only=[("adaptive", "rti"), ("observer", "converged")]) \
+        == [("1.0 Hz", "adaptive", "rti"), ("Step", "adaptive", "rti"), ("Step", "observer", "converged")]
+
+
+def test_the_back_off_is_measured_on_its_own_number_of_training_wires(monkeypatch):
+    """plan ``backoff_train_wires``: that many training wires calibrated, the first ``train_wires`` of them for the
+    tuning, all of them for the back-off, whose changes reach the rows' RTIs on the self-calibrated observer."""
+    from mpc.backoff import BackoffResult
+
+    calibrated, seen = {}, {}
+
+    def rigs(system, n, seed, spread, cycles, self_calibrate, progress=False, kind="test", started=None):
+        calibrated[seed] = n
+        return [f"{kind} {i}" for i in range(n)], []
+
+    def backoff_for(system, task, train, *args):
+        seen["backoff"] = list(train)
+        return BackoffResult(4.0, 0.0, True, [])
+
+    def tune_nmpc(task, train, estimator, candidates, *args):
+        seen["tuning"] = list(train)
+        return {"changes": {"power_change_scale_W": 0.5}, "cost": 0.1, "evaluations": []}
+
+    def controller_for(rig, task, estimator, controller, gains, shared, nmpc_changes=None):
+        seen.setdefault("changes", []).append(nmpc_changes[estimator])
+        return None
+
+    monkeypatch.setattr(bench_mpc, "calibrated_rigs", rigs)
+    monkeypatch.setattr(bench_mpc, "backoff_for", backoff_for)
+    monkeypatch.setattr(mc, "nominal_task", lambda system, cycles: mc.Task(system, ((0.0, 0.35), (0.0, 0.35))))
+    monkeypatch.setattr(mc, "tune_nmpc", tune_nmpc)
+    monkeypatch.setattr(mc, "controller_for", controller_for)
+    monkeypatch.setattr(mc, "run_one", lambda *a, **k: _result(1e-4, 1e-4))
+    plan = {**bench_mpc.QUICK, "systems": ("opposing",), "test_wires": 2, "train_wires": 2, "scenarios": ("1.0 Hz",),
+            "self_calibrate": True, "configs": [("adaptive", "rti")], "backoff": True, "backoff_train_wires": 5,
+            "nmpc_candidates": [{}], "converged_scenarios": {"opposing": ()}}
+    rows, tuning = bench_mpc.closed_loop_rows(plan=plan, progress=False)
+    assert calibrated == {bench_mpc.TRAIN_SEED: 5, bench_mpc.TEST_SEED: 2}
+    assert seen["tuning"] == ["training 0", "training 1"] and len(seen["backoff"]) == 5
+    assert seen["changes"] == [{"power_change_scale_W": 0.5, "temperature_backoff_K": 4.0}] * 2
+    assert [(r["estimator"], r["controller"]) for r in rows] == [("adaptive", "rti")]
+    assert rows[0]["nmpc_settings"] == {"power_change_scale_W": 0.5, "temperature_backoff_K": 4.0}
+    assert tuning["opposing"]["backoff"]["temperature_backoff_K"] == 4.0
