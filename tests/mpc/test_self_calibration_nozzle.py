@@ -1,15 +1,20 @@
 """The observer's self-calibration on the nozzle (three-wire joint), as on the single SMA-spring and the opposing pair.
 
-NOT YET RUN (written while the machine was saturated by the benchmark; marked slow so that the default run does
-not take it unverified). The tolerances are set from the one nozzle wire measured (test wire 1 of seed 2, single
-crystal: levels within 4 mohm, convection within 0.02, drifts within 6 uohm/s, residual 0.0102 ohm); the test wire
-here is another (known factors, the population's hottest convection). Run it with ``-m slow`` and pin the measured
-values before dropping the mark.
+Marked slow (about 95 s of CPU, most of it the fit). The tolerances are set from this test's own wire, measured
+(session 12, deterministic: sensor seed 11): the resistance levels within 0.9 mohm (martensite) and 6.1 mohm
+(austenite, every wire the same sign), convection 0.8008 against 0.8, the temperature coefficients within 0.008, the
+drifts within 1.1e-5 ohm/s, residual 0.01038 ohm (the noise and quantisation alone: 0.0101), the observer's tip
+within 0.098 mm after the rest; the capped hold's hottest wire 418.8 K and 336 MPa, uncapped 450.1 K. Each tolerance
+leaves a margin over the measured value, stated at each assert (the errors: 2x to 3x; the convection: 0.01, about 5
+posterior standard deviations; the residual: 11 %); the ceilings of the hold are the NMPC's. Checked to fail:
+the fit's result with its contact offsets zeroed fails the levels' test, the hold uncapped (450.1 K) the hold's. Not
+caught: the calibrated observer started without the fitted offsets (its filter re-estimates them over the replay of
+the cycling; the tip's error stays 0.098 mm).
 
 The plant is :mod:`mpc.plant`'s (CVODES), not the fit's Radau IIA steps: a single crystal with known factor errors,
 0.8 of the nominal convection (the population's hottest) and a joint 10 % stiffer (it loads the other wires when one
 contracts), through the nozzle's mapping calibration (2 x 3 channels of erase and triangles, 2 cycles), the hot
-hold and the fit (:func:`mpc.self_calibration.calibrate_rig`). About 70 s of CPU, most of it the fit.
+hold and the fit (:func:`mpc.self_calibration.calibrate_rig`).
 """
 
 from __future__ import annotations
@@ -70,10 +75,10 @@ def test_the_nozzles_hot_hold_keeps_its_hottest_wire_within_the_nmpc_ceiling_and
     limits = MpcSettings()
     cap = self_calibration.HOLD_TEMPERATURE_MAX_K[SYSTEM]
     temperature, stress = _hold_peaks(cap)
-    # expected (steady state): 420 K; the stress measured uncapped 336 MPa against 600 MPa
+    # measured 418.8 K (the cap's steady state: 420 K) and 336 MPa, capped or not, against 600 MPa
     assert cap - 5.0 < temperature < limits.temperature_max_K
     assert stress < limits.stress_max_Pa
-    # uncapped, the nominal wire's 420 K hold takes this wire (0.8 of the convection) to 450 K (measured)
+    # uncapped, the nominal wire's 420 K hold takes this wire (0.8 of the convection) to 450.1 K (measured)
     assert _hold_peaks(None)[0] > limits.temperature_max_K + 20.0
 
 
@@ -92,13 +97,19 @@ def test_self_calibration_recovers_the_perturbed_nozzle_wires_resistance_levels(
     # the observer reads the deflections from each wire's two resistance levels; a resistivity and the common part of
     # the offsets trade (only the prior splits them), their sums are what the data fix
     geometry = nominal["wire_length"] / (np.pi * nominal["wire_radius"] ** 2)
-    for name in ("resistivity_martensite", "resistivity_austenite"):
+    # measured: martensite within 0.9 mohm, austenite within 6.1 mohm (5 to 6 mohm high on every wire)
+    for name, atol in (("resistivity_martensite", 0.003), ("resistivity_austenite", 0.012)):
         level = calibration.factors[name] * nominal[name] * geometry + calibration.offsets_ohm
         true_level = TRUE_FACTORS[name] * nominal[name] * geometry + np.array(OFFSETS_OHM)
-        np.testing.assert_allclose(level, true_level, atol=0.02, err_msg=name)  # wire 1 of seed 2: 4 mohm
-    assert calibration.factors["convection_coefficient"] == pytest.approx(0.8, abs=0.04)  # wire 1: 0.02
-    np.testing.assert_allclose(calibration.drifts_ohm_per_s, DRIFTS_OHM_PER_S, atol=3e-5)  # wire 1: 6e-6
-    assert calibration.residual_rms_ohm < 0.015  # the sensor's noise and quantisation (wire 1: 0.0102)
+        np.testing.assert_allclose(level, true_level, atol=atol, err_msg=name)
+    # measured 0.8008 (posterior std 0.0018)
+    assert calibration.factors["convection_coefficient"] == pytest.approx(0.8, abs=0.01)
+    # measured 1.0794 and 0.9224 (posterior std 0.004)
+    for name in ("resistivity_tempco_austenite", "resistivity_tempco_martensite"):
+        assert calibration.factors[name] == pytest.approx(TRUE_FACTORS[name], abs=0.025), name
+    np.testing.assert_allclose(calibration.drifts_ohm_per_s, DRIFTS_OHM_PER_S, atol=3e-5)  # measured within 1.1e-5
+    # the sensor's noise and quantisation alone: 0.0101 ohm; measured 0.01038
+    assert calibration.residual_rms_ohm < 0.0115
     assert not calibration.warnings
 
 
@@ -107,5 +118,5 @@ def test_the_calibrated_nozzle_observer_starts_at_the_rigs_tip(calibrated):
     tip = np.asarray(observer(plant.measure(), np.zeros(3)), dtype=float)
     assert tip.shape == (2,) and np.all(np.isfinite(tip))
     truth = plant.truth()
-    # the rig rests after the hold, every wire martensite: the estimate within 0.2 mm of the tip
+    # the rig rests after the hold, every wire martensite: the estimate within 0.2 mm of the tip (measured 0.098 mm)
     assert np.hypot(tip[0] - truth["tip_x_m"], tip[1] - truth["tip_y_m"]) < 2e-4
