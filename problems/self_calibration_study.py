@@ -154,11 +154,25 @@ def summarise(system: str, wires: list[dict]) -> list[dict]:
     return rows
 
 
+def _wire_flags(result: dict) -> str:
+    """The command line's ``--systems``/``--wires``/``--opposing-wires`` of ``result`` where they are not the defaults."""
+    counts = {system: len(wires) for system, wires in result.get("wires", {}).items()}
+    flags = "" if set(counts) == {"single_spring", "opposing"} else f" --systems {' '.join(counts)}"
+    single, opposing = counts.get("single_spring"), counts.get("opposing")
+    first = single if single is not None else opposing
+    if first is not None and first != 30:
+        flags += f" --wires {first}"
+    if single is not None and opposing is not None and opposing != single:
+        flags += f" --opposing-wires {opposing}"
+    return flags
+
+
 def markdown(result: dict) -> str:
     drift = result.get("drift_ohm_per_s")
     lines = ["# Self-calibrating observer against the calibrated mapping"
              + (f", contacts drifting {drift * 1e3:g} mohm/s" if drift is not None else ""), "",
              "Written by `python problems/self_calibration_study.py"
+             + _wire_flags(result)
              + (f" --drift-ohm-per-s {drift:g}" if drift is not None else "")
              + f"` ({result['runtime_s'] / 60:.0f} min). "
              + (f"Every wire's contact resistance drifts by {drift * 1e3:g} mohm/s on every channel (the population's "

@@ -59,3 +59,15 @@ def test_drift_option_sets_every_channel_and_refuses_a_wild_value(study):
     assert study.with_drift(wire, None) is wire
     with pytest.raises(ValueError, match=r"--drift-ohm-per-s must lie in \[-0.01, 0.01\] ohm/s"):
         study.with_drift(wire, 0.5)
+
+
+def test_the_drift_study_report_is_what_its_code_writes_and_names_its_command(study):
+    """reports/mpc/self_calibration_drift.* (session 12: 5 single-spring and 3 opposing wires, 1 mohm/s): the rows
+    are the summary of the per-wire runs, the report the markdown of the JSON, with the command that ran it."""
+    drift = json.loads((ROOT / "reports" / "mpc" / "self_calibration_drift.json").read_text())
+    rows = [row for system, wires in drift["wires"].items() for row in study.summarise(system, wires)]
+    assert rows == drift["rows"] and drift["drift_ohm_per_s"] == 1e-3
+    text = (ROOT / "reports" / "mpc" / "self_calibration_drift.md").read_text()
+    assert text == study.markdown(drift)
+    assert "self_calibration_study.py --wires 5 --opposing-wires 3 --drift-ohm-per-s 0.001`" in text
+    assert study._wire_flags({"wires": {"opposing": [{}] * 30}}) == " --systems opposing"
