@@ -29,6 +29,17 @@ MARGIN_PA = 10e6
 MAX_ROUNDS = 4
 
 
+#: The NMPC settings of the two back-offs (:class:`~mpc.nmpc.MpcSettings`).
+BACKOFF_SETTINGS = ("temperature_backoff_K", "stress_backoff_Pa")
+
+
+def settings_changes(backoffs: dict) -> dict[str, float]:
+    """The NMPC settings changes of ``backoffs`` (any dict with the :data:`BACKOFF_SETTINGS` keys, e.g. a round or
+    :meth:`BackoffResult.to_dict`): the back-offs above zero (a zero back-off is the default, left out so that it keys
+    a controller as the defaults do)."""
+    return {k: float(backoffs[k]) for k in BACKOFF_SETTINGS if backoffs[k] > 0.0}
+
+
 @dataclass(frozen=True)
 class BackoffResult:
     """The back-offs found (K, Pa), whether the last round kept every limit on every rig, and each round's
@@ -43,8 +54,8 @@ class BackoffResult:
     @property
     def changes(self) -> dict[str, float]:
         """The NMPC settings changes of the back-offs (:func:`mpc.montecarlo.nmpc_settings`), the zero ones left out."""
-        values = {"temperature_backoff_K": self.temperature_backoff_K, "stress_backoff_Pa": self.stress_backoff_Pa}
-        return {k: v for k, v in values.items() if v > 0.0}
+        return settings_changes({"temperature_backoff_K": self.temperature_backoff_K,
+                                 "stress_backoff_Pa": self.stress_backoff_Pa})
 
     def to_dict(self) -> dict:
         return {"temperature_backoff_K": self.temperature_backoff_K, "stress_backoff_Pa": self.stress_backoff_Pa,
@@ -104,8 +115,7 @@ def measure_backoff(run_round, limits: MpcSettings | None = None, rounds: int = 
         raise ValueError(f"measure_backoff rounds must be an integer in [1, 10], got {rounds!r}")
     if not (0.0 <= margin_K <= 50.0 and 0.0 <= margin_Pa <= 200e6):
         raise ValueError(f"measure_backoff margins must lie in [0, 50] K and [0, 2e8] Pa, got {margin_K}, {margin_Pa}")
-    upper_K = 0.25 * (limits.temperature_max_K - 273.0)  # MpcSettings' ranges of the back-offs
-    upper_Pa = 0.5 * limits.stress_max_Pa
+    upper_K, upper_Pa = limits.temperature_backoff_max_K, limits.stress_backoff_max_Pa
     backoff_K, backoff_Pa, history = 0.0, 0.0, []
     for number in range(rounds):
         peaks = _peaks(run_round, backoff_K, backoff_Pa)

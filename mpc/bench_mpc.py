@@ -541,9 +541,10 @@ def rti_changes(nmpc_tuned: dict, backoff: dict | None = None) -> dict:
     """Estimator -> the RTI NMPC's settings changes of a system's tuning: the settings tuned per estimator
     (``tuning[system]["nmpc"]``) and, on the self-calibrated observer, the constraint back-off
     (``tuning[system]["backoff"]``, :meth:`mpc.backoff.BackoffResult.to_dict`; its zero back-offs left out)."""
+    from mpc.backoff import settings_changes
+
     changes = {e: dict(t["changes"]) for e, t in nmpc_tuned.items() if t["changes"]}
-    margins = {k: float(backoff[k]) for k in ("temperature_backoff_K", "stress_backoff_Pa")
-               if backoff is not None and backoff[k] > 0.0}
+    margins = settings_changes(backoff) if backoff is not None else {}
     if margins:
         changes["adaptive"] = {**changes.get("adaptive", {}), **margins}
     return changes

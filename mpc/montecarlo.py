@@ -30,6 +30,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from mpc.backoff import BACKOFF_SETTINGS, settings_changes
 from mpc.calibration import calibrate_wire  # noqa: F401  (part of this module's interface)
 from mpc.harness import ClosedLoopResult, run_closed_loop
 from mpc.plant import Plant
@@ -299,9 +300,7 @@ TUNABLE_NMPC_SETTINGS = ("power_change_scale_W", "power_weight", "position_scale
                          "tracking_integral_max_m", "tracking_integral_band_m")
 
 
-#: The constraint back-offs (:mod:`mpc.backoff`), measured on the training wires after the tuning.
-BACKOFF_SETTINGS = ("temperature_backoff_K", "stress_backoff_Pa")
-#: Every NMPC setting a benchmark run may change from the system's defaults.
+#: Every NMPC setting (the tuned ones, and the constraint back-offs of :mod:`mpc.backoff`, measured after the tuning) a benchmark run may change from the system's defaults.
 NMPC_SETTING_CHANGES = TUNABLE_NMPC_SETTINGS + BACKOFF_SETTINGS
 
 
@@ -397,7 +396,7 @@ def measure_backoff(task: Task, rigs: list[Rig], scenarios: tuple[str, ...], dur
     base = {k: v for k, v in (changes or {}).items() if k not in BACKOFF_SETTINGS}
 
     def run_round(backoffs: dict) -> list[dict]:
-        merged = {**base, **{k: v for k, v in backoffs.items() if v > 0.0}}
+        merged = {**base, **settings_changes(backoffs)}
         return [run_one(rig, task, "adaptive", rig.adaptive_rti(task, merged), scenario, duration_s, compute_delay,
                         whole_period).metrics()
                 for rig in rigs for scenario in scenarios]

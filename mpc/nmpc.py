@@ -106,8 +106,8 @@ class MpcSettings:
                   "power_change_scale_W": (self.power_change_scale_W, 1e-6, 10.0),
                   "power_scale_W": (self.power_scale_W, 1e-6, 1e3), "power_weight": (self.power_weight, 0.0, 1e6),
                   "stress_max_Pa": (self.stress_max_Pa, 1e6, 5e9), "temperature_max_K": (self.temperature_max_K, 273.0, 1500.0),
-                  "stress_backoff_Pa": (self.stress_backoff_Pa, 0.0, 0.5 * self.stress_max_Pa),
-                  "temperature_backoff_K": (self.temperature_backoff_K, 0.0, 0.25 * (self.temperature_max_K - 273.0)),
+                  "stress_backoff_Pa": (self.stress_backoff_Pa, 0.0, self.stress_backoff_max_Pa),
+                  "temperature_backoff_K": (self.temperature_backoff_K, 0.0, self.temperature_backoff_max_K),
                   "qp_tolerance": (self.qp_tolerance, 1e-12, 1e-2), "qp_max_iter": (self.qp_max_iter, 1, 100000),
                   "stall_error_m": (self.stall_error_m, 1e-9, 1.0),
                   "tracking_integral_per_s": (self.tracking_integral_per_s, 0.0, 1e3),
@@ -119,6 +119,16 @@ class MpcSettings:
                 raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
         if self.qp_solver not in QP_SOLVERS:
             raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
+
+    @property
+    def stress_backoff_max_Pa(self) -> float:
+        """The largest stress back-off allowed (Pa): half the limit."""
+        return 0.5 * self.stress_max_Pa
+
+    @property
+    def temperature_backoff_max_K(self) -> float:
+        """The largest temperature back-off allowed (K): a quarter of the limit's distance from 273 K."""
+        return 0.25 * (self.temperature_max_K - 273.0)
 
     @property
     def stress_bound_Pa(self) -> float:

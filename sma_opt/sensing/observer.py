@@ -192,14 +192,14 @@ class ResistanceObserver:
         shifted = self._z + np.tile(state - self._z[-ns:], self._kernel.degree)
         try:
             z, J = self._kernel.solve([shifted, np.tile(state, self._kernel.degree)], p)
+            dg_dp = self._kernel.sensitivity(z, p)
+            # LAPACK directly: numpy.linalg.solve's checks cost several times these small solves (the per-sample
+            # budget)
+            _, _, dz_dxq, info = dgesv(J, -dg_dp[:, np.r_[0:ns, p.size - nq:p.size]])
+            if info != 0:
+                raise StepFailure("singular collocation Jacobian")
         except StepFailure:
             self.P = self.P + self.Q  # keep the state, widen the uncertainty
-            return
-        dg_dp = self._kernel.sensitivity(z, p)
-        # LAPACK directly: numpy.linalg.solve's checks cost several times these small solves (the per-sample budget)
-        _, _, dz_dxq, info = dgesv(J, -dg_dp[:, np.r_[0:ns, p.size - nq:p.size]])
-        if info != 0:
-            self.P = self.P + self.Q
             return
         F = np.eye(self._n)
         F[:ns, :ns + nq] = dz_dxq[-ns:]
