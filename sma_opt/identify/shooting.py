@@ -136,6 +136,8 @@ class ShootingProblem:
 
     def _evaluate(self, q: np.ndarray, sensitivities: bool):
         key = (q.tobytes(), sensitivities)
+        if not sensitivities and (q.tobytes(), True) in self._cache:  # the residuals came with the sensitivities
+            return self._cache[(q.tobytes(), True)]
         if key not in self._cache:
             self._cache.clear()
             n_param = len(self.names)

@@ -55,7 +55,8 @@ DEFAULT_DRIFT_PRIOR_OHM_PER_S = 1e-3
 FIT_RATE_HZ = 20.0
 #: Weighted residual (in noise standard deviations) beyond which the Cauchy loss of the fit discounts a sample: a
 #: sample the models call pure while the wire already transforms (a hotter wire than the model) misfits by
-#: tens to hundreds of noise levels and must not drag the constants.
+#: tens to hundreds of noise levels and must not drag the constants. The loss is the data's only; the prior stays
+#: Gaussian (see :func:`cauchy_residuals`).
 ROBUST_SCALE = 3.0
 #: Fit passes, each on the samples that every earlier pass's model and the nominal one have in pure phases.
 PASSES = 2
@@ -187,6 +188,21 @@ def _pure_phase_samples(problem, log: LoggedTest, margin_s: float, q: np.ndarray
     return ~mixed
 
 
+def cauchy_residuals(r: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals whose sum of squares is the Cauchy loss of ``r``, and their derivative in ``r`` (elementwise).
+
+    ``sign(r) * scale * sqrt(log(1 + (r/scale)**2))``: half its square is scipy's ``loss="cauchy"`` term, but applied
+    to chosen residuals only. scipy's ``loss`` applies to every residual, the prior's too; under it a prior term
+    that is 26 standard deviations off costs 39 instead of 338, and on polycrystalline opposing wires the fit put
+    1.4 to 2.6 ohm into the contact offsets (prior 0.1 ohm) and took 6 to 12 % off both resistivities (prior 2 %)
+    to trade them against a 10 % smaller misfit near the transformations.
+    """
+    z = np.square(r / scale)
+    ratio = np.where(z > 1e-12, np.log1p(z) / np.maximum(z, 1e-300), 1.0 - 0.5 * z)  # log(1+z)/z, stable at 0
+    root = np.sqrt(ratio)
+    return r * root, 1.0 / ((1.0 + z) * root)
+
+
 def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s, powers_W, resistances_ohm, *,
                        prior: dict[str, float] | None = None, offset_prior_ohm: float = DEFAULT_OFFSET_PRIOR_OHM,
                        noise_ohm: float = 0.01, skip_s: float = 0.0, fit_rate_hz: float = FIT_RATE_HZ,
@@ -277,14 +293,15 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
             data = problem.residuals(q)
         except StepFailure:
             return np.full(used.sum() + n_q + 2 * wires, np.nan)
-        data = (data + contact @ c)[used]
-        return np.concatenate([data, (q - 1.0) / sigma, c / contact_prior])
+        robust, _ = cauchy_residuals((data + contact @ c)[used], ROBUST_SCALE)
+        return np.concatenate([robust, (q - 1.0) / sigma, c / contact_prior])
 
     def jacobian(v):
-        q, _ = split(v)
+        q, c = split(v)
         J_data = np.hstack([problem.jacobian(q), contact])[used]
+        _, slope = cauchy_residuals((problem.residuals(q) + contact @ c)[used], ROBUST_SCALE)
         J_prior = np.diag(np.concatenate([1.0 / sigma, 1.0 / contact_prior]))
-        return np.vstack([J_data, J_prior])
+        return np.vstack([slope[:, None] * J_data, J_prior])
 
     x = np.concatenate([np.ones(n_q), np.zeros(2 * wires)])
     begin, evaluations = time.perf_counter(), 0
@@ -297,7 +314,7 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
         if not np.all(np.isfinite(residuals(x))):  # residuals() answers NaN where a step fails
             raise CalibrationError(f"calibration of {system}: the model cannot be run through the cycling")
         solution = least_squares(residuals, x, jac=jacobian, bounds=(lower, upper), method="trf",
-                                 x_scale="jac", max_nfev=max_evaluations, loss="cauchy", f_scale=ROBUST_SCALE)
+                                 x_scale="jac", max_nfev=max_evaluations)
         evaluations += int(solution.nfev)
         if solution.status < 0 or not np.all(np.isfinite(solution.fun)):
             raise CalibrationError(f"calibration of {system} did not converge: {solution.message}")
@@ -314,7 +331,7 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     for k, f in zip(names, q):
         if not FACTOR_BOUNDS[0] + 1e-6 < f < FACTOR_BOUNDS[1] - 1e-6:
             warnings.append(f"calibrated factor of {k} at its bound ({f:.3f})")
-    data = solution.fun[: used.sum()]
+    data = (problem.residuals(q) + contact @ c)[used]  # in noise standard deviations, before the robust loss
     calibrated = params.with_values(source=f"{params.name}, calibrated on a power cycling",
                                     **{k: params[k] * f for k, f in zip(names, q)})
     return ObserverCalibration(calibrated, dict(zip(names, map(float, q))), dict(zip(names, map(float, std[:n_q]))),

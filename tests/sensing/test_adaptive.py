@@ -14,7 +14,8 @@ from mpc.plant import SensorOptions
 from mpc.population import WireSpread, build_plant, nominal_lock, wire_plant
 from mpc.self_calibration import calibrate_rig, hot_hold
 from sma_opt.parameters import load_parameters
-from sma_opt.sensing.adaptive import CalibrationError, CalibrationRecorder, _thinned, calibrate_observer
+from sma_opt.sensing.adaptive import (CalibrationError, CalibrationRecorder, _thinned, calibrate_observer,
+                                     cauchy_residuals)
 from sma_opt.sensing.observer import STUCK_SAMPLES, ObserverNoise, ResistanceObserver
 
 SYSTEM = "single_spring"
@@ -209,3 +210,31 @@ def test_bad_requests_are_named_errors(nominal):
         calibrate_observer(nominal, SYSTEM, nominal_lock(SYSTEM), t, np.zeros(100), np.full(100, np.nan))
     with pytest.raises(ValueError, match="temperatures_K must lie in"):
         hot_hold(build_plant(SYSTEM), CalibrationRecorder(400.0), nominal, temperatures_K=(1000.0,))
+
+
+def test_cauchy_residuals_square_to_the_cauchy_loss_and_their_slope_is_exact():
+    scale = 3.0
+    r = np.concatenate([-np.logspace(-8, 3, 40), [0.0], np.logspace(-8, 3, 40)])
+    robust, slope = cauchy_residuals(r, scale)
+    assert np.allclose(0.5 * robust ** 2, 0.5 * scale ** 2 * np.log1p((r / scale) ** 2), rtol=1e-12, atol=1e-300)
+    assert np.all(np.sign(robust) == np.sign(r))
+    h = 1e-6 * np.maximum(1.0, np.abs(r))
+    numeric = (cauchy_residuals(r + h, scale)[0] - cauchy_residuals(r - h, scale)[0]) / (2 * h)
+    assert np.allclose(slope, numeric, rtol=1e-6, atol=1e-9)
+    assert slope[40] == 1.0 and np.all(slope > 0.0) and np.all(slope <= 1.0)
+
+
+def test_polycrystal_opposing_wire_keeps_its_offsets_and_resistivities_near_the_drawn_ones(nominal):
+    # training wire 7 of seed 1: with the robust loss on the prior terms too, the fit put 1.58 and 1.44 ohm into the
+    # offsets (drawn 0.05 and -0.08) and took 7.6 % off the austenite resistivity (its 2 % prior 4 sigma away);
+    # with the prior Gaussian, measured: offsets 0.35 and 0.21 ohm, resistivities -1.4 and -1.2 % of the drawn ones
+    from mpc.bench_mpc import TRAIN_SEED
+    from mpc.population import NOMINAL_SETS, draw
+
+    wire = draw("opposing", 8, TRAIN_SEED, WireSpread())[7]
+    plant = wire_plant(wire, compiled=True)
+    _, calibration, _ = calibrate_rig("opposing", plant, load_parameters(NOMINAL_SETS["opposing"]),
+                                      nominal_lock("opposing"))
+    assert np.all(np.abs(calibration.offsets_ohm - np.array(wire.sensor.offset_ohm)) < 0.5), calibration.offsets_ohm
+    for name in RESISTIVITIES:
+        assert calibration.factors[name] == pytest.approx(wire.factors[name], rel=0.025), name
