@@ -48,6 +48,14 @@ DEFAULT_PRIOR = {"resistivity_austenite": 0.02, "resistivity_martensite": 0.02,
                  "convection_coefficient": 0.20}
 #: A sample is in a pure phase when every wire's model austenite fraction is within this of 0 or 1.
 PURE_PHASE_TOLERANCE = 1e-3
+#: Margin (s) around the model's transformations left out of the fit. Measured on 4 polycrystalline opposing and 4
+#: single-spring training wires (seed 1), one recording each refitted: at 0.3 s the opposing offsets came out 0.25 to
+#: 0.32 ohm high, both resistivities 1.1 to 1.5 % low and the martensite temperature coefficient 29 to 53 % high (the
+#: sub-populations that transform early read as a steeper martensite resistance); at 1.0 s every offset within
+#: 0.03 ohm, every resistivity within 0.3 %, the coefficient within 8 %, and the misfit lower on every wire (two
+#: single-spring wires 0.034 and 0.038 ohm at 0.3 s, 0.010 at 1.0 s). At 2.0 s the single spring's austenite samples
+#: thin out (its austenite resistivity's posterior equals its prior); at 3.0 s the opposing pair has too few samples.
+PURE_MARGIN_S = 1.0
 #: Prior standard deviations of the contact-resistance offset per wire (ohm) and of its drift (ohm/s).
 DEFAULT_OFFSET_PRIOR_OHM = 0.1
 DEFAULT_DRIFT_PRIOR_OHM_PER_S = 1e-3
@@ -206,7 +214,8 @@ def cauchy_residuals(r: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarra
 def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s, powers_W, resistances_ohm, *,
                        prior: dict[str, float] | None = None, offset_prior_ohm: float = DEFAULT_OFFSET_PRIOR_OHM,
                        noise_ohm: float = 0.01, skip_s: float = 0.0, fit_rate_hz: float = FIT_RATE_HZ,
-                       pure_margin_s: float | None = 0.3, drift_prior_ohm_per_s: float = DEFAULT_DRIFT_PRIOR_OHM_PER_S,
+                       pure_margin_s: float | None = PURE_MARGIN_S,
+                       drift_prior_ohm_per_s: float = DEFAULT_DRIFT_PRIOR_OHM_PER_S,
                        max_evaluations: int = 60) -> ObserverCalibration:
     """Fit the wire's constants and contact offsets to a power cycling's resistances (MAP; see the module docstring).
 
@@ -236,7 +245,8 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
         after any transformation. A real wire transforms over a spread of temperatures that the
         single-crystal model does not have; near its fronts the misfit is the model's structure, not
         the constants, and fitting it biases the levels (measured: every constant of seven pushed to
-        the same wrong side on polycrystalline plants). ``None``: every sample.
+        the same wrong side on polycrystalline plants). ``None``: every sample. Default
+        :data:`PURE_MARGIN_S`.
     """
     from scipy.optimize import least_squares
 
