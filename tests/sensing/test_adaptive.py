@@ -224,17 +224,37 @@ def test_cauchy_residuals_square_to_the_cauchy_loss_and_their_slope_is_exact():
     assert slope[40] == 1.0 and np.all(slope > 0.0) and np.all(slope <= 1.0)
 
 
-def test_polycrystal_opposing_wire_keeps_its_offsets_and_resistivities_near_the_drawn_ones(nominal):
-    # training wire 7 of seed 1: with the robust loss on the prior terms too, the fit put 1.58 and 1.44 ohm into the
-    # offsets (drawn 0.05 and -0.08) and took 7.6 % off the austenite resistivity (its 2 % prior 4 sigma away);
-    # with the prior Gaussian, measured: offsets 0.35 and 0.21 ohm, resistivities -1.4 and -1.2 % of the drawn ones
+@pytest.fixture(scope="module")
+def opposing_wire_recording():
+    """Training wire 7 of seed 1 (polycrystalline opposing pair): the drawn wire and its calibration recording."""
     from mpc.bench_mpc import TRAIN_SEED
     from mpc.population import NOMINAL_SETS, draw
 
     wire = draw("opposing", 8, TRAIN_SEED, WireSpread())[7]
     plant = wire_plant(wire, compiled=True)
-    _, calibration, _ = calibrate_rig("opposing", plant, load_parameters(NOMINAL_SETS["opposing"]),
-                                      nominal_lock("opposing"))
+    params = load_parameters(NOMINAL_SETS["opposing"])
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mc.calibrate_wire("opposing", plant, recorder, 2)
+    hot_hold(plant, recorder, params)
+    return wire, params, recorder.arrays()
+
+
+def test_polycrystal_opposing_wire_calibrates_to_its_drawn_offsets_and_resistivities(opposing_wire_recording):
+    # measured: offsets 0.012 and 0.010 ohm above the drawn ones, resistivities -0.1 and -0.2 %; with 0.3 s margins
+    # around the transformations instead of PURE_MARGIN_S: 0.27 ohm high and -1.2 % (early-transforming grains)
+    wire, params, arrays = opposing_wire_recording
+    calibration = calibrate_observer(params, "opposing", nominal_lock("opposing"), *arrays)
+    assert np.all(np.abs(calibration.offsets_ohm - np.array(wire.sensor.offset_ohm)) < 0.05), calibration.offsets_ohm
+    for name in RESISTIVITIES:
+        assert calibration.factors[name] == pytest.approx(wire.factors[name], rel=0.005), name
+
+
+def test_calibration_prior_holds_against_a_biased_misfit(opposing_wire_recording):
+    # with 0.3 s margins the misfit near the transformations pulls the offsets up and the resistivities down; a
+    # Gaussian prior (0.1 ohm, 2 %) holds them (measured: offsets 0.35 and 0.21 ohm, resistivities -1.4 and -1.2 %);
+    # under scipy's loss="cauchy", which discounts the prior's terms too: 1.58 and 1.44 ohm, -7.6 and -5.9 %
+    wire, params, arrays = opposing_wire_recording
+    calibration = calibrate_observer(params, "opposing", nominal_lock("opposing"), *arrays, pure_margin_s=0.3)
     assert np.all(np.abs(calibration.offsets_ohm - np.array(wire.sensor.offset_ohm)) < 0.5), calibration.offsets_ohm
     for name in RESISTIVITIES:
         assert calibration.factors[name] == pytest.approx(wire.factors[name], rel=0.025), name
