@@ -415,6 +415,13 @@ def preview_references(preview, target, settings: MpcSettings) -> np.ndarray:
     h, N = settings.interval_s, settings.horizon
     if preview is None:
         return np.tile(np.atleast_1d(np.asarray(target, dtype=float))[:, None], (1, N))
+    ny = np.atleast_1d(np.asarray(target, dtype=float)).size
+    try:  # a set point written with numpy (a sinusoid, a circle) takes all the times at once: one call, not N
+        refs = np.asarray(preview(h * np.arange(1, N + 1)), dtype=float)
+        if refs.shape == (ny, N) or (ny == 1 and refs.shape == (N,)):
+            return refs.reshape(ny, N)
+    except (TypeError, ValueError, IndexError):  # written for one time (int(), if, indexing): one call per time
+        pass
     return np.column_stack([np.atleast_1d(np.asarray(preview((k + 1) * h), dtype=float)) for k in range(N)])
 
 

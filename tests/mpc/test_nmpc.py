@@ -195,3 +195,19 @@ def test_a_stalled_iteration_restarts_from_a_better_plan():
     assert recovering.reseeds >= 1
     assert abs(moved[-1] + 0.6e-3) < 0.05e-3  # at the set point to 50 um after 1.5 s
     assert recovering.failures == 0
+
+
+@pytest.mark.parametrize("shape", ["sinusoid", "steps", "circle", "star"])
+def test_preview_references_are_the_set_points_at_the_interval_ends(shape):
+    from mpc.nmpc import preview_references
+    from mpc.nozzle_scenarios import circle, mercedes_star
+    from mpc.scenarios import sinusoid, steps
+
+    reference = {"sinusoid": sinusoid(1e-3, 5e-4, 2.0, 0.1), "steps": steps([1e-3, 2e-3, 0.5e-3], 0.013, 0.0),
+                 "circle": circle(4e-3, 10.0, 0.0), "star": mercedes_star(4e-3, 0.011, 0.0)}[shape]
+    settings, now = MpcSettings(), 0.2
+    refs = preview_references(lambda ahead: reference(now + ahead), reference(now), settings)
+    expected = np.column_stack([np.atleast_1d(reference(now + (k + 1) * settings.interval_s))
+                                for k in range(settings.horizon)])
+    assert refs.shape == expected.shape and np.array_equal(refs, expected)
+    assert np.unique(refs, axis=1).shape[1] > 1  # the horizon spans more than one set point
