@@ -50,7 +50,7 @@ def _targets(data) -> dict:
 
 
 def test_key_numbers_the_self_calibrated_observer_reads_every_wire_within_a_third_of_the_mapping(data):
-    # issue 17's measurement target, as measured (30 wires per system, seed 2): median per-wire ratio 0.10 to 0.19
+    # issue 17's measurement target, as measured (30 wires per system, seed 2): median per-wire ratio 0.09 to 0.19
     for (system, scenario), entry in _targets(data).items():
         if system in mc.SELF_CALIBRATING:
             assert entry["measurement_ratio_to_mapping"]["median"] < 0.25, (system, scenario)
@@ -58,20 +58,23 @@ def test_key_numbers_the_self_calibrated_observer_reads_every_wire_within_a_thir
 
 
 def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(data):
-    # as measured: the RTI on the self-calibrated observer halves the mapping's tuned PI/PID on the opposing pair at
-    # 1 Hz (per-wire median 0.23) and on the single SMA-spring at 2 Hz (0.49), but not at the single SMA-spring's
-    # 1 Hz (1.34: the PI/PID on the mapping tracks the slow sinusoids better); against the converged NMPC on the
-    # perfectly known plant the opposing pair's 1 Hz is 4.9x (the target: 1.5x)
+    # as measured (session 13): the RTI on the self-calibrated observer halves the mapping's tuned PI/PID on the
+    # single SMA-spring at 2 Hz (per-wire median 0.49) but not at its 1 Hz (1.34: the PI/PID on the mapping tracks the
+    # slow sinusoids better), and on the opposing pair, planning within the back-off measured on 10 training wires
+    # (30 K, 169 MPa), only on the steps (0.30); at 1 Hz 0.85 (session 12, with a 13 MPa back-off: 0.23) and 23x the
+    # converged NMPC on the perfectly known plant (the target: 1.5x; session 12: 4.9x)
     t = _targets(data)
-    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.23, abs=0.05)
     assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.49, abs=0.05)
     assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 1.0
-    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(4.9, rel=0.2)
+    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.30, abs=0.05)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.85, abs=0.1)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(23.3, rel=0.2)
 
 
 def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_observer_beats_the_rti_on_it(data):
-    # a finding of this run, said in docs/mpc.md: on the sinusoids the self-calibration, not the NMPC, carries the
-    # opposing pair's gain (the steps: the RTI on it slightly ahead, 0.102 against 0.107 mm median)
+    # a finding said in docs/mpc.md: on the sinusoids the self-calibration, not the NMPC, carries the opposing pair's
+    # gain (session 13: PI/PID on it 0.012 / 0.023 / 0.090 mm median, the RTI within its back-off 0.037 / 0.21 / 0.28;
+    # the steps: the RTI ahead, 0.046 against 0.109 mm)
     rows = {(r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"] if r["system"] == "opposing"}
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz"):
         pid = rows[(scenario, "adaptive", "pid")]["true_tracking_rms_mm"]["median"]
@@ -81,16 +84,23 @@ def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_obse
 
 def test_key_numbers_the_plants_limits_over_the_population(data):
     # the population-wide check (issue 17 item 4), as measured: the RTI on the self-calibrated observer keeps every
-    # single SMA-spring wire within 423 K and 600 MPa (session 11), but not every opposing wire, even with the
-    # back-off measured on the training wires and the extreme corner (session 12: hottest 432-438 K, most stressed
-    # 644-666 MPa over the set points); the PI/PID has no limits (up to about 530 K and 1170 MPa on the mapping)
+    # single SMA-spring wire within 423 K and 600 MPa, and (session 13) every opposing wire at 1 Hz, but not at
+    # 0.2 Hz, 2 Hz and the steps: there one or two of the 30 wires (test wires 2 and 8) go over, up to 445 K and
+    # 770 MPa, and on each of them the self-calibration failed (its measurement error over ten times the median
+    # wire's, on every set point); the PI/PID has no limits (up to about 530 K and 1170 MPa on the mapping)
+    import numpy as np
+
     t = _targets(data)
+    rows = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"]}
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
         assert t[("single_spring", scenario)]["met"]["limits"], scenario
-        opposing = t[("opposing", scenario)]
-        assert not opposing["met"]["limits"], scenario
-        assert 423.0 < opposing["peak_temperature_K"] < 445.0 and 600.0 < opposing["peak_stress_MPa"] < 700.0
-    rows = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"]}
+        assert t[("opposing", scenario)]["met"]["limits"] == (scenario == "1.0 Hz"), scenario
+        wires = rows[("opposing", scenario, "adaptive", "rti")]["per_wire"]
+        over = (np.array(wires["peak_temperature_K"]) > 423.0) | (np.array(wires["peak_stress_MPa"]) > 600.0)
+        measurement = np.array(wires["measurement_rms_mm"])
+        assert over.sum() <= 2 and set(np.flatnonzero(over)) <= {2, 8}, scenario
+        assert np.all(measurement[over] > 10.0 * np.median(measurement)), scenario
+    assert t[("opposing", "Step")]["peak_temperature_K"] == pytest.approx(445.3, abs=3.0)
     assert rows[("opposing", "1.0 Hz", "mapping", "pid")]["peak_temperature_K"] > 500.0
 
 
@@ -107,29 +117,37 @@ def test_key_numbers_the_converged_nmpc_rows(data):
 
 
 def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test_wires(data):
-    # session 12 (issue 17 items 3 and 4): the opposing pair's RTI on the self-calibrated observer, its settings tuned
-    # (power_change_scale_W 0.5 of the four candidates) and its back-off measured on 3 training wires and the extreme
-    # corner: they peaked at 421 K and 603 MPa with none, so the back-off is 0 K and 13 MPa, and held there; on the
-    # 30 test wires the limits are still exceeded: the training set has no wire whose estimate runs as cool as the
-    # worst test wires' (docs/mpc.md)
+    # session 13 (issue 17 items 3 and 4): the RTI on the self-calibrated observer, its settings tuned and its
+    # back-off measured on 10 training wires and the extreme corner. Opposing pair: power_change_scale_W 0.5 of the
+    # four candidates; with no back-off they peaked at 451 K and 759 MPa, so the back-off is 30 K and 169 MPa, which
+    # held in the second round (422 K, 593 MPa) at 2.4x the tracking error; on the test wires the limits are still
+    # exceeded, on the two wires whose calibration failed (see the limits test). Single spring: 384 K and 313 MPa
+    # with none, no back-off
     tuning = data["details"]["tuning"]["opposing"]
     backoff = tuning["backoff"]
-    assert backoff["held"] and backoff["temperature_backoff_K"] == 0.0
-    assert backoff["stress_backoff_Pa"] == pytest.approx(13.2e6, abs=1e6)
-    assert backoff["rounds"][0]["peak_temperature_K"] < 423.0 < _targets(data)[("opposing", "2.0 Hz")]["peak_temperature_K"]
+    assert backoff["held"] and len(backoff["rounds"]) == 2
+    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(451.5, abs=3.0)
+    assert backoff["temperature_backoff_K"] == pytest.approx(30.5, abs=2.0)
+    assert backoff["stress_backoff_Pa"] == pytest.approx(168.5e6, abs=10e6)
+    assert backoff["rounds"][1]["peak_temperature_K"] < 423.0 < _targets(data)[("opposing", "2.0 Hz")]["peak_temperature_K"]
     assert tuning["nmpc"]["adaptive"]["changes"] == {"power_change_scale_W": 0.5}
     for row in data["rows"]:
         if row["system"] == "opposing" and (row["estimator"], row["controller"]) == ("adaptive", "rti"):
-            assert row["nmpc_settings"] == {"power_change_scale_W": 0.5, "stress_backoff_Pa": backoff["stress_backoff_Pa"]}
+            assert row["nmpc_settings"] == {"power_change_scale_W": 0.5,
+                                            "temperature_backoff_K": backoff["temperature_backoff_K"],
+                                            "stress_backoff_Pa": backoff["stress_backoff_Pa"]}
+    single = data["details"]["tuning"]["single_spring"]["backoff"]
+    assert single["held"] and single["temperature_backoff_K"] == 0.0 and single["stress_backoff_Pa"] == 0.0
 
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
-    # session 12's quiet timing (subnormals flushed in the compiled kernels, the observer's outputs through buffers):
-    # estimator plus controller p99 0.94 ms on the single SMA-spring (target 1.25 ms: met; session 11: 1.51 ms) and
-    # 1.32 ms on the opposing pair (not met; session 11: 2.08 ms), the RTI on the self-calibrated observer
+    # session 13's quiet timing, the RTI on the self-calibrated observer with the rows' settings: estimator plus
+    # controller p99 0.71 ms on the single SMA-spring (target 1.25 ms: met; session 12: 0.94 ms) and 1.83 ms on the
+    # opposing pair (not met; session 12: 1.32 ms, with a 13 MPa back-off: its 30 K and 169 MPa keep the QP's
+    # constraints active more often)
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.94, abs=0.2)
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.32, abs=0.25)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.71, abs=0.2)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.83, abs=0.3)
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"]["power_change_scale_W"] == 0.5  # the rows' settings
     t = _targets(data)
     assert all(t[("single_spring", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
