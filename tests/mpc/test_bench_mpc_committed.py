@@ -86,8 +86,9 @@ def test_key_numbers_the_plants_limits_over_the_population(data):
     # the population-wide check (issue 17 item 4), as measured: the RTI on the self-calibrated observer keeps every
     # single SMA-spring wire within 423 K and 600 MPa, and (session 13) every opposing wire at 1 Hz, but not at
     # 0.2 Hz, 2 Hz and the steps: there one or two of the 30 wires (test wires 2 and 8) go over, up to 445 K and
-    # 770 MPa, and on each of them the self-calibration failed (its measurement error over ten times the median
-    # wire's, on every set point); the PI/PID has no limits (up to about 530 K and 1170 MPa on the mapping)
+    # 770 MPa, and on each of them the self-calibrated observer has lost the wire's state (its measurement error
+    # over ten times the median wire's, on every set point; its fitted constants are right, docs/mpc.md); the PI/PID
+    # has no limits (up to about 530 K and 1170 MPa on the mapping)
     import numpy as np
 
     t = _targets(data)
@@ -121,7 +122,7 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test
     # back-off measured on 10 training wires and the extreme corner. Opposing pair: power_change_scale_W 0.5 of the
     # four candidates; with no back-off they peaked at 451 K and 759 MPa, so the back-off is 30 K and 169 MPa, which
     # held in the second round (422 K, 593 MPa) at 2.4x the tracking error; on the test wires the limits are still
-    # exceeded, on the two wires whose calibration failed (see the limits test). Single spring: 384 K and 313 MPa
+    # exceeded, on the two wires whose observer lost their state (see the limits test). Single spring: 384 K and 313 MPa
     # with none, no back-off
     tuning = data["details"]["tuning"]["opposing"]
     backoff = tuning["backoff"]
