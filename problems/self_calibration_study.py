@@ -154,6 +154,19 @@ def summarise(system: str, wires: list[dict]) -> list[dict]:
     return rows
 
 
+def _command_flags(result: dict) -> str:
+    """The command line that wrote ``result``: its ``--systems``/``--wires``/``--opposing-wires``, ``--duration``,
+    ``--cycles`` and ``--rti`` where they are not the defaults (``--drift-ohm-per-s`` is said by :func:`markdown`)."""
+    flags = _wire_flags(result)
+    if result.get("duration_s", 4.0) != 4.0:
+        flags += f" --duration {result['duration_s']:g}"
+    if result.get("cycles", 2) != 2:
+        flags += f" --cycles {result['cycles']}"
+    if any(row.get("controller") == "rti" for row in result.get("rows", [])):
+        flags += " --rti"
+    return flags
+
+
 def _wire_flags(result: dict) -> str:
     """The command line's ``--systems``/``--wires``/``--opposing-wires`` of ``result`` where they are not the defaults."""
     counts = {system: len(wires) for system, wires in result.get("wires", {}).items()}
@@ -172,7 +185,7 @@ def markdown(result: dict) -> str:
     lines = ["# Self-calibrating observer against the calibrated mapping"
              + (f", contacts drifting {drift * 1e3:g} mohm/s" if drift is not None else ""), "",
              "Written by `python problems/self_calibration_study.py"
-             + _wire_flags(result)
+             + _command_flags(result)
              + (f" --drift-ohm-per-s {drift:g}" if drift is not None else "")
              + f"` ({result['runtime_s'] / 60:.0f} min). "
              + (f"Every wire's contact resistance drifts by {drift * 1e3:g} mohm/s on every channel (the population's "

@@ -34,9 +34,9 @@ def test_markdown_is_written_from_the_json(report, study):
 
 
 def test_key_numbers_self_calibrated_observer_reads_the_single_spring_within_a_third_of_the_mapping(report):
-    # the measurement target on the single SMA-spring, pinned as measured (30 wires, seed 2): every scenario's
-    # median ratio of the self-calibrated observer's measurement error to the mapping's below 1/3 (measured 0.16 to
-    # 0.21), under the joint EKF's (0.33 to 0.42) and under the nominal observer's (0.82 to 2.30)
+    # the measurement target on the single SMA-spring, pinned as measured (30 wires, seed 2; session 13): every
+    # scenario's median ratio of the self-calibrated observer's measurement error to the mapping's below 1/3 (measured
+    # 0.16 to 0.23), under the joint EKF's (0.66 to 0.92) and under the nominal observer's (1.56 to 2.30)
     rows = {(r["scenario"], r["estimator"]): r["measurement_ratio_to_mapping"]["median"] for r in report["rows"]
             if r["system"] == "single_spring" and r["controller"] == "pid"}
     scenarios = {scenario for scenario, _ in rows}
@@ -71,3 +71,13 @@ def test_the_drift_study_report_is_what_its_code_writes_and_names_its_command(st
     assert text == study.markdown(drift)
     assert "self_calibration_study.py --wires 5 --opposing-wires 3 --drift-ohm-per-s 0.001`" in text
     assert study._wire_flags({"wires": {"opposing": [{}] * 30}}) == " --systems opposing"
+
+
+def test_the_report_names_every_non_default_option_it_ran_with(study):
+    # the session-11 report ran with --rti and --duration 2 and named neither
+    result = {"wires": {"single_spring": [{}] * 30, "opposing": [{}] * 10}, "duration_s": 2.0, "cycles": 3,
+              "rows": [{"controller": "pid"}, {"controller": "rti"}]}
+    assert study._command_flags(result) == " --opposing-wires 10 --duration 2 --cycles 3 --rti"
+    plain = {"wires": {"single_spring": [{}] * 30, "opposing": [{}] * 30}, "duration_s": 4.0, "cycles": 2,
+             "rows": [{"controller": "pid"}]}
+    assert study._command_flags(plain) == ""
