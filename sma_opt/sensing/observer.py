@@ -49,6 +49,14 @@ FACTOR_RANGE = (0.5, 2.0)
 STUCK_SAMPLES = 8
 #: Measurement noise (ohm) of :meth:`ResistanceObserver.zero`'s reading at a known state with estimated constants.
 ZERO_NOISE_OHM = 1e-4
+#: Time constant (s) of the running mean of the normalised innovation squared (:attr:`ResistanceObserver.consistency`).
+CONSISTENCY_WINDOW_S = 1.0
+#: Running mean of the normalised innovation squared per channel above which the filter calls itself inconsistent
+#: (a consistent filter averages 1; its assumed 0.02 ohm reading noise is loose against a rig's 0.01 ohm, so about
+#: 0.3 to 0.7 on the benchmark's wires). Measured on the opposing pair's self-calibrated observer, test wires 0-5
+#: and 8 of seed 2, over the last 10 s of the calibration's replay: 0.4 to 1.5 on the wires it reads within
+#: 0.03 mm; 5.6 on wires 2 and 8, which it reads 0.17 mm off (their room-temperature state lost after the hot hold).
+INCONSISTENT_NIS = 3.0
 
 
 @dataclass
@@ -146,6 +154,7 @@ class ResistanceObserver:
         self._z = np.tile(x0, problem.degree)
         self.dropouts, self.status = 0, "ok"
         self._previous_readings, self._repeats = None, 0  # the stuck-reading check's memory
+        self.consistency = 1.0  # running mean of the normalised innovation squared per channel (see update)
 
     @property
     def factors(self) -> dict[str, float]:
@@ -214,6 +223,11 @@ class ResistanceObserver:
         A reading that is not finite, or that repeats exactly for more than :data:`STUCK_SAMPLES` samples (a stuck
         ADC; noise makes exact repeats rare), is a dropout: the step predicts only (the uncertainty grows), and
         :attr:`dropouts` counts it and :attr:`status` says so.
+
+        Each corrected reading updates :attr:`consistency`, the running mean (time constant
+        :data:`CONSISTENCY_WINDOW_S`) of the normalised innovation squared per channel; while it is above
+        :data:`INCONSISTENT_NIS` the filter is not :attr:`consistent` and :attr:`status` says so: the readings are
+        no longer what its model and covariance expect (a lost state, a contact jump).
         """
         powers = np.atleast_1d(np.asarray(powers, dtype=float))
         self._predict(powers)
@@ -224,8 +238,20 @@ class ResistanceObserver:
         y, dy_dxq = self._outputs(self.x[: self._ns], powers)
         predicted = y[self._resistance_rows] + self.offsets_ohm
         H = self._jacobian(self._resistance_rows, dy_dxq, offsets=True)
-        self._correct(readings - predicted, H, self.R)
+        nis = self._correct(readings - predicted, H, self.R)
         self._last_powers = powers
+        weight = min(1.0, 1.0 / (CONSISTENCY_WINDOW_S * self.rate_hz))
+        self.consistency += weight * (nis - self.consistency)
+        if self.consistency > INCONSISTENT_NIS:
+            self.status = (f"inconsistent: the readings' normalised innovation averages {self.consistency:.1f} over "
+                           f"{CONSISTENCY_WINDOW_S:g} s (a consistent filter: about 1, at most {INCONSISTENT_NIS:g}); "
+                           "the estimate may have lost the wire's state")
+
+    @property
+    def consistent(self) -> bool:
+        """Whether the running mean of the normalised innovation squared (:attr:`consistency`, per channel, over
+        about :data:`CONSISTENCY_WINDOW_S`) is at most :data:`INCONSISTENT_NIS`."""
+        return self.consistency <= INCONSISTENT_NIS
 
     def _dropout(self, readings: np.ndarray) -> bool:
         """Whether ``readings`` are a dropout (see :meth:`update`); keeps :attr:`dropouts` and :attr:`status`."""
@@ -249,13 +275,15 @@ class ResistanceObserver:
         self._predict(powers)
         self._last_powers = powers
 
-    def _correct(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
-        """The Kalman update with measurement Jacobian ``H`` and noise covariance ``R`` (Joseph form)."""
+    def _correct(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
+        """The Kalman update with measurement Jacobian ``H`` and noise covariance ``R`` (Joseph form); returns the
+        normalised innovation squared per channel, ``innovation' S^-1 innovation / m``."""
         S = H @ self.P @ H.T + R
-        _, _, gain, info = dgesv(S, H @ self.P)
+        HP = H @ self.P
+        _, _, solved, info = dgesv(S, np.column_stack([HP, innovation]))  # one factorisation for both
         if info != 0:  # a singular innovation covariance (R is positive: not on finite inputs)
             raise FloatingPointError("ResistanceObserver: singular innovation covariance")
-        K = gain.T
+        K = solved[:, : HP.shape[1]].T
         self.x = self.x + K @ innovation
         # keep fractions in [0, 1] (the estimate, not the model, may overshoot) and temperature physical
         for i, name in enumerate(self._state_names):
@@ -265,6 +293,7 @@ class ResistanceObserver:
         np.clip(q, FACTOR_RANGE[0], FACTOR_RANGE[1], out=q)  # keeps the model finite on a wild innovation
         I_KH = np.eye(self._n) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # stays symmetric positive
+        return float(innovation @ solved[:, -1]) / innovation.size
 
     def _position(self, values: np.ndarray):
         return float(values[0]) if values.size == 1 else values

@@ -258,3 +258,26 @@ def test_calibration_prior_holds_against_a_biased_misfit(opposing_wire_recording
     assert np.all(np.abs(calibration.offsets_ohm - np.array(wire.sensor.offset_ohm)) < 0.5), calibration.offsets_ohm
     for name in RESISTIVITIES:
         assert calibration.factors[name] == pytest.approx(wire.factors[name], rel=0.025), name
+
+
+@pytest.mark.slow
+def test_the_self_calibrated_observer_that_lost_a_wires_state_says_so_in_operation():
+    # opposing test wires of the benchmark (seed 2): on wire 8 the observer ends the calibration's replay with the
+    # second wire's room-temperature state lost (it reads 0.17 mm off in every run, docs/mpc.md), on wire 0 it reads
+    # within 0.015 mm. At rest the lost state is consistent with the readings (measured: 0.37 at the replay's end);
+    # once the wire moves it is not (a probe over a 1 Hz run under the tuned PID: mean 7.7 against 0.56)
+    from mpc.bench_mpc import TEST_SEED
+    from mpc.harness import run_closed_loop
+    from mpc.population import draw
+
+    wires = draw("opposing", 90, TEST_SEED, WireSpread())
+    task = mc.nominal_task("opposing", 2)
+    for index, lost in ((8, True), (0, False)):
+        rig = mc.prepare_rig("opposing", wires[index], 2, self_calibrate=True)
+        rig.restart()
+        observer = rig.adaptive.clone()
+        run_closed_loop(rig.plant, observer, mc.make_pid(task, (20000.0, 222.2, 90.0), rig.plant.rate_hz),
+                        mc.reference(task, "1.0 Hz", rig.start[1]), 2.0, (0.0, max(hi for _, hi in task.limits)),
+                        compute_delay=False)
+        assert observer.consistent is not lost, (index, observer.consistency)
+        assert observer.status.startswith("inconsistent") is lost, (index, observer.status)

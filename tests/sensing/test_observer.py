@@ -85,3 +85,38 @@ def test_observer_takes_up_a_constant_contact_resistance():
     errors, _ = _run_open_loop(plant, observer, 0.25 + 0.15 * np.sin(2 * np.pi * 0.5 * t))
     assert np.sqrt(np.mean(errors[400:] ** 2)) < 1e-5
     assert observer.x[3] == pytest.approx(0.5, abs=0.05)
+
+
+def test_normalised_innovation_is_the_innovations_quadratic_form_in_its_covariance(plant_and_lock):
+    plant, lock = plant_and_lock
+    observer = ResistanceObserver(plant.system.params, "single_spring", {"stress_Pa": 150e6, "initial_state": list(lock)},
+                                  plant.rate_hz)
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(observer.x.size, observer.x.size))
+    observer.P = A @ A.T + np.eye(observer.x.size)
+    H, R, innovation = rng.normal(size=(1, observer.x.size)), np.eye(1) * 0.02 ** 2, np.array([0.05])
+    S = H @ observer.P @ H.T + R
+    expected = float(innovation @ np.linalg.solve(S, innovation))
+    assert observer._correct(innovation, H, R) == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_filter_that_knows_its_plant_is_consistent_and_a_contact_jump_is_not(plant_and_lock):
+    # the running mean of the normalised innovation squared: below 1 on the plant the filter models (its process
+    # noise is conservative; measured 0.5), far above INCONSISTENT_NIS after a 0.3 ohm jump of the contact
+    # resistance, which its tight offset random walk does not follow (measured 65 one second later)
+    from sma_opt.sensing.observer import INCONSISTENT_NIS
+
+    plant, lock = plant_and_lock
+    plant.state, plant.time_s = lock.copy(), 0.0
+    observer = ResistanceObserver(plant.system.params, "single_spring", {"stress_Pa": 150e6, "initial_state": list(lock)},
+                                  plant.rate_hz)
+    observer.zero(plant.measure())
+    last = np.zeros(1)
+    for k in range(int(2 * plant.rate_hz)):
+        if k == int(plant.rate_hz):
+            assert observer.consistent and observer.status == "ok" and observer.consistency < 1.0
+        observer(plant.measure() + (0.3 if k >= plant.rate_hz else 0.0), last)
+        plant.step([0.05])
+        last = np.array([0.05])
+    assert observer.consistency > 10 * INCONSISTENT_NIS and not observer.consistent
+    assert observer.status.startswith("inconsistent: the readings' normalised innovation averages")
