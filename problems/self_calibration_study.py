@@ -154,13 +154,17 @@ def summarise(system: str, wires: list[dict]) -> list[dict]:
     return rows
 
 
+#: The command line's defaults (the report names every option that differs from them).
+DEFAULT_WIRES, DEFAULT_DURATION_S, DEFAULT_CYCLES = 30, 4.0, 2
+
+
 def _command_flags(result: dict) -> str:
     """The command line that wrote ``result``: its ``--systems``/``--wires``/``--opposing-wires``, ``--duration``,
     ``--cycles`` and ``--rti`` where they are not the defaults (``--drift-ohm-per-s`` is said by :func:`markdown`)."""
     flags = _wire_flags(result)
-    if result.get("duration_s", 4.0) != 4.0:
+    if result.get("duration_s", DEFAULT_DURATION_S) != DEFAULT_DURATION_S:
         flags += f" --duration {result['duration_s']:g}"
-    if result.get("cycles", 2) != 2:
+    if result.get("cycles", DEFAULT_CYCLES) != DEFAULT_CYCLES:
         flags += f" --cycles {result['cycles']}"
     if any(row.get("controller") == "rti" for row in result.get("rows", [])):
         flags += " --rti"
@@ -173,7 +177,7 @@ def _wire_flags(result: dict) -> str:
     flags = "" if set(counts) == {"single_spring", "opposing"} else f" --systems {' '.join(counts)}"
     single, opposing = counts.get("single_spring"), counts.get("opposing")
     first = single if single is not None else opposing
-    if first is not None and first != 30:
+    if first is not None and first != DEFAULT_WIRES:
         flags += f" --wires {first}"
     if single is not None and opposing is not None and opposing != single:
         flags += f" --opposing-wires {opposing}"
@@ -225,10 +229,13 @@ def main(argv=None) -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--systems", nargs="+", default=["single_spring", "opposing"], choices=["single_spring", "opposing"])
-    parser.add_argument("--wires", type=int, default=30, help="test wires per system (default 30)")
+    parser.add_argument("--wires", type=int, default=DEFAULT_WIRES,
+                        help=f"test wires per system (default {DEFAULT_WIRES})")
     parser.add_argument("--opposing-wires", type=int, default=None, help="test wires of the opposing pair (default --wires)")
-    parser.add_argument("--duration", type=float, default=4.0, help="seconds per set point (default 4)")
-    parser.add_argument("--cycles", type=int, default=2, help="calibration cycles (default 2, as the benchmark)")
+    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,
+                        help=f"seconds per set point (default {DEFAULT_DURATION_S:g})")
+    parser.add_argument("--cycles", type=int, default=DEFAULT_CYCLES,
+                        help=f"calibration cycles (default {DEFAULT_CYCLES}, as the benchmark)")
     parser.add_argument("--rti", action="store_true", help="also the RTI NMPC on the nominal and the self-calibrated "
                         "observer (the latter on the calibrated constants)")
     parser.add_argument("--out", default="reports/mpc", help="output folder (default reports/mpc)")

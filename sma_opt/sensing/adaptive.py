@@ -297,19 +297,21 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
                                    "further (to full transformation and back) or lower pure_margin_s")
         return np.repeat(keep, wires)  # residuals are sample by sample, channels fastest
 
+    def misfit(q, c):  # the fitted samples' residuals in noise standard deviations, before the robust loss
+        return (problem.residuals(q) + contact @ c)[used]
+
     def residuals(v):
         q, c = split(v)
         try:
-            data = problem.residuals(q)
+            robust, _ = cauchy_residuals(misfit(q, c), ROBUST_SCALE)
         except StepFailure:
             return np.full(used.sum() + n_q + 2 * wires, np.nan)
-        robust, _ = cauchy_residuals((data + contact @ c)[used], ROBUST_SCALE)
         return np.concatenate([robust, (q - 1.0) / sigma, c / contact_prior])
 
     def jacobian(v):
         q, c = split(v)
         J_data = np.hstack([problem.jacobian(q), contact])[used]
-        _, slope = cauchy_residuals((problem.residuals(q) + contact @ c)[used], ROBUST_SCALE)
+        _, slope = cauchy_residuals(misfit(q, c), ROBUST_SCALE)
         J_prior = np.diag(np.concatenate([1.0 / sigma, 1.0 / contact_prior]))
         return np.vstack([slope[:, None] * J_data, J_prior])
 
@@ -341,7 +343,7 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     for k, f in zip(names, q):
         if not FACTOR_BOUNDS[0] + 1e-6 < f < FACTOR_BOUNDS[1] - 1e-6:
             warnings.append(f"calibrated factor of {k} at its bound ({f:.3f})")
-    data = (problem.residuals(q) + contact @ c)[used]  # in noise standard deviations, before the robust loss
+    data = misfit(q, c)
     calibrated = params.with_values(source=f"{params.name}, calibrated on a power cycling",
                                     **{k: params[k] * f for k, f in zip(names, q)})
     return ObserverCalibration(calibrated, dict(zip(names, map(float, q))), dict(zip(names, map(float, std[:n_q]))),

@@ -278,8 +278,8 @@ class ResistanceObserver:
     def _correct(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
         """The Kalman update with measurement Jacobian ``H`` and noise covariance ``R`` (Joseph form); returns the
         normalised innovation squared per channel, ``innovation' S^-1 innovation / m``."""
-        S = H @ self.P @ H.T + R
         HP = H @ self.P
+        S = HP @ H.T + R
         _, _, solved, info = dgesv(S, np.column_stack([HP, innovation]))  # one factorisation for both
         if info != 0:  # a singular innovation covariance (R is positive: not on finite inputs)
             raise FloatingPointError("ResistanceObserver: singular innovation covariance")
