@@ -114,7 +114,8 @@ class Rig:
         self.plant.state, self.plant.time_s = self.start[0].copy(), self.start[1]
 
     def adaptive_rti(self, task: Task, changes: dict | None = None):
-        """The RTI NMPC on this wire's calibrated constants, its settings the system's defaults with ``changes``
+        """The RTI NMPC on this wire's calibrated constants (the fit's single crystal; it reads a polycrystalline
+        observer's state collapsed to the crystal's, :meth:`mpc.nmpc.NonlinearMPC.attach`), its settings the system's defaults with ``changes``
         (:func:`nmpc_settings`); built (about 4 s of compile) on first use, once per ``changes``."""
         if self.calibration is None:
             raise ValueError(f"the {self.system} rig has no self-calibration (systems with one: "

@@ -439,7 +439,8 @@ class NonlinearMPC:
     power_limits_W : (P_min, P_max) or one pair per wire
         Power bounds (W).
     observer : ResistanceObserver, optional
-        Whose ``x`` is the state estimate read at every call; without one, pass the state to
+        Whose state estimate is read at every call (its ``state_for`` this model's states if it has one, a
+        polycrystalline observer's collapsed to the single crystal's; else its ``x``); without one, pass the state to
         :meth:`control`.
     settings : MpcSettings
     """
@@ -496,7 +497,7 @@ class NonlinearMPC:
     def attach(self, observer) -> None:
         """Read the state from ``observer`` from now on and restart the iteration at its estimate."""
         self.observer = observer
-        self.reset(observer.x[: self.data.ns])
+        self.reset(self._estimate())
 
     def set_preview(self, reference_ahead) -> None:
         """``reference_ahead(s)``: the set point ``s`` seconds from now (the harness sets it every step)."""
@@ -609,7 +610,14 @@ class NonlinearMPC:
         """The harness's controller: the observer's state, the set point (``measured`` is not used)."""
         if self.observer is None:
             raise MpcError("NonlinearMPC needs an observer to read the state from (or call control(state, target))")
-        return self.control(self.observer.x[: self.data.ns], target)
+        return self.control(self._estimate(), target)
+
+    def _estimate(self) -> np.ndarray:
+        """The observer's state in the model's layout (a polycrystalline observer's collapsed to a single crystal's:
+        :meth:`~sma_opt.sensing.observer.ResistanceObserver.state_for`)."""
+        if hasattr(self.observer, "state_for"):
+            return self.observer.state_for(self.model.state_names)
+        return self.observer.x[: self.data.ns]
 
     def predicted_positions(self) -> np.ndarray:
         """Positions (m) along the current plan, one column per interval end."""

@@ -45,13 +45,14 @@ from functools import lru_cache
 import numpy as np
 
 from mpc.plant import Plant, SensorOptions
+from sma_opt.model.polycrystal import FLEXINOL_STRESS_SPREAD, as_polycrystal
 from sma_opt.parameters import ParameterSet, load_parameters
 
 #: The controller's (and the observer's) nominal parameter set per system.
 NOMINAL_SETS = {"single_spring": "furst2012_single_spring", "opposing": "furst2012_opposing",
                 "nozzle": "furst2012_nozzle"}
 #: The default relative spread of the grains' transformation stress (times the hysteresis width; see above).
-POLYCRYSTAL_STRESS_SPREAD = 0.135
+POLYCRYSTAL_STRESS_SPREAD = FLEXINOL_STRESS_SPREAD
 #: The default number of sub-populations of a polycrystalline plant (speed: 2 states per grain and wire).
 POLYCRYSTAL_GRAIN_COUNT = 8
 
@@ -224,12 +225,10 @@ def _present(spread_name: str, nominal: ParameterSet) -> list[str]:
 def _wire(system: str, index: int, seed: int, factors: dict[str, float], sensor: SensorOptions, spread: WireSpread,
           nominal: ParameterSet, source: str) -> Wire:
     """The wire of ``factors`` on ``nominal`` (a polycrystal with the spread's grains, if it has them)."""
-    values = {k: nominal[k] * f for k, f in factors.items()}
+    params = nominal.with_values(source=source, **{k: nominal[k] * f for k, f in factors.items()})
     if spread.polycrystal_stress_spread is not None:
-        values.update(transformation_stress_spread=spread.polycrystal_stress_spread * values["hysteresis_width"],
-                      grain_count=float(spread.polycrystal_grain_count), transformation_stress_skew=0.0,
-                      transformation_stress_tail=1.0)
-    return Wire(system, index, seed, nominal.with_values(source=source, **values), sensor, factors, spread.compute_delay)
+        params = as_polycrystal(params, spread.polycrystal_grain_count, spread.polycrystal_stress_spread, source)
+    return Wire(system, index, seed, params, sensor, factors, spread.compute_delay)
 
 
 #: The population's hottest, most loaded corner (:func:`extreme_wire`): each spread's sign, -1 its lowest value,

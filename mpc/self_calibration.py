@@ -43,6 +43,19 @@ REST_S = 4.0
 LOW_CONVECTION_FACTOR = 0.8
 #: Default cap of the hold (K) per system (absent: uncapped): the NMPC's 423 K ceiling less a 3 K margin.
 HOLD_TEMPERATURE_MAX_K = {"nozzle": 420.0}
+#: Sub-populations of the calibrated observer's wire law per system (absent: the fit's single crystal; see
+#: :func:`sma_opt.sensing.adaptive.calibrated_observer`). On the opposing pair the last wire held hot rests at room
+#: temperature partly transformed, some of its sub-populations austenite, the others M+, and at rest the resistance
+#: cannot tell that from a single crystal's mix (the phase's resistivity and the strain's length trade off): on test
+#: wires 2, 8 and 16 of the benchmark's seed the crystal's replay ended 0.095, 0.098 and 0.048 mm off, and every run
+#: kept the error. Three sub-populations, spread as a Flexinol wire's, end within 0.007 mm on them; measurement
+#: error at 1 Hz under the tuned PID (session 14 probe, crystal -> 3 sub-populations): wires 8, 2, 16: 0.171 -> 0.015,
+#: 0.175 -> 0.014, 0.037 -> 0.012 mm; wires 0, 5, 24 (which the crystal follows): 0.013 -> 0.017, 0.026 -> 0.021,
+#: 0.025 -> 0.032 mm. The RTI NMPC stays on the single crystal and reads the collapsed state (an NMPC on the
+#: 3-sub-population law took 1.8 ms per sample and tracked wire 8 at 0.30 mm). On the single spring (one wire against
+#: a spring, no such rest state) three sub-populations read no better than the crystal (1 and 2 Hz on test wires 0,
+#: 1, 3: 0.006-0.038 against 0.005-0.031 mm): it keeps the crystal.
+OBSERVER_GRAINS = {"opposing": 3}
 
 
 def hot_hold(plant: Plant, recorder, params: ParameterSet, temperatures_K: tuple[float, ...] = HOLD_TEMPERATURES_K,
@@ -96,12 +109,16 @@ def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dic
 
 def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, params: ParameterSet, metadata: dict,
                    estimated: tuple[str, ...] = (), hold_temperature_max_K: float | None = None,
-                   **options) -> tuple[ObserverCalibration, object]:
+                   grain_count: int | None | str = "default", **options) -> tuple[ObserverCalibration, object]:
     """After a calibration cycling recorded by ``recorder`` (from the lock on): the hot hold, the fit, and the
     calibrated observer at the rig's state. ``hold_temperature_max_K`` (K): the hold's cap (default
-    :data:`HOLD_TEMPERATURE_MAX_K` of the system; ``math.inf``: uncapped). ``options`` go to
-    :func:`calibrate_observer`."""
+    :data:`HOLD_TEMPERATURE_MAX_K` of the system; ``math.inf``: uncapped). ``grain_count``: the observer's
+    sub-populations (``"default"``: :data:`OBSERVER_GRAINS` of the system; None: the fit's single crystal).
+    ``options`` go to :func:`calibrate_observer`. A controller on the single crystal takes ``calibration.params``
+    and reads a polycrystalline observer's state collapsed (:meth:`ResistanceObserver.state_for`)."""
     cap = HOLD_TEMPERATURE_MAX_K.get(system) if hold_temperature_max_K is None else hold_temperature_max_K
     hot_hold(plant, recorder, params, temperature_max_K=None if cap == float("inf") else cap)
     calibration = calibrate_observer(params, system, metadata, *recorder.arrays(), **options)
-    return calibration, calibrated_observer(calibration, system, metadata, recorder, estimated)
+    return calibration, calibrated_observer(calibration, system, metadata, recorder, estimated,
+                                            grain_count=OBSERVER_GRAINS.get(system) if grain_count == "default"
+                                            else grain_count)

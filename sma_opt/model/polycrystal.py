@@ -61,6 +61,12 @@ DISTRIBUTION_KEYS: tuple[str, ...] = POLYCRYSTAL_KEYS[1:]
 #: systems pay two states per sub-population and wire, so the MPC may choose fewer.
 DEFAULT_GRAIN_COUNT = 32
 
+#: The transformation-stress spread of a Flexinol wire, in hysteresis widths: the scale of a normal distribution of the
+#: sub-populations' offsets whose interquartile range (1.349 scales) matches that of the committed Flexinol fit's
+#: offsets (reports/identify/flexinol/flexinol_polycrystal.json; ``mpc.population.flexinol_interquartile_width`` and
+#: its test keep the two within 15 %). The fit's heavy tails are not carried over: a few nodes cannot represent them.
+FLEXINOL_STRESS_SPREAD = 0.135
+
 #: Values of the optional keys: a symmetric distribution with normal tails, DEFAULT_GRAIN_COUNT nodes.
 DEFAULTS = {"grain_count": float(DEFAULT_GRAIN_COUNT), "transformation_stress_skew": 0.0, "transformation_stress_tail": 1.0}
 
@@ -217,3 +223,18 @@ class PolycrystalWire:
 def is_polycrystal(params: ParameterSet | ParameterView) -> bool:
     """Whether the parameter set chooses the polycrystal (it has ``transformation_stress_spread``)."""
     return "transformation_stress_spread" in params
+
+
+def as_polycrystal(params: ParameterSet, grain_count: int, spread: float = FLEXINOL_STRESS_SPREAD,
+                   source: str | None = None) -> ParameterSet:
+    """``params`` (a single crystal's constants) as a polycrystal of ``grain_count`` sub-populations whose offsets are
+    normally distributed (no skew, normal tails) with scale ``spread`` times the set's ``hysteresis_width``
+    (dimensionless; default :data:`FLEXINOL_STRESS_SPREAD`)."""
+    if not (isinstance(grain_count, int) and 1 <= grain_count <= 128):
+        raise ValueError(f"as_polycrystal: grain_count must be an integer in [1, 128], got {grain_count!r}")
+    if not (isinstance(spread, (int, float)) and 0.0 < spread <= 2.0):
+        raise ValueError(f"as_polycrystal: spread must lie in (0, 2] hysteresis widths, got {spread!r}")
+    return params.with_values(source=source or f"{params.name}, {grain_count} sub-populations",
+                              transformation_stress_spread=spread * params["hysteresis_width"],
+                              grain_count=float(grain_count), transformation_stress_skew=0.0,
+                              transformation_stress_tail=1.0)

@@ -353,14 +353,28 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
 
 
 def calibrated_observer(calibration: ObserverCalibration, system: str, metadata: dict, recorder: CalibrationRecorder,
-                        estimated: tuple[str, ...] = (), noise: ObserverNoise | None = None) -> ResistanceObserver:
+                        estimated: tuple[str, ...] = (), noise: ObserverNoise | None = None,
+                        grain_count: int | None = None) -> ResistanceObserver:
     """A fresh observer on the calibrated constants, started at the lock and run through the recorded cycling.
 
     ``estimated``: constants (calibrated ones) the observer keeps estimating online, starting from the
-    calibration's posterior standard deviation.
+    calibration's posterior standard deviation. ``grain_count``: the observer's wire law is a polycrystal of this
+    many sub-populations on the calibrated constants, their offsets spread as a Flexinol wire's
+    (:func:`sma_opt.model.polycrystal.as_polycrystal`); None: the calibration's own law (the fit's, a single crystal
+    unless ``params`` was a polycrystal). The fit is the same either way (it reads the pure phases' levels, where the
+    laws agree); where a wire rests partly transformed they do not, and the replay ends in another state (measured
+    per system in ``mpc.self_calibration.OBSERVER_GRAINS``).
     """
+    from sma_opt.model.polycrystal import as_polycrystal, is_polycrystal
+
     noise = noise or ObserverNoise()
-    observer = ResistanceObserver(calibration.params, system, dict(metadata), recorder.rate_hz, noise=noise,
+    params = calibration.params
+    if grain_count is not None:
+        if is_polycrystal(params):
+            raise CalibrationError(f"calibrated_observer: the calibration's constants are already a polycrystal "
+                                   f"({params.name}); grain_count must be None")
+        params = as_polycrystal(params, grain_count, source=f"{params.name}, {grain_count} sub-populations")
+    observer = ResistanceObserver(params, system, dict(metadata), recorder.rate_hz, noise=noise,
                                   estimated=tuple(estimated))
     ns = observer.x.size - len(estimated) - calibration.offsets_ohm.size
     observer.x[ns + len(estimated):] = calibration.offsets_ohm

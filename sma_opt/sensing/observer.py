@@ -332,6 +332,30 @@ class ResistanceObserver:
         self._correct(readings - y[self._resistance_rows] - self.offsets_ohm, H, np.eye(self._wires) * ZERO_NOISE_OHM ** 2)
         self.P[:ns, :ns] = state_block
 
+    def state_for(self, state_names: tuple[str, ...]) -> np.ndarray:
+        """The state estimate in the layout of a model whose states are ``state_names``: the estimate itself when they
+        are the observer's, else a polycrystal's collapsed to the single crystal's (each wire's ``x+`` and ``x-`` the
+        mean over its sub-populations, whose weights are equal; the temperature its own). For a controller on the
+        single crystal fed by a polycrystalline observer: the collapsed state has the same phase content, so the same
+        transformation strain and resistance to first order; what it loses is which sub-populations hold it."""
+        names = tuple(state_names)
+        if names == self._state_names:
+            return self.x[: self._ns]
+        cached = getattr(self, "_collapse", None)
+        if cached is None or cached[0] != names:
+            import re
+
+            plain = [re.sub(r"_g\d+(?=_|$)", "", n) for n in self._state_names]
+            A = np.zeros((len(names), self._ns))
+            for i, name in enumerate(names):
+                rows = [j for j, n in enumerate(plain) if n == name]
+                if not rows:
+                    raise ValueError(f"ResistanceObserver.state_for: state '{name}' is not the observer's "
+                                     f"({', '.join(self._state_names)}) nor a mean of its sub-populations")
+                A[i, rows] = 1.0 / len(rows)
+            self._collapse = cached = (names, A)
+        return cached[1] @ self.x[: self._ns]
+
     def clone(self) -> "ResistanceObserver":
         """An independent copy of the filter's state (estimate, covariance) sharing the compiled model."""
         import copy

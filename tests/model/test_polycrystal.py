@@ -8,7 +8,8 @@ import pytest
 from scipy.stats import norm
 
 from sma_opt.model.law import wire_law
-from sma_opt.model.polycrystal import PolycrystalWire, quadrature_nodes, stress_offsets
+from sma_opt.model.polycrystal import (FLEXINOL_STRESS_SPREAD, PolycrystalWire, as_polycrystal, quadrature_nodes,
+                                      stress_offsets)
 from sma_opt.model.rates import RateSmoothing
 from sma_opt.model.wire import WireModel
 from sma_opt.parameters import load_parameters
@@ -51,6 +52,21 @@ def test_nodes_are_normal_quantiles_and_offsets_follow_the_sinh_arcsinh_map():
     # a positive skew stretches the upper tail: the top offset outgrows the bottom one
     skewed = stress_offsets(nodes, 20e6, 0.5, 1.0)
     assert skewed[-1] > -skewed[0] * 1.5
+
+
+def test_as_polycrystal_spreads_the_set_s_own_constants_over_normal_offsets(spring_params):
+    wider = spring_params.with_values(hysteresis_width=1.1 * spring_params["hysteresis_width"])
+    poly = as_polycrystal(wider, 3)
+    law = wire_law(poly)
+    assert isinstance(law, PolycrystalWire) and law.grain_count == 3 and law.n_states == 7
+    # the spread scales with this set's hysteresis width, no skew, normal tails; every other constant is kept
+    assert poly["transformation_stress_spread"] == pytest.approx(FLEXINOL_STRESS_SPREAD * wider["hysteresis_width"],
+                                                                 rel=1e-12)
+    assert (poly["transformation_stress_skew"], poly["transformation_stress_tail"]) == (0.0, 1.0)
+    assert all(poly[k] == wider[k] for k in wider.entries)
+    for bad in ({"grain_count": 0}, {"grain_count": 2.0}, {"grain_count": 3, "spread": 0.0}):
+        with pytest.raises(ValueError, match="as_polycrystal"):
+            as_polycrystal(spring_params, **{"grain_count": 3, **bad})
 
 
 def test_bad_grain_count_is_a_named_error(spring_params):

@@ -211,3 +211,23 @@ def test_preview_references_are_the_set_points_at_the_interval_ends(shape):
                                 for k in range(settings.horizon)])
     assert refs.shape == expected.shape and np.array_equal(refs, expected)
     assert np.unique(refs, axis=1).shape[1] > 1  # the horizon spans more than one set point
+
+
+def test_the_crystal_nmpc_reads_a_polycrystalline_observer_s_collapsed_state():
+    # the self-calibrated opposing observer runs on 3 sub-populations, the RTI on the single crystal: attach and every
+    # call read the observer's state collapsed to the crystal's (ResistanceObserver.state_for), not its first entries
+    from mpc.population import nominal_lock
+    from sma_opt.model.polycrystal import as_polycrystal
+    from sma_opt.parameters import load_parameters
+    from sma_opt.sensing.observer import ResistanceObserver
+
+    params, meta = load_parameters("furst2012_opposing"), nominal_lock("opposing")
+    poly = ResistanceObserver(as_polycrystal(params, 3), "opposing", dict(meta), 400.0)
+    poly.x[:14] = [1, 0, 1, 0, 0.4, 0, 300.0, 1, 0, 0.5, 0, 0, 0, 296.0]
+    nmpc = NonlinearMPC(params, "opposing", meta, [(0.0, 0.32), (0.0, 0.32)])
+    nmpc.attach(poly)
+    expected = poly.state_for(nmpc.model.state_names)
+    np.testing.assert_allclose(expected, [0.8, 0, 300.0, 0.5, 0, 296.0], atol=1e-12)
+    np.testing.assert_allclose(nmpc.X[:, 0], expected, atol=1e-12)
+    powers = nmpc(0.1e-3, None)
+    assert powers.shape == (2,) and np.all(np.isfinite(powers))

@@ -261,23 +261,36 @@ def test_calibration_prior_holds_against_a_biased_misfit(opposing_wire_recording
 
 
 @pytest.mark.slow
-def test_the_self_calibrated_observer_that_lost_a_wires_state_says_so_in_operation():
-    # opposing test wires of the benchmark (seed 2): on wire 8 the observer ends the calibration's replay with the
-    # second wire's room-temperature state lost (it reads 0.17 mm off in every run, docs/mpc.md), on wire 0 it reads
-    # within 0.015 mm. At rest the lost state is consistent with the readings (measured: 0.37 at the replay's end);
-    # once the wire moves it is not (a probe over a 1 Hz run under the tuned PID: mean 7.7 against 0.56)
+def test_a_polycrystalline_observer_follows_the_wire_whose_rest_state_the_single_crystal_loses():
+    # opposing test wire 8 of the benchmark (seed 2): after the hot hold its second wire rests at room temperature
+    # with some sub-populations austenite, the others M+. The single crystal on the calibrated constants ends the
+    # replay 0.10 mm off and keeps the error in operation (1 Hz under the tuned PID, measured: 0.17 mm), and its
+    # innovations say so once the wire moves (running NIS 7.7; at rest it is consistent with the readings). The
+    # same calibration's observer on 3 sub-populations (mpc.self_calibration.OBSERVER_GRAINS) ends within 0.01 mm
+    # and reads the run within 0.02 mm (measured 0.0073 and 0.015), consistently.
     from mpc.bench_mpc import TEST_SEED
     from mpc.harness import run_closed_loop
-    from mpc.population import draw
+    from mpc.population import NOMINAL_SETS, draw
+    from mpc.self_calibration import OBSERVER_GRAINS, self_calibrate
+    from sma_opt.sensing.adaptive import calibrated_observer
 
-    wires = draw("opposing", 90, TEST_SEED, WireSpread())
+    wire = draw("opposing", 9, TEST_SEED, WireSpread())[8]
     task = mc.nominal_task("opposing", 2)
-    for index, lost in ((8, True), (0, False)):
-        rig = mc.prepare_rig("opposing", wires[index], 2, self_calibrate=True)
-        rig.restart()
-        observer = rig.adaptive.clone()
-        run_closed_loop(rig.plant, observer, mc.make_pid(task, (20000.0, 222.2, 90.0), rig.plant.rate_hz),
-                        mc.reference(task, "1.0 Hz", rig.start[1]), 2.0, (0.0, max(hi for _, hi in task.limits)),
-                        compute_delay=False)
-        assert observer.consistent is not lost, (index, observer.consistency)
-        assert observer.status.startswith("inconsistent") is lost, (index, observer.status)
+    plant = wire_plant(wire, compiled=True)
+    meta = nominal_lock("opposing")
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mc.calibrate_wire("opposing", plant, recorder, 2)
+    calibration, crystal = self_calibrate("opposing", plant, recorder, load_parameters(NOMINAL_SETS["opposing"]), meta,
+                                          grain_count=None)
+    poly = calibrated_observer(calibration, "opposing", meta, recorder, grain_count=OBSERVER_GRAINS["opposing"])
+    start, at = plant.state.copy(), plant.time_s
+    truth = plant.truth()["displacement_m"] - plant.origin_m
+    assert abs(crystal.displacement() - truth) > 0.08e-3 and abs(poly.displacement() - truth) < 0.015e-3
+    for observer, lost in ((crystal, True), (poly, False)):
+        plant.state, plant.time_s = start.copy(), at
+        result = run_closed_loop(plant, observer, mc.make_pid(task, (20000.0, 222.2, 90.0), plant.rate_hz),
+                                 mc.reference(task, "1.0 Hz", at), 2.0, (0.0, max(hi for _, hi in task.limits)),
+                                 compute_delay=False)
+        assert (result.measurement_rms_m > 0.1e-3) is lost and (result.measurement_rms_m < 0.03e-3) is not lost
+        assert observer.consistent is not lost, observer.consistency
+        assert observer.status.startswith("inconsistent") is lost, observer.status

@@ -120,3 +120,27 @@ def test_a_filter_that_knows_its_plant_is_consistent_and_a_contact_jump_is_not(p
         last = np.array([0.05])
     assert observer.consistency > 10 * INCONSISTENT_NIS and not observer.consistent
     assert observer.status.startswith("inconsistent: the readings' normalised innovation averages")
+
+
+def test_a_polycrystalline_observer_s_state_collapses_to_the_single_crystal_s_with_its_position():
+    # a rest state like the opposing pair's after the hot hold (sub-populations of the second wire part M+, part
+    # austenite): the crystal at the collapsed state (each wire's mean fractions) has the polycrystal's position
+    # (the transformation strain is linear in the fractions; measured equal to 1e-15) and its resistances within
+    # 1 mohm (the compliance's mean differs slightly; measured 0.3 mohm)
+    from mpc.population import nominal_lock
+    from sma_opt.model.polycrystal import as_polycrystal
+    from sma_opt.parameters import load_parameters
+
+    params, meta = load_parameters("furst2012_opposing"), nominal_lock("opposing")
+    crystal = ResistanceObserver(params, "opposing", dict(meta), 400.0)
+    poly = ResistanceObserver(as_polycrystal(params, 3), "opposing", dict(meta), 400.0)
+    np.testing.assert_array_equal(crystal.state_for(crystal._state_names), crystal.x[:6])
+    poly.x[:14] = [1, 0, 1, 0, 1, 0, 295.0, 1, 0, 0.5, 0.1, 0, 0, 296.0]
+    collapsed = poly.state_for(crystal._state_names)
+    np.testing.assert_allclose(collapsed, [1, 0, 295.0, 0.5, 0.1 / 3, 296.0], rtol=0, atol=1e-14)
+    crystal.x[:6] = collapsed
+    assert crystal.displacement() == pytest.approx(poly.displacement(), rel=1e-9)
+    resistance = [o._outputs(o.x[:o._ns], np.zeros(2))[0][o._resistance_rows] for o in (crystal, poly)]
+    np.testing.assert_allclose(resistance[0], resistance[1], rtol=0, atol=1e-3)
+    with pytest.raises(ValueError, match="state_for: state 'strain_1'"):
+        poly.state_for(("strain_1",))
