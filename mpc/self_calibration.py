@@ -56,6 +56,14 @@ HOLD_TEMPERATURE_MAX_K = {"nozzle": 420.0}
 #: a spring, no such rest state) three sub-populations read no better than the crystal (1 and 2 Hz on test wires 0,
 #: 1, 3: 0.006-0.038 against 0.005-0.031 mm): it keeps the crystal.
 OBSERVER_GRAINS = {"opposing": 3}
+#: Constants whose non-identification by the fit (:attr:`ObserverCalibration.unidentified`) repeats the hot hold at
+#: the powers that hold a wire of the *calibrated* constants at :data:`HOLD_TEMPERATURES_K`, and refits on the whole
+#: recording. A wire with much more convection than nominal stays below the nominal wire's temperatures at its
+#: powers and, against a stiff spring, short of pure austenite for the margin the fit keeps around transformations:
+#: on single-spring test wire 3 of the benchmark's seed (convection 1.13, spring 1.07, hysteresis 1.07) the austenite
+#: resistivity kept its prior (1.000 +- 2 % against the drawn 0.989) and the observer read every set point about
+#: 0.03 mm off, five times the median wire.
+RETRY_IF_UNIDENTIFIED = ("resistivity_austenite",)
 
 
 def hot_hold(plant: Plant, recorder, params: ParameterSet, temperatures_K: tuple[float, ...] = HOLD_TEMPERATURES_K,
@@ -110,15 +118,20 @@ def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dic
 def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, params: ParameterSet, metadata: dict,
                    estimated: tuple[str, ...] = (), hold_temperature_max_K: float | None = None,
                    grain_count: int | None | str = "default", **options) -> tuple[ObserverCalibration, object]:
-    """After a calibration cycling recorded by ``recorder`` (from the lock on): the hot hold, the fit, and the
-    calibrated observer at the rig's state. ``hold_temperature_max_K`` (K): the hold's cap (default
+    """After a calibration cycling recorded by ``recorder`` (from the lock on): the hot hold, the fit (with the hold
+    repeated for the calibrated wire and a refit if it left a constant of :data:`RETRY_IF_UNIDENTIFIED` at its prior),
+    and the calibrated observer at the rig's state. ``hold_temperature_max_K`` (K): the hold's cap (default
     :data:`HOLD_TEMPERATURE_MAX_K` of the system; ``math.inf``: uncapped). ``grain_count``: the observer's
     sub-populations (``"default"``: :data:`OBSERVER_GRAINS` of the system; None: the fit's single crystal).
     ``options`` go to :func:`calibrate_observer`. A controller on the single crystal takes ``calibration.params``
     and reads a polycrystalline observer's state collapsed (:meth:`ResistanceObserver.state_for`)."""
     cap = HOLD_TEMPERATURE_MAX_K.get(system) if hold_temperature_max_K is None else hold_temperature_max_K
-    hot_hold(plant, recorder, params, temperature_max_K=None if cap == float("inf") else cap)
+    cap = None if cap == float("inf") else cap
+    hot_hold(plant, recorder, params, temperature_max_K=cap)
     calibration = calibrate_observer(params, system, metadata, *recorder.arrays(), **options)
+    if set(calibration.unidentified) & set(RETRY_IF_UNIDENTIFIED):  # the hold again, as the calibrated wire needs it
+        hot_hold(plant, recorder, calibration.params, temperature_max_K=cap)
+        calibration = calibrate_observer(params, system, metadata, *recorder.arrays(), **options)
     return calibration, calibrated_observer(calibration, system, metadata, recorder, estimated,
                                             grain_count=OBSERVER_GRAINS.get(system) if grain_count == "default"
                                             else grain_count)

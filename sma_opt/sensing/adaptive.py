@@ -70,6 +70,10 @@ ROBUST_SCALE = 3.0
 PASSES = 2
 #: Bounds of a calibrated factor (a factor at a bound is reported as a warning).
 FACTOR_BOUNDS = (0.5, 1.5)
+#: Posterior over prior standard deviation at or above which a constant counts as not identified by the recording
+#: (:attr:`ObserverCalibration.unidentified`): the data hardly moved it from the prior (e.g. no pure austenite
+#: sample, so the austenite resistivity is the datasheet's).
+UNIDENTIFIED_SHARE = 0.9
 
 
 class CalibrationError(SmaOptError, ValueError):
@@ -127,6 +131,9 @@ class ObserverCalibration:
     evaluations : int
         Residual evaluations of the solver.
     warnings : list of str
+    unidentified : tuple of str
+        The calibrated constants the recording did not identify (posterior standard deviation at least
+        :data:`UNIDENTIFIED_SHARE` of the prior's; each also a warning): their values are the prior's.
     """
 
     params: ParameterSet
@@ -140,6 +147,7 @@ class ObserverCalibration:
     elapsed_s: float
     evaluations: int
     warnings: list[str] = field(default_factory=list)
+    unidentified: tuple[str, ...] = ()
 
 
 def _calibration_log(system: str, metadata: dict, time_s: np.ndarray, powers: np.ndarray,
@@ -343,13 +351,16 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
     for k, f in zip(names, q):
         if not FACTOR_BOUNDS[0] + 1e-6 < f < FACTOR_BOUNDS[1] - 1e-6:
             warnings.append(f"calibrated factor of {k} at its bound ({f:.3f})")
+    unidentified = tuple(k for k, s, p in zip(names, std[:n_q], sigma) if s >= UNIDENTIFIED_SHARE * p)
+    warnings += [f"{k} not identified by the recording (posterior standard deviation {s:.3f}, prior {p:.3f}): the "
+                 "prior's value" for k, s, p in zip(names, std[:n_q], sigma) if k in unidentified]
     data = misfit(q, c)
     calibrated = params.with_values(source=f"{params.name}, calibrated on a power cycling",
                                     **{k: params[k] * f for k, f in zip(names, q)})
     return ObserverCalibration(calibrated, dict(zip(names, map(float, q))), dict(zip(names, map(float, std[:n_q]))),
                                offsets.copy(), std[n_q:n_q + wires].copy(), drifts.copy(), covariance,
                                float(np.sqrt(np.mean(np.square(data))) * noise_ohm), elapsed, evaluations,
-                               warnings)
+                               warnings, unidentified)
 
 
 def calibrated_observer(calibration: ObserverCalibration, system: str, metadata: dict, recorder: CalibrationRecorder,

@@ -9,6 +9,7 @@ below the NMPC's ``temperature_max_K``, its stress below ``stress_max_Pa``, the 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from mpc import montecarlo as mc
 from mpc.nmpc import MpcSettings, NonlinearMPC
@@ -44,3 +45,30 @@ def test_rti_on_the_self_calibrated_observer_keeps_every_limit_on_the_extreme_wi
         assert np.all(result.power_W >= low - 1e-12) and np.all(result.power_W <= high + 1e-12), scenario
     assert max(temperatures) < limits.temperature_max_K  # measured 381 K against 423 K
     assert max(stresses) < limits.stress_max_Pa  # measured 303 MPa against 600 MPa
+
+
+@pytest.mark.slow
+def test_opposing_rti_on_the_self_calibrated_observer_keeps_every_limit_on_the_extreme_wire():
+    # the benchmark's opposing RTI on the self-calibrated observer (3 sub-populations, the collapsed state), with the
+    # settings and constraint back-off the committed run tuned and measured (reports/bench/mpc.json), on the corner
+    # that the back-off measurement included: every sample of the plant below both limits, the powers within the task's
+    import json
+    from pathlib import Path
+
+    from mpc.bench_mpc import rti_changes
+
+    system = "opposing"
+    tuning = json.loads((Path(__file__).parents[2] / "reports/bench/mpc.json").read_text())["details"]["tuning"][system]
+    changes = rti_changes(tuning.get("nmpc", {}), tuning.get("backoff")).get("adaptive", {})
+    rig = mc.prepare_rig(system, extreme_wire(system), 2, self_calibrate=True)
+    assert rig.adaptive._ns == 14  # the observer's 3 sub-populations per wire
+    task = mc.nominal_task(system, 2)
+    limits = MpcSettings()
+    lo, hi = min(lo for lo, _ in task.limits), max(hi for _, hi in task.limits)
+    for scenario in mc.SCENARIOS[system]:
+        result = mc.run_one(rig, task, "adaptive", rig.adaptive_rti(task, changes), scenario, 2.0, whole_period=True)
+        metrics = result.metrics()  # the harness logs the plant's hottest wire and highest stress every sample
+        assert metrics["true_tracking_rms_mm"] < 0.3, scenario  # it does move the joint
+        assert np.all(result.power_W >= lo - 1e-12) and np.all(result.power_W <= hi + 1e-12), scenario
+        assert metrics["peak_temperature_K"] < limits.temperature_max_K, (scenario, metrics["peak_temperature_K"])
+        assert metrics["peak_stress_MPa"] < 1e-6 * limits.stress_max_Pa, (scenario, metrics["peak_stress_MPa"])

@@ -34,6 +34,39 @@ def _perturbed(nominal, factors):
     return nominal.with_values(source="perturbed test wire", **{k: nominal[k] * f for k, f in factors.items()})
 
 
+def test_a_constant_the_recording_does_not_reach_is_reported_unidentified(nominal):
+    # the mapping's cycling alone never takes the single spring to pure austenite (the hot hold does): the austenite
+    # resistivity and its temperature coefficient keep their priors, and the calibration says so
+    from sma_opt.sensing.adaptive import DEFAULT_PRIOR, UNIDENTIFIED_SHARE
+
+    plant = build_plant(SYSTEM, _perturbed(nominal, TRUE_FACTORS), SensorOptions(noise_ohm=0.01, seed=5))
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mc.calibrate_wire(SYSTEM, plant, recorder, 2)
+    calibration = calibrate_observer(nominal, SYSTEM, nominal_lock(SYSTEM), *recorder.arrays())
+    assert set(calibration.unidentified) == {"resistivity_austenite", "resistivity_tempco_austenite"}
+    for name in calibration.unidentified:
+        assert calibration.factor_std[name] >= UNIDENTIFIED_SHARE * DEFAULT_PRIOR[name]
+        assert any(w.startswith(f"{name} not identified") for w in calibration.warnings)
+    assert calibration.factor_std["resistivity_martensite"] < 0.5 * DEFAULT_PRIOR["resistivity_martensite"]
+
+
+@pytest.mark.slow
+def test_the_hold_is_repeated_for_a_wire_that_stays_short_of_austenite():
+    # single-spring test wire 3 of the benchmark (seed 2): convection 1.13, spring 1.07, hysteresis 1.07 times
+    # nominal. At the nominal wire's hold powers it stays short of pure austenite for the fit's margins and the
+    # austenite resistivity kept its prior (measured 1.000 +- 2 %, drawn 0.989: the observer read 0.03 mm off); the
+    # hold repeated at the calibrated wire's powers identifies it (measured 0.992 +- 0.4 %)
+    from mpc.bench_mpc import TEST_SEED
+    from mpc.population import draw
+
+    wire = draw(SYSTEM, 4, TEST_SEED, WireSpread())[3]
+    rig = mc.prepare_rig(SYSTEM, wire, 2, self_calibrate=True)
+    calibration = rig.calibration
+    assert not calibration.unidentified, calibration.warnings
+    assert calibration.factors["resistivity_austenite"] == pytest.approx(wire.factors["resistivity_austenite"],
+                                                                        rel=0.006)
+
+
 def _cycled(plant, observer, nominal):
     """The mapping's calibration cycling (2 cycles) and the hot hold, with ``observer`` running along; the recorder."""
     recorder = CalibrationRecorder(plant.rate_hz, forward=observer)
