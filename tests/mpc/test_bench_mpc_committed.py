@@ -58,23 +58,24 @@ def test_key_numbers_the_self_calibrated_observer_reads_every_wire_within_a_thir
 
 
 def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(data):
-    # as measured (session 13): the RTI on the self-calibrated observer halves the mapping's tuned PI/PID on the
-    # single SMA-spring at 2 Hz (per-wire median 0.49) but not at its 1 Hz (1.34: the PI/PID on the mapping tracks the
-    # slow sinusoids better), and on the opposing pair, planning within the back-off measured on 10 training wires
-    # (30 K, 169 MPa), only on the steps (0.30); at 1 Hz 0.85 (session 12, with a 13 MPa back-off: 0.23) and 23x the
-    # converged NMPC on the perfectly known plant (the target: 1.5x; session 12: 4.9x)
+    # as measured (session 14): the RTI on the self-calibrated observer halves the mapping's tuned PI/PID on the
+    # single SMA-spring at 2 Hz (per-wire median 0.49) but not at its 1 Hz (1.30: the PI/PID on the mapping tracks the
+    # slow sinusoids better); on the opposing pair, its observer on 3 sub-populations and its back-off 12 K / 40 MPa,
+    # at 1 Hz 0.20 (session 13, the single crystal within 30 K / 169 MPa: 0.85) and on the steps 0.37 (0.30), and
+    # 3.1x the converged NMPC on the perfectly known plant at 1 Hz (the target: 1.5x; session 13: 23x)
     t = _targets(data)
     assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.49, abs=0.05)
     assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 1.0
-    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.30, abs=0.05)
-    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.85, abs=0.1)
-    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(23.3, rel=0.2)
+    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.37, abs=0.05)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.20, abs=0.05)
+    assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 0.5  # not met at 2 Hz (0.81)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(3.07, rel=0.2)
 
 
 def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_observer_beats_the_rti_on_it(data):
     # a finding said in docs/mpc.md: on the sinusoids the self-calibration, not the NMPC, carries the opposing pair's
-    # gain (session 13: PI/PID on it 0.012 / 0.023 / 0.090 mm median, the RTI within its back-off 0.037 / 0.21 / 0.28;
-    # the steps: the RTI ahead, 0.046 against 0.109 mm)
+    # gain (session 14: PI/PID on it 0.012 / 0.023 / 0.085 mm median, the RTI within its limits 0.029 / 0.028 / 0.23;
+    # the steps: the RTI ahead, 0.100 against 0.112 mm; the PI/PID has no limits)
     rows = {(r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"] if r["system"] == "opposing"}
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz"):
         pid = rows[(scenario, "adaptive", "pid")]["true_tracking_rms_mm"]["median"]
@@ -83,25 +84,20 @@ def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_obse
 
 
 def test_key_numbers_the_plants_limits_over_the_population(data):
-    # the population-wide check (issue 17 item 4), as measured: the RTI on the self-calibrated observer keeps every
-    # single SMA-spring wire within 423 K and 600 MPa, and (session 13) every opposing wire at 1 Hz, but not at
-    # 0.2 Hz, 2 Hz and the steps: there one or two of the 30 wires (test wires 2 and 8) go over, up to 445 K and
-    # 770 MPa, and on each of them the self-calibrated observer has lost the wire's state (its measurement error
-    # over ten times the median wire's, on every set point; its fitted constants are right, docs/mpc.md); the PI/PID
-    # has no limits (up to about 530 K and 1170 MPa on the mapping)
+    # the population-wide check (issue 17 item 4), as measured (session 14): the RTI on the self-calibrated observer
+    # keeps every single SMA-spring wire within 423 K and 600 MPa with no back-off, and every opposing wire on every set
+    # point within its 12 K / 40 MPa back-off (session 13's single crystal lost the rest state of test wires 2 and 8
+    # and let them reach 445 K and 770 MPa); the PI/PID has no limits (up to about 530 K and 1170 MPa on the mapping)
     import numpy as np
 
     t = _targets(data)
     rows = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"]}
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
         assert t[("single_spring", scenario)]["met"]["limits"], scenario
-        assert t[("opposing", scenario)]["met"]["limits"] == (scenario == "1.0 Hz"), scenario
+        assert t[("opposing", scenario)]["met"]["limits"], scenario
         wires = rows[("opposing", scenario, "adaptive", "rti")]["per_wire"]
-        over = (np.array(wires["peak_temperature_K"]) > 423.0) | (np.array(wires["peak_stress_MPa"]) > 600.0)
-        measurement = np.array(wires["measurement_rms_mm"])
-        assert over.sum() <= 2 and set(np.flatnonzero(over)) <= {2, 8}, scenario
-        assert np.all(measurement[over] > 10.0 * np.median(measurement)), scenario
-    assert t[("opposing", "Step")]["peak_temperature_K"] == pytest.approx(445.3, abs=3.0)
+        assert np.max(wires["peak_temperature_K"]) <= 423.0 and np.max(wires["peak_stress_MPa"]) <= 600.0, scenario
+        assert np.max(wires["measurement_rms_mm"]) < 0.05, scenario  # no wire's state lost (session 13: 0.17 mm)
     assert rows[("opposing", "1.0 Hz", "mapping", "pid")]["peak_temperature_K"] > 500.0
 
 
@@ -118,19 +114,18 @@ def test_key_numbers_the_converged_nmpc_rows(data):
 
 
 def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test_wires(data):
-    # session 13 (issue 17 items 3 and 4): the RTI on the self-calibrated observer, its settings tuned and its
+    # session 14 (issue 17 items 3 and 4): the RTI on the self-calibrated observer, its settings tuned and its
     # back-off measured on 10 training wires and the extreme corner. Opposing pair: power_change_scale_W 0.5 of the
-    # four candidates; with no back-off they peaked at 451 K and 759 MPa, so the back-off is 30 K and 169 MPa, which
-    # held in the second round (422 K, 593 MPa) at 2.4x the tracking error; on the test wires the limits are still
-    # exceeded, on the two wires whose observer lost their state (see the limits test). Single spring: 384 K and 313 MPa
-    # with none, no back-off
+    # four candidates; with no back-off they peaked at 430 K and 630 MPa (session 13's single crystal: 451 K and
+    # 759 MPa), so the back-off is 12.4 K and 40 MPa, which held in the third round (420 K, 585 MPa); it holds on the
+    # test wires too (the limits test). Single spring: 384 K and 313 MPa with none, no back-off
     tuning = data["details"]["tuning"]["opposing"]
     backoff = tuning["backoff"]
-    assert backoff["held"] and len(backoff["rounds"]) == 2
-    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(451.5, abs=3.0)
-    assert backoff["temperature_backoff_K"] == pytest.approx(30.5, abs=2.0)
-    assert backoff["stress_backoff_Pa"] == pytest.approx(168.5e6, abs=10e6)
-    assert backoff["rounds"][1]["peak_temperature_K"] < 423.0 < _targets(data)[("opposing", "2.0 Hz")]["peak_temperature_K"]
+    assert backoff["held"] and len(backoff["rounds"]) == 3
+    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(429.7, abs=3.0)
+    assert backoff["temperature_backoff_K"] == pytest.approx(12.4, abs=2.0)
+    assert backoff["stress_backoff_Pa"] == pytest.approx(39.8e6, abs=8e6)
+    assert backoff["rounds"][-1]["peak_temperature_K"] < 423.0 and backoff["rounds"][-1]["peak_stress_MPa"] < 600.0
     assert tuning["nmpc"]["adaptive"]["changes"] == {"power_change_scale_W": 0.5}
     for row in data["rows"]:
         if row["system"] == "opposing" and (row["estimator"], row["controller"]) == ("adaptive", "rti"):
@@ -142,13 +137,13 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test
 
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
-    # session 13's quiet timing, the RTI on the self-calibrated observer with the rows' settings: estimator plus
-    # controller p99 0.71 ms on the single SMA-spring (target 1.25 ms: met; session 12: 0.94 ms) and 1.83 ms on the
-    # opposing pair (not met; session 12: 1.32 ms, with a 13 MPa back-off: its 30 K and 169 MPa keep the QP's
-    # constraints active more often)
+    # session 14's quiet timing, the RTI on the self-calibrated observer with the rows' settings: estimator plus
+    # controller p99 0.74 ms on the single SMA-spring (target 1.25 ms: met; session 13: 0.71 ms) and 1.88 ms on the
+    # opposing pair (not met; session 13: 1.83 ms; its observer on 3 sub-populations now costs about 1.5 times the
+    # crystal's update)
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.71, abs=0.2)
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.83, abs=0.3)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.74, abs=0.2)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.88, abs=0.3)
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"]["power_change_scale_W"] == 0.5  # the rows' settings
     t = _targets(data)
     assert all(t[("single_spring", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
