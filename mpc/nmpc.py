@@ -449,7 +449,6 @@ class NonlinearMPC:
                  settings: MpcSettings | None = None) -> None:
         self.settings = settings or default_settings(system)
         self.model = model_class(system)(params, None, dict(metadata))
-        self._state_names = tuple(self.model.state_names)  # built from the wire law on every access: about 0.7 ms
         self.data = OcpData(self.model, self.settings, power_limits_W)
         self.observer = observer
         from sma_opt.codegen import BufferedFunction, compile_function
@@ -617,7 +616,7 @@ class NonlinearMPC:
         """The observer's state in the model's layout (a polycrystalline observer's collapsed to a single crystal's:
         :meth:`~sma_opt.sensing.observer.ResistanceObserver.state_for`)."""
         if hasattr(self.observer, "state_for"):
-            return self.observer.state_for(self._state_names)
+            return self.observer.state_for(self.model.state_names)
         return self.observer.x[: self.data.ns]
 
     def predicted_positions(self) -> np.ndarray:

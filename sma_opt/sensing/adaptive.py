@@ -384,7 +384,7 @@ def calibrated_observer(calibration: ObserverCalibration, system: str, metadata:
         if is_polycrystal(params):
             raise CalibrationError(f"calibrated_observer: the calibration's constants are already a polycrystal "
                                    f"({params.name}); grain_count must be None")
-        params = as_polycrystal(params, grain_count, source=f"{params.name}, {grain_count} sub-populations")
+        params = as_polycrystal(params, grain_count)
     observer = ResistanceObserver(params, system, dict(metadata), recorder.rate_hz, noise=noise,
                                   estimated=tuple(estimated))
     ns = observer.x.size - len(estimated) - calibration.offsets_ohm.size

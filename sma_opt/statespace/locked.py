@@ -22,6 +22,7 @@ and the MPCs (:mod:`mpc.nmpc`, :mod:`mpc.linear_mpc`) all discretise these same 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import ClassVar
 
 import casadi as ca
@@ -138,7 +139,7 @@ class ConstantStressModel(LockedModel):
             raise ModelError("the constant_stress model needs 'stress_Pa' in the log's metadata (sidecar)")
         return float(self.metadata["stress_Pa"])
 
-    @property
+    @cached_property  # the names depend on the law's structure only; building the law takes about 0.7 ms
     def state_names(self) -> tuple[str, ...]:
         return tuple(self.wire().state_names[:-1])  # the fractions: the temperature is the input
 
@@ -182,7 +183,7 @@ class _LockedSystemModel(LockedModel):
 
         return system_class(self.system_name)(self.params, self.smoothing)
 
-    @property
+    @cached_property  # the names depend on the system's structure only; building the system takes about 0.7 ms
     def state_names(self) -> tuple[str, ...]:
         return tuple(self._system().state_names())
 
