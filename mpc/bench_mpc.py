@@ -281,9 +281,15 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
     return out
 
 
+#: A wire's run counts as at a planned bound when its hottest (most loaded) sample came within this of it (K, MPa).
+BOUND_BAND_K, BOUND_BAND_MPA = 2.0, 10.0
+
+
 def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = None) -> list[dict]:
     """Issue 17's targets per system and set point, from the rows' per-wire errors: each ratio is per wire (the same
     test wires, in order, in every row of a system), then its median and 90th percentile over the wires."""
+    from dataclasses import replace
+
     import numpy as np
 
     from mpc import montecarlo as mc
@@ -309,6 +315,7 @@ def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = N
                 out.append(entry)
                 continue
             mine, theirs = ours["per_wire"], base["per_wire"]
+            limits = MpcSettings()  # the NMPC's limits (the defaults every system uses)
             tracking = np.asarray(mine["true_tracking_rms_mm"])
             entry["ratio_to_tuned_baseline"] = spread(tracking / np.asarray(theirs["true_tracking_rms_mm"]))
             entry["measurement_ratio_to_mapping"] = spread(np.asarray(mine["measurement_rms_mm"])
@@ -323,9 +330,20 @@ def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = N
                 entry["step_ms_p99"] = float(alone["p99"])
                 entry["step_ms_p99_source"] = f"alone on the machine, {alone['scenario']}, {alone['wires']} wires"
             entry["wires"] = int(ours["wires"])
-            limits = MpcSettings()  # the NMPC's limits (the defaults every system uses)
             if ours.get("peak_temperature_K") is not None:  # rows of a run that recorded the plant's limits
                 entry["peak_temperature_K"], entry["peak_stress_MPa"] = ours["peak_temperature_K"], ours["peak_stress_MPa"]
+            if "peak_temperature_K" in mine:  # where the planned bounds (limits less the back-off) bind, per wire
+                planned = replace(limits, **{k: v for k, v in ours.get("nmpc_settings", {}).items()
+                                             if k in ("temperature_backoff_K", "stress_backoff_Pa")})
+                entry["temperature_bound_K"] = planned.temperature_bound_K
+                entry["stress_bound_MPa"] = 1e-6 * planned.stress_bound_Pa
+                entry["wires_at_temperature_bound"] = int(np.sum(np.asarray(mine["peak_temperature_K"])
+                                                                 >= planned.temperature_bound_K - BOUND_BAND_K))
+                entry["wires_at_stress_bound"] = int(np.sum(np.asarray(mine["peak_stress_MPa"])
+                                                            >= 1e-6 * planned.stress_bound_Pa - BOUND_BAND_MPA))
+            if base.get("peak_temperature_K") is not None:  # the baseline has no limits: what it took the wires to
+                entry["baseline_peak_temperature_K"] = base["peak_temperature_K"]
+                entry["baseline_peak_stress_MPa"] = base["peak_stress_MPa"]
             entry["time_beyond_power_limit_s"] = float(ours["time_beyond_power_limit_s"])
             met = {"measurement_ratio_to_mapping":
                    entry["measurement_ratio_to_mapping"]["median"] <= TARGETS["measurement_ratio_to_mapping"],
@@ -685,6 +703,8 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
                      f"{t['median']:.3f} / {t['p90']:.3f} | {m['median']:.4f} / {m['p90']:.4f} | "
                      f"{s['median']:.2f} / {s['p99']:.2f} / {s['max']:.2f} | {100 * r['over_period_share']:.1f} % |")
     lines += [""] + target_lines(targets or [], known_plant or {}, quiet or {})
+    lines += [f"- rerun alone on the machine ({', '.join(r['systems'])}; `python -m mpc.bench_mpc retime`): {r['note']}"
+              for r in details.get("retimed", ())]
     lines += ["", "## Reductions against the specified benchmark (issue 16; mpc/bench_mpc.py SPECIFIED)", ""]
     lines += [f"- {why}" for why in details.get("reductions", ())] or ["- none"]
     lines += ["", "## Tuned PI/PID gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires)",
@@ -724,13 +744,16 @@ def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = No
 
     lines = ["## Targets (issue 17): RTI NMPC on the self-calibrated observer", "",
              "Per-wire ratios, median / 90th percentile over the test wires; the tracking targets apply to the set "
-             "points marked; the measurement target to every set point; p99 of estimator plus controller per sample.",
+             "points marked; the measurement target to every set point; p99 of estimator plus controller per sample. The "
+             "last column is the tuned PI/PID's on the mapping, which has no temperature or stress limit: what its "
+             "tracking took the wires to.",
              "", "| system | set point | tracking / tuned PI/PID on the mapping | tracking / converged NMPC, known "
-             "plant | measurement / mapping's | step p99 (ms) | hottest wire K / highest stress MPa |",
-             "|---|---|---|---|---|---|---|"]
+             "plant | measurement / mapping's | step p99 (ms) | hottest wire K / highest stress MPa | wires at the planned "
+             "temperature / stress bound | the PI/PID's hottest K / highest MPa |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for e in targets:
         if "skipped" in e:
-            lines.append(f"| {e['system']} | {e['scenario']} | skipped: {e['skipped']} | | | | |")
+            lines.append(f"| {e['system']} | {e['scenario']} | skipped: {e['skipped']} | | | | | | |")
             continue
         mark = "" if e["tracking_target_applies"] else " (no tracking target)"
         lines.append(f"| {e['system']} | {e['scenario']}{mark} | "
@@ -740,9 +763,14 @@ def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = No
                      f"{cell(e, 'step_ms_p99', TARGETS['step_ms_p99'].get(e['system'], float('nan')))} | "
                      + (f"{e['peak_temperature_K']:.0f} / {e['peak_stress_MPa']:.0f}"
                         + (" (met)" if e["met"]["limits"] else " (a limit exceeded)")
-                        if "peak_temperature_K" in e else "not recorded") + " |")
+                        if "peak_temperature_K" in e else "not recorded") + " | "
+                     + (f"{e['wires_at_temperature_bound']} / {e['wires_at_stress_bound']} of {e['wires']} "
+                        f"({e['temperature_bound_K']:.1f} K / {e['stress_bound_MPa']:.0f} MPa)"
+                        if "wires_at_temperature_bound" in e else "not recorded") + " | "
+                     + (f"{e['baseline_peak_temperature_K']:.0f} / {e['baseline_peak_stress_MPa']:.0f}"
+                        if "baseline_peak_temperature_K" in e else "not recorded") + " |")
     if not targets:
-        lines.append("| - | none measured | | | | | |")
+        lines.append("| - | none measured | | | | | | | |")
     lines += ["", "Converged NMPC on a perfectly known plant (the nominal rig, its own model; true state fed back; no "
               "computation delay): true tracking mm RMS.", ""]
     for system, by in known_plant.items():
@@ -987,6 +1015,42 @@ def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400,
     return data
 
 
+def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_dir: str | Path = REPORT_DIR,
+           progress: bool = True) -> MpcBenchResult:
+    """Rerun the timing alone on the machine (:func:`quiet_timing`) of ``systems`` into a benchmark JSON.
+
+    For code that changed the time per sample and nothing else the rows measure: the same configurations, wires,
+    calibration and set point as the JSON's plan, the RTIs with the settings its quiet timing names; ``quiet_timing``,
+    ``targets_measured`` and the report are rewritten, the rows are kept (their ``step_ms`` were measured beside the
+    other worker, by the code that ran them) and ``details.retimed`` records ``note``, the systems, the runtime and
+    the machine. Run it alone on the machine."""
+    import json
+
+    from sma_opt.atomic import write_json_atomic
+
+    path = Path(json_path)
+    data = json.loads(path.read_text())
+    details, plan = data["details"], data["details"]["plan"]
+    old = data.get("quiet_timing", {})
+    unknown = [s for s in systems if s not in old]
+    if unknown:
+        raise ValueError(f"retime: {json_path} has no quiet timing of {', '.join(unknown)} to rerun "
+                         f"(it has: {', '.join(old) or 'none'})")
+    changes = {s: {name.split("/")[0]: v["nmpc_settings"] for name, v in old[s].items() if "nmpc_settings" in v}
+               for s in systems}
+    began = time.perf_counter()
+    quiet = quiet_timing(tuple(systems), plan["quiet_timing_wires"], plan["calibration_cycles"], plan["duration_s"],
+                         progress=progress, nmpc_changes=changes)
+    merged = {**old, **quiet}
+    details.setdefault("retimed", []).append({"systems": list(systems), "note": note,
+                                              "runtime_s": time.perf_counter() - began, "machine": machine_info()})
+    result = _bench_result(data["rows"], data.get("peers", {}), details, data.get("known_plant", {}), merged)
+    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
+                 result.targets_measured, merged)
+    write_json_atomic(result.to_dict(), path)
+    return result
+
+
 def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -> MpcBenchResult:
     """A stopped full run's benchmark JSON from its partial rows (``report_dir``/mpc.json): rows not reached written
     as skipped with ``note``, which also goes into ``details.reductions``; ``details.partial`` stays true."""
@@ -1018,7 +1082,13 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
     return result
 
 
-if __name__ == "__main__":  # python -m mpc.bench_mpc part SYSTEM... DIR: one part of the full plan (run_parts)
-    if len(sys.argv) < 4 or sys.argv[1] != "part":
-        raise SystemExit("usage: python -m mpc.bench_mpc part SYSTEM [SYSTEM...] DIR")
-    run(systems=tuple(sys.argv[2:-1]), report_dir=sys.argv[-1], write=False)
+if __name__ == "__main__":
+    # python -m mpc.bench_mpc part SYSTEM... DIR: one part of the full plan (run_parts)
+    # python -m mpc.bench_mpc retime JSON NOTE SYSTEM...: the timing alone on the machine rerun into JSON (retime)
+    if len(sys.argv) >= 4 and sys.argv[1] == "part":
+        run(systems=tuple(sys.argv[2:-1]), report_dir=sys.argv[-1], write=False)
+    elif len(sys.argv) >= 5 and sys.argv[1] == "retime":
+        retime(sys.argv[2], tuple(sys.argv[4:]), sys.argv[3])
+    else:
+        raise SystemExit("usage: python -m mpc.bench_mpc part SYSTEM [SYSTEM...] DIR\n"
+                         "       python -m mpc.bench_mpc retime JSON NOTE SYSTEM [SYSTEM...]")

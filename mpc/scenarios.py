@@ -101,9 +101,13 @@ def sinusoid(centre_m: float, amplitude_m: float, frequency_hz: float, start_s: 
 
 
 def steps(levels_m: list[float], hold_s: float, start_s: float) -> Callable[[float], float]:
-    def reference(t: float) -> float:
-        index = int((t - start_s) // hold_s) % len(levels_m)
-        return levels_m[index]
+    """Levels (m) held ``hold_s`` seconds each in turn from ``start_s``; takes a time (s) or an array of times (one
+    call for a predictive controller's whole preview)."""
+    levels = np.asarray(levels_m, dtype=float)
+
+    def reference(t):
+        index = np.floor_divide(np.asarray(t, dtype=float) - start_s, hold_s).astype(int) % levels.size
+        return levels[index] if index.ndim else float(levels[index])
     return reference
 
 

@@ -133,6 +133,8 @@ class ResistanceObserver:
         self._kernel = StepKernel(problem)
         self._ns, self._nu, self._nq = problem.ns, problem.nu, len(self.estimated)
         self._state_names = tuple(model.state_names)
+        hot = np.array([name.startswith("temperature") for name in self._state_names])
+        self._state_range = (np.where(hot, 150.0, 0.0), np.where(hot, 1500.0, 1.0))  # K or fraction, per state
         self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
         self._position_rows = [problem.channels.index(c) for c in model.position_columns]
         self._wires = len(self._resistance_rows)
@@ -152,6 +154,7 @@ class ResistanceObserver:
         self.R = np.eye(self._wires) * self.noise.resistance_ohm ** 2
         self._n = n
         self._z = np.tile(x0, problem.degree)
+        self._last_step = None  # (stages, parameters, their sensitivities) of the last step: the next step's guess
         self.dropouts, self.status = 0, "ok"
         self._previous_readings, self._repeats = None, 0  # the stuck-reading check's memory
         self.consistency = 1.0  # running mean of the normalised innovation squared per channel (see update)
@@ -183,8 +186,8 @@ class ResistanceObserver:
         return self.x[self._ns:self._ns + self._nq]
 
     def _outputs(self, state: np.ndarray, powers: np.ndarray):
-        y, dy_dx, dy_dq = (np.array(a) for a in self._kernel.buffered_outputs(state, powers, self._theta()))
-        return y.ravel(), np.hstack([dy_dx, dy_dq.reshape(y.size, self._nq)])
+        y, dy_dx, dy_dq = self._kernel.buffered_outputs(state, powers, self._theta())  # buffers: copied here
+        return y.ravel().copy(), np.hstack([dy_dx, dy_dq.reshape(y.size, self._nq)])
 
     def _jacobian(self, rows: list[int], dy_dxq: np.ndarray, offsets: bool) -> np.ndarray:
         """Measurement Jacobian of the output ``rows`` in the whole filter state (offsets added to resistances)."""
@@ -199,19 +202,25 @@ class ResistanceObserver:
         state = self.x[:ns]
         p = step_parameters(state, powers, powers, 1.0 / self.rate_hz, self._theta())
         shifted = self._z + np.tile(state - self._z[-ns:], self._kernel.degree)
+        guesses = [shifted, np.tile(state, self._kernel.degree)]
+        if self._last_step is not None:  # first order in the change of start state, powers and constants
+            z_last, p_last, dz_dp_last = self._last_step
+            guesses.insert(0, z_last + dz_dp_last @ (p - p_last))
         try:
-            z, J = self._kernel.solve([shifted, np.tile(state, self._kernel.degree)], p)
-            dg_dp = self._kernel.sensitivity(z, p)
+            z, J = self._kernel.solve(guesses, p)
             # LAPACK directly: numpy.linalg.solve's checks cost several times these small solves (the per-sample
             # budget)
-            _, _, dz_dxq, info = dgesv(J, -dg_dp[:, np.r_[0:ns, p.size - nq:p.size]])
+            _, _, dz_dp, info = dgesv(J, -self._kernel.sensitivity(z, p))
             if info != 0:
                 raise StepFailure("singular collocation Jacobian")
         except StepFailure:
             self.P = self.P + self.Q  # keep the state, widen the uncertainty
+            self._last_step = None
             return
+        self._last_step = (z, p, dz_dp)
         F = np.eye(self._n)
-        F[:ns, :ns + nq] = dz_dxq[-ns:]
+        F[:ns, :ns] = dz_dp[-ns:, :ns]  # p = (start state, powers at both ends, step, constants)
+        F[:ns, ns:ns + nq] = dz_dp[-ns:, p.size - nq:]
         self._z = z
         self.x = np.concatenate([z[-ns:], self.x[ns:]])
         self.P = F @ self.P @ F.T + self.Q
@@ -286,9 +295,8 @@ class ResistanceObserver:
         K = solved[:, : HP.shape[1]].T
         self.x = self.x + K @ innovation
         # keep fractions in [0, 1] (the estimate, not the model, may overshoot) and temperature physical
-        for i, name in enumerate(self._state_names):
-            lo, hi = (150.0, 1500.0) if name.startswith("temperature") else (0.0, 1.0)
-            self.x[i] = min(max(self.x[i], lo), hi)
+        lo, hi = self._state_range
+        np.clip(self.x[: self._ns], lo, hi, out=self.x[: self._ns])
         q = self.x[self._ns:self._ns + self._nq]
         np.clip(q, FACTOR_RANGE[0], FACTOR_RANGE[1], out=q)  # keeps the model finite on a wild innovation
         I_KH = np.eye(self._n) - K @ H

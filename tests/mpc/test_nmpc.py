@@ -231,3 +231,25 @@ def test_the_crystal_nmpc_reads_a_polycrystalline_observer_s_collapsed_state():
     np.testing.assert_allclose(nmpc.X[:, 0], expected, atol=1e-12)
     powers = nmpc(0.1e-3, None)
     assert powers.shape == (2,) and np.all(np.isfinite(powers))
+
+
+@pytest.mark.parametrize("improvement, replaced", [(0.1, False), (0.03, True), (0.0, True)])
+def test_the_stall_search_replaces_the_plan_by_a_candidate_cheaper_by_the_margin(warm_spring, monkeypatch,
+                                                                                improvement, replaced):
+    """At the end of a stall search the cheapest candidate becomes the plan only when it is cheaper than the current
+    plan by at least ``reseed_improvement`` (here 5 % cheaper: kept at 10 %, taken at 3 % and 0)."""
+    from dataclasses import replace
+
+    plant, _, controller = warm_spring
+    controller.reset(plant.state)
+    monkeypatch.setattr(controller, "settings", replace(controller.settings, reseed_improvement=improvement))
+    candidate = (controller.X + 1.0, controller.Z + 1.0, controller.U + 0.01)
+    monkeypatch.setattr(controller, "_rollout_cost", lambda state, U, refs: (candidate, 95.0))
+    controller._search = {"current": 100.0, "pending": [controller.U], "best": None, "best_cost": 100.0}
+    reseeds, U = controller.reseeds, controller.U.copy()
+    controller._stall_search_step(plant.state, np.zeros((1, controller.settings.horizon)), True)
+    assert controller._search is None
+    assert (controller.reseeds == reseeds + 1) is replaced
+    assert np.array_equal(controller.U, candidate[2] if replaced else U)
+    with pytest.raises(MpcError, match=r"reseed_improvement must lie in \[0, 0.9\]"):
+        MpcSettings(reseed_improvement=1.0)

@@ -144,3 +144,37 @@ def test_a_polycrystalline_observer_s_state_collapses_to_the_single_crystal_s_wi
     np.testing.assert_allclose(resistance[0], resistance[1], rtol=0, atol=1e-3)
     with pytest.raises(ValueError, match="state_for: state 'strain_1'"):
         poly.state_for(("strain_1",))
+
+
+def test_the_first_order_guess_saves_newton_iterations_and_changes_nothing_else(plant_and_lock):
+    """Each step's Newton starts from the last step's stages moved to first order by its sensitivities
+    (``dz/dp`` times the change of start state, powers and constants): against an observer made to forget its
+    last step every sample (the shifted and held guesses only), the same estimate to 1e-9 m and covariance,
+    through heating, transformation and cooling, in fewer Newton evaluations."""
+    plant, lock = plant_and_lock
+    plant.state, plant.time_s = lock.copy(), 0.0
+    metadata = {"stress_Pa": 150e6, "initial_state": list(lock)}
+    first_order = ResistanceObserver(plant.system.params, "single_spring", metadata, plant.rate_hz)
+    shifted = ResistanceObserver(plant.system.params, "single_spring", metadata, plant.rate_hz)
+    evaluations = {}
+    for name, observer in (("first_order", first_order), ("shifted", shifted)):
+        kernel, evaluate = observer._kernel, observer._kernel._evaluate  # each observer builds its own kernel
+
+        def counted(z, p, evaluate=evaluate, name=name):
+            evaluations[name] = evaluations.get(name, 0) + 1
+            return evaluate(z, p)
+        kernel._evaluate = counted
+    t = np.arange(0, 3.0, 1.0 / plant.rate_hz)
+    powers = np.clip(0.3 * np.sin(2 * np.pi * 0.5 * t), 0.0, None)  # heat through the transformation, then cool
+    last, worst, moved = np.zeros(1), 0.0, []
+    for p in powers:
+        reading = plant.measure()
+        shifted._last_step = None
+        worst = max(worst, abs(first_order(reading, last) - shifted(reading, last)))
+        moved.append(plant.truth()["displacement_m"])
+        plant.step([p])
+        last = np.array([p])
+    assert worst < 1e-9
+    np.testing.assert_allclose(first_order.P, shifted.P, rtol=1e-6, atol=1e-12)
+    assert np.ptp(moved) > 2e-4  # it did transform (seen 0.27 mm)
+    assert evaluations["first_order"] < 0.75 * evaluations["shifted"]  # seen 2.2 against 3.3 per step

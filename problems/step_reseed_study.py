@@ -1,0 +1,147 @@
+"""Why the RTI NMPC answers some opposing set-point steps late, and how much the stall search's margin costs.
+
+Diagnosis (session 15, opposing test wires 1 and 17 of seed 2, the benchmark's self-calibrated observer on three
+sub-populations and the RTI on the calibrated constants): before a step up the plan holds both wires at their
+minimum power. Along that cold plan the transformation rates, and with them the position's sensitivity to the
+powers, are exponentially small, so the Gauss-Newton step does not start heating when the step enters the preview.
+The stall search (:meth:`mpc.nmpc.NonlinearMPC._stall_search_step`) then prices its constant-power candidates every
+few samples, but replaces the plan only when a candidate is cheaper by ``MpcSettings.reseed_improvement`` (10 %):
+before the step no candidate is cheaper at all (heating now would leave the lower level early), and after it the
+best constant plan is only a few per cent cheaper for the first 0.1-0.2 s, so the wire starts moving 0.15-0.4 s
+late.
+
+This study runs the opposing ``Step`` set point on test wires with the RTI on the self-calibrated observer (the
+benchmark's settings for that row, reports/bench/mpc.json) for each margin given, the computation time not delaying
+the plant (``compute_delay=False``: runs repeatable, the columns differ by the setting only). Per run: the true and
+estimate tracking error (the benchmark's window, last three quarters), the delay from each step of the set point to
+the wire's first tenth of the way (s), the reseeds, the hottest wire and the most loaded.
+
+    PYTHONPATH=. python problems/step_reseed_study.py --wires 10 --margins 0.1 0.03 0 \\
+        --out reports/mpc/step_reseed.md --json reports/mpc/step_reseed.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from mpc import montecarlo as mc
+from mpc.bench_mpc import TEST_SEED
+from mpc.population import WireSpread, draw
+from sma_opt.atomic import write_json_atomic, write_text_atomic
+
+ROOT = Path(__file__).resolve().parents[1]
+SYSTEM = "opposing"
+
+
+def response_delays(result, hold_s: float = 1.25) -> list[float]:
+    """Seconds from each step of the set point inside the run to the true position's first tenth of the way to the
+    new level (NaN if it never gets there within the run)."""
+    t = result.time_s - result.time_s[0]
+    ref, true = np.ravel(result.reference_m), np.ravel(result.true_m)
+    delays = []
+    for k in np.flatnonzero(np.abs(np.diff(ref)) > 1e-9) + 1:
+        start, target = true[k], ref[k]
+        moved = np.flatnonzero(np.abs(true[k:] - start) >= 0.1 * abs(target - start))
+        delays.append(float(t[k + moved[0]] - t[k]) if moved.size else float("nan"))
+    return delays
+
+
+def run(n_wires: int, margins: list[float], duration_s: float, log) -> list[dict]:
+    task = mc.nominal_task(SYSTEM, 2)
+    committed = json.loads((ROOT / "reports/bench/mpc.json").read_text())["rows"]
+    row = next(r for r in committed if r["system"] == SYSTEM and r["scenario"] == "Step"
+               and r["estimator"] == "adaptive" and r["controller"] == "rti")
+    changes = row.get("nmpc_settings", {})
+    out = []
+    for wire in draw(SYSTEM, n_wires, TEST_SEED, WireSpread()):
+        rig = mc.prepare_rig(SYSTEM, wire, 2, self_calibrate=True)
+        rti = rig.adaptive_rti(task, changes)
+        base = rti.settings
+        for margin in margins:
+            rti.settings = replace(base, reseed_improvement=margin)
+            reseeds = rti.reseeds
+            result = mc.run_one(rig, task, "adaptive", rti, "Step", duration_s, compute_delay=False)
+            metrics = result.metrics()
+            out.append({"wire": wire.index, "margin": margin, "true_tracking_rms_mm": metrics["true_tracking_rms_mm"],
+                        "estimate_tracking_rms_mm": metrics["estimate_tracking_rms_mm"],
+                        "measurement_rms_mm": metrics["measurement_rms_mm"],
+                        "delays_s": response_delays(result), "reseeds": rti.reseeds - reseeds,
+                        "peak_temperature_K": float(np.nanmax(result.peak_temperature_K)),
+                        "peak_stress_MPa": 1e-6 * float(np.nanmax(result.peak_stress_Pa))})
+            log(f"wire {wire.index} margin {margin:g}: true {out[-1]['true_tracking_rms_mm']:.4f} mm, delays "
+                f"{[round(d, 3) for d in out[-1]['delays_s']]} s, reseeds {out[-1]['reseeds']}, "
+                f"{out[-1]['peak_temperature_K']:.1f} K, {out[-1]['peak_stress_MPa']:.0f} MPa")
+        rti.settings = base
+    return out
+
+
+def _stat(values) -> str:
+    v = np.array([x for x in values if x is not None and np.isfinite(x)], dtype=float)
+    return f"{np.median(v):.4f} ({np.percentile(v, 90):.4f})" if v.size else "-"
+
+
+def report(rows: list[dict], margins: list[float], argv: list[str], elapsed_s: float) -> str:
+    wires = sorted({r["wire"] for r in rows})
+    lines = ["# The RTI NMPC's late answer to set-point steps (opposing pair): the stall search's margin", "",
+             f"Written by `python problems/step_reseed_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min), from "
+             f"its run alone. Opposing test wires {', '.join(map(str, wires))} of seed {TEST_SEED} (polycrystalline "
+             "plants), self-calibrated as in the benchmark (observer on three sub-populations, 2 cycles); the RTI "
+             "on the calibrated constants with the benchmark row's settings (reports/bench/mpc.json), the margin "
+             "`MpcSettings.reseed_improvement` varied; the `Step` set point for 2 s, the computation time not "
+             "delaying the plant (`compute_delay=False`, unlike the benchmark: repeatable runs). The diagnosis is in "
+             "the study's docstring.", "",
+             "Median (90th percentile) over the wires: true tracking and the estimate's tracking (mm RMS over the "
+             "last three quarters), the delay from a step of the set point to the wire's first tenth of the way (s, "
+             "every step inside the runs), reseeds per run, the hottest wire (K) and the most loaded (MPa).", "",
+             "| margin | wires | true tracking | estimate tracking | step delay | reseeds | hottest K | most loaded MPa |",
+             "|---|---|---|---|---|---|---|---|"]
+    for margin in margins:
+        sel = [r for r in rows if r["margin"] == margin]
+        delays = [d for r in sel for d in r["delays_s"]]
+        lines.append(f"| {margin:g} | {len(sel)} | {_stat([r['true_tracking_rms_mm'] for r in sel])} | "
+                     f"{_stat([r['estimate_tracking_rms_mm'] for r in sel])} | {_stat(delays)} | "
+                     f"{np.mean([r['reseeds'] for r in sel]):.1f} | {max(r['peak_temperature_K'] for r in sel):.1f} | "
+                     f"{max(r['peak_stress_MPa'] for r in sel):.0f} |")
+    lines += ["", "Per wire, true tracking (mm) by margin:", "",
+              "| wire | " + " | ".join(f"{m:g}" for m in margins) + " |", "|---|" + "---|" * len(margins)]
+    for w in wires:
+        cells = [next((f"{r['true_tracking_rms_mm']:.4f}" for r in rows if r["wire"] == w and r["margin"] == m), "-")
+                 for m in margins]
+        lines.append(f"| {w} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--wires", type=int, default=10, help="opposing test wires (the first of seed 2)")
+    parser.add_argument("--margins", type=float, nargs="+", default=[0.1, 0.03, 0.0],
+                        help="MpcSettings.reseed_improvement values (the first: the default)")
+    parser.add_argument("--duration", type=float, default=2.0, help="seconds per run")
+    parser.add_argument("--out", default=None, help="markdown report")
+    parser.add_argument("--json", default=None, help="every run's figures")
+    args = parser.parse_args(argv)
+    begin = time.time()
+
+    def log(message: str) -> None:
+        print(f"[{time.time() - begin:6.0f} s] {message}", file=sys.stderr, flush=True)
+
+    rows = run(args.wires, args.margins, args.duration, log)
+    argv = list(argv if argv is not None else sys.argv[1:])
+    elapsed = time.time() - begin
+    text = report(rows, args.margins, argv, elapsed)
+    print(text)
+    if args.json:
+        write_json_atomic({"argv": argv, "elapsed_s": elapsed, "rows": rows}, Path(args.json))
+    if args.out:
+        write_text_atomic(text, Path(args.out))
+
+
+if __name__ == "__main__":
+    main()
