@@ -374,7 +374,9 @@ def bench(name: str, json_path: str | None, repeats: int, scenario: str | None, 
     (~1 min: clamped 1-D wire vs the lumped wire), closed-loop (~8 min: Tables 11-12 on the simulated rigs;
     --scenario: single_spring 25 s, opposing 2 min, nozzle 4 min, sensor 1.5 min), mpc (~3.5 h, an estimate from mpc.json's runtimes: Monte-Carlo closed-loop tables; --quick for the
     smoke-test size, ~2 min), campaign (~13 min from campaign.json's wall times: 40 closed-loop runs, serial
-    vs 2 dask workers, up to 3 pairs by --repeats, the medians reported). Results: reports/bench/NAME.json; every file written is named.
+    vs 2 dask workers, up to 3 pairs by --repeats, the medians reported), observer (~1 min: the resistance
+    observer's update per sample, its first-order Newton guess vs none). Results: reports/bench/NAME.json; every
+    file written is named.
     """
     from sma_opt.bench import BENCH_REPORTS, BENCHMARKS, run_benchmark
     from sma_opt.paths import check_outputs, file_states

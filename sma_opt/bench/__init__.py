@@ -34,6 +34,7 @@ BENCHMARKS: dict[str, str] = {
     # the closed-loop harness lives in the mpc package (loaded by name, only when run)
     "closed-loop": "mpc.bench:run",
     "mpc": "mpc.bench_mpc:run",
+    "observer": "mpc.observer_bench:run",
 }
 
 #: Rough wall time of each benchmark with its default options on the project's 2-core machine, and where the figure
@@ -50,6 +51,7 @@ BENCH_DURATIONS: dict[str, tuple[str, str]] = {
                            "on 2 workers, the warm-up and the ceiling probe"),
     "closed-loop": ("8 min", "measured 2026-12-16 per --scenario: single_spring 25 s, opposing 126 s, nozzle 255 s, "
                              "sensor 89 s"),
+    "observer": ("1 min", "measured 2026-12-17 (3 repeats of 4 s, two laws)"),
     "mpc": ("3.5 h", "an estimate for the FULL plan of 2026-12-17 (the converged NMPC on more set points, the RTI's "
                      "settings tuned): its last parts ran about 1.8 h (single SMA-spring, 1 worker) and 1.9 h (opposing "
                      "pair, 2 workers) side by side, the known plant 1873 s and the quiet timing 275 s before, the "

@@ -45,7 +45,7 @@ def test_unknown_set_is_a_clear_error():
 def test_unknown_benchmark_is_a_clear_error():
     result = CliRunner().invoke(main, ["bench", "nope"])
     assert result.exit_code == 2
-    assert "available: campaign, closed-loop, design, fit, model, mpc, simulate, thermal" in result.output
+    assert "available: campaign, closed-loop, design, fit, model, mpc, observer, simulate, thermal" in result.output
 
 
 def test_import_does_not_pull_in_matplotlib_or_casadi():

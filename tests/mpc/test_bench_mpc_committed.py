@@ -137,14 +137,36 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test
 
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
-    # session 14's quiet timing, the RTI on the self-calibrated observer with the rows' settings: estimator plus
-    # controller p99 0.74 ms on the single SMA-spring (target 1.25 ms: met; session 13: 0.71 ms) and 1.88 ms on the
-    # opposing pair (not met; session 13: 1.83 ms; its observer on 3 sub-populations now costs about 1.5 times the
-    # crystal's update)
+    # session 15's quiet timing (python -m mpc.bench_mpc retime), the RTI on the self-calibrated observer with the
+    # rows' settings: estimator plus controller p99 1.16 ms on the single SMA-spring (target 1.25 ms: met) and 3.01 ms
+    # on the opposing pair (not met). The machine was slower that day: the code before (4a98ad6), timed alone the same
+    # day, gave 1.45 and 2.87 ms (session 14 had timed it at 0.74 and 1.88 ms); its observer alone (the PI/PID
+    # rows) 0.63 / 1.69 ms against 0.42 / 1.30 ms now
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.74, abs=0.2)
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.88, abs=0.3)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.16, abs=0.2)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.01, abs=0.5)
+    retimed = data["details"]["retimed"][-1]
+    before = retimed["same_day_baseline"]["quiet_timing"]
+    assert retimed["same_day_baseline"]["commit"] == "4a98ad6" and set(retimed["systems"]) == {"single_spring", "opposing"}
+    for system in ("single_spring", "opposing"):  # the observer alone is faster than the code before, the same day
+        assert quiet[system]["adaptive/pid"]["median"] < before[system]["adaptive/pid"]["median"]
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"]["power_change_scale_W"] == 0.5  # the rows' settings
     t = _targets(data)
     assert all(t[("single_spring", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     assert not any(t[("opposing", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+
+
+def test_key_numbers_where_the_planned_bounds_bind_and_what_the_baseline_took_the_wires_to(data):
+    # per wire, the RTI on the self-calibrated observer at the planned temperature bound (423 K less the 12.4 K
+    # back-off; within 2 K): 28 of 30 opposing wires at 1 Hz, 27 at 2 Hz, 2 at the step (which is answered late, not
+    # limited: reports/mpc/step_reseed.md); none on the single SMA-spring (no back-off). The tuned PID on the mapping
+    # (no temperature or stress limit) took the opposing wires to 511 K and 1138 MPa at 1 Hz
+    t = _targets(data)
+    assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(410.6, abs=0.1)
+    assert t[("opposing", "1.0 Hz")]["wires_at_temperature_bound"] == 28
+    assert t[("opposing", "2.0 Hz")]["wires_at_temperature_bound"] == 27
+    assert t[("opposing", "Step")]["wires_at_temperature_bound"] == 2
+    assert all(t[("single_spring", s)]["wires_at_temperature_bound"] == 0 for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+    assert t[("opposing", "1.0 Hz")]["baseline_peak_temperature_K"] == pytest.approx(511, abs=1)
+    assert t[("opposing", "1.0 Hz")]["baseline_peak_stress_MPa"] == pytest.approx(1138, abs=2)
+    assert all(t[("single_spring", s)]["baseline_peak_temperature_K"] < 423 for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
