@@ -10,14 +10,16 @@ before the step no candidate is cheaper at all (heating now would leave the lowe
 best constant plan is only a few per cent cheaper for the first 0.1-0.2 s, so the wire starts moving 0.15-0.4 s
 late.
 
-This study runs the opposing ``Step`` set point on test wires with the RTI on the self-calibrated observer (the
-benchmark's settings for that row, reports/bench/mpc.json) for each margin given, the computation time not delaying
-the plant (``compute_delay=False``: runs repeatable, the columns differ by the setting only). Per run: the true and
-estimate tracking error (the benchmark's window, last three quarters), the delay from each step of the set point to
-the wire's first tenth of the way (s), the reseeds, the hottest wire and the most loaded.
+This study runs set points (default the ``Step``; ``--scenarios`` adds the sinusoids, whose runs show what the
+margin does where no step is answered) on test wires of a system (default the opposing pair) with the RTI on the
+self-calibrated observer (the benchmark's settings for that row, reports/bench/mpc.json) for each margin given, the
+computation time not delaying the plant (``compute_delay=False``: runs repeatable, the columns differ by the setting
+only). Per run: the true and estimate tracking error (the benchmark's window, last three quarters), the delay from
+each step of the set point to the wire's first tenth of the way (s; steps only), the reseeds, the hottest wire and
+the most loaded.
 
     PYTHONPATH=. python problems/step_reseed_study.py --wires 10 --margins 0.1 0.03 0 \\
-        --out reports/mpc/step_reseed.md --json reports/mpc/step_reseed.json
+        --scenarios Step "1.0 Hz" "2.0 Hz" --out reports/mpc/step_reseed.md --json reports/mpc/step_reseed.json
 """
 
 from __future__ import annotations
@@ -37,7 +39,6 @@ from mpc.population import WireSpread, draw
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
-SYSTEM = "opposing"
 
 
 def response_delays(result, hold_s: float = 1.25) -> list[float]:
@@ -53,29 +54,35 @@ def response_delays(result, hold_s: float = 1.25) -> list[float]:
     return delays
 
 
-def run(n_wires: int, margins: list[float], duration_s: float, log) -> list[dict]:
-    task = mc.nominal_task(SYSTEM, 2)
+def run(system: str, n_wires: int, margins: list[float], scenarios: list[str], duration_s: float, log) -> list[dict]:
+    unknown = [s for s in scenarios if s not in mc.SCENARIOS[system]]
+    if unknown or system not in mc.SELF_CALIBRATING:
+        raise ValueError(f"step_reseed_study: system must be one of {', '.join(mc.SELF_CALIBRATING)} and scenarios of "
+                         f"{', '.join(mc.SCENARIOS.get(system, ()))}; got {system} and {', '.join(unknown)}")
+    task = mc.nominal_task(system, 2)
     committed = json.loads((ROOT / "reports/bench/mpc.json").read_text())["rows"]
-    row = next(r for r in committed if r["system"] == SYSTEM and r["scenario"] == "Step"
+    row = next(r for r in committed if r["system"] == system and r["scenario"] == "Step"
                and r["estimator"] == "adaptive" and r["controller"] == "rti")
     changes = row.get("nmpc_settings", {})
     out = []
-    for wire in draw(SYSTEM, n_wires, TEST_SEED, WireSpread()):
-        rig = mc.prepare_rig(SYSTEM, wire, 2, self_calibrate=True)
+    for wire in draw(system, n_wires, TEST_SEED, WireSpread()):
+        rig = mc.prepare_rig(system, wire, 2, self_calibrate=True)
         rti = rig.adaptive_rti(task, changes)
         base = rti.settings
-        for margin in margins:
+        for scenario, margin in ((sc, m) for sc in scenarios for m in margins):
             rti.settings = replace(base, reseed_improvement=margin)
             reseeds = rti.reseeds
-            result = mc.run_one(rig, task, "adaptive", rti, "Step", duration_s, compute_delay=False)
+            result = mc.run_one(rig, task, "adaptive", rti, scenario, duration_s, compute_delay=False,
+                                whole_period=True)
             metrics = result.metrics()
-            out.append({"wire": wire.index, "margin": margin, "true_tracking_rms_mm": metrics["true_tracking_rms_mm"],
+            out.append({"system": system, "scenario": scenario, "wire": wire.index, "margin": margin,
+                        "true_tracking_rms_mm": metrics["true_tracking_rms_mm"],
                         "estimate_tracking_rms_mm": metrics["estimate_tracking_rms_mm"],
                         "measurement_rms_mm": metrics["measurement_rms_mm"],
                         "delays_s": response_delays(result), "reseeds": rti.reseeds - reseeds,
                         "peak_temperature_K": float(np.nanmax(result.peak_temperature_K)),
                         "peak_stress_MPa": 1e-6 * float(np.nanmax(result.peak_stress_Pa))})
-            log(f"wire {wire.index} margin {margin:g}: true {out[-1]['true_tracking_rms_mm']:.4f} mm, delays "
+            log(f"{system} wire {wire.index} {scenario} margin {margin:g}: true {out[-1]['true_tracking_rms_mm']:.4f} mm, delays "
                 f"{[round(d, 3) for d in out[-1]['delays_s']]} s, reseeds {out[-1]['reseeds']}, "
                 f"{out[-1]['peak_temperature_K']:.1f} K, {out[-1]['peak_stress_MPa']:.0f} MPa")
         rti.settings = base
@@ -89,38 +96,52 @@ def _stat(values) -> str:
 
 def report(rows: list[dict], margins: list[float], argv: list[str], elapsed_s: float) -> str:
     wires = sorted({r["wire"] for r in rows})
-    lines = ["# The RTI NMPC's late answer to set-point steps (opposing pair): the stall search's margin", "",
+    systems = list(dict.fromkeys(r.get("system", "opposing") for r in rows))
+    scenarios = list(dict.fromkeys(r.get("scenario", "Step") for r in rows))
+    lines = ["# The RTI NMPC's late answer to set-point steps: the stall search's margin", "",
              f"Written by `python problems/step_reseed_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min), from "
-             f"its run alone. Opposing test wires {', '.join(map(str, wires))} of seed {TEST_SEED} (polycrystalline "
-             "plants), self-calibrated as in the benchmark (observer on three sub-populations, 2 cycles); the RTI "
-             "on the calibrated constants with the benchmark row's settings (reports/bench/mpc.json), the margin "
-             "`MpcSettings.reseed_improvement` varied; the `Step` set point for 2 s, the computation time not "
-             "delaying the plant (`compute_delay=False`, unlike the benchmark: repeatable runs). The diagnosis is in "
-             "the study's docstring.", "",
+             f"its run alone. {', '.join(systems)} test wires {', '.join(map(str, wires))} of seed {TEST_SEED} "
+             "(polycrystalline plants), self-calibrated as in the benchmark (2 cycles); the RTI on the calibrated "
+             "constants with the benchmark row's settings (reports/bench/mpc.json), the margin "
+             "`MpcSettings.reseed_improvement` varied; 2 s per set point (a sinusoid's window holds a whole period), "
+             "the computation time not delaying the plant (`compute_delay=False`, unlike the benchmark: repeatable "
+             "runs). The diagnosis is in the study's docstring.", "",
              "Median (90th percentile) over the wires: true tracking and the estimate's tracking (mm RMS over the "
              "last three quarters), the delay from a step of the set point to the wire's first tenth of the way (s, "
              "every step inside the runs), reseeds per run, the hottest wire (K) and the most loaded (MPa).", "",
-             "| margin | wires | true tracking | estimate tracking | step delay | reseeds | hottest K | most loaded MPa |",
-             "|---|---|---|---|---|---|---|---|"]
-    for margin in margins:
-        sel = [r for r in rows if r["margin"] == margin]
-        delays = [d for r in sel for d in r["delays_s"]]
-        lines.append(f"| {margin:g} | {len(sel)} | {_stat([r['true_tracking_rms_mm'] for r in sel])} | "
-                     f"{_stat([r['estimate_tracking_rms_mm'] for r in sel])} | {_stat(delays)} | "
-                     f"{np.mean([r['reseeds'] for r in sel]):.1f} | {max(r['peak_temperature_K'] for r in sel):.1f} | "
-                     f"{max(r['peak_stress_MPa'] for r in sel):.0f} |")
-    lines += ["", "Per wire, true tracking (mm) by margin:", "",
-              "| wire | " + " | ".join(f"{m:g}" for m in margins) + " |", "|---|" + "---|" * len(margins)]
-    for w in wires:
-        cells = [next((f"{r['true_tracking_rms_mm']:.4f}" for r in rows if r["wire"] == w and r["margin"] == m), "-")
-                 for m in margins]
-        lines.append(f"| {w} | " + " | ".join(cells) + " |")
+             "| system | set point | margin | wires | true tracking | estimate tracking | step delay | reseeds | "
+             "hottest K | most loaded MPa |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for system in systems:
+        for scenario in scenarios:
+            for margin in margins:
+                sel = [r for r in rows if r.get("system", "opposing") == system
+                       and r.get("scenario", "Step") == scenario and r["margin"] == margin]
+                if not sel:
+                    continue
+                delays = [d for r in sel for d in r["delays_s"]]
+                lines.append(f"| {system} | {scenario} | {margin:g} | {len(sel)} | "
+                             f"{_stat([r['true_tracking_rms_mm'] for r in sel])} | "
+                             f"{_stat([r['estimate_tracking_rms_mm'] for r in sel])} | {_stat(delays)} | "
+                             f"{np.mean([r['reseeds'] for r in sel]):.1f} | "
+                             f"{max(r['peak_temperature_K'] for r in sel):.1f} | "
+                             f"{max(r['peak_stress_MPa'] for r in sel):.0f} |")
+    lines += ["", "Per wire, true tracking (mm) by set point and margin:", "",
+              "| system | wire | " + " | ".join(f"{sc}, {m:g}" for sc in scenarios for m in margins) + " |",
+              "|---|---|" + "---|" * (len(scenarios) * len(margins))]
+    for system in systems:
+        for w in wires:
+            cells = [next((f"{r['true_tracking_rms_mm']:.4f}" for r in rows if r.get("system", "opposing") == system
+                           and r["wire"] == w and r.get("scenario", "Step") == sc and r["margin"] == m), "-")
+                     for sc in scenarios for m in margins]
+            lines.append(f"| {system} | {w} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--wires", type=int, default=10, help="opposing test wires (the first of seed 2)")
+    parser.add_argument("--system", default="opposing", help="single_spring or opposing")
+    parser.add_argument("--wires", type=int, default=10, help="test wires (the first of seed 2)")
+    parser.add_argument("--scenarios", nargs="+", default=["Step"], help="set points (the system's)")
     parser.add_argument("--margins", type=float, nargs="+", default=[0.1, 0.03, 0.0],
                         help="MpcSettings.reseed_improvement values (the first: the default)")
     parser.add_argument("--duration", type=float, default=2.0, help="seconds per run")
@@ -132,7 +153,7 @@ def main(argv: list[str] | None = None) -> None:
     def log(message: str) -> None:
         print(f"[{time.time() - begin:6.0f} s] {message}", file=sys.stderr, flush=True)
 
-    rows = run(args.wires, args.margins, args.duration, log)
+    rows = run(args.system, args.wires, args.margins, args.scenarios, args.duration, log)
     argv = list(argv if argv is not None else sys.argv[1:])
     elapsed = time.time() - begin
     text = report(rows, args.margins, argv, elapsed)
