@@ -28,6 +28,7 @@ from mpc.population import (
     WireSpread,
 )
 from sma_opt.atomic import write_json_atomic, write_text_atomic
+from sma_opt.model.polycrystal import as_polycrystal
 from sma_opt.parameters import load_parameters
 
 SYSTEM = "single_spring"
@@ -53,11 +54,10 @@ def cases() -> list[tuple[str, dict, SensorOptions, bool]]:
 def wire_of(factors: dict, sensor: SensorOptions, polycrystal: bool, label: str) -> Wire:
     nominal = load_parameters(NOMINAL_SETS[SYSTEM])
     values = {k: nominal[k] * f for k, f in factors.items()}
-    if polycrystal:
-        values.update(transformation_stress_spread=POLYCRYSTAL_STRESS_SPREAD * nominal["hysteresis_width"],
-                      grain_count=float(POLYCRYSTAL_GRAIN_COUNT), transformation_stress_skew=0.0,
-                      transformation_stress_tail=1.0)
     params = nominal.with_values(source=f"sensitivity case: {label}", **values) if values else nominal
+    if polycrystal:  # the population's sub-populations (their spread in the case's own hysteresis widths)
+        params = as_polycrystal(params, POLYCRYSTAL_GRAIN_COUNT, POLYCRYSTAL_STRESS_SPREAD,
+                                source=f"sensitivity case: {label}")
     every = {p: factors.get(p, 1.0) for ps in SPREAD_PARAMETERS.values() for p in ps if p in nominal.entries}
     return Wire(SYSTEM, 0, 0, params, sensor, every, True)
 
