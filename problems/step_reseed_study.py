@@ -41,13 +41,18 @@ from sma_opt.atomic import write_json_atomic, write_text_atomic
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def response_delays(result, hold_s: float = 1.25) -> list[float]:
-    """Seconds from each step of the set point inside the run to the true position's first tenth of the way to the
-    new level (NaN if it never gets there within the run)."""
+#: A change of the set point between two samples larger than this (m) is a step (a 2 Hz sinusoid of 0.4 mm moves
+#: at most 13 um per sample at 400 Hz; the steps jump 0.3-0.6 mm).
+STEP_JUMP_M = 1e-4
+
+
+def response_delays(result) -> list[float]:
+    """Seconds from each step of the set point inside the run (a jump above :data:`STEP_JUMP_M`) to the true position's
+    first tenth of the way to the new level (NaN if it never gets there within the run); none for a sinusoid."""
     t = result.time_s - result.time_s[0]
     ref, true = np.ravel(result.reference_m), np.ravel(result.true_m)
     delays = []
-    for k in np.flatnonzero(np.abs(np.diff(ref)) > 1e-9) + 1:
+    for k in np.flatnonzero(np.abs(np.diff(ref)) > STEP_JUMP_M) + 1:
         start, target = true[k], ref[k]
         moved = np.flatnonzero(np.abs(true[k:] - start) >= 0.1 * abs(target - start))
         delays.append(float(t[k + moved[0]] - t[k]) if moved.size else float("nan"))
@@ -118,7 +123,8 @@ def report(rows: list[dict], margins: list[float], argv: list[str], elapsed_s: f
                        and r.get("scenario", "Step") == scenario and r["margin"] == margin]
                 if not sel:
                     continue
-                delays = [d for r in sel for d in r["delays_s"]]
+                # steps only (a run of this study before STEP_JUMP_M counted every sample of a sinusoid)
+                delays = [d for r in sel for d in r["delays_s"]] if scenario == "Step" else []
                 lines.append(f"| {system} | {scenario} | {margin:g} | {len(sel)} | "
                              f"{_stat([r['true_tracking_rms_mm'] for r in sel])} | "
                              f"{_stat([r['estimate_tracking_rms_mm'] for r in sel])} | {_stat(delays)} | "
@@ -147,7 +153,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--duration", type=float, default=2.0, help="seconds per run")
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's figures")
+    parser.add_argument("--from-json", default=None, help="write the report from a --json file of an earlier run")
     args = parser.parse_args(argv)
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        margins = list(dict.fromkeys(r["margin"] for r in saved["rows"]))
+        text = report(saved["rows"], margins, saved["argv"], saved["elapsed_s"])
+        print(text)
+        if args.out:
+            write_text_atomic(text, Path(args.out))
+        return
     begin = time.time()
 
     def log(message: str) -> None:

@@ -1,0 +1,24 @@
+"""problems/step_reseed_study.py: its response delay metric, on synthetic runs."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "problems"))
+import step_reseed_study as study  # noqa: E402
+
+
+def test_the_delay_is_from_the_step_to_the_first_tenth_of_the_way_and_a_sinusoid_has_none():
+    t = np.arange(800) / 400.0
+    reference = np.where(t < 1.25, -0.4e-3, 0.2e-3)
+    true = np.where(t < 1.40, -0.4e-3, -0.4e-3 + 0.6e-3 * np.minimum(1.0, (t - 1.40) / 0.2))
+    delays = study.response_delays(SimpleNamespace(time_s=t, reference_m=reference, true_m=true))
+    assert len(delays) == 1 and abs(delays[0] - (0.15 + 0.02)) < 1.5 / 400  # 0.15 s still, then 0.02 s to a tenth
+    never = study.response_delays(SimpleNamespace(time_s=t, reference_m=reference, true_m=np.full_like(t, -0.4e-3)))
+    assert len(never) == 1 and np.isnan(never[0])
+    sinusoid = 0.4e-3 * np.sin(2 * np.pi * 2.0 * t)
+    assert study.response_delays(SimpleNamespace(time_s=t, reference_m=sinusoid, true_m=sinusoid)) == []
