@@ -332,15 +332,17 @@ def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = N
             entry["wires"] = int(ours["wires"])
             if ours.get("peak_temperature_K") is not None:  # rows of a run that recorded the plant's limits
                 entry["peak_temperature_K"], entry["peak_stress_MPa"] = ours["peak_temperature_K"], ours["peak_stress_MPa"]
-            if "peak_temperature_K" in mine:  # where the planned bounds (limits less the back-off) bind, per wire
+            if "peak_temperature_K" in mine:  # where the planned bounds (limits less the back-off) are reached, per wire
                 planned = replace(limits, **{k: v for k, v in ours.get("nmpc_settings", {}).items()
                                              if k in ("temperature_backoff_K", "stress_backoff_Pa")})
                 entry["temperature_bound_K"] = planned.temperature_bound_K
                 entry["stress_bound_MPa"] = 1e-6 * planned.stress_bound_Pa
-                entry["wires_at_temperature_bound"] = int(np.sum(np.asarray(mine["peak_temperature_K"])
-                                                                 >= planned.temperature_bound_K - BOUND_BAND_K))
-                entry["wires_at_stress_bound"] = int(np.sum(np.asarray(mine["peak_stress_MPa"])
-                                                            >= 1e-6 * planned.stress_bound_Pa - BOUND_BAND_MPA))
+                hottest, loaded = np.asarray(mine["peak_temperature_K"]), np.asarray(mine["peak_stress_MPa"])
+                entry["wires_reaching_temperature_bound"] = int(np.sum(hottest >= entry["temperature_bound_K"]
+                                                                       - BOUND_BAND_K))
+                entry["wires_above_temperature_bound"] = int(np.sum(hottest > entry["temperature_bound_K"]))
+                entry["wires_reaching_stress_bound"] = int(np.sum(loaded >= entry["stress_bound_MPa"] - BOUND_BAND_MPA))
+                entry["wires_above_stress_bound"] = int(np.sum(loaded > entry["stress_bound_MPa"]))
             if base.get("peak_temperature_K") is not None:  # the baseline has no limits: what it took the wires to
                 entry["baseline_peak_temperature_K"] = base["peak_temperature_K"]
                 entry["baseline_peak_stress_MPa"] = base["peak_stress_MPa"]
@@ -703,8 +705,7 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
                      f"{t['median']:.3f} / {t['p90']:.3f} | {m['median']:.4f} / {m['p90']:.4f} | "
                      f"{s['median']:.2f} / {s['p99']:.2f} / {s['max']:.2f} | {100 * r['over_period_share']:.1f} % |")
     lines += [""] + target_lines(targets or [], known_plant or {}, quiet or {})
-    lines += [f"- rerun alone on the machine ({', '.join(r['systems'])}; `python -m mpc.bench_mpc retime`): {r['note']}"
-              for r in details.get("retimed", ())]
+    lines += retimed_lines(details)
     lines += ["", "## Reductions against the specified benchmark (issue 16; mpc/bench_mpc.py SPECIFIED)", ""]
     lines += [f"- {why}" for why in details.get("reductions", ())] or ["- none"]
     lines += ["", "## Tuned PI/PID gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires)",
@@ -745,11 +746,14 @@ def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = No
     lines = ["## Targets (issue 17): RTI NMPC on the self-calibrated observer", "",
              "Per-wire ratios, median / 90th percentile over the test wires; the tracking targets apply to the set "
              "points marked; the measurement target to every set point; p99 of estimator plus controller per sample. The "
+             "planned bounds are the limits less the back-off (the NMPC's constraints, on its predicted state); a wire "
+             f"reaches one when its hottest (most loaded) sample came within {BOUND_BAND_K:g} K ({BOUND_BAND_MPA:g} MPa) "
+             "of it or beyond, and is above it when beyond (the back-off is what keeps it below the limit then). The "
              "last column is the tuned PI/PID's on the mapping, which has no temperature or stress limit: what its "
              "tracking took the wires to.",
              "", "| system | set point | tracking / tuned PI/PID on the mapping | tracking / converged NMPC, known "
-             "plant | measurement / mapping's | step p99 (ms) | hottest wire K / highest stress MPa | wires at the planned "
-             "temperature / stress bound | the PI/PID's hottest K / highest MPa |",
+             "plant | measurement / mapping's | step p99 (ms) | hottest wire K / highest stress MPa | wires reaching the "
+             "planned temperature / stress bound | the PI/PID's hottest K / highest MPa |",
              "|---|---|---|---|---|---|---|---|---|"]
     for e in targets:
         if "skipped" in e:
@@ -764,9 +768,10 @@ def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = No
                      + (f"{e['peak_temperature_K']:.0f} / {e['peak_stress_MPa']:.0f}"
                         + (" (met)" if e["met"]["limits"] else " (a limit exceeded)")
                         if "peak_temperature_K" in e else "not recorded") + " | "
-                     + (f"{e['wires_at_temperature_bound']} / {e['wires_at_stress_bound']} of {e['wires']} "
-                        f"({e['temperature_bound_K']:.1f} K / {e['stress_bound_MPa']:.0f} MPa)"
-                        if "wires_at_temperature_bound" in e else "not recorded") + " | "
+                     + (f"{e['wires_reaching_temperature_bound']} ({e['wires_above_temperature_bound']} above) / "
+                        f"{e['wires_reaching_stress_bound']} ({e['wires_above_stress_bound']} above) of {e['wires']}; "
+                        f"bounds {e['temperature_bound_K']:.1f} K / {e['stress_bound_MPa']:.0f} MPa"
+                        if "wires_reaching_temperature_bound" in e else "not recorded") + " | "
                      + (f"{e['baseline_peak_temperature_K']:.0f} / {e['baseline_peak_stress_MPa']:.0f}"
                         if "baseline_peak_temperature_K" in e else "not recorded") + " |")
     if not targets:
@@ -786,6 +791,21 @@ def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = No
                   for name, v in by.items()]
     if not quiet:
         lines.append("- not measured")
+    return lines
+
+
+def retimed_lines(details: dict) -> list[str]:
+    """The list items saying when the timing alone on the machine was rerun (:func:`retime`), why, and each round's
+    estimator plus controller p99 (median) of the configurations on the self-calibrated observer."""
+    lines = []
+    for r in details.get("retimed", ()):
+        lines.append(f"- rerun alone on the machine ({', '.join(r['systems'])}; `python -m mpc.bench_mpc retime`): "
+                     f"{r['note']}")
+        for one in r.get("rounds", ()):
+            cells = [f"{system} {name} p99 {v['p99']:.2f} ms (median {v['median']:.2f}, over the period "
+                     f"{100 * v['over_period_share']:.1f} %)" for system, by in one["quiet_timing"].items()
+                     for name, v in by.items() if name.startswith("adaptive/")]
+            lines.append(f"  - round {one['round']}, {one['checkout']} ({one['commit']}): " + "; ".join(cells))
     return lines
 
 
@@ -1015,19 +1035,44 @@ def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400,
     return data
 
 
+def time_checkout(checkout: Path, systems: tuple[str, ...], wires: int, cycles: int, duration_s: float,
+                  scenario: str, changes: dict, progress: bool = True) -> tuple[str, dict]:
+    """``(commit, quiet_timing)`` of the code in ``checkout`` (a git working tree): :func:`quiet_timing` run there in
+    a process of its own (its own imports, its own compiled kernels)."""
+    import json
+    import os
+    import subprocess
+    import tempfile
+
+    commit = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip() or "unknown"
+    with tempfile.TemporaryDirectory() as scratch:
+        out = Path(scratch) / "quiet.json"
+        script = ("import json; from mpc.bench_mpc import quiet_timing; "
+                  f"json.dump(quiet_timing({systems!r}, {wires!r}, {cycles!r}, {duration_s!r}, scenario={scenario!r}, "
+                  f"progress={progress!r}, nmpc_changes={changes!r}), open({str(out)!r}, 'w'))")
+        subprocess.run([sys.executable, "-c", script], cwd=checkout, check=True,
+                       env={**os.environ, "PYTHONPATH": str(checkout)})
+        return commit, json.loads(out.read_text())
+
+
 def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_dir: str | Path = REPORT_DIR,
-           progress: bool = True) -> MpcBenchResult:
+           progress: bool = True, baseline: str | Path | None = None, rounds: int = 1) -> MpcBenchResult:
     """Rerun the timing alone on the machine (:func:`quiet_timing`) of ``systems`` into a benchmark JSON.
 
     For code that changed the time per sample and nothing else the rows measure: the same configurations, wires,
-    calibration and set point as the JSON's plan, the RTIs with the settings its quiet timing names; ``quiet_timing``,
+    calibration and set point as the JSON's timing, the RTIs with the settings it names; ``quiet_timing``,
     ``targets_measured`` and the report are rewritten, the rows are kept (their ``step_ms`` were measured beside the
-    other worker, by the code that ran them) and ``details.retimed`` records ``note``, the systems, the runtime and
-    the machine. Run it alone on the machine."""
+    other worker, by the code that ran them) and ``details.retimed`` records ``note``, every round, the runtime and
+    the machine. ``baseline``: another checkout (the code before) timed the same way in alternating rounds, baseline
+    first (``rounds`` of each, every one in a process of its own), so the comparison shares the machine's state of
+    the day; the JSON keeps this checkout's last round. Run it alone on the machine."""
     import json
 
     from sma_opt.atomic import write_json_atomic
 
+    if rounds < 1:
+        raise ValueError(f"retime: rounds must be at least 1, got {rounds}")
     path = Path(json_path)
     data = json.loads(path.read_text())
     details, plan = data["details"], data["details"]["plan"]
@@ -1038,11 +1083,20 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
                          f"(it has: {', '.join(old) or 'none'})")
     changes = {s: {name.split("/")[0]: v["nmpc_settings"] for name, v in old[s].items() if "nmpc_settings" in v}
                for s in systems}
-    began = time.perf_counter()
-    quiet = quiet_timing(tuple(systems), plan["quiet_timing_wires"], plan["calibration_cycles"], plan["duration_s"],
-                         progress=progress, nmpc_changes=changes)
+    scenario = next(iter(old[systems[0]].values()))["scenario"]
+    here = Path(__file__).resolve().parents[1]
+    checkouts = ([("baseline", Path(baseline).resolve())] if baseline is not None else []) + [("ours", here)]
+    began, done = time.perf_counter(), []
+    for number in range(rounds):
+        for label, checkout in checkouts:
+            if progress:
+                _say(f"retime round {number + 1}/{rounds}: {label} ({checkout})")
+            commit, timed = time_checkout(checkout, tuple(systems), plan["quiet_timing_wires"],
+                                          plan["calibration_cycles"], plan["duration_s"], scenario, changes, progress)
+            done.append({"round": number + 1, "checkout": label, "commit": commit, "quiet_timing": timed})
+    quiet = [r for r in done if r["checkout"] == "ours"][-1]["quiet_timing"]
     merged = {**old, **quiet}
-    details.setdefault("retimed", []).append({"systems": list(systems), "note": note,
+    details.setdefault("retimed", []).append({"systems": list(systems), "note": note, "rounds": done,
                                               "runtime_s": time.perf_counter() - began, "machine": machine_info()})
     result = _bench_result(data["rows"], data.get("peers", {}), details, data.get("known_plant", {}), merged)
     write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
@@ -1088,7 +1142,16 @@ if __name__ == "__main__":
     if len(sys.argv) >= 4 and sys.argv[1] == "part":
         run(systems=tuple(sys.argv[2:-1]), report_dir=sys.argv[-1], write=False)
     elif len(sys.argv) >= 5 and sys.argv[1] == "retime":
-        retime(sys.argv[2], tuple(sys.argv[4:]), sys.argv[3])
+        # python -m mpc.bench_mpc retime JSON NOTE SYSTEM... [--baseline CHECKOUT --rounds N]
+        words, options = sys.argv[2:], {}
+        for flag in ("--baseline", "--rounds"):
+            if flag in words:
+                i = words.index(flag)
+                options[flag[2:]] = words[i + 1]
+                del words[i:i + 2]
+        retime(words[0], tuple(words[2:]), words[1], baseline=options.get("baseline"),
+               rounds=int(options.get("rounds", 1)))
     else:
         raise SystemExit("usage: python -m mpc.bench_mpc part SYSTEM [SYSTEM...] DIR\n"
-                         "       python -m mpc.bench_mpc retime JSON NOTE SYSTEM [SYSTEM...]")
+                         "       python -m mpc.bench_mpc retime JSON NOTE SYSTEM [SYSTEM...] [--baseline CHECKOUT "
+                         "--rounds N]")

@@ -48,13 +48,16 @@ STEP_JUMP_M = 1e-4
 
 def response_delays(result) -> list[float]:
     """Seconds from each step of the set point inside the run (a jump above :data:`STEP_JUMP_M`) to the true position's
-    first tenth of the way to the new level (NaN if it never gets there within the run); none for a sinusoid."""
+    first tenth of the way towards the new level, before the next step (NaN if it does not get there); none for a
+    sinusoid."""
     t = result.time_s - result.time_s[0]
     ref, true = np.ravel(result.reference_m), np.ravel(result.true_m)
+    steps = list(np.flatnonzero(np.abs(np.diff(ref)) > STEP_JUMP_M) + 1)
     delays = []
-    for k in np.flatnonzero(np.abs(np.diff(ref)) > STEP_JUMP_M) + 1:
+    for k, end in zip(steps, steps[1:] + [ref.size]):
         start, target = true[k], ref[k]
-        moved = np.flatnonzero(np.abs(true[k:] - start) >= 0.1 * abs(target - start))
+        towards = (true[k:end] - start) * np.sign(target - start)
+        moved = np.flatnonzero(towards >= 0.1 * abs(target - start))
         delays.append(float(t[k + moved[0]] - t[k]) if moved.size else float("nan"))
     return delays
 
@@ -125,9 +128,11 @@ def report(rows: list[dict], margins: list[float], argv: list[str], elapsed_s: f
                     continue
                 # steps only (a run of this study before STEP_JUMP_M counted every sample of a sinusoid)
                 delays = [d for r in sel for d in r["delays_s"]] if scenario == "Step" else []
+                late = sum(1 for d in delays if not np.isfinite(d))
+                delay_cell = (_stat(delays) + (f"; {late} never within the run" if late else "")) if delays else "-"
                 lines.append(f"| {system} | {scenario} | {margin:g} | {len(sel)} | "
                              f"{_stat([r['true_tracking_rms_mm'] for r in sel])} | "
-                             f"{_stat([r['estimate_tracking_rms_mm'] for r in sel])} | {_stat(delays)} | "
+                             f"{_stat([r['estimate_tracking_rms_mm'] for r in sel])} | {delay_cell} | "
                              f"{np.mean([r['reseeds'] for r in sel]):.1f} | "
                              f"{max(r['peak_temperature_K'] for r in sel):.1f} | "
                              f"{max(r['peak_stress_MPa'] for r in sel):.0f} |")

@@ -51,7 +51,7 @@ BENCH_DURATIONS: dict[str, tuple[str, str]] = {
                            "on 2 workers, the warm-up and the ceiling probe"),
     "closed-loop": ("8 min", "measured 2026-12-16 per --scenario: single_spring 25 s, opposing 126 s, nozzle 255 s, "
                              "sensor 89 s"),
-    "observer": ("1 min", "measured 2026-12-17 (3 repeats of 4 s, two laws)"),
+    "observer": ("1 min", "measured 2026-12-17 (the CLI default of 7 repeats of 4 s, two laws)"),
     "mpc": ("3.5 h", "an estimate for the FULL plan of 2026-12-17 (the converged NMPC on more set points, the RTI's "
                      "settings tuned): its last parts ran about 1.8 h (single SMA-spring, 1 worker) and 1.9 h (opposing "
                      "pair, 2 workers) side by side, the known plant 1873 s and the quiet timing 275 s before, the "

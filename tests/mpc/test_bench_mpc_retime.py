@@ -20,31 +20,38 @@ def test_retime_replaces_the_quiet_timing_and_the_targets_p99_and_keeps_the_rows
     path = tmp_path / "mpc.json"
     shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
     before = json.loads(path.read_text())
-    asked = {}
+    asked = []
 
-    def fake_quiet_timing(systems, wires, cycles, duration_s, progress=True, nmpc_changes=None):
-        asked.update(systems=systems, wires=wires, cycles=cycles, duration_s=duration_s, changes=nmpc_changes)
+    def fake_time_checkout(checkout, systems, wires, cycles, duration_s, scenario, changes, progress=True):
+        asked.append(dict(checkout=checkout, systems=systems, wires=wires, cycles=cycles, duration_s=duration_s,
+                          scenario=scenario, changes=changes))
         out = json.loads(json.dumps({s: before["quiet_timing"][s] for s in systems}))
         for by in out.values():
             for v in by.values():
-                v["p99"], v["median"] = 0.5, 0.25
-        return out
+                v["p99"], v["median"] = (0.5, 0.25) if checkout == ROOT else (0.7, 0.35)
+        return ("ours" if checkout == ROOT else "old"), out
 
-    monkeypatch.setattr(bench_mpc, "quiet_timing", fake_quiet_timing)
-    bench_mpc.retime(path, ("opposing",), "a test", report_dir=tmp_path / "report", progress=False)
+    monkeypatch.setattr(bench_mpc, "time_checkout", fake_time_checkout)
+    bench_mpc.retime(path, ("opposing",), "a test", report_dir=tmp_path / "report", progress=False,
+                     baseline=tmp_path, rounds=2)
     after = json.loads(path.read_text())
     plan = before["details"]["plan"]
-    assert asked["systems"] == ("opposing",) and asked["wires"] == plan["quiet_timing_wires"]
-    assert asked["cycles"] == plan["calibration_cycles"] and asked["duration_s"] == plan["duration_s"]
-    assert asked["changes"]["opposing"]["adaptive"] == before["quiet_timing"]["opposing"]["adaptive/rti"]["nmpc_settings"]
+    assert [a["checkout"] for a in asked] == [tmp_path.resolve(), ROOT, tmp_path.resolve(), ROOT]  # alternating
+    first = asked[1]
+    assert first["systems"] == ("opposing",) and first["wires"] == plan["quiet_timing_wires"]
+    assert first["cycles"] == plan["calibration_cycles"] and first["duration_s"] == plan["duration_s"]
+    assert first["scenario"] == before["quiet_timing"]["opposing"]["adaptive/rti"]["scenario"]
+    assert first["changes"]["opposing"]["adaptive"] == before["quiet_timing"]["opposing"]["adaptive/rti"]["nmpc_settings"]
     assert after["rows"] == before["rows"]
     assert after["quiet_timing"]["single_spring"] == before["quiet_timing"]["single_spring"]
     assert after["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == 0.5
     for entry in after["targets_measured"]:
         if entry["system"] == "opposing" and "skipped" not in entry:
             assert entry["step_ms_p99"] == 0.5 and entry["met"]["step_ms_p99"]
-    assert after["details"]["retimed"][-1]["note"] == "a test"
+    retimed = after["details"]["retimed"][-1]
+    assert retimed["note"] == "a test" and [r["commit"] for r in retimed["rounds"]] == ["old", "ours", "old", "ours"]
     report = (tmp_path / "report" / "mpc.md").read_text()
     assert "0.50" in report and "(opposing; `python -m mpc.bench_mpc retime`): a test" in report
+    assert "round 2, baseline (old): opposing adaptive/pid p99 0.70 ms" in report
     with pytest.raises(ValueError, match="no quiet timing of nozzle"):
         bench_mpc.retime(path, ("nozzle",), "a test", report_dir=tmp_path / "report", progress=False)

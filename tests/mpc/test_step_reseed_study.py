@@ -20,5 +20,7 @@ def test_the_delay_is_from_the_step_to_the_first_tenth_of_the_way_and_a_sinusoid
     assert len(delays) == 1 and abs(delays[0] - (0.15 + 0.02)) < 1.5 / 400  # 0.15 s still, then 0.02 s to a tenth
     never = study.response_delays(SimpleNamespace(time_s=t, reference_m=reference, true_m=np.full_like(t, -0.4e-3)))
     assert len(never) == 1 and np.isnan(never[0])
+    away = study.response_delays(SimpleNamespace(time_s=t, reference_m=reference, true_m=np.where(t < 1.3, -0.4e-3, -0.5e-3)))
+    assert len(away) == 1 and np.isnan(away[0])  # moving the wrong way is no answer
     sinusoid = 0.4e-3 * np.sin(2 * np.pi * 2.0 * t)
     assert study.response_delays(SimpleNamespace(time_s=t, reference_m=sinusoid, true_m=sinusoid)) == []
