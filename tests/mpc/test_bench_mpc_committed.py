@@ -137,36 +137,44 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test
 
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
-    # session 15's quiet timing (python -m mpc.bench_mpc retime), the RTI on the self-calibrated observer with the
-    # rows' settings: estimator plus controller p99 1.16 ms on the single SMA-spring (target 1.25 ms: met) and 3.01 ms
-    # on the opposing pair (not met). The machine was slower that day: the code before (4a98ad6), timed alone the same
-    # day, gave 1.45 and 2.87 ms (session 14 had timed it at 0.74 and 1.88 ms); its observer alone (the PI/PID
-    # rows) 0.63 / 1.69 ms against 0.42 / 1.30 ms now
+    # session 15's timing alone on the machine (python -m mpc.bench_mpc retime, the code before as the baseline, two
+    # alternating rounds): estimator plus RTI on the self-calibrated observer, p99 ms single spring / opposing: round 1 baseline: 1.51 / 3.98; round 1 ours: 1.95 / 3.22; round 2 baseline: 1.93 / 3.32; round 2 ours: 1.65 / 3.57.
+    # The JSON keeps this code's last round: 1.65 and 3.57 ms (targets 1.25 ms). The rounds of one code differ
+    # by more than the codes do (a machine whose speed varied within the hour): sma-opt bench observer, fed sample by
+    # sample alternately, is where the observer's gain shows (test_observer_bench.py)
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.16, abs=0.2)
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.01, abs=0.5)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.65, abs=0.2)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.57, abs=0.5)
     retimed = data["details"]["retimed"][-1]
-    before = retimed["same_day_baseline"]["quiet_timing"]
-    assert retimed["same_day_baseline"]["commit"] == "4a98ad6" and set(retimed["systems"]) == {"single_spring", "opposing"}
-    for system in ("single_spring", "opposing"):  # the observer alone is faster than the code before, the same day
-        assert quiet[system]["adaptive/pid"]["median"] < before[system]["adaptive/pid"]["median"]
+    assert [(r["round"], r["checkout"]) for r in retimed["rounds"]] == [(1, "baseline"), (1, "ours"), (2, "baseline"),
+                                                                         (2, "ours")]
+    assert {r["commit"] for r in retimed["rounds"] if r["checkout"] == "baseline"} == {"4a98ad6"}
+    assert retimed["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"]["power_change_scale_W"] == 0.5  # the rows' settings
     t = _targets(data)
-    assert all(t[("single_spring", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
-    assert not any(t[("opposing", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+    # on that day's machine neither system met 1.25 ms, in any round of either code (session 14 had the single
+    # spring's at 0.74 ms with the code before)
+    assert not any(t[(system, s)]["met"]["step_ms_p99"] for system in ("single_spring", "opposing")
+                   for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+    assert all(r["quiet_timing"][system]["adaptive/rti"]["p99"] > 1.25 for r in retimed["rounds"]
+               for system in ("single_spring", "opposing"))
 
 
-def test_key_numbers_where_the_planned_bounds_bind_and_what_the_baseline_took_the_wires_to(data):
-    # per wire, the RTI on the self-calibrated observer at the planned temperature bound (423 K less the 12.4 K
-    # back-off; within 2 K): 28 of 30 opposing wires at 1 Hz, 27 at 2 Hz, 2 at the step (which is answered late, not
-    # limited: reports/mpc/step_reseed.md); none on the single SMA-spring (no back-off). The tuned PID on the mapping
-    # (no temperature or stress limit) took the opposing wires to 511 K and 1138 MPa at 1 Hz
+def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
+    # per wire, the RTI on the self-calibrated observer reaching the planned temperature bound (423 K less the 12.4 K
+    # back-off; within 2 K or beyond): 28 of 30 opposing wires at 1 Hz (17 beyond it), 27 at 2 Hz (19 beyond), 2 at
+    # the step (which is answered late, not limited: reports/mpc/step_reseed.md); none on the single SMA-spring (no
+    # back-off). The tuned PID on the mapping (no temperature or stress limit) took the opposing wires to 511 K and
+    # 1138 MPa at 1 Hz
     t = _targets(data)
     assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(410.6, abs=0.1)
-    assert t[("opposing", "1.0 Hz")]["wires_at_temperature_bound"] == 28
-    assert t[("opposing", "2.0 Hz")]["wires_at_temperature_bound"] == 27
-    assert t[("opposing", "Step")]["wires_at_temperature_bound"] == 2
-    assert all(t[("single_spring", s)]["wires_at_temperature_bound"] == 0 for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+    assert (t[("opposing", "1.0 Hz")]["wires_reaching_temperature_bound"],
+            t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (28, 17)
+    assert (t[("opposing", "2.0 Hz")]["wires_reaching_temperature_bound"],
+            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (27, 19)
+    assert t[("opposing", "Step")]["wires_reaching_temperature_bound"] == 2
+    assert all(t[("single_spring", s)]["wires_reaching_temperature_bound"] == 0
+               for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     assert t[("opposing", "1.0 Hz")]["baseline_peak_temperature_K"] == pytest.approx(511, abs=1)
     assert t[("opposing", "1.0 Hz")]["baseline_peak_stress_MPa"] == pytest.approx(1138, abs=2)
     assert all(t[("single_spring", s)]["baseline_peak_temperature_K"] < 423 for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
