@@ -393,6 +393,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     """
     from mpc import montecarlo as mc
     from mpc.population import WireSpread
+    from mpc.tuning import TuningResult
 
     plan = plan or (QUICK if quick else FULL)
     systems = systems or plan["systems"]
@@ -427,46 +428,55 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         # the back-off may be measured on more training wires than the tuning (a tail needs more wires than a mean)
         backoff_wires = max(train_wires, int(_per_system(plan, "backoff_train_wires", system, 0) or 0)) \
             if measures_backoff else train_wires
-        groups = [(train, backoff_wires, TRAIN_SEED)] + ([] if campaign else [(test, test_wires, TEST_SEED)])
+        # a rerun of rows (rerun_rows) carries the gains, settings and back-off of the run it amends: no training wires
+        carried = _per_system(plan, "carried_tuning", system, None)
+        groups = (([] if carried is not None else [(train, backoff_wires, TRAIN_SEED)])
+                  + ([] if campaign else [(test, test_wires, TEST_SEED)]))
         for group, n, seed in groups:  # a campaign's tasks calibrate the test wires
             kind = "training" if seed == TRAIN_SEED else "test"
             rigs, why = calibrated_rigs(system, n, seed, spread, cycles, self_calibrate, progress, kind, started)
             group.extend(rigs)
             if why:
                 rejected.setdefault(system, []).extend(why)
-        backoff_rigs, train = train, train[:train_wires]  # the tuning's training wires: the first of the draw
-        grid = grids[system]
-        tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
-        unknown = [sc for sc in (*scenarios, *tuning_scenarios) if sc not in mc.SCENARIOS[system]]
-        if unknown:
-            raise ValueError(f"plan: set points {unknown} are not {system}'s ({', '.join(mc.SCENARIOS[system])})")
-        gains = {}
-        for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e, self_calibrate) is None
-                          and runs(e, "pid")]:
-            if progress:
-                _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
-                     f"up to {plan.get('edge_steps', 0)} steps beyond each edge, {plan['refine_evaluations']} refinements, "
-                     f"{len(train)} training wires)")
-            gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
-                                       plan["refine_evaluations"], compute_delay, edge_steps=plan.get("edge_steps", 0))
-        raw = plan.get("nmpc_candidates")
-        if isinstance(raw, dict) and not set(raw) <= set(mc.SCENARIOS):
-            raise ValueError("plan: nmpc_candidates must be a list of settings changes, or system -> such a list; got "
-                             f"an object with keys {sorted(raw)}")
-        candidates = _per_system(plan, "nmpc_candidates", system, None)
-        nmpc_tuned = {}
-        for estimator in [e for e in ("observer", "adaptive") if candidates
-                          and mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]:
-            if progress:
-                _say(f"{system}: tuning the RTI NMPC's settings on the {estimator} ({len(candidates)} candidates, "
-                     f"{len(train)} training wires)")
-            nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates), tuning_scenarios, duration,
-                                                 compute_delay)
-        backoff = None
-        if measures_backoff:
-            backoff = backoff_for(system, task, backoff_rigs, spread, cycles, scenarios, duration,
-                                  rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
-        nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else None)
+        if carried is not None:
+            gains = {e: TuningResult((t["kp"], t["ki"], t["kd"]), t["cost"]) for e, t in carried.items()
+                     if e in mc.ESTIMATORS}
+            nmpc_tuned, backoff = dict(carried.get("nmpc", {})), None
+            nmpc_changes = rti_changes(nmpc_tuned, carried.get("backoff"))
+        else:
+            backoff_rigs, train = train, train[:train_wires]  # the tuning's training wires: the first of the draw
+            grid = grids[system]
+            tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
+            unknown = [sc for sc in (*scenarios, *tuning_scenarios) if sc not in mc.SCENARIOS[system]]
+            if unknown:
+                raise ValueError(f"plan: set points {unknown} are not {system}'s ({', '.join(mc.SCENARIOS[system])})")
+            gains = {}
+            for estimator in [e for e in mc.ESTIMATORS if mc.skip_reason(system, e, self_calibrate) is None
+                              and runs(e, "pid")]:
+                if progress:
+                    _say(f"{system}: tuning the PI/PID on the {estimator} ({len(grid.points())} grid points, "
+                         f"up to {plan.get('edge_steps', 0)} steps beyond each edge, {plan['refine_evaluations']} refinements, "
+                         f"{len(train)} training wires)")
+                gains[estimator] = mc.tune(task, train, estimator, grid, tuning_scenarios, duration,
+                                           plan["refine_evaluations"], compute_delay, edge_steps=plan.get("edge_steps", 0))
+            raw = plan.get("nmpc_candidates")
+            if isinstance(raw, dict) and not set(raw) <= set(mc.SCENARIOS):
+                raise ValueError("plan: nmpc_candidates must be a list of settings changes, or system -> such a list; got "
+                                 f"an object with keys {sorted(raw)}")
+            candidates = _per_system(plan, "nmpc_candidates", system, None)
+            nmpc_tuned = {}
+            for estimator in [e for e in ("observer", "adaptive") if candidates
+                              and mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]:
+                if progress:
+                    _say(f"{system}: tuning the RTI NMPC's settings on the {estimator} ({len(candidates)} candidates, "
+                         f"{len(train)} training wires)")
+                nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates), tuning_scenarios, duration,
+                                                     compute_delay)
+            backoff = None
+            if measures_backoff:
+                backoff = backoff_for(system, task, backoff_rigs, spread, cycles, scenarios, duration,
+                                      rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
+            nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else None)
         if campaign:
             from mpc.mc_campaign import runs_of_test_wires
 
@@ -481,8 +491,9 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             by_run, rejected_test = runs_of_test_wires(system, settings, workers, scheduler, store, progress,
                                                        _say if progress else None)
             rejected.setdefault(system, []).extend(rejected_test)
-        tuning[system] = {k: v.to_dict() for k, v in gains.items()}
-        tuning[system]["rejected_wires"] = rejected.get(system, [])
+        tuning[system] = {k: v.to_dict() for k, v in gains.items()} if carried is None else dict(carried)
+        earlier = tuning[system].get("rejected_wires", [])
+        tuning[system]["rejected_wires"] = earlier + [w for w in rejected.get(system, []) if w not in earlier]
         if nmpc_tuned:
             tuning[system]["nmpc"] = nmpc_tuned
         if backoff is not None:
@@ -1105,6 +1116,61 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
     return result
 
 
+def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[tuple[str, str], ...], note: str,
+               report_dir: str | Path = REPORT_DIR, progress: bool = True, workers: int = 0,
+               store: str | Path | None = None) -> MpcBenchResult:
+    """Rerun the rows of ``configs`` ((estimator, controller) pairs) of ``systems`` into a benchmark JSON, every set
+    point, on the same test wires (the JSON's plan: seed, wires, plants, calibration, durations), with the gains, RTI
+    settings and back-off of the run they replace (``details.tuning``, carried: nothing is retuned).
+
+    For a change of the code that moves those rows and not the tuning's inputs (a controller default, say). The rows
+    replace the JSON's rows of the same keys; ``details.reruns`` records ``note``, the commit, the rows, the runtime
+    and the machine, and ``details.reductions`` says which rows ran at which commit with carried tuning. ``workers``:
+    the test wires as campaign tasks on a local cluster of that many processes (``store``: their results folder)."""
+    import json
+    import subprocess
+
+    from mpc import montecarlo as mc
+    from sma_opt.atomic import write_json_atomic
+
+    path = Path(json_path)
+    data = json.loads(path.read_text())
+    details = data["details"]
+    unknown = [c for c in configs if tuple(c) not in mc.CONFIGS]
+    untuned = [s for s in systems if s not in details.get("tuning", {})]
+    if unknown or untuned:
+        raise ValueError(f"rerun_rows: configs must be of {mc.CONFIGS} (got {unknown}) and systems tuned in "
+                         f"{json_path} (untuned: {untuned})")
+    plan = {**details["plan"], "configs": [list(c) for c in configs],
+            "carried_tuning": {s: details["tuning"][s] for s in systems}}
+    began = time.perf_counter()
+    rows, tuning = closed_loop_rows(plan=plan, systems=tuple(systems), progress=progress, workers=workers,
+                                    store=store)
+    fresh = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in rows
+             if (r["estimator"], r["controller"]) in {tuple(c) for c in configs}}
+    merged = [fresh.pop((r["system"], r["scenario"], r["estimator"], r["controller"]), r) for r in data["rows"]]
+    merged += list(fresh.values())
+    _sort_rows(merged, details["plan"]["systems"])
+    here = Path(__file__).resolve().parents[1]
+    commit = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip() or "unknown"
+    for system in systems:  # rejected test wires may be new; the carried tuning is the same
+        details["tuning"][system]["rejected_wires"] = tuning[system]["rejected_wires"]
+    names = ", ".join(f"{c} on the {e}" for e, c in configs)
+    details.setdefault("reruns", []).append({"systems": list(systems), "configs": [list(c) for c in configs],
+                                             "note": note, "commit": commit, "runtime_s": time.perf_counter() - began,
+                                             "machine": machine_info()})
+    details["reductions"] = list(details.get("reductions", ())) + [
+        f"{', '.join(systems)}: the rows of the {names} rerun at commit {commit} ({note}), with the tuning of the run "
+        "they replace (gains, RTI settings and back-off not remeasured)"]
+    result = _bench_result(merged, data.get("peers", {}), details, data.get("known_plant", {}),
+                           data.get("quiet_timing", {}))
+    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
+                 result.targets_measured, result.quiet_timing)
+    write_json_atomic(result.to_dict(), path)
+    return result
+
+
 def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -> MpcBenchResult:
     """A stopped full run's benchmark JSON from its partial rows (``report_dir``/mpc.json): rows not reached written
     as skipped with ``note``, which also goes into ``details.reductions``; ``details.partial`` stays true."""
@@ -1139,6 +1205,7 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
 if __name__ == "__main__":
     # python -m mpc.bench_mpc part SYSTEM... DIR: one part of the full plan (run_parts)
     # python -m mpc.bench_mpc retime JSON NOTE SYSTEM...: the timing alone on the machine rerun into JSON (retime)
+    # python -m mpc.bench_mpc rerun JSON NOTE CONFIGS SYSTEM...: rows rerun with the JSON's tuning (rerun_rows)
     if len(sys.argv) >= 4 and sys.argv[1] == "part":
         run(systems=tuple(sys.argv[2:-1]), report_dir=sys.argv[-1], write=False)
     elif len(sys.argv) >= 5 and sys.argv[1] == "retime":
@@ -1151,7 +1218,20 @@ if __name__ == "__main__":
                 del words[i:i + 2]
         retime(words[0], tuple(words[2:]), words[1], baseline=options.get("baseline"),
                rounds=int(options.get("rounds", 1)))
+    elif len(sys.argv) >= 6 and sys.argv[1] == "rerun":
+        # python -m mpc.bench_mpc rerun JSON NOTE ESTIMATOR/CONTROLLER[,...] SYSTEM... [--workers N --store DIR]
+        words, options = sys.argv[2:], {}
+        for flag in ("--workers", "--store"):
+            if flag in words:
+                i = words.index(flag)
+                options[flag[2:]] = words[i + 1]
+                del words[i:i + 2]
+        pairs = tuple(tuple(c.split("/")) for c in words[2].split(","))
+        rerun_rows(words[0], tuple(words[3:]), pairs, words[1], workers=int(options.get("workers", 0)),
+                   store=options.get("store"))
     else:
         raise SystemExit("usage: python -m mpc.bench_mpc part SYSTEM [SYSTEM...] DIR\n"
                          "       python -m mpc.bench_mpc retime JSON NOTE SYSTEM [SYSTEM...] [--baseline CHECKOUT "
-                         "--rounds N]")
+                         "--rounds N]\n"
+                         "       python -m mpc.bench_mpc rerun JSON NOTE ESTIMATOR/CONTROLLER[,...] SYSTEM [SYSTEM...] "
+                         "[--workers N --store DIR]")

@@ -49,7 +49,9 @@ STEP_JUMP_M = 1e-4
 def response_delays(result) -> list[float]:
     """Seconds from each step of the set point inside the run (a jump above :data:`STEP_JUMP_M`) to the true position's
     first tenth of the way towards the new level, before the next step (NaN if it does not get there); none for a
-    sinusoid."""
+    sinusoid, nor for a set point in the plane (the nozzle's)."""
+    if np.ndim(result.reference_m) > 1 and np.shape(result.reference_m)[1] > 1:
+        return []
     t = result.time_s - result.time_s[0]
     ref, true = np.ravel(result.reference_m), np.ravel(result.true_m)
     steps = list(np.flatnonzero(np.abs(np.diff(ref)) > STEP_JUMP_M) + 1)
@@ -62,28 +64,45 @@ def response_delays(result) -> list[float]:
     return delays
 
 
+def estimator_of(system: str) -> str:
+    """The estimator of the benchmark's headline RTI rows: the self-calibrated observer where built, else the
+    nominal observer (the nozzle)."""
+    return "adaptive" if system in mc.SELF_CALIBRATING else "observer"
+
+
 def run(system: str, n_wires: int, margins: list[float], scenarios: list[str], duration_s: float, log) -> list[dict]:
-    unknown = [s for s in scenarios if s not in mc.SCENARIOS[system]]
-    if unknown or system not in mc.SELF_CALIBRATING:
-        raise ValueError(f"step_reseed_study: system must be one of {', '.join(mc.SELF_CALIBRATING)} and scenarios of "
+    """Every (set point, margin) run of the first ``n_wires`` test wires of ``system``, as in the benchmark: its
+    plants (polycrystalline or not, the committed plan's), the RTI on the self-calibrated observer where the system
+    has one (:data:`mpc.montecarlo.SELF_CALIBRATING`), else on the nominal observer, with that row's settings."""
+    unknown = [s for s in scenarios if s not in mc.SCENARIOS.get(system, ())]
+    if unknown or system not in mc.SCENARIOS:
+        raise ValueError(f"step_reseed_study: system must be one of {', '.join(mc.SCENARIOS)} and scenarios of "
                          f"{', '.join(mc.SCENARIOS.get(system, ()))}; got {system} and {', '.join(unknown)}")
+    estimator = estimator_of(system)
     task = mc.nominal_task(system, 2)
-    committed = json.loads((ROOT / "reports/bench/mpc.json").read_text())["rows"]
-    row = next(r for r in committed if r["system"] == system and r["scenario"] == "Step"
-               and r["estimator"] == "adaptive" and r["controller"] == "rti")
+    bench = json.loads((ROOT / "reports/bench/mpc.json").read_text())
+    row = next(r for r in bench["rows"] if r["system"] == system and r["scenario"] == scenarios[0]
+               and r["estimator"] == estimator and r["controller"] == "rti")
     changes = row.get("nmpc_settings", {})
+    polycrystal = bench["details"]["plan"]["polycrystal"]
+    polycrystal = polycrystal.get(system, False) if isinstance(polycrystal, dict) else polycrystal
+    spread = WireSpread() if polycrystal else WireSpread(polycrystal_stress_spread=None)
+    self_calibrate = estimator == "adaptive"
+    shared = None if self_calibrate else mc.shared_nmpcs(task, mc.model_controllers(task, ("rti",)))
     out = []
-    for wire in draw(system, n_wires, TEST_SEED, WireSpread()):
-        rig = mc.prepare_rig(system, wire, 2, self_calibrate=True)
-        rti = rig.adaptive_rti(task, changes)
+    for wire in draw(system, n_wires, TEST_SEED, spread):
+        rig = mc.prepare_rig(system, wire, 2, self_calibrate=self_calibrate)
+        rti = rig.adaptive_rti(task, changes) if self_calibrate else mc.controller_for(
+            rig, task, estimator, "rti", {}, shared, {estimator: changes})
         base = rti.settings
         for scenario, margin in ((sc, m) for sc in scenarios for m in margins):
             rti.settings = replace(base, reseed_improvement=margin)
             reseeds = rti.reseeds
-            result = mc.run_one(rig, task, "adaptive", rti, scenario, duration_s, compute_delay=False,
+            result = mc.run_one(rig, task, estimator, rti, scenario, duration_s, compute_delay=False,
                                 whole_period=True)
             metrics = result.metrics()
             out.append({"system": system, "scenario": scenario, "wire": wire.index, "margin": margin,
+                        "estimator": estimator,
                         "true_tracking_rms_mm": metrics["true_tracking_rms_mm"],
                         "estimate_tracking_rms_mm": metrics["estimate_tracking_rms_mm"],
                         "measurement_rms_mm": metrics["measurement_rms_mm"],
@@ -109,8 +128,10 @@ def report(rows: list[dict], margins: list[float], argv: list[str], elapsed_s: f
     lines = ["# The RTI NMPC's late answer to set-point steps: the stall search's margin", "",
              f"Written by `python problems/step_reseed_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min), from "
              f"its run alone. {', '.join(systems)} test wires {', '.join(map(str, wires))} of seed {TEST_SEED} "
-             "(polycrystalline plants), self-calibrated as in the benchmark (2 cycles); the RTI on the calibrated "
-             "constants with the benchmark row's settings (reports/bench/mpc.json), the margin "
+             "with the benchmark's plants (the nozzle's: single crystals), self-calibrated as in the benchmark (2 cycles) "
+             "and the RTI on the calibrated constants (the nozzle, without a self-calibration: the nominal observer "
+             "and the RTI on the nominal constants), with the benchmark row's settings (reports/bench/mpc.json), the "
+             "margin "
              "`MpcSettings.reseed_improvement` varied; 2 s per set point (a sinusoid's window holds a whole period), "
              "the computation time not delaying the plant (`compute_delay=False`, unlike the benchmark: repeatable "
              "runs). The diagnosis is in the study's docstring.", "",
