@@ -55,8 +55,9 @@ class MpcSettings:
     ``recover_stalls``: when the plan stops moving while it predicts an error above
     ``stall_error_m`` at the end of the horizon, judge constant-power candidate plans by a rollout
     and restart the iteration from a better one (see :meth:`NonlinearMPC._stall_search_step`): one
-    whose tracking cost is lower by at least the share ``reseed_improvement`` (0.1 by default; a
-    smaller one answers a set-point step on a cold plan sooner, reports/mpc/step_reseed.md).
+    whose tracking cost is lower by at least the share ``reseed_improvement`` (0 by default: any cheaper one;
+    the 0.1 of the benchmark runs before session 16 answered a set-point step on a cold plan 0.1 s later on the
+    median opposing wire, and changed nothing on the single spring, reports/mpc/step_reseed.md).
 
     ``stress_max_Pa`` and ``temperature_max_K`` are the wire's limits; the controller plans to them less a back-off,
     ``stress_backoff_Pa`` (Pa, at most half the limit) and ``temperature_backoff_K`` (K, at most a quarter of the
@@ -97,7 +98,7 @@ class MpcSettings:
     compile: bool = True
     recover_stalls: bool = True
     stall_error_m: float = 2e-4
-    reseed_improvement: float = 0.1
+    reseed_improvement: float = 0.0
     tracking_integral_per_s: float = 0.0
     tracking_integral_max_m: float = 1e-4
     tracking_integral_band_m: float = 1e-2
@@ -580,8 +581,8 @@ class NonlinearMPC:
         ``stall_error_m`` at the end of the horizon (checked at most every STALL_CHECK_EVERY
         samples), a search starts: the current plan is rolled out from the estimate and priced by the
         same cost, then one constant-power candidate per sample (so a sample pays for one rollout at
-        most). At the end a candidate cheaper by at least ``settings.reseed_improvement`` (10 %) becomes
-        the plan (``reseeds`` counts them); the search is dropped if the plan starts moving by itself. The powers applied are
+        most). At the end a candidate cheaper by at least ``settings.reseed_improvement`` (default 0: any
+        cheaper one) becomes the plan (``reseeds`` counts them); the search is dropped if the plan starts moving by itself. The powers applied are
         always the QP's, and the comparison uses the tracking cost alone: the stress and
         temperature limits stay with the QP, which linearises them along the new plan (with the
         same slack penalties) before any of its powers is applied.
