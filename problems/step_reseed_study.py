@@ -121,13 +121,23 @@ def _stat(values) -> str:
     return f"{np.median(v):.4f} ({np.percentile(v, 90):.4f})" if v.size else "-"
 
 
-def report(rows: list[dict], margins: list[float], argv: list[str], elapsed_s: float) -> str:
+def runs_of(saved: dict) -> list[dict]:
+    """The runs (``argv``, ``elapsed_s``, an optional ``note``) behind a saved JSON: one run's own, or a merge's."""
+    if "runs" in saved:
+        return list(saved["runs"])
+    return [{"argv": saved["argv"], "elapsed_s": saved["elapsed_s"], **({"note": saved["note"]} if "note" in saved
+                                                                        else {})}]
+
+
+def report(rows: list[dict], margins: list[float], runs: list[dict]) -> str:
+    """The markdown report of ``rows`` from ``runs`` (each: ``argv``, ``elapsed_s``, optional ``note``)."""
     wires = sorted({r["wire"] for r in rows})
     systems = list(dict.fromkeys(r.get("system", "opposing") for r in rows))
     scenarios = list(dict.fromkeys(r.get("scenario", "Step") for r in rows))
     lines = ["# The RTI NMPC's late answer to set-point steps: the stall search's margin", "",
-             f"Written by `python problems/step_reseed_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min), from "
-             f"its run alone. {', '.join(systems)} test wires {', '.join(map(str, wires))} of seed {TEST_SEED} "
+             "Written by " + "; ".join(f"`python problems/step_reseed_study.py {' '.join(r['argv'])}` "
+                                       f"({r['elapsed_s'] / 60:.0f} min)" for r in runs)
+             + f", each run alone. {', '.join(systems)} test wires {', '.join(map(str, wires))} of seed {TEST_SEED} "
              "with the benchmark's plants (the nozzle's: single crystals), self-calibrated as in the benchmark (2 cycles) "
              "and the RTI on the calibrated constants (the nozzle, without a self-calibration: the nominal observer "
              "and the RTI on the nominal constants), with the benchmark row's settings (reports/bench/mpc.json), the "
@@ -166,6 +176,9 @@ def report(rows: list[dict], margins: list[float], argv: list[str], elapsed_s: f
                            and r["wire"] == w and r.get("scenario", "Step") == sc and r["margin"] == m), "-")
                      for sc in scenarios for m in margins]
             lines.append(f"| {system} | {w} | " + " | ".join(cells) + " |")
+    notes = [f"- `{' '.join(r['argv'])}`: {r['note']}" for r in runs if r.get("note")]
+    if notes:
+        lines += ["", "Notes on the runs:", "", *notes]
     return "\n".join(lines) + "\n"
 
 
@@ -179,13 +192,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--duration", type=float, default=2.0, help="seconds per run")
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's figures")
-    parser.add_argument("--from-json", default=None, help="write the report from a --json file of an earlier run")
+    parser.add_argument("--from-json", nargs="+", default=None,
+                        help="write the report from --json files of earlier runs (several: merged, and --json writes "
+                             "the merge)")
     args = parser.parse_args(argv)
     if args.from_json:
-        saved = json.loads(Path(args.from_json).read_text())
-        margins = list(dict.fromkeys(r["margin"] for r in saved["rows"]))
-        text = report(saved["rows"], margins, saved["argv"], saved["elapsed_s"])
+        saved = [json.loads(Path(path).read_text()) for path in args.from_json]
+        rows = [r for one in saved for r in one["rows"]]
+        runs = [run for one in saved for run in runs_of(one)]
+        margins = sorted(dict.fromkeys(r["margin"] for r in rows), reverse=True)
+        text = report(rows, margins, runs)
         print(text)
+        if args.json:
+            write_json_atomic({"runs": runs, "rows": rows}, Path(args.json))
         if args.out:
             write_text_atomic(text, Path(args.out))
         return
@@ -197,7 +216,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = run(args.system, args.wires, args.margins, args.scenarios, args.duration, log)
     argv = list(argv if argv is not None else sys.argv[1:])
     elapsed = time.time() - begin
-    text = report(rows, args.margins, argv, elapsed)
+    text = report(rows, args.margins, [{"argv": argv, "elapsed_s": elapsed}])
     print(text)
     if args.json:
         write_json_atomic({"argv": argv, "elapsed_s": elapsed, "rows": rows}, Path(args.json))

@@ -24,3 +24,19 @@ def test_the_delay_is_from_the_step_to_the_first_tenth_of_the_way_and_a_sinusoid
     assert len(away) == 1 and np.isnan(away[0])  # moving the wrong way is no answer
     sinusoid = 0.4e-3 * np.sin(2 * np.pi * 2.0 * t)
     assert study.response_delays(SimpleNamespace(time_s=t, reference_m=sinusoid, true_m=sinusoid)) == []
+
+
+def test_a_merged_report_names_every_run_and_its_note_and_keeps_each_systems_rows():
+    rows = [{"system": s, "scenario": "Step", "wire": w, "margin": m, "true_tracking_rms_mm": 0.1 * (w + 1) + m,
+             "estimate_tracking_rms_mm": 0.1, "measurement_rms_mm": 0.01, "delays_s": [0.01 + m], "reseeds": 1,
+             "peak_temperature_K": 400.0, "peak_stress_MPa": 500.0}
+            for s, margins in (("opposing", (0.1, 0.0)), ("single_spring", (0.0,))) for w in range(2) for m in margins]
+    runs = study.runs_of({"argv": ["--wires", "2"], "elapsed_s": 120.0, "note": "an old metric"}) + \
+        study.runs_of({"runs": [{"argv": ["--system", "single_spring"], "elapsed_s": 60.0}]})
+    text = study.report(rows, [0.1, 0.0], runs)
+    assert "`python problems/step_reseed_study.py --wires 2` (2 min); `python problems/step_reseed_study.py " \
+           "--system single_spring` (1 min)" in text
+    assert "- `--wires 2`: an old metric" in text
+    assert "| single_spring | Step | 0 | 2 | 0.1500 (0.1900) |" in text
+    assert not any(line.startswith("| single_spring | Step | 0.1 |") for line in text.splitlines())
+    assert "| single_spring | 1 | - | 0.2000 |" in text
