@@ -142,13 +142,10 @@ class ResistanceObserver:
         self.x = np.concatenate([x0, np.ones(self._nq), np.zeros(self._wires)])
         self._origin = self._outputs(model.initial_guess(None), np.zeros(self._nu))[0][self._position_rows]
         n = self._ns + self._nq + self._wires
-        spread = []
-        for name in model.state_names:
-            spread.append(self.noise.initial_temperature_K if name.startswith("temperature") else self.noise.initial_fraction)
+        spread = np.where(hot, self.noise.initial_temperature_K, self.noise.initial_fraction)
         self.P = np.diag(np.concatenate([np.square(spread), np.full(self._nq, self.noise.parameter_relative ** 2),
                                          np.full(self._wires, self.noise.initial_offset_ohm ** 2)]))
-        step_noise = [self.noise.temperature_K_per_step if name.startswith("temperature") else self.noise.fraction_per_step
-                      for name in model.state_names]
+        step_noise = np.where(hot, self.noise.temperature_K_per_step, self.noise.fraction_per_step)
         self.Q = np.diag(np.concatenate([np.square(step_noise), np.full(self._nq, self.noise.parameter_relative_per_step ** 2),
                                          np.full(self._wires, self.noise.offset_ohm_per_step ** 2)]))
         self.R = np.eye(self._wires) * self.noise.resistance_ohm ** 2
