@@ -507,17 +507,17 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         # (a plan's ``configs``: only those rows, the others left to another part)
         passes = [[c for c in mc.CONFIGS if c[1] != "converged" and runs(*c)],
                   [c for c in mc.CONFIGS if c[1] == "converged" and runs(*c)]]
-        for configs in passes:
-            if not configs:
+        for pass_configs in passes:  # (not ``configs``: the plan's, which every system's ``runs`` reads)
+            if not pass_configs:
                 continue
-            if configs == passes[1] and converged_scenarios and not campaign:
+            if pass_configs == passes[1] and converged_scenarios and not campaign:
                 compile_nlp = plan.get("converged_compile", {}).get(system, True)
                 mpcs["converged"] = mc.model_controllers(task, ("converged",), compile_nlp)["converged"]
             for number, scenario in enumerate(scenarios):
                 if progress:
                     _say(f"{system}: set point {number + 1}/{len(scenarios)}: {scenario} "
-                         f"({', '.join(c for _, c in configs)})")
-                for estimator, controller in configs:
+                         f"({', '.join(f'{c} on the {e}' for e, c in pass_configs)})")
+                for estimator, controller in pass_configs:
                     why = mc.skip_reason(system, estimator, self_calibrate)
                     if why is not None:
                         rows.append({"system": system, "scenario": scenario, "estimator": estimator,

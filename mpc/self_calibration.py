@@ -117,13 +117,15 @@ def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dic
 
 def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, params: ParameterSet, metadata: dict,
                    estimated: tuple[str, ...] = (), hold_temperature_max_K: float | None = None,
-                   grain_count: int | None | str = "default", **options) -> tuple[ObserverCalibration, object]:
+                   grain_count: int | None | str = "default", carry_drift: bool = False,
+                   **options) -> tuple[ObserverCalibration, object]:
     """After a calibration cycling recorded by ``recorder`` (from the lock on): the hot hold, the fit (with the hold
     repeated for the calibrated wire and a refit if it left a constant of :data:`RETRY_IF_UNIDENTIFIED` at its prior),
     and the calibrated observer at the rig's state. ``hold_temperature_max_K`` (K): the hold's cap (default
     :data:`HOLD_TEMPERATURE_MAX_K` of the system; ``math.inf``: uncapped). ``grain_count``: the observer's
     sub-populations (``"default"``: :data:`OBSERVER_GRAINS` of the system; None: the fit's single crystal).
-    ``options`` go to :func:`calibrate_observer`. A controller on the single crystal takes ``calibration.params``
+    ``carry_drift``: the observer estimates each contact's drift as a state, started at the fitted one
+    (:func:`~sma_opt.sensing.adaptive.calibrated_observer`). ``options`` go to :func:`calibrate_observer`. A controller on the single crystal takes ``calibration.params``
     and reads a polycrystalline observer's state collapsed (:meth:`ResistanceObserver.state_for`)."""
     cap = HOLD_TEMPERATURE_MAX_K.get(system) if hold_temperature_max_K is None else hold_temperature_max_K
     cap = None if cap == float("inf") else cap
@@ -134,4 +136,4 @@ def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, par
         calibration = calibrate_observer(params, system, metadata, *recorder.arrays(), **options)
     return calibration, calibrated_observer(calibration, system, metadata, recorder, estimated,
                                             grain_count=OBSERVER_GRAINS.get(system) if grain_count == "default"
-                                            else grain_count)
+                                            else grain_count, carry_drift=carry_drift)

@@ -5,8 +5,9 @@ polycrystalline plants): the dissertation's calibration cycling (the mapping's, 
 with the nominal observer and a joint EKF (resistivities estimated online) running along, then :func:`mpc.self_calibration.self_calibrate` (a hot hold, the
 fit of the observer's constants to powers and resistances only, the replay). Every scenario is then run from
 the same state with the tuned PI/PID of the committed benchmark (``reports/bench/mpc.json``: the mapping's
-gains on the mapping, the observer's on both observers) on four estimators: the mapping, the nominal
-observer, the joint EKF, the self-calibrated observer, the joint EKF. Errors are against the plant (true tracking) and the estimate against
+gains on the mapping, the observer's on every observer) on four estimators: the mapping, the nominal
+observer, the joint EKF, the self-calibrated observer (``--carry-drift``: a fifth, the self-calibrated observer with
+each contact's drift a state, :data:`CARRIED`). Errors are against the plant (true tracking) and the estimate against
 the plant (measurement).
 
     python problems/self_calibration_study.py [--systems single_spring opposing] [--wires 30] [--out DIR]
@@ -30,11 +31,11 @@ import numpy as np
 
 from mpc import montecarlo as mc
 from mpc.population import NOMINAL_SETS, WireSpread, nominal_lock, wire_plant
-from mpc.self_calibration import HOLD_S, HOLD_TEMPERATURES_K, self_calibrate
+from mpc.self_calibration import HOLD_S, HOLD_TEMPERATURES_K, OBSERVER_GRAINS, self_calibrate
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.model.wire import WireModel
 from sma_opt.parameters import load_parameters
-from sma_opt.sensing.adaptive import CalibrationRecorder
+from sma_opt.sensing.adaptive import CalibrationRecorder, calibrated_observer
 from sma_opt.sensing.observer import ObserverNoise, ResistanceObserver
 
 ESTIMATORS = ("mapping", "nominal observer", "joint EKF observer", "self-calibrated observer")
@@ -42,6 +43,9 @@ ESTIMATORS = ("mapping", "nominal observer", "joint EKF observer", "self-calibra
 #: nominal observer (nominal constants, as the benchmark's) and on the self-calibrated one (the calibrated constants).
 PID_CONFIGS = tuple((name, "pid") for name in ESTIMATORS)
 RTI_CONFIGS = (("nominal observer", "rti"), ("self-calibrated observer", "rti"))
+#: With ``--carry-drift``: the self-calibrated observer also with each contact's drift a state of its own, started at
+#: the calibration's fitted drift (:func:`sma_opt.sensing.adaptive.calibrated_observer`), on the same calibration.
+CARRIED = "self-calibrated observer, drift carried"
 BENCH_JSON = Path("reports/bench/mpc.json")
 
 
@@ -74,8 +78,9 @@ class _Both:
             observer.update(readings, powers)
 
 
-def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = False) -> dict:
-    """Calibrate one wire both ways and run every scenario with every estimator; per-run metrics (mm)."""
+def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = False, carry_drift: bool = False) -> dict:
+    """Calibrate one wire both ways and run every scenario with every estimator (``carry_drift``: and
+    :data:`CARRIED`); per-run metrics (mm)."""
     nominal, meta = load_parameters(NOMINAL_SETS[system]), nominal_lock(system)
     task = mc.nominal_task(system, cycles)
     plant = wire_plant(wire, compiled=True)
@@ -94,6 +99,9 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
     calibration_s = time.perf_counter() - begin  # the self-calibration alone, not the cycling: not calibrate_rig
     start = (plant.state.copy(), plant.time_s)
     estimators = dict(zip(ESTIMATORS, (None, observer, joint, calibrated)))
+    if carry_drift:
+        estimators[CARRIED] = calibrated_observer(calibration, system, meta, recorder, carry_drift=True,
+                                                  grain_count=OBSERVER_GRAINS.get(system))
     controllers = {}
     if rti:
         from mpc.nmpc import NonlinearMPC
@@ -102,7 +110,7 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
                        "self-calibrated observer": NonlinearMPC(calibration.params, system, meta, list(task.limits))}
     runs = {}
     for scenario in mc.SCENARIOS[system]:
-        for name, kind in PID_CONFIGS + (RTI_CONFIGS if rti else ()):
+        for name, kind in PID_CONFIGS + (((CARRIED, "pid"),) if carry_drift else ()) + (RTI_CONFIGS if rti else ()):
             estimator = estimators[name]
             rig = mc.Rig(system, plant, mapping, estimator, start, wire)
             controller = mc.make_pid(task, _gains(system, name), plant.rate_hz) if kind == "pid" else controllers[name]
@@ -137,7 +145,8 @@ def summarise(system: str, wires: list[dict]) -> list[dict]:
         return {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
 
     rows = []
-    configs = PID_CONFIGS + (RTI_CONFIGS if any(k.endswith("|rti") for k in wires[0]["runs"]) else ())
+    configs = (PID_CONFIGS + (((CARRIED, "pid"),) if any(f"|{CARRIED}|" in k for k in wires[0]["runs"]) else ())
+               + (RTI_CONFIGS if any(k.endswith("|rti") for k in wires[0]["runs"]) else ()))
     for scenario in mc.SCENARIOS[system]:
         baseline = [w["runs"][f"{scenario}|mapping|pid"] for w in wires]
         mapping = np.array([r["measurement_rms_mm"] for r in baseline])
@@ -168,6 +177,8 @@ def _command_flags(result: dict) -> str:
         flags += f" --cycles {result['cycles']}"
     if any(row.get("controller") == "rti" for row in result.get("rows", [])):
         flags += " --rti"
+    if any(row.get("estimator") == CARRIED for row in result.get("rows", [])):
+        flags += " --carry-drift"
     return flags
 
 
@@ -238,6 +249,8 @@ def main(argv=None) -> None:
                         help=f"calibration cycles (default {DEFAULT_CYCLES}, as the benchmark)")
     parser.add_argument("--rti", action="store_true", help="also the RTI NMPC on the nominal and the self-calibrated "
                         "observer (the latter on the calibrated constants)")
+    parser.add_argument("--carry-drift", action="store_true", help="also the self-calibrated observer with the "
+                        "contacts' drifts as states, started at the calibration's (same calibration, PI/PID runs)")
     parser.add_argument("--out", default="reports/mpc", help="output folder (default reports/mpc)")
     parser.add_argument("--drift-ohm-per-s", type=float, default=None, help="every wire's contact resistance drifts "
                         "by this (ohm/s) on every channel (default: the population's own drift); files *_drift.*")
@@ -251,7 +264,8 @@ def main(argv=None) -> None:
         n = args.opposing_wires if system == "opposing" and args.opposing_wires else args.wires
         wires = []
         for wire in tqdm(WireSpread().draw(system, n, seed), desc=f"{system} wires", unit="wire"):
-            wires.append(run_wire(system, with_drift(wire, args.drift_ohm_per_s), args.duration, args.cycles, args.rti))
+            wires.append(run_wire(system, with_drift(wire, args.drift_ohm_per_s), args.duration, args.cycles, args.rti,
+                                  args.carry_drift))
         per_wire[system] = wires
         rows += summarise(system, wires)
         calibration[system] = {

@@ -149,6 +149,12 @@ class ObserverCalibration:
     warnings: list[str] = field(default_factory=list)
     unidentified: tuple[str, ...] = ()
 
+    @property
+    def drift_std_ohm_per_s(self) -> np.ndarray:
+        """The posterior standard deviation of each offset's drift (ohm/s), from :attr:`covariance`."""
+        first = len(self.factors) + self.offsets_ohm.size
+        return np.sqrt(np.maximum(np.diag(self.covariance)[first:first + self.drifts_ohm_per_s.size], 0.0))
+
 
 def _calibration_log(system: str, metadata: dict, time_s: np.ndarray, powers: np.ndarray,
                      resistances: np.ndarray) -> LoggedTest:
@@ -365,7 +371,7 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
 
 def calibrated_observer(calibration: ObserverCalibration, system: str, metadata: dict, recorder: CalibrationRecorder,
                         estimated: tuple[str, ...] = (), noise: ObserverNoise | None = None,
-                        grain_count: int | None = None) -> ResistanceObserver:
+                        grain_count: int | None = None, carry_drift: bool = False) -> ResistanceObserver:
     """A fresh observer on the calibrated constants, started at the lock and run through the recorded cycling.
 
     ``estimated``: constants (calibrated ones) the observer keeps estimating online, starting from the
@@ -374,7 +380,9 @@ def calibrated_observer(calibration: ObserverCalibration, system: str, metadata:
     (:func:`sma_opt.model.polycrystal.as_polycrystal`); None: the calibration's own law (the fit's, a single crystal
     unless ``params`` was a polycrystal). The fit is the same either way (it reads the pure phases' levels, where the
     laws agree); where a wire rests partly transformed they do not, and the replay ends in another state (measured
-    per system in ``mpc.self_calibration.OBSERVER_GRAINS``).
+    per system in ``mpc.self_calibration.OBSERVER_GRAINS``). ``carry_drift``: the observer estimates each contact's
+    drift as a state (:attr:`ResistanceObserver.drift_states`), started at the calibration's drift and its posterior
+    standard deviation; otherwise its offsets follow a drift by their random walk alone.
     """
     from sma_opt.model.polycrystal import as_polycrystal, is_polycrystal
 
@@ -386,15 +394,18 @@ def calibrated_observer(calibration: ObserverCalibration, system: str, metadata:
                                    f"({params.name}); grain_count must be None")
         params = as_polycrystal(params, grain_count)
     observer = ResistanceObserver(params, system, dict(metadata), recorder.rate_hz, noise=noise,
-                                  estimated=tuple(estimated))
-    ns = observer.x.size - len(estimated) - calibration.offsets_ohm.size
-    observer.x[ns + len(estimated):] = calibration.offsets_ohm
+                                  estimated=tuple(estimated), drift_states=carry_drift)
+    ns = observer.x.size - len(estimated) - calibration.offsets_ohm.size * (2 if carry_drift else 1)
     names = list(calibration.factors)
     for i, k in enumerate(estimated):
         if k not in calibration.factors:
             raise CalibrationError(f"estimated constant '{k}' was not calibrated (calibrated: {', '.join(names)})")
         observer.P[ns + i, ns + i] = calibration.factor_std[k] ** 2
-    observer.P[ns + len(estimated):, ns + len(estimated):] = np.diag(calibration.offset_std_ohm ** 2)
+    # the fitted drift's standard deviation floored at the observer's own random walk over a second: the fit assumes
+    # a drift constant over the recording, which a real contact's is only roughly
+    drift_std = np.maximum(calibration.drift_std_ohm_per_s, noise.drift_ohm_per_s_per_step * np.sqrt(recorder.rate_hz))
+    observer.start_contacts(calibration.offsets_ohm, calibration.offset_std_ohm,
+                            calibration.drifts_ohm_per_s if carry_drift else None, drift_std if carry_drift else None)
     for readings, powers in zip(recorder.readings, recorder.powers):
         observer.update(readings, powers)
     return observer

@@ -78,6 +78,8 @@ class ObserverNoise:
     initial_offset_ohm: float = 0.02
     parameter_relative: float = 0.03
     parameter_relative_per_step: float = 1e-5
+    initial_drift_ohm_per_s: float = 1e-3
+    drift_ohm_per_s_per_step: float = 2e-6
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -105,6 +107,11 @@ class ResistanceObserver:
         Constants estimated jointly with the state (keys of ``params``, e.g.
         ``("resistivity_austenite", "resistivity_martensite")``), as scale factors on their values
         in ``params``; empty (default): the constants are trusted as given.
+    drift_states : bool
+        Each wire's offset drifts at a rate that is itself a state (ohm/s, after the offsets; prior
+        :attr:`ObserverNoise.initial_drift_ohm_per_s`, a random walk of
+        :attr:`ObserverNoise.drift_ohm_per_s_per_step`): a contact whose resistance creeps one way is followed
+        at its rate instead of lagging behind the offsets' random walk. Default False: offsets only.
     """
 
     params: ParameterSet
@@ -114,6 +121,7 @@ class ResistanceObserver:
     initial_state: np.ndarray | None = None
     noise: ObserverNoise = field(default_factory=ObserverNoise)
     estimated: tuple[str, ...] = ()
+    drift_states: bool = False
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
@@ -137,17 +145,25 @@ class ResistanceObserver:
         self._state_range = (np.where(hot, 150.0, 0.0), np.where(hot, 1500.0, 1.0))  # K or fraction, per state
         self._resistance_rows = [i for i, c in enumerate(problem.channels) if c.startswith("resistance")]
         self._position_rows = [problem.channels.index(c) for c in model.position_columns]
-        self._wires = len(self._resistance_rows)
+        self._wires = w = len(self._resistance_rows)
+        nd = w if self.drift_states else 0
+        first = self._ns + self._nq
+        self._offsets, self._drifts = slice(first, first + w), slice(first + w, first + w + nd)
         x0 = np.asarray(self.initial_state if self.initial_state is not None else model.initial_guess(None), dtype=float)
-        self.x = np.concatenate([x0, np.ones(self._nq), np.zeros(self._wires)])
+        self.x = np.concatenate([x0, np.ones(self._nq), np.zeros(w + nd)])
         self._origin = self._outputs(model.initial_guess(None), np.zeros(self._nu))[0][self._position_rows]
-        n = self._ns + self._nq + self._wires
+        n = first + w + nd
         spread = np.where(hot, self.noise.initial_temperature_K, self.noise.initial_fraction)
         self.P = np.diag(np.concatenate([np.square(spread), np.full(self._nq, self.noise.parameter_relative ** 2),
-                                         np.full(self._wires, self.noise.initial_offset_ohm ** 2)]))
+                                         np.full(w, self.noise.initial_offset_ohm ** 2),
+                                         np.full(nd, self.noise.initial_drift_ohm_per_s ** 2)]))
         step_noise = np.where(hot, self.noise.temperature_K_per_step, self.noise.fraction_per_step)
         self.Q = np.diag(np.concatenate([np.square(step_noise), np.full(self._nq, self.noise.parameter_relative_per_step ** 2),
-                                         np.full(self._wires, self.noise.offset_ohm_per_step ** 2)]))
+                                         np.full(w, self.noise.offset_ohm_per_step ** 2),
+                                         np.full(nd, self.noise.drift_ohm_per_s_per_step ** 2)]))
+        # the contacts' part of every prediction's Jacobian: each offset moves by its drift over a step
+        self._contacts_F = np.eye(n)
+        self._contacts_F[self._offsets, self._drifts] = np.eye(w, nd) / self.rate_hz
         self.R = np.eye(self._wires) * self.noise.resistance_ohm ** 2
         self._n = n
         self._z = np.tile(x0, problem.degree)
@@ -170,7 +186,12 @@ class ResistanceObserver:
     @property
     def offsets_ohm(self) -> np.ndarray:
         """The current contact-resistance offset estimate per wire (ohm)."""
-        return self.x[self._ns + self._nq:].copy()
+        return self.x[self._offsets].copy()
+
+    @property
+    def drifts_ohm_per_s(self) -> np.ndarray:
+        """The current drift estimate of each wire's offset (ohm/s); empty without :attr:`drift_states`."""
+        return self.x[self._drifts].copy()
 
     def adapted_parameters(self) -> ParameterSet:
         """:attr:`params` with the estimated constants at their current estimates (for a controller's model)."""
@@ -191,7 +212,7 @@ class ResistanceObserver:
         H = np.zeros((len(rows), self._n))
         H[:, : self._ns + self._nq] = dy_dxq[rows]
         if offsets:
-            H[:, self._ns + self._nq:] = np.eye(self._wires)
+            H[:, self._offsets] = np.eye(self._wires)
         return H
 
     def _predict(self, powers: np.ndarray) -> None:
@@ -210,18 +231,45 @@ class ResistanceObserver:
             _, _, dz_dp, info = dgesv(J, -self._kernel.sensitivity(z, p))
             if info != 0:
                 raise StepFailure("singular collocation Jacobian")
-        except StepFailure:
-            self.P = self.P + self.Q  # keep the state, widen the uncertainty
+        except StepFailure:  # keep the model's state, widen the uncertainty
             self._last_step = None
+            self._advance_contacts(self._contacts_F)
             return
         self._last_step = (z, p, dz_dp)
-        F = np.eye(self._n)
+        F = self._contacts_F.copy()
         F[:ns, :ns] = dz_dp[-ns:, :ns]  # p = (start state, powers at both ends, step, constants)
         F[:ns, ns:ns + nq] = dz_dp[-ns:, p.size - nq:]
         self._z = z
         self.x = np.concatenate([z[-ns:], self.x[ns:]])
-        self.P = F @ self.P @ F.T + self.Q
+        self._advance_contacts(F)
         self.transition = F  # the last prediction's Jacobian in the filter state (kept for inspection)
+
+    def start_contacts(self, offsets_ohm, offset_std_ohm, drifts_ohm_per_s=None, drift_std_ohm_per_s=None) -> None:
+        """Start each wire's contact offset (ohm) and, with :attr:`drift_states`, its drift (ohm/s) at the given
+        values with the given standard deviations (their correlations with the rest of the state dropped)."""
+        blocks = [(self._offsets, offsets_ohm, offset_std_ohm, "offsets")]
+        if self.drift_states:
+            if drifts_ohm_per_s is None or drift_std_ohm_per_s is None:
+                raise ValueError("ResistanceObserver.start_contacts: drift_states needs drifts_ohm_per_s and "
+                                 "drift_std_ohm_per_s")
+            blocks.append((self._drifts, drifts_ohm_per_s, drift_std_ohm_per_s, "drifts"))
+        for where, values, std, name in blocks:
+            values, std = np.asarray(values, dtype=float).ravel(), np.asarray(std, dtype=float).ravel()
+            if values.shape != (self._wires,) or std.shape != (self._wires,) or not (
+                    np.all(np.isfinite(values)) and np.all(np.isfinite(std)) and np.all(std > 0)):
+                raise ValueError(f"ResistanceObserver.start_contacts: {name} and their standard deviations must be "
+                                 f"{self._wires} finite value(s) each, the deviations positive; got {values}, {std}")
+            self.x[where] = values
+            self.P[where, :] = 0.0
+            self.P[:, where] = 0.0
+            self.P[where, where] = np.diag(std ** 2)
+
+    def _advance_contacts(self, F: np.ndarray) -> None:
+        """The offsets moved by their drifts over a step (with :attr:`drift_states`), and the covariance through the
+        prediction's Jacobian ``F``."""
+        if self.drift_states:
+            self.x[self._offsets] += self.x[self._drifts] / self.rate_hz
+        self.P = F @ self.P @ F.T + self.Q
 
     def update(self, resistances, powers) -> None:
         """One control step: predict over the interval at ``powers`` (W), correct with ``resistances`` (ohm).
@@ -327,7 +375,7 @@ class ResistanceObserver:
         readings = np.atleast_1d(np.asarray(resistances, dtype=float))
         y, dy_dxq = self._outputs(self.x[: self._ns], np.zeros(self._nu))
         if not self._nq:
-            self.x[self._ns:] = readings - y[self._resistance_rows]
+            self.x[self._offsets] = readings - y[self._resistance_rows]
             return
         ns = self._ns
         state_block = self.P[:ns, :ns].copy()

@@ -50,10 +50,15 @@ def test_carried_tuning_calibrates_only_test_wires_and_hands_its_settings_and_ba
     monkeypatch.setattr(bench_mpc, "backoff_for", forbidden)
     monkeypatch.setattr(mc, "controller_for", fake_controller)
     monkeypatch.setattr(mc, "run_one", lambda *a, **k: _result(2e-4))
-    plan = {**bench_mpc.FULL, "systems": ("opposing",), "test_wires": 3, "scenarios": ("1.0 Hz",),
-            "configs": [("adaptive", "rti"), ("mapping", "pid")], "carried_tuning": {"opposing": carried}}
+    plan = {**bench_mpc.FULL, "systems": ("single_spring", "opposing"), "test_wires": 3, "scenarios": ("1.0 Hz",),
+            "configs": [("adaptive", "rti"), ("mapping", "pid")],
+            "carried_tuning": {"single_spring": carried, "opposing": carried}}
     rows, tuning = bench_mpc.closed_loop_rows(plan=plan, progress=False)
-    assert seeds == [(bench_mpc.TEST_SEED, 3)]
+    assert seeds == [(bench_mpc.TEST_SEED, 3)] * 2
+    # the plan's configurations on every system (a loop variable once took their name: the second system ran none)
+    assert sorted((r["system"], r["estimator"], r["controller"]) for r in rows) == [
+        (s, e, c) for s in ("opposing", "single_spring") for e, c in (("adaptive", "rti"), ("mapping", "pid"))]
+    rows = [r for r in rows if r["system"] == "opposing"]
     expected = {"power_change_scale_W": 0.5, "temperature_backoff_K": 7.0, "stress_backoff_Pa": 2e7}
     rti = next(r for r in rows if r["controller"] == "rti")
     assert rti["nmpc_settings"] == expected and rti["wires"] == 3

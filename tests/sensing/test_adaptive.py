@@ -116,10 +116,10 @@ def calibrated(nominal):
     return plant, mapping, calibration, observer
 
 
-def _measurement_errors(plant, mapping, observer, duration_s: float, wire=None) -> dict[str, float]:
+def _measurement_errors(plant, mapping, observer, duration_s: float, wire=None, start=None) -> dict[str, float]:
     """Measurement error (mm RMS) of the calibrated observer and of the wire's mapping, the PI tracking 1.0 Hz from
-    the rig's current state."""
-    start = (plant.state.copy(), plant.time_s)
+    ``start`` (the plant's state and time; default its current ones)."""
+    start = start or (plant.state.copy(), plant.time_s)
     task = mc.nominal_task(SYSTEM, 2)
     errors = {}
     for name, estimator in (("calibrated", observer), ("mapping", None)):
@@ -150,14 +150,29 @@ def test_calibrated_observer_reads_position_far_better_than_the_nominal_one(cali
 
 
 def test_drifting_contact_is_calibrated_and_the_observer_stays_within_a_fifth_of_the_mapping(nominal):
-    # the issue's drift case: 1 mohm/s on the contact resistance; measured: drift 0.988 mohm/s, ratio 0.17 (10 s run)
+    # the issue's drift case: 1 mohm/s on the contact resistance; measured: drift 0.988 mohm/s, ratio 0.17 (10 s run).
+    # With the drift carried as a state (from the calibration's fit) the offsets follow the contact at its rate:
+    # measured 0.0045 against 0.0059 mm without (10 s run; the mapping 0.036), the drift estimate 1.005 mohm/s at the end
+    from mpc.calibration import calibrate_wire
+    from mpc.self_calibration import self_calibrate
+    from sma_opt.sensing.adaptive import calibrated_observer
+
     plant = build_plant(SYSTEM, _perturbed(nominal, TRUE_FACTORS),
                         SensorOptions(noise_ohm=0.01, quantisation_ohm=5e-3, offset_ohm=0.05, delay_steps=1, seed=5,
                                       drift_ohm_per_s=1e-3))
-    mapping, calibration, observer = calibrate_rig(SYSTEM, plant, nominal, nominal_lock(SYSTEM))
+    recorder = CalibrationRecorder(plant.rate_hz)
+    mapping = calibrate_wire(SYSTEM, plant, recorder, 2)
+    calibration, observer = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
     assert calibration.drifts_ohm_per_s[0] == pytest.approx(1e-3, abs=1e-4)
-    errors = _measurement_errors(plant, mapping, observer, 10.0)
+    assert 0.0 < calibration.drift_std_ohm_per_s[0] < 1e-4
+    carrying = calibrated_observer(calibration, SYSTEM, nominal_lock(SYSTEM), recorder, carry_drift=True)
+    assert carrying.drift_states and not observer.drift_states and observer.drifts_ohm_per_s.size == 0
+    start = (plant.state.copy(), plant.time_s)  # where both observers' replays of the calibration end
+    errors = _measurement_errors(plant, mapping, observer, 10.0, start=start)
     assert errors["calibrated"] < errors["mapping"] / 5.0, errors
+    carried = _measurement_errors(plant, mapping, carrying, 10.0, start=start)
+    assert carrying.drifts_ohm_per_s[0] == pytest.approx(1e-3, rel=0.1)
+    assert carried["calibrated"] < 0.9 * errors["calibrated"], (carried, errors)
 
 
 def test_polycrystal_wire_self_calibrates_to_a_third_of_the_mappings_error(nominal):

@@ -178,3 +178,32 @@ def test_the_first_order_guess_saves_newton_iterations_and_changes_nothing_else(
     np.testing.assert_allclose(first_order.P, shifted.P, rtol=1e-6, atol=1e-12)
     assert np.ptp(moved) > 2e-4  # it did transform (seen 0.27 mm)
     assert evaluations["first_order"] < 0.75 * evaluations["shifted"]  # seen 2.2 against 3.3 per step
+
+
+def test_drift_states_move_each_offset_by_its_rate_and_learn_a_drifting_contact(plant_and_lock):
+    """With ``drift_states`` every prediction moves the offset by drift / rate (its Jacobian block 1/rate), and on a
+    cold wire whose contact drifts 1 mohm/s the drift state, started at zero, learns the rate within 10 s; without
+    drift states the layout is the old one (no drift entries)."""
+    plant, lock = plant_and_lock
+    metadata = {"stress_Pa": 150e6, "initial_state": list(lock)}
+    plain = ResistanceObserver(plant.system.params, "single_spring", metadata, plant.rate_hz)
+    drifting = ResistanceObserver(plant.system.params, "single_spring", metadata, plant.rate_hz, drift_states=True)
+    assert drifting.x.size == plain.x.size + 1 and plain.drifts_ohm_per_s.size == 0
+    drifting.start_contacts([0.01], [1e-3], [2e-3], [1e-4])
+    drifting.predict(np.zeros(1))
+    assert drifting.offsets_ohm[0] == pytest.approx(0.01 + 2e-3 / plant.rate_hz, rel=1e-12)
+    assert drifting.transition[-2, -1] == pytest.approx(1.0 / plant.rate_hz)
+    with pytest.raises(ValueError, match="drift_states needs drifts_ohm_per_s"):
+        drifting.start_contacts([0.0], [1e-3])
+    with pytest.raises(ValueError, match="1 finite value"):
+        plain.start_contacts([0.0, 0.0], [1e-3, 1e-3])
+
+    cold = single_spring_plant(sensor=SensorOptions(noise_ohm=0.01, seed=4, drift_ohm_per_s=1e-3))
+    learner = ResistanceObserver(cold.system.params, "single_spring", metadata, cold.rate_hz, drift_states=True)
+    learner.zero(cold.measure())
+    for _ in range(int(10 * cold.rate_hz)):
+        learner.update(cold.measure(), np.zeros(1))
+        cold.step([0.0])
+    assert learner.drifts_ohm_per_s[0] == pytest.approx(1e-3, rel=0.2)
+    truth = cold.truth()["displacement_m"] - cold.origin_m
+    assert abs(learner.displacement() - truth) < 5e-6
