@@ -1202,36 +1202,37 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
     return result
 
 
-if __name__ == "__main__":
-    # python -m mpc.bench_mpc part SYSTEM... DIR: one part of the full plan (run_parts)
-    # python -m mpc.bench_mpc retime JSON NOTE SYSTEM...: the timing alone on the machine rerun into JSON (retime)
-    # python -m mpc.bench_mpc rerun JSON NOTE CONFIGS SYSTEM...: rows rerun with the JSON's tuning (rerun_rows)
-    if len(sys.argv) >= 4 and sys.argv[1] == "part":
-        run(systems=tuple(sys.argv[2:-1]), report_dir=sys.argv[-1], write=False)
-    elif len(sys.argv) >= 5 and sys.argv[1] == "retime":
-        # python -m mpc.bench_mpc retime JSON NOTE SYSTEM... [--baseline CHECKOUT --rounds N]
-        words, options = sys.argv[2:], {}
-        for flag in ("--baseline", "--rounds"):
-            if flag in words:
-                i = words.index(flag)
-                options[flag[2:]] = words[i + 1]
-                del words[i:i + 2]
-        retime(words[0], tuple(words[2:]), words[1], baseline=options.get("baseline"),
-               rounds=int(options.get("rounds", 1)))
-    elif len(sys.argv) >= 6 and sys.argv[1] == "rerun":
-        # python -m mpc.bench_mpc rerun JSON NOTE ESTIMATOR/CONTROLLER[,...] SYSTEM... [--workers N --store DIR]
-        words, options = sys.argv[2:], {}
-        for flag in ("--workers", "--store"):
-            if flag in words:
-                i = words.index(flag)
-                options[flag[2:]] = words[i + 1]
-                del words[i:i + 2]
-        pairs = tuple(tuple(c.split("/")) for c in words[2].split(","))
-        rerun_rows(words[0], tuple(words[3:]), pairs, words[1], workers=int(options.get("workers", 0)),
-                   store=options.get("store"))
+def main(argv: list[str] | None = None) -> None:
+    """``python -m mpc.bench_mpc part|retime|rerun ...``: the maintenance commands of the committed benchmark."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m mpc.bench_mpc", description=main.__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    part = commands.add_parser("part", help="one part of the full plan into DIR (run_parts)")
+    part.add_argument("systems", nargs="+", metavar="SYSTEM")
+    part.add_argument("dir", metavar="DIR")
+    again = commands.add_parser("retime", help="the timing alone on the machine rerun into JSON (retime)")
+    again.add_argument("json", metavar="JSON")
+    again.add_argument("note", metavar="NOTE")
+    again.add_argument("systems", nargs="+", metavar="SYSTEM")
+    again.add_argument("--baseline", default=None, help="a checkout of the code before, timed in alternating rounds")
+    again.add_argument("--rounds", type=int, default=1, help="rounds of each checkout (default 1)")
+    rows = commands.add_parser("rerun", help="rows of some configurations rerun with the JSON's tuning (rerun_rows)")
+    rows.add_argument("json", metavar="JSON")
+    rows.add_argument("note", metavar="NOTE")
+    rows.add_argument("configs", metavar="ESTIMATOR/CONTROLLER[,...]")
+    rows.add_argument("systems", nargs="+", metavar="SYSTEM")
+    rows.add_argument("--workers", type=int, default=0, help="a local cluster of this many processes (default 0: here)")
+    rows.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished wires)")
+    args = parser.parse_args(argv)
+    if args.command == "part":
+        run(systems=tuple(args.systems), report_dir=args.dir, write=False)
+    elif args.command == "retime":
+        retime(args.json, tuple(args.systems), args.note, baseline=args.baseline, rounds=args.rounds)
     else:
-        raise SystemExit("usage: python -m mpc.bench_mpc part SYSTEM [SYSTEM...] DIR\n"
-                         "       python -m mpc.bench_mpc retime JSON NOTE SYSTEM [SYSTEM...] [--baseline CHECKOUT "
-                         "--rounds N]\n"
-                         "       python -m mpc.bench_mpc rerun JSON NOTE ESTIMATOR/CONTROLLER[,...] SYSTEM [SYSTEM...] "
-                         "[--workers N --store DIR]")
+        pairs = tuple(tuple(c.split("/")) for c in args.configs.split(","))
+        rerun_rows(args.json, tuple(args.systems), pairs, args.note, workers=args.workers, store=args.store)
+
+
+if __name__ == "__main__":
+    main()

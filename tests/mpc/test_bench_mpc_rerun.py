@@ -111,3 +111,20 @@ def test_rerun_rows_replaces_only_its_rows_with_the_committed_tuning_and_says_so
     assert result.rows == after["rows"]
     with pytest.raises(ValueError, match="configs must be of"):
         bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "mpc"),), "x", report_dir=tmp_path / "r")
+
+
+def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
+    called = []
+    monkeypatch.setattr(bench_mpc, "rerun_rows", lambda *a, **k: called.append(("rerun", a, k)))
+    monkeypatch.setattr(bench_mpc, "retime", lambda *a, **k: called.append(("retime", a, k)))
+    monkeypatch.setattr(bench_mpc, "run", lambda **k: called.append(("part", (), k)))
+    bench_mpc.main(["rerun", "b.json", "why", "observer/rti,adaptive/rti", "single_spring", "opposing", "--workers", "2"])
+    bench_mpc.main(["retime", "b.json", "why", "opposing", "--baseline", "old", "--rounds", "3"])
+    bench_mpc.main(["part", "single_spring", "opposing", "out"])
+    assert called == [
+        ("rerun", ("b.json", ("single_spring", "opposing"), (("observer", "rti"), ("adaptive", "rti")), "why"),
+         {"workers": 2, "store": None}),
+        ("retime", ("b.json", ("opposing",), "why"), {"baseline": "old", "rounds": 3}),
+        ("part", (), {"systems": ("single_spring", "opposing"), "report_dir": "out", "write": False})]
+    with pytest.raises(SystemExit):
+        bench_mpc.main(["rerun", "b.json"])
