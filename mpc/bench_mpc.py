@@ -716,7 +716,7 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
                      f"{t['median']:.3f} / {t['p90']:.3f} | {m['median']:.4f} / {m['p90']:.4f} | "
                      f"{s['median']:.2f} / {s['p99']:.2f} / {s['max']:.2f} | {100 * r['over_period_share']:.1f} % |")
     lines += [""] + target_lines(targets or [], known_plant or {}, quiet or {})
-    lines += retimed_lines(details)
+    lines += retimed_lines(details) + rerun_lines(details, rows)
     lines += ["", "## Reductions against the specified benchmark (issue 16; mpc/bench_mpc.py SPECIFIED)", ""]
     lines += [f"- {why}" for why in details.get("reductions", ())] or ["- none"]
     lines += ["", "## Tuned PI/PID gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires)",
@@ -817,6 +817,48 @@ def retimed_lines(details: dict) -> list[str]:
                      f"{100 * v['over_period_share']:.1f} %)" for system, by in one["quiet_timing"].items()
                      for name, v in by.items() if name.startswith("adaptive/")]
             lines.append(f"  - round {one['round']}, {one['checkout']} ({one['commit']}): " + "; ".join(cells))
+    return lines
+
+
+def row_summary(row: dict) -> dict:
+    """A measured row's headline figures (what a rerun records of the row it replaces): true tracking and the time
+    per sample (median, p99; ms), the share over the period, the hottest wire (K) and the most loaded (MPa)."""
+    wires = row.get("per_wire", {})
+    return {"true_tracking_median_mm": row["true_tracking_rms_mm"]["median"],
+            "true_tracking_p90_mm": row["true_tracking_rms_mm"]["p90"],
+            "step_median_ms": row["step_ms"]["median"], "step_p99_ms": row["step_ms"]["p99"],
+            "over_period_share": row["over_period_share"],
+            "peak_temperature_K": max(wires.get("peak_temperature_K", [float("nan")])),
+            "peak_stress_MPa": max(wires.get("peak_stress_MPa", [float("nan")]))}
+
+
+def _figure(value: float, spec: str) -> str:
+    """``value`` formatted by ``spec``, or "-" where the row did not record it (NaN)."""
+    return format(value, spec) if value == value else "-"
+
+
+def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
+    """The list items of each rerun of rows (:func:`rerun_rows`): why, at which commit, and per row its figures
+    before (the row replaced) and now."""
+    now = {"|".join((r["system"], r["scenario"], r["estimator"], r["controller"])): r for r in rows
+           if "skipped" not in r}
+    lines = []
+    for r in details.get("reruns", ()):
+        lines.append(f"- rows rerun at commit {r['commit']} ({', '.join(r['systems'])}; "
+                     f"`python -m mpc.bench_mpc rerun`): {r['note']}. Per row, before -> after: true tracking median "
+                     "(p90) mm; time per sample median / p99 ms and the share over the period; hottest K / most "
+                     "loaded MPa")
+        for key, before in r.get("replaced", {}).items():
+            if key not in now:
+                continue
+            after = row_summary(now[key])
+            lines.append(
+                f"  - {key.replace('|', ' ')}: {before['true_tracking_median_mm']:.3f} ({before['true_tracking_p90_mm']:.3f}) "
+                f"-> {after['true_tracking_median_mm']:.3f} ({after['true_tracking_p90_mm']:.3f}); "
+                f"{before['step_median_ms']:.2f} / {before['step_p99_ms']:.2f}, {100 * before['over_period_share']:.1f} % "
+                f"-> {after['step_median_ms']:.2f} / {after['step_p99_ms']:.2f}, {100 * after['over_period_share']:.1f} %; "
+                f"{_figure(before['peak_temperature_K'], '.1f')} / {_figure(before['peak_stress_MPa'], '.0f')} -> "
+                f"{_figure(after['peak_temperature_K'], '.1f')} / {_figure(after['peak_stress_MPa'], '.0f')}")
     return lines
 
 
@@ -1148,6 +1190,8 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
                                     store=store)
     fresh = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in rows
              if (r["estimator"], r["controller"]) in {tuple(c) for c in configs}}
+    replaced = {"|".join(k): row_summary(r) for r in data["rows"]
+                if (k := (r["system"], r["scenario"], r["estimator"], r["controller"])) in fresh and "skipped" not in r}
     merged = [fresh.pop((r["system"], r["scenario"], r["estimator"], r["controller"]), r) for r in data["rows"]]
     merged += list(fresh.values())
     _sort_rows(merged, details["plan"]["systems"])
@@ -1159,7 +1203,7 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     names = ", ".join(f"{c} on the {e}" for e, c in configs)
     details.setdefault("reruns", []).append({"systems": list(systems), "configs": [list(c) for c in configs],
                                              "note": note, "commit": commit, "runtime_s": time.perf_counter() - began,
-                                             "machine": machine_info()})
+                                             "machine": machine_info(), "replaced": replaced})
     details["reductions"] = list(details.get("reductions", ())) + [
         f"{', '.join(systems)}: the rows of the {names} rerun at commit {commit} ({note}), with the tuning of the run "
         "they replace (gains, RTI settings and back-off not remeasured)"]

@@ -61,15 +61,19 @@ def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(dat
     # as measured (session 14): the RTI on the self-calibrated observer halves the mapping's tuned PI/PID on the
     # single SMA-spring at 2 Hz (per-wire median 0.49) but not at its 1 Hz (1.30: the PI/PID on the mapping tracks the
     # slow sinusoids better); on the opposing pair, its observer on 3 sub-populations and its back-off 12 K / 40 MPa,
-    # at 1 Hz 0.20 (session 13, the single crystal within 30 K / 169 MPa: 0.85) and on the steps 0.37 (0.30), and
-    # 3.1x the converged NMPC on the perfectly known plant at 1 Hz (the target: 1.5x; session 13: 23x)
+    # at 1 Hz 0.20 (session 13, the single crystal within 30 K / 169 MPa: 0.85), and 2.9x the converged NMPC on the
+    # perfectly known plant at 1 Hz (the target: 1.5x; session 13: 23x). The steps, rerun in session 16 with the stall
+    # search's margin 0 (reports/mpc/step_reseed.md): 0.25 of the tuned PI/PID (session 14, margin 0.1: 0.37) and 1.13x
+    # the converged NMPC on the known plant (the target 1.5x met there; session 14: 2.8x)
     t = _targets(data)
     assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.49, abs=0.05)
     assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 1.0
-    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.37, abs=0.05)
+    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.25, abs=0.05)
+    assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.13, rel=0.2)
+    assert t[("opposing", "Step")]["met"]["ratio_to_converged_known_plant"]
     assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.20, abs=0.05)
     assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 0.5  # not met at 2 Hz (0.81)
-    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(3.07, rel=0.2)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(2.94, rel=0.2)
 
 
 def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_observer_beats_the_rti_on_it(data):
@@ -84,20 +88,26 @@ def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_obse
 
 
 def test_key_numbers_the_plants_limits_over_the_population(data):
-    # the population-wide check (issue 17 item 4), as measured (session 14): the RTI on the self-calibrated observer
-    # keeps every single SMA-spring wire within 423 K and 600 MPa with no back-off, and every opposing wire on every set
-    # point within its 12 K / 40 MPa back-off (session 13's single crystal lost the rest state of test wires 2 and 8
-    # and let them reach 445 K and 770 MPa); the PI/PID has no limits (up to about 530 K and 1170 MPa on the mapping)
+    # the population-wide check (issue 17 item 4), as measured: the RTI on the self-calibrated observer keeps every
+    # single SMA-spring wire within 423 K and 600 MPa with no back-off. On the opposing pair, the back-off 12 K / 40 MPa
+    # measured in session 14 held every wire then; the session-16 rerun (margin 0, the machine slower: twice the time
+    # per sample, a third of the samples over the period, so the powers arrive later) takes one wire 0.7 K over at
+    # 0.2 Hz (test wire 19, 423.7 K) and one 3 MPa over at 1 Hz (test wire 11, 603 MPa): NOT met there (session 13's
+    # single crystal lost the rest state of test wires 2 and 8 and let them reach 445 K and 770 MPa); the PI/PID has
+    # no limits (up to about 530 K and 1170 MPa on the mapping)
     import numpy as np
 
     t = _targets(data)
     rows = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"]}
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
         assert t[("single_spring", scenario)]["met"]["limits"], scenario
-        assert t[("opposing", scenario)]["met"]["limits"], scenario
         wires = rows[("opposing", scenario, "adaptive", "rti")]["per_wire"]
-        assert np.max(wires["peak_temperature_K"]) <= 423.0 and np.max(wires["peak_stress_MPa"]) <= 600.0, scenario
+        hottest, loaded = np.max(wires["peak_temperature_K"]), np.max(wires["peak_stress_MPa"])
+        assert t[("opposing", scenario)]["met"]["limits"] == (hottest <= 423.0 and loaded <= 600.0), scenario
+        assert hottest <= 424.0 and loaded <= 604.0, scenario  # at most 1 K / 4 MPa over, as measured
         assert np.max(wires["measurement_rms_mm"]) < 0.05, scenario  # no wire's state lost (session 13: 0.17 mm)
+    assert not t[("opposing", "0.2 Hz")]["met"]["limits"] and not t[("opposing", "1.0 Hz")]["met"]["limits"]
+    assert t[("opposing", "2.0 Hz")]["met"]["limits"] and t[("opposing", "Step")]["met"]["limits"]
     assert rows[("opposing", "1.0 Hz", "mapping", "pid")]["peak_temperature_K"] > 500.0
 
 
@@ -162,17 +172,18 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
 
 def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
     # per wire, the RTI on the self-calibrated observer reaching the planned temperature bound (423 K less the 12.4 K
-    # back-off; within 2 K or beyond): 28 of 30 opposing wires at 1 Hz (17 beyond it), 27 at 2 Hz (19 beyond), 2 at
-    # the step (which is answered late, not limited: reports/mpc/step_reseed.md); none on the single SMA-spring (no
-    # back-off). The tuned PID on the mapping (no temperature or stress limit) took the opposing wires to 511 K and
+    # back-off; within 2 K or beyond): 28 of 30 opposing wires at 1 Hz (18 beyond it) and at 2 Hz (19 beyond), 15 at
+    # the step (2 beyond; session 14, whose step was answered late: 2 reaching it, reports/mpc/step_reseed.md); none on
+    # the single SMA-spring (no back-off). The tuned PID on the mapping (no temperature or stress limit) took the opposing wires to 511 K and
     # 1138 MPa at 1 Hz
     t = _targets(data)
     assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(410.6, abs=0.1)
     assert (t[("opposing", "1.0 Hz")]["wires_reaching_temperature_bound"],
-            t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (28, 17)
+            t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (28, 18)
     assert (t[("opposing", "2.0 Hz")]["wires_reaching_temperature_bound"],
-            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (27, 19)
-    assert t[("opposing", "Step")]["wires_reaching_temperature_bound"] == 2
+            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (28, 19)
+    assert (t[("opposing", "Step")]["wires_reaching_temperature_bound"],
+            t[("opposing", "Step")]["wires_above_temperature_bound"]) == (15, 2)
     assert all(t[("single_spring", s)]["wires_reaching_temperature_bound"] == 0
                for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     assert t[("opposing", "1.0 Hz")]["baseline_peak_temperature_K"] == pytest.approx(511, abs=1)

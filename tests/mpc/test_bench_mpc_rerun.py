@@ -107,7 +107,14 @@ def test_rerun_rows_replaces_only_its_rows_with_the_committed_tuning_and_says_so
     rerun = after["details"]["reruns"][-1]
     assert rerun["note"] == "a test" and rerun["configs"] == [["adaptive", "rti"]] and rerun["systems"] == ["opposing"]
     assert after["details"]["reductions"][-1].startswith("opposing: the rows of the rti on the adaptive rerun at commit")
-    assert "a test" in (tmp_path / "r" / "mpc.md").read_text()
+    before_step = old[("opposing", "Step", "adaptive", "rti")]
+    assert rerun["replaced"]["opposing|Step|adaptive|rti"] == bench_mpc.row_summary(before_step)
+    assert set(rerun["replaced"]) == {f"opposing|{sc}|adaptive|rti" for sc in mc.SCENARIOS["opposing"]}
+    report = (tmp_path / "r" / "mpc.md").read_text()
+    assert "a test" in report
+    line = [x for x in report.splitlines() if x.startswith("  - opposing Step adaptive rti: ")][-1]  # this rerun's
+    assert line.startswith(f"  - opposing Step adaptive rti: {before_step['true_tracking_rms_mm']['median']:.3f} "
+                           f"({before_step['true_tracking_rms_mm']['p90']:.3f}) -> 0.010 (0.010); ")
     assert result.rows == after["rows"]
     with pytest.raises(ValueError, match="configs must be of"):
         bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "mpc"),), "x", report_dir=tmp_path / "r")
