@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from mpc import montecarlo as mc
-from mpc.bench_mpc import TEST_SEED
-from mpc.population import WireSpread, draw
+from mpc.bench_mpc import TEST_SEED, calibrated_rigs
+from mpc.population import WireSpread
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,7 +71,8 @@ def estimator_of(system: str) -> str:
 
 
 def run(system: str, n_wires: int, margins: list[float], scenarios: list[str], duration_s: float, log) -> list[dict]:
-    """Every (set point, margin) run of the first ``n_wires`` test wires of ``system``, as in the benchmark: its
+    """Every (set point, margin) run of the first ``n_wires`` test wires of ``system`` whose calibration succeeds
+    (:func:`mpc.bench_mpc.calibrated_rigs`: the benchmark's test wires), as in the benchmark: its
     plants (polycrystalline or not, the committed plan's), the RTI on the self-calibrated observer where the system
     has one (:data:`mpc.montecarlo.SELF_CALIBRATING`), else on the nominal observer, with that row's settings."""
     unknown = [s for s in scenarios if s not in mc.SCENARIOS.get(system, ())]
@@ -90,8 +91,11 @@ def run(system: str, n_wires: int, margins: list[float], scenarios: list[str], d
     self_calibrate = estimator == "adaptive"
     shared = None if self_calibrate else mc.shared_nmpcs(task, mc.model_controllers(task, ("rti",)))
     out = []
-    for wire in draw(system, n_wires, TEST_SEED, spread):
-        rig = mc.prepare_rig(system, wire, 2, self_calibrate=self_calibrate)
+    rigs, rejected = calibrated_rigs(system, n_wires, TEST_SEED, spread, 2, self_calibrate)
+    for why in rejected:  # as the benchmark: a wire whose calibration finds no stroke is replaced by the next
+        log(f"{system} wire {why['index']} rejected: {why['why']}")
+    for rig in rigs:
+        wire = rig.wire
         rti = rig.adaptive_rti(task, changes) if self_calibrate else mc.controller_for(
             rig, task, estimator, "rti", {}, shared, {estimator: changes})
         base = rti.settings
