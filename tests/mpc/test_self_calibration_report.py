@@ -62,14 +62,22 @@ def test_drift_option_sets_every_channel_and_refuses_a_wild_value(study):
 
 
 def test_the_drift_study_report_is_what_its_code_writes_and_names_its_command(study):
-    """reports/mpc/self_calibration_drift.* (session 12: 5 single-spring and 3 opposing wires, 1 mohm/s): the rows
-    are the summary of the per-wire runs, the report the markdown of the JSON, with the command that ran it."""
+    """reports/mpc/self_calibration_drift.* (session 16: 5 single-spring and 3 opposing wires, 1 mohm/s, with the
+    drift-carrying observer beside the self-calibrated one): the rows are the summary of the per-wire runs, the report
+    the markdown of the JSON, with the command that ran it. Key numbers as measured: carrying the fitted drift as a
+    state lowers the median measurement error on all 8 set points (single spring 0.0059 -> 0.0053 mm at 0.2 Hz ...,
+    opposing 0.0171 -> 0.0114 mm at 0.2 Hz), on the same calibrations; per wire it is not better everywhere
+    (single-spring wire 3 reads worse on every set point, opposing wires 1 and 2 at 2 Hz)."""
     drift = json.loads((ROOT / "reports" / "mpc" / "self_calibration_drift.json").read_text())
     rows = [row for system, wires in drift["wires"].items() for row in study.summarise(system, wires)]
     assert rows == drift["rows"] and drift["drift_ohm_per_s"] == 1e-3
     text = (ROOT / "reports" / "mpc" / "self_calibration_drift.md").read_text()
     assert text == study.markdown(drift)
-    assert "self_calibration_study.py --wires 5 --opposing-wires 3 --drift-ohm-per-s 0.001`" in text
+    assert "self_calibration_study.py --wires 5 --opposing-wires 3 --carry-drift --drift-ohm-per-s 0.001`" in text
+    medians = {(r["system"], r["scenario"], r["estimator"]): r["measurement_rms_mm"]["median"] for r in drift["rows"]}
+    pairs = [(medians[(s, sc, study.CARRIED)], medians[(s, sc, "self-calibrated observer")])
+             for s, sc, e in medians if e == study.CARRIED]
+    assert len(pairs) == 8 and all(carried < plain for carried, plain in pairs)
     assert study._wire_flags({"wires": {"opposing": [{}] * 30}}) == " --systems opposing"
 
 
