@@ -135,13 +135,15 @@ def runs_of(saved: dict) -> list[dict]:
 
 def report(rows: list[dict], margins: list[float], runs: list[dict]) -> str:
     """The markdown report of ``rows`` from ``runs`` (each: ``argv``, ``elapsed_s``, optional ``note``)."""
-    wires = sorted({r["wire"] for r in rows})
+    wires_of = {system: sorted({r["wire"] for r in rows if r.get("system", "opposing") == system})
+                for system in dict.fromkeys(r.get("system", "opposing") for r in rows)}
     systems = list(dict.fromkeys(r.get("system", "opposing") for r in rows))
     scenarios = list(dict.fromkeys(r.get("scenario", "Step") for r in rows))
     lines = ["# The RTI NMPC's late answer to set-point steps: the stall search's margin", "",
              "Written by " + "; ".join(f"`python problems/step_reseed_study.py {' '.join(r['argv'])}` "
                                        f"({r['elapsed_s'] / 60:.0f} min)" for r in runs)
-             + f", each run alone. {', '.join(systems)} test wires {', '.join(map(str, wires))} of seed {TEST_SEED} "
+             + ". Test wires of seed " + f"{TEST_SEED} ("
+             + "; ".join(f"{system}: {', '.join(map(str, w))}" for system, w in wires_of.items()) + ") "
              "with the benchmark's plants (the nozzle's: single crystals), self-calibrated as in the benchmark (2 cycles) "
              "and the RTI on the calibrated constants (the nozzle, without a self-calibration: the nominal observer "
              "and the RTI on the nominal constants), with the benchmark row's settings (reports/bench/mpc.json), the "
@@ -175,7 +177,7 @@ def report(rows: list[dict], margins: list[float], runs: list[dict]) -> str:
               "| system | wire | " + " | ".join(f"{sc}, {m:g}" for sc in scenarios for m in margins) + " |",
               "|---|---|" + "---|" * (len(scenarios) * len(margins))]
     for system in systems:
-        for w in wires:
+        for w in wires_of[system]:
             cells = [next((f"{r['true_tracking_rms_mm']:.4f}" for r in rows if r.get("system", "opposing") == system
                            and r["wire"] == w and r.get("scenario", "Step") == sc and r["margin"] == m), "-")
                      for sc in scenarios for m in margins]

@@ -40,3 +40,28 @@ def test_a_merged_report_names_every_run_and_its_note_and_keeps_each_systems_row
     assert "| single_spring | Step | 0 | 2 | 0.1500 (0.1900) |" in text
     assert not any(line.startswith("| single_spring | Step | 0.1 |") for line in text.splitlines())
     assert "| single_spring | 1 | - | 0.2000 |" in text
+
+
+def test_the_committed_report_is_what_its_code_writes_from_its_json_and_pins_the_margins_effect():
+    """reports/mpc/step_reseed.* (sessions 15-16: 10 opposing, 10 single-spring and 5 nozzle test wires): the report
+    is the markdown of the JSON; as measured, margin 0 answers the opposing step better than 0.1 (median 0.054 against
+    0.174 mm) and moves no single-spring run by more than a micrometre (wire 8's step: 0.0456 against 0.0458 mm; the
+    rest identical); the nozzle's star is no worse at 0 on any wire."""
+    import json
+
+    root = Path(__file__).resolve().parents[2] / "reports" / "mpc"
+    saved = json.loads((root / "step_reseed.json").read_text())
+    margins = sorted(dict.fromkeys(r["margin"] for r in saved["rows"]), reverse=True)
+    assert (root / "step_reseed.md").read_text() == study.report(saved["rows"], margins, study.runs_of(saved))
+
+    def runs(system, scenario, margin):
+        return {r["wire"]: r["true_tracking_rms_mm"] for r in saved["rows"] if r["system"] == system
+                and r["scenario"] == scenario and r["margin"] == margin}
+
+    assert np.median(list(runs("opposing", "Step", 0.0).values())) < 0.5 * np.median(
+        list(runs("opposing", "Step", 0.1).values()))
+    for scenario in ("Step", "1.0 Hz", "2.0 Hz"):
+        zero, tenth = runs("single_spring", scenario, 0.0), runs("single_spring", scenario, 0.1)
+        assert zero.keys() == tenth.keys() and all(abs(zero[w] - tenth[w]) < 1e-3 for w in zero), scenario
+    star0, star1 = runs("nozzle", "Mercedes star", 0.0), runs("nozzle", "Mercedes star", 0.1)
+    assert len(star0) == 5 and all(star0[w] <= star1[w] for w in star0)
