@@ -122,8 +122,8 @@ def report(rows: list[dict], argv: list[str], elapsed_s: float) -> str:
     system = rows[0]["system"]
     wires = sorted({r["wire"] for r in rows})
     lines = ["# Wires whose grains spread otherwise: the self-calibrated observer and the RTI", "",
-             f"Written by `python problems/grain_spread_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min), from "
-             f"its run alone. {system} test wires {', '.join(map(str, wires))} of seed {TEST_SEED}, each rebuilt with "
+             f"Written by `python problems/grain_spread_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min). "
+             f"{system} test wires {', '.join(map(str, wires))} of seed {TEST_SEED}, each rebuilt with "
              f"its grains' transformation stresses spread by the factor times the population's "
              f"{POLYCRYSTAL_STRESS_SPREAD:g} hysteresis widths (1: the benchmark's plants), every other constant as "
              "drawn; self-calibrated as in the benchmark (2 cycles); the PI/PID on the calibrated mapping and the RTI on "

@@ -50,3 +50,25 @@ def test_bad_inputs_name_what_is_allowed():
         study.run("nozzle", 1, [1.0], ["circle"], 2.0, print)
     with pytest.raises(ValueError, match="factors in"):
         study.run("opposing", 1, [0.0], ["1.0 Hz"], 2.0, print)
+
+
+def test_the_committed_report_is_its_json_and_pins_what_a_narrower_or_wider_spread_does():
+    """reports/mpc/grain_spread.* (session 16: opposing test wires 0-3, factors 0.5, 1, 2): the report is the JSON's
+    markdown. As measured: at the benchmark's spread (1) every RTI run keeps 423 K / 600 MPa; with the grains half as
+    spread the observer loses test wire 2's state (0.06 mm at 1 Hz against 0.0095 at 1) and the RTI takes it beyond
+    both limits (425.8 K / 634 MPa at 1 Hz, 436.8 K / 696 MPa on the step): the back-off does not cover it; twice as
+    spread, the median measurement error at 1 Hz nearly doubles, within the limits."""
+    import json
+
+    root = Path(__file__).resolve().parents[2] / "reports" / "mpc"
+    saved = json.loads((root / "grain_spread.json").read_text())
+    assert (root / "grain_spread.md").read_text() == study.report(saved["rows"], saved["argv"], saved["elapsed_s"])
+    rti = {(r["factor"], r["scenario"], r["wire"]): r for r in saved["rows"] if r.get("controller") == "rti"}
+    assert all(r["peak_temperature_K"] <= 423.0 and r["peak_stress_MPa"] <= 600.0
+               for (f, _, _), r in rti.items() if f in (1.0, 2.0))
+    lost = rti[(0.5, "1.0 Hz", 2)]
+    assert lost["measurement_rms_mm"] > 5 * rti[(1.0, "1.0 Hz", 2)]["measurement_rms_mm"]
+    assert lost["peak_temperature_K"] > 423.0 and lost["peak_stress_MPa"] > 600.0
+    by = {(e["factor"], e["scenario"]): e for e in study.summary(saved["rows"])}
+    assert np.median(by[(2.0, "1.0 Hz")]["adaptive/rti"]["measurement_rms_mm"]) > 1.5 * np.median(
+        by[(1.0, "1.0 Hz")]["adaptive/rti"]["measurement_rms_mm"])
