@@ -67,6 +67,10 @@ class ObserverNoise:
     per second at 400 Hz): a change of phase and a change of offset look alike in one resistance,
     and with loose offsets the filter explains transformation by drift (measured on the opposing
     pair: 0.13 mm error with 0.2 ohm / 2e-4 ohm, 0.004 mm with these).
+
+    ``initial_drift_ohm_per_s`` and ``drift_ohm_per_s_per_step`` (ohm/s) are the prior of each contact's drift rate
+    and its random walk per step, used only with :attr:`ResistanceObserver.drift_states` (the walk: about 0.04
+    mohm/s per second at 400 Hz).
     """
 
     fraction_per_step: float = 2e-3
