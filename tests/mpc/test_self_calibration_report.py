@@ -89,3 +89,17 @@ def test_the_report_names_every_non_default_option_it_ran_with(study):
     plain = {"wires": {"single_spring": [{}] * 30, "opposing": [{}] * 30}, "duration_s": 4.0, "cycles": 2,
              "rows": [{"controller": "pid"}]}
     assert study._command_flags(plain) == ""
+
+
+def test_the_carry_drift_probe_on_the_populations_own_drift_reads_worse_in_the_median(study):
+    """reports/mpc/carry_drift_probe/ (session 16: 6 single-spring and 3 opposing test wires, the population's own
+    drift, U(-0.5, +0.5) mohm/s): the report is its JSON's markdown; as measured, the drift-carrying observer reads worse
+    in the median than the self-calibrated one on 6 of the 8 set points (the reason it is not the default: it pays off
+    on the 1 mohm/s drift of reports/mpc/self_calibration_drift.*, not on the population's)."""
+    probe = json.loads((ROOT / "reports" / "mpc" / "carry_drift_probe" / "self_calibration.json").read_text())
+    assert (ROOT / "reports" / "mpc" / "carry_drift_probe" / "self_calibration.md").read_text() == study.markdown(probe)
+    assert probe["drift_ohm_per_s"] is None
+    medians = {(r["system"], r["scenario"], r["estimator"]): r["measurement_rms_mm"]["median"] for r in probe["rows"]}
+    worse = [medians[(s, sc, e)] > medians[(s, sc, "self-calibrated observer")] for s, sc, e in medians
+             if e == study.CARRIED]
+    assert len(worse) == 8 and sum(worse) == 6
