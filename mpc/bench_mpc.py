@@ -92,6 +92,27 @@ def _per_system(plan: dict, key: str, system: str, default):
     return value.get(system, default) if isinstance(value, dict) else value
 
 
+def row_key(row: dict) -> tuple[str, str, str, str]:
+    """A row's identity: (system, set point, estimator, controller)."""
+    return row["system"], row["scenario"], row["estimator"], row["controller"]
+
+
+def plan_spread(plan: dict, system: str):
+    """The wire population of ``plan``'s ``system``: :class:`mpc.population.WireSpread`'s, polycrystalline plants
+    where the plan's ``polycrystal`` says so, else single crystals."""
+    from mpc.population import WireSpread
+
+    return WireSpread() if _per_system(plan, "polycrystal", system, False) else WireSpread(polycrystal_stress_spread=None)
+
+
+def _commit_of(checkout: Path) -> str:
+    """The short commit of the git working tree ``checkout`` ("unknown" outside one)."""
+    import subprocess
+
+    return subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True).stdout.strip() or "unknown"
+
+
 def plan_reductions(plan: dict) -> tuple[str, ...]:
     """What ``plan`` leaves out of :data:`SPECIFIED`, in words, from the plan's own values."""
     systems = plan["systems"]
@@ -295,7 +316,7 @@ def targets_measured(rows: list[dict], known_plant: dict, quiet: dict | None = N
     from mpc import montecarlo as mc
     from mpc.nmpc import MpcSettings
 
-    by_key = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in rows}
+    by_key = {row_key(r): r for r in rows}
 
     def spread(values) -> dict:
         values = np.asarray(values, dtype=float)
@@ -392,7 +413,6 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     computation delay; ``wall_s`` then sums the runs' wall times in the tasks).
     """
     from mpc import montecarlo as mc
-    from mpc.population import WireSpread
     from mpc.tuning import TuningResult
 
     plan = plan or (QUICK if quick else FULL)
@@ -415,7 +435,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     rows, tuning, rejected = [], {}, {}
     for system in systems:
         polycrystal = _per_system(plan, "polycrystal", system, False)
-        spread = WireSpread() if polycrystal else WireSpread(polycrystal_stress_spread=None)
+        spread = plan_spread(plan, system)
         scenarios = _per_system(plan, "scenarios", system, None) or mc.SCENARIOS[system]
         converged_scenarios = plan.get("converged_scenarios", {}).get(system, scenarios)
         converged_wires = _per_system(plan, "converged_wires", system, None)
@@ -635,7 +655,7 @@ def _skip_missing_rows(rows: list[dict], systems, note: str) -> None:
     """Append a skipped row (``note`` says why) for every (set point, configuration) of ``systems`` not in ``rows``."""
     from mpc import montecarlo as mc
 
-    done = {(r["system"], r["scenario"], r["estimator"], r["controller"]) for r in rows}
+    done = {row_key(r) for r in rows}
     for system in systems:
         for scenario in mc.SCENARIOS[system]:
             for estimator, controller in mc.CONFIGS:
@@ -840,8 +860,7 @@ def _figure(value: float, spec: str) -> str:
 def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
     """The list items of each rerun of rows (:func:`rerun_rows`): why, at which commit, and per row its figures
     before (the row replaced) and now."""
-    now = {"|".join((r["system"], r["scenario"], r["estimator"], r["controller"])): r for r in rows
-           if "skipped" not in r}
+    now = {"|".join(row_key(r)): r for r in rows if "skipped" not in r}
     lines = []
     for r in details.get("reruns", ()):
         lines.append(f"- rows rerun at commit {r['commit']} ({', '.join(r['systems'])}; "
@@ -997,7 +1016,7 @@ def merge_parts(paths: list[Path], plan: dict, peers_from: str | Path | None, re
     by_key = {}
     for part in loaded:  # a row of a later part replaces the same row of an earlier one (a skipped row never does)
         for r in part["rows"]:
-            key = (r["system"], r["scenario"], r["estimator"], r["controller"])
+            key = row_key(r)
             if key not in by_key or "skipped" not in r:
                 by_key[key] = r
     rows = list(by_key.values())
@@ -1097,8 +1116,7 @@ def time_checkout(checkout: Path, systems: tuple[str, ...], wires: int, cycles: 
     import subprocess
     import tempfile
 
-    commit = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
+    commit = _commit_of(checkout)
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch) / "quiet.json"
         script = ("import json; from mpc.bench_mpc import quiet_timing; "
@@ -1170,7 +1188,6 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     and the machine, and ``details.reductions`` says which rows ran at which commit with carried tuning. ``workers``:
     the test wires as campaign tasks on a local cluster of that many processes (``store``: their results folder)."""
     import json
-    import subprocess
 
     from mpc import montecarlo as mc
     from sma_opt.atomic import write_json_atomic
@@ -1188,16 +1205,12 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     began = time.perf_counter()
     rows, tuning = closed_loop_rows(plan=plan, systems=tuple(systems), progress=progress, workers=workers,
                                     store=store)
-    fresh = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in rows
-             if (r["estimator"], r["controller"]) in {tuple(c) for c in configs}}
-    replaced = {"|".join(k): row_summary(r) for r in data["rows"]
-                if (k := (r["system"], r["scenario"], r["estimator"], r["controller"])) in fresh and "skipped" not in r}
-    merged = [fresh.pop((r["system"], r["scenario"], r["estimator"], r["controller"]), r) for r in data["rows"]]
+    fresh = {row_key(r): r for r in rows if (r["estimator"], r["controller"]) in {tuple(c) for c in configs}}
+    replaced = {"|".join(row_key(r)): row_summary(r) for r in data["rows"] if row_key(r) in fresh and "skipped" not in r}
+    merged = [fresh.pop(row_key(r), r) for r in data["rows"]]
     merged += list(fresh.values())
     _sort_rows(merged, details["plan"]["systems"])
-    here = Path(__file__).resolve().parents[1]
-    commit = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
+    commit = _commit_of(Path(__file__).resolve().parents[1])
     for system in systems:  # rejected test wires may be new; the carried tuning is the same
         details["tuning"][system]["rejected_wires"] = tuning[system]["rejected_wires"]
     names = ", ".join(f"{c} on the {e}" for e, c in configs)

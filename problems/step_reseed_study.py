@@ -34,8 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from mpc import montecarlo as mc
-from mpc.bench_mpc import TEST_SEED, calibrated_rigs
-from mpc.population import WireSpread
+from mpc.bench_mpc import TEST_SEED, calibrated_rigs, plan_spread
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,9 +84,7 @@ def run(system: str, n_wires: int, margins: list[float], scenarios: list[str], d
     row = next(r for r in bench["rows"] if r["system"] == system and r["scenario"] == scenarios[0]
                and r["estimator"] == estimator and r["controller"] == "rti")
     changes = row.get("nmpc_settings", {})
-    polycrystal = bench["details"]["plan"]["polycrystal"]
-    polycrystal = polycrystal.get(system, False) if isinstance(polycrystal, dict) else polycrystal
-    spread = WireSpread() if polycrystal else WireSpread(polycrystal_stress_spread=None)
+    spread = plan_spread(bench["details"]["plan"], system)
     self_calibrate = estimator == "adaptive"
     shared = None if self_calibrate else mc.shared_nmpcs(task, mc.model_controllers(task, ("rti",)))
     out = []

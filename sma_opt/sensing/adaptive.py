@@ -395,12 +395,11 @@ def calibrated_observer(calibration: ObserverCalibration, system: str, metadata:
         params = as_polycrystal(params, grain_count)
     observer = ResistanceObserver(params, system, dict(metadata), recorder.rate_hz, noise=noise,
                                   estimated=tuple(estimated), drift_states=carry_drift)
-    ns = observer.x.size - len(estimated) - calibration.offsets_ohm.size * (2 if carry_drift else 1)
     names = list(calibration.factors)
-    for i, k in enumerate(estimated):
+    for k in estimated:
         if k not in calibration.factors:
             raise CalibrationError(f"estimated constant '{k}' was not calibrated (calibrated: {', '.join(names)})")
-        observer.P[ns + i, ns + i] = calibration.factor_std[k] ** 2
+    observer.start_factors({k: calibration.factor_std[k] for k in estimated})
     # the fitted drift's standard deviation floored at the observer's own random walk over a second: the fit assumes
     # a drift constant over the recording, which a real contact's is only roughly
     drift_std = np.maximum(calibration.drift_std_ohm_per_s, noise.drift_ohm_per_s_per_step * np.sqrt(recorder.rate_hz))

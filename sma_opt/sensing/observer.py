@@ -248,6 +248,17 @@ class ResistanceObserver:
         self._advance_contacts(F)
         self.transition = F  # the last prediction's Jacobian in the filter state (kept for inspection)
 
+    def start_factors(self, std: dict[str, float]) -> None:
+        """Set the standard deviation of estimated constants' scale factors (name -> deviation; names of
+        :attr:`estimated`) in the covariance, each factor's variance on the diagonal."""
+        unknown = sorted(set(std) - set(self.estimated))
+        if unknown:
+            raise ValueError(f"ResistanceObserver.start_factors: {unknown} are not estimated (estimated: "
+                             f"{', '.join(self.estimated) or 'none'})")
+        for name, value in std.items():
+            i = self._ns + self.estimated.index(name)
+            self.P[i, i] = value ** 2
+
     def start_contacts(self, offsets_ohm, offset_std_ohm, drifts_ohm_per_s=None, drift_std_ohm_per_s=None) -> None:
         """Start each wire's contact offset (ohm) and, with :attr:`drift_states`, its drift (ohm/s) at the given
         values with the given standard deviations (their correlations with the rest of the state dropped)."""

@@ -207,3 +207,15 @@ def test_drift_states_move_each_offset_by_its_rate_and_learn_a_drifting_contact(
     assert learner.drifts_ohm_per_s[0] == pytest.approx(1e-3, rel=0.2)
     truth = cold.truth()["displacement_m"] - cold.origin_m
     assert abs(learner.displacement() - truth) < 5e-6
+
+
+def test_start_factors_sets_each_estimated_constants_deviation_and_refuses_others(plant_and_lock):
+    plant, lock = plant_and_lock
+    metadata = {"stress_Pa": 150e6, "initial_state": list(lock)}
+    observer = ResistanceObserver(plant.system.params, "single_spring", metadata, plant.rate_hz, drift_states=True,
+                                  estimated=("resistivity_austenite", "resistivity_martensite"))
+    observer.start_factors({"resistivity_martensite": 0.004})
+    assert observer.factor_std["resistivity_martensite"] == pytest.approx(0.004)
+    assert observer.factor_std["resistivity_austenite"] == pytest.approx(observer.noise.parameter_relative)
+    with pytest.raises(ValueError, match=r"\['convection_coefficient'\] are not estimated"):
+        observer.start_factors({"convection_coefficient": 0.01})
