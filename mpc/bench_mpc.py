@@ -404,6 +404,9 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
     ``polycrystal`` (the plants: polycrystals of :mod:`mpc.population` or single crystals), ``scenarios``
     (default all of a system's) and ``converged_scenarios`` per system (the converged NMPC's rows; the others
     are written as skipped), ``compute_delay`` (default true: the measured computation time delays the powers).
+    ``carried_tuning`` per system (:func:`rerun_rows`): gains, RTI settings and back-off taken as they are, no training
+    wires; with ``remeasure_backoff`` for the system the back-off alone is measured again (on ``backoff_train_wires``
+    training wires) with the carried RTI settings.
     ``on_row(rows, tuning)`` after every row (the benchmark saves partial results).
     Progress: a line per row on stderr (set point, configuration, median true error, wall time).
 
@@ -449,8 +452,11 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         backoff_wires = max(train_wires, int(_per_system(plan, "backoff_train_wires", system, 0) or 0)) \
             if measures_backoff else train_wires
         # a rerun of rows (rerun_rows) carries the gains, settings and back-off of the run it amends: no training wires
+        # unless it measures the back-off again
         carried = _per_system(plan, "carried_tuning", system, None)
-        groups = (([] if carried is not None else [(train, backoff_wires, TRAIN_SEED)])
+        remeasure = carried is not None and measures_backoff and bool(_per_system(plan, "remeasure_backoff", system,
+                                                                                 False))
+        groups = (([] if carried is not None and not remeasure else [(train, backoff_wires, TRAIN_SEED)])
                   + ([] if campaign else [(test, test_wires, TEST_SEED)]))
         for group, n, seed in groups:  # a campaign's tasks calibrate the test wires
             kind = "training" if seed == TRAIN_SEED else "test"
@@ -462,7 +468,10 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             gains = {e: TuningResult((t["kp"], t["ki"], t["kd"]), t["cost"]) for e, t in carried.items()
                      if e in mc.ESTIMATORS}
             nmpc_tuned, backoff = dict(carried.get("nmpc", {})), None
-            nmpc_changes = rti_changes(nmpc_tuned, carried.get("backoff"))
+            if remeasure:
+                backoff = backoff_for(system, task, train, spread, cycles, scenarios, duration,
+                                      rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
+            nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else carried.get("backoff"))
         else:
             backoff_rigs, train = train, train[:train_wires]  # the tuning's training wires: the first of the draw
             grid = grids[system]
@@ -858,19 +867,32 @@ def _figure(value: float, spec: str) -> str:
 
 
 def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
-    """The list items of each rerun of rows (:func:`rerun_rows`): why, at which commit, and per row its figures
-    before (the row replaced) and now."""
-    now = {"|".join(row_key(r)): r for r in rows if "skipped" not in r}
+    """The list items of each rerun of rows (:func:`rerun_rows`): why, at which commit, a back-off it measured again
+    (before -> after), and per row its figures before (the row replaced) and after (the row a later rerun replaced,
+    else the row now)."""
+    now = {"|".join(row_key(r)): row_summary(r) for r in rows if "skipped" not in r}
+    reruns = list(details.get("reruns", ()))
     lines = []
-    for r in details.get("reruns", ()):
+    for number, r in enumerate(reruns):
         lines.append(f"- rows rerun at commit {r['commit']} ({', '.join(r['systems'])}; "
                      f"`python -m mpc.bench_mpc rerun`): {r['note']}. Per row, before -> after: true tracking median "
                      "(p90) mm; time per sample median / p99 ms and the share over the period; hottest K / most "
                      "loaded MPa")
+        for system, change in r.get("backoff_remeasured", {}).items():
+            was, new = change["before"] or {}, details.get("tuning", {}).get(system, {}).get("backoff") or {}
+            later = [x["backoff_remeasured"][system]["before"] for x in reruns[number + 1:]
+                     if system in x.get("backoff_remeasured", {})]
+            new = later[0] if later else new
+            lines.append(f"  - {system} back-off measured again on {change['training_wires']} training wires and the "
+                         f"extreme corner: {was.get('temperature_backoff_K', 0.0):.1f} K, "
+                         f"{1e-6 * was.get('stress_backoff_Pa', 0.0):.0f} MPa -> {new.get('temperature_backoff_K', 0.0):.1f} K, "
+                         f"{1e-6 * new.get('stress_backoff_Pa', 0.0):.0f} MPa "
+                         f"({'held on those wires' if new.get('held') else 'did NOT hold on those wires'})")
         for key, before in r.get("replaced", {}).items():
-            if key not in now:
+            later = [x["replaced"][key] for x in reruns[number + 1:] if key in x.get("replaced", {})]
+            after = later[0] if later else now.get(key)
+            if after is None:
                 continue
-            after = row_summary(now[key])
             lines.append(
                 f"  - {key.replace('|', ' ')}: {before['true_tracking_median_mm']:.3f} ({before['true_tracking_p90_mm']:.3f}) "
                 f"-> {after['true_tracking_median_mm']:.3f} ({after['true_tracking_p90_mm']:.3f}); "
@@ -1178,7 +1200,7 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
 
 def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[tuple[str, str], ...], note: str,
                report_dir: str | Path = REPORT_DIR, progress: bool = True, workers: int = 0,
-               store: str | Path | None = None) -> MpcBenchResult:
+               store: str | Path | None = None, backoff_wires: int | None = None) -> MpcBenchResult:
     """Rerun the rows of ``configs`` ((estimator, controller) pairs) of ``systems`` into a benchmark JSON, every set
     point, on the same test wires (the JSON's plan: seed, wires, plants, calibration, durations), with the gains, RTI
     settings and back-off of the run they replace (``details.tuning``, carried: nothing is retuned).
@@ -1186,7 +1208,11 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     For a change of the code that moves those rows and not the tuning's inputs (a controller default, say). The rows
     replace the JSON's rows of the same keys; ``details.reruns`` records ``note``, the commit, the rows, the runtime
     and the machine, and ``details.reductions`` says which rows ran at which commit with carried tuning. ``workers``:
-    the test wires as campaign tasks on a local cluster of that many processes (``store``: their results folder)."""
+    the test wires as campaign tasks on a local cluster of that many processes (``store``: their results folder).
+
+    ``backoff_wires`` (1 to 30): the RTI's back-off on the self-calibrated observer measured again first, on that many
+    training wires and the extreme corner (:func:`backoff_for`, with the carried RTI settings), for a change that moves
+    how close the plans go to the limits; the rerun record keeps the back-off it replaces."""
     import json
 
     from mpc import montecarlo as mc
@@ -1200,8 +1226,13 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     if unknown or untuned:
         raise ValueError(f"rerun_rows: configs must be of {mc.CONFIGS} (got {unknown}) and systems tuned in "
                          f"{json_path} (untuned: {untuned})")
+    if backoff_wires is not None and not (isinstance(backoff_wires, int) and 1 <= backoff_wires <= 30):
+        raise ValueError(f"rerun_rows backoff_wires must be an integer in [1, 30] training wires, got {backoff_wires!r}")
     plan = {**details["plan"], "configs": [list(c) for c in configs],
             "carried_tuning": {s: details["tuning"][s] for s in systems}}
+    if backoff_wires is not None:
+        plan.update(remeasure_backoff=True, backoff_train_wires=backoff_wires)
+    old_backoffs = {s: details["tuning"][s].get("backoff") for s in systems}
     began = time.perf_counter()
     rows, tuning = closed_loop_rows(plan=plan, systems=tuple(systems), progress=progress, workers=workers,
                                     store=store)
@@ -1211,15 +1242,23 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     merged += list(fresh.values())
     _sort_rows(merged, details["plan"]["systems"])
     commit = _commit_of(Path(__file__).resolve().parents[1])
-    for system in systems:  # rejected test wires may be new; the carried tuning is the same
+    remeasured = {}
+    for system in systems:  # rejected test wires may be new; the carried tuning is the same but a remeasured back-off
         details["tuning"][system]["rejected_wires"] = tuning[system]["rejected_wires"]
+        if backoff_wires is not None and tuning[system].get("backoff") is not None:
+            details["tuning"][system]["backoff"] = tuning[system]["backoff"]
+            remeasured[system] = {"before": old_backoffs[system], "training_wires": backoff_wires}
     names = ", ".join(f"{c} on the {e}" for e, c in configs)
     details.setdefault("reruns", []).append({"systems": list(systems), "configs": [list(c) for c in configs],
                                              "note": note, "commit": commit, "runtime_s": time.perf_counter() - began,
-                                             "machine": machine_info(), "replaced": replaced})
+                                             "machine": machine_info(), "replaced": replaced,
+                                             **({"backoff_remeasured": remeasured} if remeasured else {})})
+    kept = ("gains and RTI settings carried; the back-off measured again on "
+            f"{backoff_wires} training wires and the extreme corner ({', '.join(remeasured)})" if remeasured
+            else "gains, RTI settings and back-off not remeasured")
     details["reductions"] = list(details.get("reductions", ())) + [
         f"{', '.join(systems)}: the rows of the {names} rerun at commit {commit} ({note}), with the tuning of the run "
-        "they replace (gains, RTI settings and back-off not remeasured)"]
+        f"they replace ({kept})"]
     result = _bench_result(merged, data.get("peers", {}), details, data.get("known_plant", {}),
                            data.get("quiet_timing", {}))
     write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
@@ -1281,6 +1320,8 @@ def main(argv: list[str] | None = None) -> None:
     rows.add_argument("systems", nargs="+", metavar="SYSTEM")
     rows.add_argument("--workers", type=int, default=0, help="a local cluster of this many processes (default 0: here)")
     rows.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished wires)")
+    rows.add_argument("--backoff-wires", type=int, default=None, metavar="N",
+                      help="measure the RTI's back-off again first, on N training wires and the extreme corner")
     args = parser.parse_args(argv)
     if args.command == "part":
         run(systems=tuple(args.systems), report_dir=args.dir, write=False)
@@ -1288,7 +1329,8 @@ def main(argv: list[str] | None = None) -> None:
         retime(args.json, tuple(args.systems), args.note, baseline=args.baseline, rounds=args.rounds)
     else:
         pairs = tuple(tuple(c.split("/")) for c in args.configs.split(","))
-        rerun_rows(args.json, tuple(args.systems), pairs, args.note, workers=args.workers, store=args.store)
+        rerun_rows(args.json, tuple(args.systems), pairs, args.note, workers=args.workers, store=args.store,
+                   backoff_wires=args.backoff_wires)
 
 
 if __name__ == "__main__":

@@ -71,6 +71,106 @@ def test_carried_tuning_calibrates_only_test_wires_and_hands_its_settings_and_ba
                                                     {"seed": 2, "index": 99, "why": "no stroke"}]
 
 
+def test_a_remeasured_backoff_runs_on_training_wires_with_the_carried_settings_and_reaches_the_rti(monkeypatch):
+    """``remeasure_backoff``: the training seed is calibrated (``backoff_train_wires`` wires), the back-off measured
+    with the carried RTI settings (not retuned), and the RTI of the rows gets the new back-off, not the carried one."""
+    from mpc.backoff import BackoffResult
+
+    carried = {"mapping": {"kp": 1.0, "ki": 2.0, "kd": 0.0, "cost": 0.1},
+               "nmpc": {"adaptive": {"changes": {"power_change_scale_W": 0.5}}},
+               "backoff": {"temperature_backoff_K": 7.0, "stress_backoff_Pa": 2e7, "held": True, "rounds": []}}
+    seeds, measured, handed = [], [], []
+
+    def fake_rigs(system, n, seed, *args, **kwargs):
+        seeds.append((seed, n))
+        return [f"{seed}-rig{k}" for k in range(n)], []
+
+    def fake_backoff(system, task, train, spread, cycles, scenarios, duration, changes, delay, progress):
+        measured.append((list(train), changes))
+        return BackoffResult(15.0, 5e7, True, [])
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("a carried tuning must not retune")
+
+    monkeypatch.setattr(bench_mpc, "calibrated_rigs", fake_rigs)
+    for name in ("tune", "tune_nmpc"):
+        monkeypatch.setattr(mc, name, forbidden)
+    monkeypatch.setattr(bench_mpc, "backoff_for", fake_backoff)
+    monkeypatch.setattr(mc, "controller_for", lambda rig, task, e, c, tuned, shared, changes:
+                        handed.append(changes) or object())
+    monkeypatch.setattr(mc, "run_one", lambda *a, **k: _result(2e-4))
+    plan = {**bench_mpc.FULL, "systems": ("opposing",), "test_wires": 2, "scenarios": ("1.0 Hz",),
+            "configs": [("adaptive", "rti")], "carried_tuning": {"opposing": carried},
+            "remeasure_backoff": True, "backoff_train_wires": 4}
+    rows, tuning = bench_mpc.closed_loop_rows(plan=plan, progress=False)
+    assert seeds == [(bench_mpc.TRAIN_SEED, 4), (bench_mpc.TEST_SEED, 2)]
+    assert measured == [([f"{bench_mpc.TRAIN_SEED}-rig{k}" for k in range(4)], {"power_change_scale_W": 0.5})]
+    assert {h["adaptive"]["temperature_backoff_K"] for h in handed} == {15.0}
+    assert rows[0]["nmpc_settings"] == {"power_change_scale_W": 0.5, "temperature_backoff_K": 15.0,
+                                        "stress_backoff_Pa": 5e7}
+    assert tuning["opposing"]["backoff"]["temperature_backoff_K"] == 15.0
+    assert carried["backoff"]["temperature_backoff_K"] == 7.0  # the carried entry itself is not changed
+
+
+def test_rerun_rows_with_backoff_wires_replaces_the_backoff_and_keeps_the_one_before(tmp_path, monkeypatch):
+    path = tmp_path / "mpc.json"
+    shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
+    before = json.loads(path.read_text())
+    asked = {}
+    new_backoff = {"temperature_backoff_K": 20.0, "stress_backoff_Pa": 6e7, "held": True, "rounds": []}
+
+    def fake_rows(plan=None, systems=None, progress=True, workers=0, store=None):
+        asked.update(plan=plan)
+        rows = [{"system": "opposing", "scenario": sc, "estimator": "adaptive", "controller": "rti",
+                 **mc.summarise([_result(1e-5)] * 30), "wall_s": 1.0} for sc in mc.SCENARIOS["opposing"]]
+        return rows, {"opposing": {**before["details"]["tuning"]["opposing"], "backoff": new_backoff,
+                                   "rejected_wires": []}}
+
+    monkeypatch.setattr(bench_mpc, "closed_loop_rows", fake_rows)
+    bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "rti"),), "limits", report_dir=tmp_path / "r",
+                         progress=False, backoff_wires=8)
+    after = json.loads(path.read_text())
+    assert asked["plan"]["remeasure_backoff"] is True and asked["plan"]["backoff_train_wires"] == 8
+    assert after["details"]["tuning"]["opposing"]["backoff"] == new_backoff
+    rerun = after["details"]["reruns"][-1]
+    assert rerun["backoff_remeasured"] == {"opposing": {"before": before["details"]["tuning"]["opposing"]["backoff"],
+                                                        "training_wires": 8}}
+    assert "back-off measured again on 8 training wires" in after["details"]["reductions"][-1]
+    old = before["details"]["tuning"]["opposing"]["backoff"]
+    report = (tmp_path / "r" / "mpc.md").read_text()
+    assert (f"  - opposing back-off measured again on 8 training wires and the extreme corner: "
+            f"{old['temperature_backoff_K']:.1f} K, {1e-6 * old['stress_backoff_Pa']:.0f} MPa -> 20.0 K, 60 MPa "
+            "(held on those wires)") in report
+    with pytest.raises(ValueError, match="backoff_wires must be an integer in \\[1, 30\\]"):
+        bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "rti"),), "x", backoff_wires=0)
+
+
+def test_an_earlier_rerun_reads_after_as_the_row_the_next_rerun_replaced():
+    """Two reruns of one row: the first's "after" is what the second replaced, not the row now."""
+    def summary(mm):
+        return {"true_tracking_median_mm": mm, "true_tracking_p90_mm": mm, "step_median_ms": 1.0, "step_p99_ms": 2.0,
+                "over_period_share": 0.0, "peak_temperature_K": 400.0, "peak_stress_MPa": 500.0}
+    key = "opposing|Step|adaptive|rti"
+    def backoff(kelvin):
+        return {"opposing": {"before": {"temperature_backoff_K": kelvin, "stress_backoff_Pa": 1e7, "held": True},
+                             "training_wires": 8}}
+    details = {"reruns": [{"commit": "a", "systems": ["opposing"], "note": "first", "replaced": {key: summary(0.3)},
+                           "backoff_remeasured": backoff(1.0)},
+                          {"commit": "b", "systems": ["opposing"], "note": "second", "replaced": {key: summary(0.2)},
+                           "backoff_remeasured": backoff(2.0)}],
+               "tuning": {"opposing": {"backoff": {"temperature_backoff_K": 3.0, "stress_backoff_Pa": 1e7,
+                                                   "held": False}}}}
+    row = {"system": "opposing", "scenario": "Step", "estimator": "adaptive", "controller": "rti",
+           **mc.summarise([_result(1e-4)] * 3)}
+    lines = bench_mpc.rerun_lines(details, [row])
+    rows = [x for x in lines if x.startswith("  - opposing Step")]
+    assert rows[0].startswith("  - opposing Step adaptive rti: 0.300 (0.300) -> 0.200 (0.200); ")
+    assert rows[1].startswith("  - opposing Step adaptive rti: 0.200 (0.200) -> 0.100 (0.100); ")
+    measured = [x for x in lines if x.startswith("  - opposing back-off")]
+    assert [x.split(": ", 1)[1] for x in measured] == ["1.0 K, 10 MPa -> 2.0 K, 10 MPa (held on those wires)",
+                                                      "2.0 K, 10 MPa -> 3.0 K, 10 MPa (did NOT hold on those wires)"]
+
+
 def test_rerun_rows_replaces_only_its_rows_with_the_committed_tuning_and_says_so(tmp_path, monkeypatch):
     path = tmp_path / "mpc.json"
     shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
@@ -130,8 +230,11 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     bench_mpc.main(["part", "single_spring", "opposing", "out"])
     assert called == [
         ("rerun", ("b.json", ("single_spring", "opposing"), (("observer", "rti"), ("adaptive", "rti")), "why"),
-         {"workers": 2, "store": None}),
+         {"workers": 2, "store": None, "backoff_wires": None}),
         ("retime", ("b.json", ("opposing",), "why"), {"baseline": "old", "rounds": 3}),
         ("part", (), {"systems": ("single_spring", "opposing"), "report_dir": "out", "write": False})]
+    called.clear()
+    bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--backoff-wires", "8"])
+    assert called[0][2]["backoff_wires"] == 8
     with pytest.raises(SystemExit):
         bench_mpc.main(["rerun", "b.json"])
