@@ -224,6 +224,8 @@ def known_plant_rows(scenarios: dict[str, tuple[str, ...]], duration_s: float, c
 
 #: Configurations timed alone on a quiet machine (:func:`quiet_timing`), per system with self-calibration.
 QUIET_TIMING_CONFIGS = (("observer", "pid"), ("adaptive", "pid"), ("observer", "rti"), ("adaptive", "rti"))
+#: The set point each system is timed on alone (:func:`quiet_timing`).
+QUIET_TIMING_SCENARIOS = {"single_spring": "1.0 Hz", "opposing": "1.0 Hz", "nozzle": "circle"}
 
 
 def calibrated_rigs(system: str, n: int, seed: int, spread, cycles: int, self_calibrate: bool, progress: bool = False,
@@ -257,33 +259,37 @@ def calibrated_rigs(system: str, n: int, seed: int, spread, cycles: int, self_ca
     return rigs, rejected
 
 
-def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: float, scenario: str = "1.0 Hz",
-                 progress: bool = True, nmpc_changes: dict | None = None) -> dict:
+def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: float,
+                 scenario: str | dict[str, str] | None = None, progress: bool = True, nmpc_changes: dict | None = None,
+                 plan: dict | None = None) -> dict:
     """``{system: {"estimator/controller": {"median", "p99", "max", "over_period_share", "samples"}}}``: the estimator
     plus controller time per sample (ms) of :data:`QUIET_TIMING_CONFIGS` on the first ``wires`` test wires, run one
     after another in this process alone (the campaign's workers stopped): the rows' timing shares the machine with
     the other worker and its tails are mostly the neighbour's; this is the real-time figure. Each configuration's
     samples pooled over the wires; the controllers as in the rows (the tuned gains are irrelevant to timing: the
     PI/PID's cost is the estimator's); the RTIs with the rows' settings, ``nmpc_changes`` (system -> estimator ->
-    changes, :func:`rti_changes`; none: the defaults), which each RTI entry names in ``nmpc_settings``."""
+    changes, :func:`rti_changes`; none: the defaults), which each RTI entry names in ``nmpc_settings``.
+    ``scenario``: the set point of every system, or system -> set point (default :data:`QUIET_TIMING_SCENARIOS`);
+    ``plan``: whose wire population (:func:`plan_spread`, default :data:`FULL`'s)."""
     import numpy as np
 
     from mpc import montecarlo as mc
-    from mpc.population import WireSpread
 
     out: dict = {}
     for system in systems:
+        chosen = scenario.get(system) if isinstance(scenario, dict) else scenario
+        chosen = chosen or QUIET_TIMING_SCENARIOS[system]
         task = mc.nominal_task(system, cycles)
         shared = mc.shared_nmpcs(task)
         changes = (nmpc_changes or {}).get(system, {})
         samples: dict[str, list] = {f"{e}/{c}": [] for e, c in QUIET_TIMING_CONFIGS}
-        rigs, _ = calibrated_rigs(system, wires, TEST_SEED, WireSpread(), cycles, True)
+        rigs, _ = calibrated_rigs(system, wires, TEST_SEED, plan_spread(plan or FULL, system), cycles, True)
         for rig in rigs:
             for estimator, controller in QUIET_TIMING_CONFIGS:
                 control = mc.controller_for(rig, task, estimator, controller,
                                             {"observer": (1e3, 1e4, 0.0), "adaptive": (1e3, 1e4, 0.0)},
                                             shared, changes)
-                result = mc.run_one(rig, task, estimator, control, scenario, duration_s, True, whole_period=True)
+                result = mc.run_one(rig, task, estimator, control, chosen, duration_s, True, whole_period=True)
                 samples[f"{estimator}/{controller}"].append(result.compute_s)
         period = 1.0 / rigs[0].plant.rate_hz
         out[system] = {}
@@ -291,7 +297,7 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
             t = np.concatenate(runs)
             out[system][name] = {"median": 1e3 * float(np.median(t)), "p99": 1e3 * float(np.percentile(t, 99)),
                                  "max": 1e3 * float(np.max(t)), "over_period_share": float(np.mean(t > period)),
-                                 "samples": int(t.size), "wires": len(rigs), "scenario": scenario}
+                                 "samples": int(t.size), "wires": len(rigs), "scenario": chosen}
             estimator, controller = name.split("/")
             if controller == "rti" and changes.get(estimator):
                 out[system][name]["nmpc_settings"] = changes[estimator]
@@ -874,8 +880,10 @@ def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
     reruns = list(details.get("reruns", ()))
     lines = []
     for number, r in enumerate(reruns):
+        how = ("every row run again, tuning included; `python -m mpc.bench_mpc replace`" if r.get("retuned")
+               else "`python -m mpc.bench_mpc rerun`")
         lines.append(f"- rows rerun at commit {r['commit']} ({', '.join(r['systems'])}; "
-                     f"`python -m mpc.bench_mpc rerun`): {r['note']}. Per row, before -> after: true tracking median "
+                     f"{how}): {r['note']}. Per row, before -> after: true tracking median "
                      "(p90) mm; time per sample median / p99 ms and the share over the period; hottest K / most "
                      "loaded MPa")
         for system, change in r.get("backoff_remeasured", {}).items():
@@ -951,7 +959,7 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
 
     timed = tuple(s for s in (systems or plan["systems"]) if s in SELF_CALIBRATING)
     quiet = quiet_timing(timed, plan["quiet_timing_wires"], plan["calibration_cycles"], plan["duration_s"],
-                         progress=progress,
+                         progress=progress, plan=plan,
                          nmpc_changes={s: rti_changes(tuning.get(s, {}).get("nmpc", {}), tuning.get(s, {}).get("backoff"))
                                        for s in timed}) if plan.get("quiet_timing_wires") and timed else {}
     peer_systems = plan.get("peer_systems", plan["systems"])
@@ -1130,7 +1138,7 @@ def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400,
 
 
 def time_checkout(checkout: Path, systems: tuple[str, ...], wires: int, cycles: int, duration_s: float,
-                  scenario: str, changes: dict, progress: bool = True) -> tuple[str, dict]:
+                  scenario: str | dict[str, str], changes: dict, progress: bool = True) -> tuple[str, dict]:
     """``(commit, quiet_timing)`` of the code in ``checkout`` (a git working tree): :func:`quiet_timing` run there in
     a process of its own (its own imports, its own compiled kernels)."""
     import json
@@ -1176,7 +1184,7 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
                          f"(it has: {', '.join(old) or 'none'})")
     changes = {s: {name.split("/")[0]: v["nmpc_settings"] for name, v in old[s].items() if "nmpc_settings" in v}
                for s in systems}
-    scenario = next(iter(old[systems[0]].values()))["scenario"]
+    scenario = {s: next(iter(old[s].values()))["scenario"] for s in systems}  # each system's, as timed before
     here = Path(__file__).resolve().parents[1]
     checkouts = ([("baseline", Path(baseline).resolve())] if baseline is not None else []) + [("ours", here)]
     began, done = time.perf_counter(), []
@@ -1267,6 +1275,82 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     return result
 
 
+#: Plan entries a system's replacement (:func:`replace_system`) must share with the JSON it goes into: the same test
+#: wires, plants, calibration and set-point durations.
+SAME_WIRES_KEYS = ("test_wires", "duration_s", "calibration_cycles", "polycrystal")
+
+
+def replace_system(json_path: str | Path, system: str, note: str, report_dir: str | Path = REPORT_DIR,
+                   progress: bool = True, workers: int = 0, store: str | Path | None = None,
+                   work_dir: str | Path | None = None, amend: tuple[tuple[str, str | None], ...] = ()
+                   ) -> MpcBenchResult:
+    """Every row of ``system`` run again with the current code on :data:`FULL`'s plan, tuning included (gains, RTI
+    settings and back-off on the training wires; its quiet timing and known-plant references), spliced into a
+    benchmark JSON: that system's rows, tuning, quiet timing and known-plant entries replace the JSON's, the other
+    systems' stay as they are.
+
+    For a change that moves every row of a system and its tuning (the nozzle's self-calibration: every rig then
+    starts after the hot hold). :data:`FULL` must give the system the same test wires as the JSON's plan
+    (:data:`SAME_WIRES_KEYS`). ``details.reruns`` records it as a rerun of every configuration (``retuned`` true;
+    note, commit, runtime, machine and the replaced rows' figures, which the report lists before -> after), and
+    ``details.reductions`` says so. ``amend``: ``(start, text)`` pairs for reduction lines the change makes wrong:
+    the one line starting with ``start`` becomes ``text`` (None: dropped), each recorded in the rerun.
+    ``workers``/``store``: the test wires as campaign tasks (:func:`run`); ``work_dir``: where the system's own run
+    writes its JSON (default a temporary folder)."""
+    import json
+    import tempfile
+
+    from mpc import montecarlo as mc
+    from sma_opt.atomic import write_json_atomic
+
+    path = Path(json_path)
+    data = json.loads(path.read_text())
+    details = data["details"]
+    if system not in details["plan"]["systems"] or system not in mc.SCENARIOS:
+        raise ValueError(f"replace_system: '{system}' is not a system of {json_path} "
+                         f"({', '.join(details['plan']['systems'])})")
+    differ = [k for k in SAME_WIRES_KEYS
+              if _per_system(FULL, k, system, None) != _per_system(details["plan"], k, system, None)]
+    if differ:
+        raise ValueError(f"replace_system: FULL's plan and {json_path}'s differ for {system} in {differ}: the rows "
+                         "would not be on the same test wires")
+    lines = list(details.get("reductions", ()))
+    amended = []
+    for start, text in amend:
+        found = [i for i, line in enumerate(lines) if line is not None and line.startswith(start)]
+        if len(found) != 1:
+            raise ValueError(f"replace_system: {len(found)} reduction lines start with {start!r} (need exactly one)")
+        amended.append({"was": lines[found[0]], "now": text})
+        lines[found[0]] = text
+    began = time.perf_counter()
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(work_dir) if work_dir is not None else Path(scratch)
+        fresh = run(plan=FULL, systems=(system,), report_dir=folder, write=False, progress=progress,
+                    workers=workers, store=store)
+    replaced = {"|".join(row_key(r)): row_summary(r) for r in data["rows"]
+                if r["system"] == system and "skipped" not in r}
+    rows = [r for r in data["rows"] if r["system"] != system] + list(fresh.rows)
+    _sort_rows(rows, details["plan"]["systems"])
+    details["tuning"][system] = fresh.details["tuning"][system]
+    known, quiet = dict(data.get("known_plant", {})), dict(data.get("quiet_timing", {}))
+    for merged, new in ((known, fresh.known_plant), (quiet, fresh.quiet_timing)):
+        merged.pop(system, None)
+        merged.update({k: v for k, v in new.items() if k == system})
+    commit = _commit_of(Path(__file__).resolve().parents[1])
+    details.setdefault("reruns", []).append({"systems": [system], "configs": [list(c) for c in mc.CONFIGS],
+                                             "note": note, "commit": commit, "runtime_s": time.perf_counter() - began,
+                                             "machine": machine_info(), "replaced": replaced, "retuned": True,
+                                             **({"amended_reductions": amended} if amended else {})})
+    details["reductions"] = [line for line in lines if line is not None] + [
+        f"{system}: every row run again at commit {commit} ({note}), on the same test wires, its PI/PID gains, RTI "
+        "settings and back-off tuned again on its training wires (mpc.bench_mpc.FULL's plan)"]
+    result = _bench_result(rows, data.get("peers", {}), details, known, quiet)
+    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
+                 result.targets_measured, result.quiet_timing)
+    write_json_atomic(result.to_dict(), path)
+    return result
+
+
 def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -> MpcBenchResult:
     """A stopped full run's benchmark JSON from its partial rows (``report_dir``/mpc.json): rows not reached written
     as skipped with ``note``, which also goes into ``details.reductions``; ``details.partial`` stays true."""
@@ -1299,7 +1383,7 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m mpc.bench_mpc part|retime|rerun ...``: the maintenance commands of the committed benchmark."""
+    """``python -m mpc.bench_mpc part|retime|rerun|replace ...``: the maintenance commands of the committed benchmark."""
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m mpc.bench_mpc", description=main.__doc__)
@@ -1322,8 +1406,23 @@ def main(argv: list[str] | None = None) -> None:
     rows.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished wires)")
     rows.add_argument("--backoff-wires", type=int, default=None, metavar="N",
                       help="measure the RTI's back-off again first, on N training wires and the extreme corner")
+    whole = commands.add_parser("replace", help="every row of a system run again, tuning included (replace_system)")
+    whole.add_argument("json", metavar="JSON")
+    whole.add_argument("note", metavar="NOTE")
+    whole.add_argument("system", metavar="SYSTEM")
+    whole.add_argument("--workers", type=int, default=0, help="a local cluster of this many processes (default 0: here)")
+    whole.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished wires)")
+    whole.add_argument("--work-dir", default=None, help="where the system's own run writes its JSON")
+    whole.add_argument("--amend", nargs=2, action="append", default=[], metavar=("START", "TEXT"),
+                       help="the reduction line starting with START becomes TEXT (repeatable)")
+    whole.add_argument("--drop", action="append", default=[], metavar="START",
+                       help="the reduction line starting with START is dropped (repeatable)")
     args = parser.parse_args(argv)
-    if args.command == "part":
+    if args.command == "replace":
+        amend = tuple((start, text) for start, text in args.amend) + tuple((start, None) for start in args.drop)
+        replace_system(args.json, args.system, args.note, workers=args.workers, store=args.store,
+                       work_dir=args.work_dir, amend=amend)
+    elif args.command == "part":
         run(systems=tuple(args.systems), report_dir=args.dir, write=False)
     elif args.command == "retime":
         retime(args.json, tuple(args.systems), args.note, baseline=args.baseline, rounds=args.rounds)

@@ -7,8 +7,8 @@ Per system (``single_spring``, ``opposing`` pre-strained, ``nozzle``):
    pair's ceiling is the NMPC's 0.35 W for the PID too, burst and ceiling alike);
 2. each wire of :mod:`mpc.population` is built, its observer (nominal constants) started at the
    nominal lock and zeroed there, and the wire calibrated by the dissertation's procedure (its
-   own linear mapping) with the observer running along; on the single SMA-spring and the opposing
-   pair (:data:`SELF_CALIBRATING`) the cycling is recorded and followed by the observer's
+   own linear mapping) with the observer running along; on every system (:data:`SELF_CALIBRATING`; the
+   nozzle's since session 17) the cycling is recorded and followed by the observer's
    self-calibration (:func:`mpc.self_calibration.self_calibrate`: a hot hold, the fit of the wire's
    constants to powers and resistances alone, no laser), which gives the ``adaptive`` estimator
    and the per-wire RTI NMPC on the calibrated constants;
@@ -48,8 +48,8 @@ SCENARIOS = {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
 CONFIGS = (("mapping", "pid"), ("observer", "pid"), ("adaptive", "pid"), ("observer", "rti"), ("adaptive", "rti"),
            ("observer", "converged"))
 ESTIMATORS = ("mapping", "observer", "adaptive")
-#: Systems with the observer's self-calibration (the ``adaptive`` estimator); the nozzle's is not built.
-SELF_CALIBRATING = ("single_spring", "opposing")
+#: Systems with the observer's self-calibration (the ``adaptive`` estimator): every system.
+SELF_CALIBRATING = ("single_spring", "opposing", "nozzle")
 #: Sinusoids run at least long enough that the RMS window (the last three quarters) holds one whole period.
 WINDOW_PERIODS = 1.0
 #: The opposing pair's power ceiling (W), the NMPC's and the tuned PID's.

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from mpc import montecarlo as mc
-from mpc.bench_mpc import TEST_SEED
+from mpc.bench_mpc import FULL, TEST_SEED
 from mpc.nmpc import MpcSettings
 from mpc.population import POLYCRYSTAL_STRESS_SPREAD, WireSpread, draw
 from sma_opt.atomic import write_json_atomic, write_text_atomic
@@ -50,9 +50,9 @@ def run(system: str, n_wires: int, factors: list[float], scenarios: list[str], d
     """Every (factor, wire, set point, configuration) run; a wire whose calibration finds no stroke is recorded as
     rejected (``rejected`` says why) with no runs."""
     unknown = [s for s in scenarios if s not in mc.SCENARIOS.get(system, ())]
-    if system not in mc.SELF_CALIBRATING or unknown or not all(0.0 < f * POLYCRYSTAL_STRESS_SPREAD <= 2.0
-                                                                 for f in factors):
-        raise ValueError(f"grain_spread_study: system must be one of {', '.join(mc.SELF_CALIBRATING)}, scenarios of "
+    grained = [s for s in mc.SELF_CALIBRATING if FULL["polycrystal"].get(s)]  # the benchmark's polycrystalline plants
+    if system not in grained or unknown or not all(0.0 < f * POLYCRYSTAL_STRESS_SPREAD <= 2.0 for f in factors):
+        raise ValueError(f"grain_spread_study: system must be one of {', '.join(grained)}, scenarios of "
                          f"{', '.join(mc.SCENARIOS.get(system, ()))} and factors in (0, "
                          f"{2.0 / POLYCRYSTAL_STRESS_SPREAD:.1f}]; got {system}, {unknown}, {factors}")
     bench = json.loads((ROOT / "reports/bench/mpc.json").read_text())

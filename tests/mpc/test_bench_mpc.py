@@ -210,13 +210,14 @@ def test_a_carried_part_keeps_its_rows_skips_what_it_lacks_and_says_so(tmp_path)
     nozzle = [r for r in result.rows if r["system"] == "nozzle"]
     assert len(nozzle) == 2 * len(mc.CONFIGS)  # both set points, the star's not in the old part: skipped
     skipped = {(r["scenario"], r["estimator"], r["controller"]): r["skipped"] for r in nozzle if "skipped" in r}
-    assert skipped[("circle", "adaptive", "pid")] == mc.skip_reason("nozzle", "adaptive")
+    assert mc.skip_reason("nozzle", "adaptive") is None  # every system self-calibrates now: the old run's note says why
+    assert skipped[("circle", "adaptive", "pid")] == "nozzle rows of the old run"
     assert skipped[("Mercedes star", "mapping", "pid")] == "nozzle rows of the old run"
     assert ("circle", "mapping", "pid") not in skipped
     assert "nozzle rows of the old run" in result.details["reductions"]
     assert result.details["parts"][1]["carried"]["from"] == str(old) and result.details["parts"][1]["runtime_s"] == 7.0
     assert {(e["system"], e.get("skipped")) for e in result.targets_measured if e["system"] == "nozzle"} == {
-        ("nozzle", mc.skip_reason("nozzle", "adaptive"))}
+        ("nozzle", "nozzle rows of the old run")}
 
 
 def test_a_later_part_replaces_the_rows_it_reran_and_adds_its_tuning(tmp_path):

@@ -236,5 +236,123 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     called.clear()
     bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--backoff-wires", "8"])
     assert called[0][2]["backoff_wires"] == 8
+    monkeypatch.setattr(bench_mpc, "replace_system", lambda *a, **k: called.append(("replace", a, k)))
+    called.clear()
+    bench_mpc.main(["replace", "b.json", "why", "nozzle", "--workers", "2", "--amend", "no self", "new text",
+                    "--drop", "old line"])
+    assert called == [("replace", ("b.json", "nozzle", "why"),
+                       {"workers": 2, "store": None, "work_dir": None,
+                        "amend": (("no self", "new text"), ("old line", None))})]
     with pytest.raises(SystemExit):
         bench_mpc.main(["rerun", "b.json"])
+
+
+def _fake_system_run(system: str, mm: float, calls: dict):
+    """A stand-in for :func:`mpc.bench_mpc.run` on one system: every configuration's row at ``mm``, a tuning, a quiet
+    timing; records its arguments in ``calls``."""
+    def fake_run(plan=None, systems=None, report_dir=None, write=True, progress=True, workers=0, store=None, **kw):
+        calls.update(plan=plan, systems=systems, write=write, workers=workers, store=store)
+        rows = []
+        for scenario in mc.SCENARIOS[system]:
+            for estimator, controller in mc.CONFIGS:
+                if controller == "converged":
+                    rows.append({"system": system, "scenario": scenario, "estimator": estimator,
+                                 "controller": controller, "wires": 0, "skipped": "no converged NMPC"})
+                    continue
+                rows.append({"system": system, "scenario": scenario, "estimator": estimator, "controller": controller,
+                             **mc.summarise([_result(mm if estimator == "adaptive" else 2 * mm)] * 30), "wall_s": 1.0})
+        tuning = {system: {"mapping": {"kp": 1.0, "ki": 2.0, "kd": 0.0, "cost": 0.1, "evaluations": 12},
+                           "rejected_wires": []}}
+        quiet = {system: {"adaptive/rti": {"median": 1.0, "p99": 2.0, "max": 3.0, "over_period_share": 0.0,
+                                           "samples": 10, "wires": 3, "scenario": "circle"}}}
+        details = {"tuning": tuning}
+        return bench_mpc._bench_result(rows, {}, details, {}, quiet)
+    return fake_run
+
+
+def test_replace_system_splices_one_systems_rows_tuning_and_timing_and_says_so(tmp_path, monkeypatch):
+    path = tmp_path / "mpc.json"
+    shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
+    before = json.loads(path.read_text())
+    calls = {}
+    monkeypatch.setattr(bench_mpc, "run", _fake_system_run("nozzle", 1e-4, calls))
+    stale = next(line for line in before["details"]["reductions"] if "nozzle" in line)
+    result = bench_mpc.replace_system(path, "nozzle", "self-calibrated", report_dir=tmp_path / "r", progress=False,
+                                      workers=2, amend=((stale[:30], None),))
+    after = json.loads(path.read_text())
+    assert calls["plan"] is bench_mpc.FULL and calls["systems"] == ("nozzle",) and calls["write"] is False
+    assert calls["workers"] == 2
+    key = lambda r: (r["system"], r["scenario"], r["estimator"], r["controller"])  # noqa: E731
+    old, new = {key(r): r for r in before["rows"]}, {key(r): r for r in after["rows"]}
+    assert old.keys() == new.keys()
+    for k, row in new.items():
+        if k[0] != "nozzle":
+            assert row == old[k]
+        elif k[3] != "converged":
+            assert row["true_tracking_rms_mm"]["median"] == pytest.approx(0.1 if k[2] == "adaptive" else 0.2)
+    assert after["details"]["tuning"]["nozzle"]["mapping"]["kp"] == 1.0
+    assert after["details"]["tuning"]["opposing"] == before["details"]["tuning"]["opposing"]
+    assert after["quiet_timing"]["nozzle"]["adaptive/rti"]["p99"] == 2.0
+    assert after["quiet_timing"]["opposing"] == before["quiet_timing"]["opposing"]
+    star = next(e for e in after["targets_measured"] if e["system"] == "nozzle" and e["scenario"] == "Mercedes star")
+    assert "skipped" not in star and star["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.5)
+    assert star["step_ms_p99"] == 2.0 and star["met"]["step_ms_p99"]  # the nozzle's 2.5 ms target
+    rerun = after["details"]["reruns"][-1]
+    assert rerun["retuned"] is True and rerun["systems"] == ["nozzle"]
+    assert rerun["amended_reductions"] == [{"was": stale, "now": None}]
+    assert stale not in after["details"]["reductions"]
+    assert after["details"]["reductions"][-1].startswith("nozzle: every row run again at commit")
+    measured_before = {k for k, r in old.items() if k[0] == "nozzle" and "skipped" not in r}
+    assert set(rerun["replaced"]) == {"|".join(k) for k in measured_before}
+    report = (tmp_path / "r" / "mpc.md").read_text()
+    assert "`python -m mpc.bench_mpc replace`" in report
+    circle = old[("nozzle", "circle", "mapping", "pid")]["true_tracking_rms_mm"]
+    assert f"  - nozzle circle mapping pid: {circle['median']:.3f} ({circle['p90']:.3f}) -> 0.200 (0.200); " in report
+    assert result.rows == after["rows"]
+
+
+def test_replace_system_refuses_another_population_an_unknown_system_and_an_ambiguous_amendment(tmp_path,
+                                                                                               monkeypatch):
+    path = tmp_path / "mpc.json"
+    data = json.loads((ROOT / "reports" / "bench" / "mpc.json").read_text())
+    data["details"]["plan"]["test_wires"] = 10
+    path.write_text(json.dumps(data))
+    monkeypatch.setattr(bench_mpc, "run", _fake_system_run("nozzle", 1e-4, {}))
+    with pytest.raises(ValueError, match="differ for nozzle in \\['test_wires'\\]"):
+        bench_mpc.replace_system(path, "nozzle", "x", report_dir=tmp_path / "r", progress=False)
+    shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
+    with pytest.raises(ValueError, match="'bat' is not a system"):
+        bench_mpc.replace_system(path, "bat", "x", report_dir=tmp_path / "r", progress=False)
+    with pytest.raises(ValueError, match="0 reduction lines start with 'no such line'"):
+        bench_mpc.replace_system(path, "nozzle", "x", report_dir=tmp_path / "r", progress=False,
+                                 amend=(("no such line", "y"),))
+    assert json.loads(path.read_text()) == json.loads((ROOT / "reports" / "bench" / "mpc.json").read_text())
+
+
+def test_quiet_timing_takes_each_systems_set_point_and_the_plans_population(monkeypatch):
+    seen = []
+    monkeypatch.setattr(mc, "nominal_task", lambda system, cycles: system)
+    monkeypatch.setattr(mc, "shared_nmpcs", lambda task: None)
+    monkeypatch.setattr(mc, "controller_for", lambda *a: object())
+
+    class FakeRig:
+        plant = type("P", (), {"rate_hz": 400.0})()
+
+    def fake_rigs(system, n, seed, spread, cycles, self_calibrate):
+        seen.append(("rigs", system, spread.polycrystal_stress_spread is not None))
+        return [FakeRig()], []
+
+    def fake_run(rig, task, estimator, control, scenario, duration, delay, whole_period):
+        seen.append(("run", task, scenario))
+        return _result(0.0)
+
+    monkeypatch.setattr(bench_mpc, "calibrated_rigs", fake_rigs)
+    monkeypatch.setattr(mc, "run_one", fake_run)
+    out = bench_mpc.quiet_timing(("opposing", "nozzle"), 1, 2, 1.0, progress=False)
+    assert ("rigs", "opposing", True) in seen and ("rigs", "nozzle", False) in seen  # FULL: nozzle single crystals
+    assert {s for kind, *rest in seen if kind == "run" for t, s in [rest] if t == "nozzle"} == {"circle"}
+    assert {s for kind, *rest in seen if kind == "run" for t, s in [rest] if t == "opposing"} == {"1.0 Hz"}
+    assert out["nozzle"]["adaptive/rti"]["scenario"] == "circle"
+    seen.clear()
+    bench_mpc.quiet_timing(("opposing",), 1, 2, 1.0, scenario={"opposing": "Step"}, progress=False)
+    assert {s for kind, *rest in seen if kind == "run" for _, s in [rest]} == {"Step"}

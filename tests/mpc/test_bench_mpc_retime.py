@@ -40,7 +40,7 @@ def test_retime_replaces_the_quiet_timing_and_the_targets_p99_and_keeps_the_rows
     first = asked[1]
     assert first["systems"] == ("opposing",) and first["wires"] == plan["quiet_timing_wires"]
     assert first["cycles"] == plan["calibration_cycles"] and first["duration_s"] == plan["duration_s"]
-    assert first["scenario"] == before["quiet_timing"]["opposing"]["adaptive/rti"]["scenario"]
+    assert first["scenario"] == {"opposing": before["quiet_timing"]["opposing"]["adaptive/rti"]["scenario"]}
     assert first["changes"]["opposing"]["adaptive"] == before["quiet_timing"]["opposing"]["adaptive/rti"]["nmpc_settings"]
     assert after["rows"] == before["rows"]
     assert after["quiet_timing"]["single_spring"] == before["quiet_timing"]["single_spring"]
