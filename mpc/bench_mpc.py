@@ -1296,7 +1296,8 @@ def replace_system(json_path: str | Path, system: str, note: str, report_dir: st
     ``details.reductions`` says so. ``amend``: ``(start, text)`` pairs for reduction lines the change makes wrong:
     the one line starting with ``start`` becomes ``text`` (None: dropped), each recorded in the rerun.
     ``workers``/``store``: the test wires as campaign tasks (:func:`run`); ``work_dir``: where the system's own run
-    writes its JSON (default a temporary folder)."""
+    writes its JSON (default a temporary folder). The JSON is read again after the run and spliced as it is then (a
+    rerun of another system's rows that finished meanwhile is kept)."""
     import json
     import tempfile
 
@@ -1327,6 +1328,13 @@ def replace_system(json_path: str | Path, system: str, note: str, report_dir: st
         folder = Path(work_dir) if work_dir is not None else Path(scratch)
         fresh = run(plan=FULL, systems=(system,), report_dir=folder, write=False, progress=progress,
                     workers=workers, store=store)
+    # spliced into the JSON as it is now: another maintenance run may have written it meanwhile (its rows are kept)
+    data = json.loads(path.read_text())
+    details = data["details"]
+    lines = list(details.get("reductions", ()))
+    for change in amended:
+        if change["was"] in lines:
+            lines[lines.index(change["was"])] = change["now"]
     replaced = {"|".join(row_key(r)): row_summary(r) for r in data["rows"]
                 if r["system"] == system and "skipped" not in r}
     rows = [r for r in data["rows"] if r["system"] != system] + list(fresh.rows)

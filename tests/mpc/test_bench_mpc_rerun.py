@@ -275,7 +275,15 @@ def test_replace_system_splices_one_systems_rows_tuning_and_timing_and_says_so(t
     shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
     before = json.loads(path.read_text())
     calls = {}
-    monkeypatch.setattr(bench_mpc, "run", _fake_system_run("nozzle", 1e-4, calls))
+    fake = _fake_system_run("nozzle", 1e-4, calls)
+
+    def run_while_another_rerun_writes(**kwargs):  # a rerun of another system finishing meanwhile: kept
+        meanwhile = json.loads(path.read_text())
+        meanwhile["rows"][0]["wall_s"] = 123.0
+        path.write_text(json.dumps(meanwhile))
+        return fake(**kwargs)
+
+    monkeypatch.setattr(bench_mpc, "run", run_while_another_rerun_writes)
     stale = next(line for line in before["details"]["reductions"] if "nozzle" in line)
     result = bench_mpc.replace_system(path, "nozzle", "self-calibrated", report_dir=tmp_path / "r", progress=False,
                                       workers=2, amend=((stale[:30], None),))
@@ -285,6 +293,8 @@ def test_replace_system_splices_one_systems_rows_tuning_and_timing_and_says_so(t
     key = lambda r: (r["system"], r["scenario"], r["estimator"], r["controller"])  # noqa: E731
     old, new = {key(r): r for r in before["rows"]}, {key(r): r for r in after["rows"]}
     assert old.keys() == new.keys()
+    assert after["rows"][0]["wall_s"] == 123.0 and after["rows"][0]["system"] != "nozzle"
+    old[key(after["rows"][0])]["wall_s"] = 123.0
     for k, row in new.items():
         if k[0] != "nozzle":
             assert row == old[k]
