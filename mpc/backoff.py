@@ -8,12 +8,18 @@ planned bounds by that much.
 
 :func:`measure_backoff` finds it on a set of rigs (the benchmark's training wires and the population's extreme
 corner, :func:`mpc.population.extreme_wire`): it runs the closed loop with the current back-offs, takes the highest
-true temperature and stress any rig reached, and raises each back-off by its excess over the limit plus a margin,
-divided by how much the peak has fallen per unit of back-off so far (the plant's peak follows the planned bound
-less than one to one: the estimate's error grows with the heating), until every rig keeps both limits, the rounds
-run out, or the back-off would leave :class:`~mpc.nmpc.MpcSettings`' range (then the result says it did not
-hold). The back-off only grows, so the result is the first back-off of the sequence that held: not the least one
-(that would need a search on each side), but about one margin beyond it.
+true temperature and stress any rig reached, and raises each back-off by how far that peak came beyond the limit
+less a margin (:data:`MARGIN_K`, :data:`MARGIN_PA`), divided by how much the peak has fallen per unit of back-off
+so far (the plant's peak follows the planned bound less than one to one: the estimate's error grows with the
+heating), until every rig keeps both limits with the margin to spare, the rounds run out, or the back-off would
+leave :class:`~mpc.nmpc.MpcSettings`' range (then the result says it did not hold). The back-off only grows, so
+the result is the first back-off of the sequence that held: not the least one (that would need a search on each
+side).
+
+The margin is what the rigs measured cannot show: a population of test wires has a longer tail than a few training
+wires and the corner. It is demanded of every round, not only added to an excess beyond the limit: a round that
+came just inside a limit held before without it (session 16's opposing back-off: 598 MPa on the training wires, its
+stress back-off not raised, and test wires up to 604 MPa under it).
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from dataclasses import dataclass, field
 
 from mpc.nmpc import MpcSettings
 
-#: Added to a measured excess (K, Pa): the next round aims this far inside the limit.
+#: How far inside each limit every rig's peak must stay for the back-off to hold (K, Pa).
 MARGIN_K = 2.0
 MARGIN_PA = 10e6
 #: Rounds of :func:`measure_backoff` at most (each runs every rig and set point once).
@@ -50,6 +56,9 @@ class BackoffResult:
     stress_backoff_Pa: float
     held: bool
     rounds: list[dict] = field(default_factory=list)
+    #: The margins (K, Pa) every peak had to keep inside its limit (None: a result from before they were demanded).
+    margin_K: float | None = None
+    margin_Pa: float | None = None
 
     @property
     def changes(self) -> dict[str, float]:
@@ -58,8 +67,9 @@ class BackoffResult:
                                  "stress_backoff_Pa": self.stress_backoff_Pa})
 
     def to_dict(self) -> dict:
+        margins = {} if self.margin_K is None else {"margin_K": self.margin_K, "margin_Pa": self.margin_Pa}
         return {"temperature_backoff_K": self.temperature_backoff_K, "stress_backoff_Pa": self.stress_backoff_Pa,
-                "held": self.held, "rounds": list(self.rounds)}
+                "held": self.held, "rounds": list(self.rounds), **margins}
 
 
 def _peaks(run_round, temperature_backoff_K: float, stress_backoff_Pa: float) -> dict:
@@ -82,10 +92,10 @@ MIN_RESPONSE = 0.25
 
 def next_backoff(current: float, excess: float, margin: float, upper: float, response: float = 1.0) -> float | None:
     """The back-off after a round whose peak was ``excess`` beyond the limit (negative: inside it): ``current``
-    if the limit held, else ``current + (excess + margin) / response`` (``response``: how much the peak fell per
-    unit of back-off over the rounds so far, within [:data:`MIN_RESPONSE`, 1]; 1 before there are two rounds);
-    None if that is beyond ``upper`` (the range's end)."""
-    if excess <= 0.0:
+    if the peak stayed at least ``margin`` inside the limit, else ``current + (excess + margin) / response``
+    (``response``: how much the peak fell per unit of back-off over the rounds so far, within [:data:`MIN_RESPONSE`,
+    1]; 1 before there are two rounds); None if that is beyond ``upper`` (the range's end)."""
+    if excess + margin <= 0.0:
         return current
     proposed = current + (excess + margin) / min(1.0, max(MIN_RESPONSE, response))
     return proposed if proposed <= upper else None
@@ -104,12 +114,12 @@ def _response(history: list[dict], backoff_key: str, peak_key: str, scale: float
 def measure_backoff(run_round, limits: MpcSettings | None = None, rounds: int = MAX_ROUNDS,
                     margin_K: float = MARGIN_K, margin_Pa: float = MARGIN_PA, say=None) -> BackoffResult:
     """The back-offs with which every closed loop of ``run_round`` keeps the plant within ``limits`` (default
-    :class:`~mpc.nmpc.MpcSettings`' 423 K and 600 MPa); see the module docstring.
+    :class:`~mpc.nmpc.MpcSettings`' 423 K and 600 MPa) with the margins to spare; see the module docstring.
 
     ``run_round(changes) -> [metrics, ...]``: the closed loops of one round with the NMPC settings ``changes``
     (the two back-offs, K and Pa), each a :meth:`mpc.harness.ClosedLoopResult.metrics` dict with the plant's
     ``peak_temperature_K`` and ``peak_stress_MPa``. ``rounds`` (1 to 10): rounds at most; ``margin_K``,
-    ``margin_Pa``: added to an excess. ``say(text)``: a line per round."""
+    ``margin_Pa``: how far inside each limit every peak must stay. ``say(text)``: a line per round."""
     limits = limits or MpcSettings()
     if not (isinstance(rounds, int) and 1 <= rounds <= 10):
         raise ValueError(f"measure_backoff rounds must be an integer in [1, 10], got {rounds!r}")
@@ -126,8 +136,8 @@ def measure_backoff(run_round, limits: MpcSettings | None = None, rounds: int = 
             say(f"back-off round {number + 1}: {backoff_K:.1f} K, {1e-6 * backoff_Pa:.0f} MPa -> peaks "
                 f"{peaks['peak_temperature_K']:.1f} K, {peaks['peak_stress_MPa']:.0f} MPa, tracking "
                 f"{peaks['tracking_rms_mm']:.3f} mm")
-        if excess_K <= 0.0 and excess_Pa <= 0.0:
-            return BackoffResult(backoff_K, backoff_Pa, True, history)
+        if excess_K + margin_K <= 0.0 and excess_Pa + margin_Pa <= 0.0:  # both limits kept, with the margins
+            return BackoffResult(backoff_K, backoff_Pa, True, history, margin_K, margin_Pa)
         if number == rounds - 1:
             break
         next_K = next_backoff(backoff_K, excess_K, margin_K, upper_K,
@@ -137,4 +147,4 @@ def measure_backoff(run_round, limits: MpcSettings | None = None, rounds: int = 
         if next_K is None or next_Pa is None:
             break
         backoff_K, backoff_Pa = next_K, next_Pa
-    return BackoffResult(backoff_K, backoff_Pa, False, history)
+    return BackoffResult(backoff_K, backoff_Pa, False, history, margin_K, margin_Pa)

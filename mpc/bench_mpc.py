@@ -718,9 +718,10 @@ def backoff_lines(tuning: dict) -> list[str]:
         rounds = "; ".join(f"{r['temperature_backoff_K']:.1f} K, {1e-6 * r['stress_backoff_Pa']:.0f} MPa -> "
                            f"{r['peak_temperature_K']:.1f} K, {r['peak_stress_MPa']:.0f} MPa, {r['tracking_rms_mm']:.3f} mm"
                            for r in b["rounds"])
+        kept = (f" with {b['margin_K']:g} K and {1e-6 * b['margin_Pa']:g} MPa to spare" if "margin_K" in b else "")
         lines.append(f"- {system}: {b['temperature_backoff_K']:.1f} K and {1e-6 * b['stress_backoff_Pa']:.0f} MPa, "
-                     f"{'every limit held' if b['held'] else 'NOT every limit held'} on the training wires and the "
-                     f"extreme corner (rounds: back-offs -> peaks, mean tracking: {rounds})")
+                     f"{'every limit held' if b['held'] else 'NOT every limit held'}{kept} on the training wires and "
+                     f"the extreme corner (rounds: back-offs -> peaks, mean tracking: {rounds})")
     return (["", "Constraint back-off of the RTI NMPC on the self-calibrated observer (mpc.backoff):", ""] + lines
             if lines else [])
 

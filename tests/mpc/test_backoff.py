@@ -47,7 +47,8 @@ def test_rti_and_converged_nmpcs_constrain_the_backed_off_bounds():
 
 
 def test_next_backoff_adds_the_excess_and_margin_over_the_response_and_refuses_beyond_the_range():
-    assert backoff.next_backoff(5.0, -1.0, 2.0, 30.0) == 5.0  # held: unchanged
+    assert backoff.next_backoff(5.0, -3.0, 2.0, 30.0) == 5.0  # held with the margin: unchanged
+    assert backoff.next_backoff(5.0, -1.0, 2.0, 30.0) == pytest.approx(6.0)  # inside the limit, not the margin
     assert backoff.next_backoff(5.0, 3.0, 2.0, 30.0) == pytest.approx(10.0)
     assert backoff.next_backoff(5.0, 3.0, 2.0, 30.0, response=0.5) == pytest.approx(15.0)
     assert backoff.next_backoff(5.0, 3.0, 2.0, 30.0, response=0.01) == pytest.approx(25.0)  # at least 0.25
@@ -73,12 +74,29 @@ def test_measure_backoff_raises_each_back_off_until_every_loop_keeps_the_limits(
     result = backoff.measure_backoff(run_round)
     assert result.held
     last = result.rounds[-1]
-    assert last["peak_temperature_K"] <= 423.0 and last["peak_stress_MPa"] <= 600.0
+    assert last["peak_temperature_K"] <= 421.0 + 1e-9 and last["peak_stress_MPa"] <= 590.0 + 1e-9  # with the margins
     # first round: 10 K and 50 MPa beyond -> 12 K, 60 MPa; the plant gives back 0.8 of it: 423.4 K, 602 MPa; the
     # response measured, 0.8: +(0.4 + 2) / 0.8 K, +(2 + 10) / 0.8 MPa -> 15 K, 75 MPa: 421 K, 590 MPa
     assert result.temperature_backoff_K == pytest.approx(15.0) and result.stress_backoff_Pa == pytest.approx(75e6)
     assert len(calls) == 3 and calls[0] == {"temperature_backoff_K": 0.0, "stress_backoff_Pa": 0.0}
     assert result.changes == {"temperature_backoff_K": pytest.approx(15.0), "stress_backoff_Pa": pytest.approx(75e6)}
+
+
+def test_a_round_just_inside_a_limit_is_raised_to_keep_the_margin():
+    """422 K and 595 MPa keep the limits but not 2 K and 10 MPa inside them: both back-offs are raised until they do
+    (session 16's opposing stress back-off stopped at 598 MPa on the training wires, and test wires went beyond)."""
+    run_round, calls = _toy_round(422.0, 595.0, gain=1.0)
+    result = backoff.measure_backoff(run_round)
+    assert result.held and len(calls) >= 2
+    assert result.temperature_backoff_K == pytest.approx(1.0, abs=1e-6)
+    assert result.stress_backoff_Pa == pytest.approx(5e6, rel=1e-6)
+    last = result.rounds[-1]
+    assert last["peak_temperature_K"] <= 421.0 + 1e-9 and last["peak_stress_MPa"] <= 590.0 + 1e-9
+    assert result.to_dict()["margin_K"] == backoff.MARGIN_K and result.to_dict()["margin_Pa"] == backoff.MARGIN_PA
+    from mpc.bench_mpc import backoff_lines
+
+    line = backoff_lines({"opposing": {"backoff": result.to_dict()}})[-1]
+    assert line.startswith("- opposing: 1.0 K and 5 MPa, every limit held with 2 K and 10 MPa to spare on the training")
 
 
 def test_a_limit_already_kept_gets_no_back_off():
