@@ -1287,36 +1287,45 @@ def replace_system(json_path: str | Path, system: str, note: str, report_dir: st
                    ) -> MpcBenchResult:
     """Every row of ``system`` run again with the current code on :data:`FULL`'s plan, tuning included (gains, RTI
     settings and back-off on the training wires; its quiet timing and known-plant references), spliced into a
-    benchmark JSON: that system's rows, tuning, quiet timing and known-plant entries replace the JSON's, the other
-    systems' stay as they are.
+    benchmark JSON (:func:`splice_system`): that system's rows, tuning, quiet timing and known-plant entries replace
+    the JSON's, the other systems' stay as they are.
 
     For a change that moves every row of a system and its tuning (the nozzle's self-calibration: every rig then
     starts after the hot hold). :data:`FULL` must give the system the same test wires as the JSON's plan
-    (:data:`SAME_WIRES_KEYS`). ``details.reruns`` records it as a rerun of every configuration (``retuned`` true;
-    note, commit, runtime, machine and the replaced rows' figures, which the report lists before -> after), and
-    ``details.reductions`` says so. ``amend``: ``(start, text)`` pairs for reduction lines the change makes wrong:
-    the one line starting with ``start`` becomes ``text`` (None: dropped), each recorded in the rerun.
-    ``workers``/``store``: the test wires as campaign tasks (:func:`run`); ``work_dir``: where the system's own run
-    writes its JSON (default a temporary folder). The JSON is read again after the run and spliced as it is then (a
-    rerun of another system's rows that finished meanwhile is kept)."""
+    (:data:`SAME_WIRES_KEYS`); ``amend`` is checked against the JSON before the run. ``workers``/``store``: the test
+    wires as campaign tasks (:func:`run`); ``work_dir``: where the system's own run writes its JSON (default a
+    temporary folder; kept there, it can be spliced again with :func:`splice_system`)."""
     import json
     import tempfile
 
-    from mpc import montecarlo as mc
-    from sma_opt.atomic import write_json_atomic
+    data = json.loads(Path(json_path).read_text())
+    _check_replacement(data, str(json_path), system)
+    _amended_reductions(list(data["details"].get("reductions", ())), amend)  # fails before the run, not after it
+    began = time.perf_counter()
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(work_dir) if work_dir is not None else Path(scratch)
+        run(plan=FULL, systems=(system,), report_dir=folder, write=False, progress=progress, workers=workers,
+            store=store)
+        return splice_system(json_path, folder / "mpc.json", system, note, report_dir, amend,
+                             runtime_s=time.perf_counter() - began)
 
-    path = Path(json_path)
-    data = json.loads(path.read_text())
-    details = data["details"]
-    if system not in details["plan"]["systems"] or system not in mc.SCENARIOS:
-        raise ValueError(f"replace_system: '{system}' is not a system of {json_path} "
-                         f"({', '.join(details['plan']['systems'])})")
-    differ = [k for k in SAME_WIRES_KEYS
-              if _per_system(FULL, k, system, None) != _per_system(details["plan"], k, system, None)]
+
+def _check_replacement(data: dict, source: str, system: str) -> None:
+    """That ``system`` is one of the benchmark JSON ``data``'s and :data:`FULL` gives it the same test wires."""
+    from mpc import montecarlo as mc
+
+    plan = data["details"]["plan"]
+    if system not in plan["systems"] or system not in mc.SCENARIOS:
+        raise ValueError(f"replace_system: '{system}' is not a system of {source} ({', '.join(plan['systems'])})")
+    differ = [k for k in SAME_WIRES_KEYS if _per_system(FULL, k, system, None) != _per_system(plan, k, system, None)]
     if differ:
-        raise ValueError(f"replace_system: FULL's plan and {json_path}'s differ for {system} in {differ}: the rows "
+        raise ValueError(f"replace_system: FULL's plan and {source}'s differ for {system} in {differ}: the rows "
                          "would not be on the same test wires")
-    lines = list(details.get("reductions", ()))
+
+
+def _amended_reductions(lines: list, amend: tuple[tuple[str, str | None], ...]) -> list[dict]:
+    """``amend``'s changes of the reduction ``lines`` (in place; a dropped line becomes None): each ``(start, text)``
+    must match exactly one line; returns ``[{"was", "now"}]``."""
     amended = []
     for start, text in amend:
         found = [i for i, line in enumerate(lines) if line is not None and line.startswith(start)]
@@ -1324,32 +1333,47 @@ def replace_system(json_path: str | Path, system: str, note: str, report_dir: st
             raise ValueError(f"replace_system: {len(found)} reduction lines start with {start!r} (need exactly one)")
         amended.append({"was": lines[found[0]], "now": text})
         lines[found[0]] = text
-    began = time.perf_counter()
-    with tempfile.TemporaryDirectory() as scratch:
-        folder = Path(work_dir) if work_dir is not None else Path(scratch)
-        fresh = run(plan=FULL, systems=(system,), report_dir=folder, write=False, progress=progress,
-                    workers=workers, store=store)
-    # spliced into the JSON as it is now: another maintenance run may have written it meanwhile (its rows are kept)
-    data = json.loads(path.read_text())
+    return amended
+
+
+def splice_system(json_path: str | Path, part_json: str | Path, system: str, note: str,
+                  report_dir: str | Path = REPORT_DIR, amend: tuple[tuple[str, str | None], ...] = (),
+                  commit: str | None = None, runtime_s: float | None = None) -> MpcBenchResult:
+    """The rows, tuning, quiet timing and known-plant entries of ``system`` from a part JSON (:func:`run` with
+    ``systems=(system,)``, ``write=False``) in place of a benchmark JSON's, read as it is now.
+
+    ``details.reruns`` records it as a rerun of every configuration (``retuned`` true; ``note``, ``commit``, default
+    this checkout's (pass the commit that ran the part when splicing later), ``runtime_s``, default the part's, the
+    machine and the replaced rows' figures, which the report lists before -> after), and ``details.reductions`` says
+    so; ``amend`` as :func:`replace_system`'s, each change recorded."""
+    import json
+
+    from mpc import montecarlo as mc
+    from sma_opt.atomic import write_json_atomic
+
+    path = Path(json_path)
+    data, part = json.loads(path.read_text()), json.loads(Path(part_json).read_text())
+    _check_replacement(data, str(json_path), system)
+    if {r["system"] for r in part["rows"]} != {system} or part["details"].get("partial"):
+        raise ValueError(f"splice_system: {part_json} is not a finished run of {system} alone")
     details = data["details"]
     lines = list(details.get("reductions", ()))
-    for change in amended:
-        if change["was"] in lines:
-            lines[lines.index(change["was"])] = change["now"]
+    amended = _amended_reductions(lines, amend)
     replaced = {"|".join(row_key(r)): row_summary(r) for r in data["rows"]
                 if r["system"] == system and "skipped" not in r}
-    rows = [r for r in data["rows"] if r["system"] != system] + list(fresh.rows)
+    rows = [r for r in data["rows"] if r["system"] != system] + list(part["rows"])
     _sort_rows(rows, details["plan"]["systems"])
-    details["tuning"][system] = fresh.details["tuning"][system]
+    details["tuning"][system] = part["tuning"][system]
     known, quiet = dict(data.get("known_plant", {})), dict(data.get("quiet_timing", {}))
-    for merged, new in ((known, fresh.known_plant), (quiet, fresh.quiet_timing)):
+    for merged, new in ((known, part.get("known_plant", {})), (quiet, part.get("quiet_timing", {}))):
         merged.pop(system, None)
         merged.update({k: v for k, v in new.items() if k == system})
-    commit = _commit_of(Path(__file__).resolve().parents[1])
-    details.setdefault("reruns", []).append({"systems": [system], "configs": [list(c) for c in mc.CONFIGS],
-                                             "note": note, "commit": commit, "runtime_s": time.perf_counter() - began,
-                                             "machine": machine_info(), "replaced": replaced, "retuned": True,
-                                             **({"amended_reductions": amended} if amended else {})})
+    commit = commit or _commit_of(Path(__file__).resolve().parents[1])
+    details.setdefault("reruns", []).append({
+        "systems": [system], "configs": [list(c) for c in mc.CONFIGS], "note": note, "commit": commit,
+        "runtime_s": part["details"]["runtime_s"] if runtime_s is None else runtime_s,
+        "machine": part["details"].get("machine", machine_info()), "replaced": replaced, "retuned": True,
+        **({"amended_reductions": amended} if amended else {})})
     details["reductions"] = [line for line in lines if line is not None] + [
         f"{system}: every row run again at commit {commit} ({note}), on the same test wires, its PI/PID gains, RTI "
         "settings and back-off tuned again on its training wires (mpc.bench_mpc.FULL's plan)"]
@@ -1392,7 +1416,7 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m mpc.bench_mpc part|retime|rerun|replace ...``: the maintenance commands of the committed benchmark."""
+    """``python -m mpc.bench_mpc part|retime|rerun|replace|splice ...``: the maintenance commands of the committed benchmark."""
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m mpc.bench_mpc", description=main.__doc__)
@@ -1422,13 +1446,23 @@ def main(argv: list[str] | None = None) -> None:
     whole.add_argument("--workers", type=int, default=0, help="a local cluster of this many processes (default 0: here)")
     whole.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished wires)")
     whole.add_argument("--work-dir", default=None, help="where the system's own run writes its JSON")
-    whole.add_argument("--amend", nargs=2, action="append", default=[], metavar=("START", "TEXT"),
-                       help="the reduction line starting with START becomes TEXT (repeatable)")
-    whole.add_argument("--drop", action="append", default=[], metavar="START",
-                       help="the reduction line starting with START is dropped (repeatable)")
+    joined = commands.add_parser("splice", help="a system's part JSON spliced into JSON (splice_system)")
+    joined.add_argument("json", metavar="JSON")
+    joined.add_argument("part", metavar="PART_JSON")
+    joined.add_argument("system", metavar="SYSTEM")
+    joined.add_argument("note", metavar="NOTE")
+    joined.add_argument("--commit", default=None, help="the commit that ran the part (default this checkout's)")
+    for sub in (whole, joined):
+        sub.add_argument("--amend", nargs=2, action="append", default=[], metavar=("START", "TEXT"),
+                         help="the reduction line starting with START becomes TEXT (repeatable)")
+        sub.add_argument("--drop", action="append", default=[], metavar="START",
+                         help="the reduction line starting with START is dropped (repeatable)")
     args = parser.parse_args(argv)
-    if args.command == "replace":
-        amend = tuple((start, text) for start, text in args.amend) + tuple((start, None) for start in args.drop)
+    amend = tuple((start, text) for start, text in getattr(args, "amend", ())) + tuple(
+        (start, None) for start in getattr(args, "drop", ()))
+    if args.command == "splice":
+        splice_system(args.json, args.part, args.system, args.note, amend=amend, commit=args.commit)
+    elif args.command == "replace":
         replace_system(args.json, args.system, args.note, workers=args.workers, store=args.store,
                        work_dir=args.work_dir, amend=amend)
     elif args.command == "part":

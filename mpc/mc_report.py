@@ -55,8 +55,10 @@ def _plants(plan: dict, systems) -> str:
 
 def tables(data: dict) -> str:
     """The markdown tables of a benchmark JSON (see the module docstring)."""
+    from mpc.bench_mpc import row_key
+
     rows, details = data["rows"], data.get("details", {})
-    by_key = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in rows}
+    by_key = {row_key(r): r for r in rows}
     systems = [s for s in SCENARIOS if any(r["system"] == s for r in rows)]
     plan = details.get("plan", {})
     lines = []

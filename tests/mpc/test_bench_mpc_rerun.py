@@ -243,6 +243,11 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     assert called == [("replace", ("b.json", "nozzle", "why"),
                        {"workers": 2, "store": None, "work_dir": None,
                         "amend": (("no self", "new text"), ("old line", None))})]
+    monkeypatch.setattr(bench_mpc, "splice_system", lambda *a, **k: called.append(("splice", a, k)))
+    called.clear()
+    bench_mpc.main(["splice", "b.json", "part.json", "nozzle", "why", "--commit", "abc", "--drop", "old line"])
+    assert called == [("splice", ("b.json", "part.json", "nozzle", "why"),
+                       {"amend": (("old line", None),), "commit": "abc"})]
     with pytest.raises(SystemExit):
         bench_mpc.main(["rerun", "b.json"])
 
@@ -265,8 +270,13 @@ def _fake_system_run(system: str, mm: float, calls: dict):
                            "rejected_wires": []}}
         quiet = {system: {"adaptive/rti": {"median": 1.0, "p99": 2.0, "max": 3.0, "over_period_share": 0.0,
                                            "samples": 10, "wires": 3, "scenario": "circle"}}}
-        details = {"tuning": tuning}
-        return bench_mpc._bench_result(rows, {}, details, {}, quiet)
+        details = {"tuning": tuning, "runtime_s": 42.0, "machine": {"cpus": 2}}
+        result = bench_mpc._bench_result(rows, {}, details, {}, quiet)
+        if not write:  # a part: its JSON in report_dir, as run() writes it
+            (Path(report_dir) / "mpc.json").write_text(json.dumps(
+                {"rows": rows, "peers": {}, "tuning": tuning, "details": details, "known_plant": {},
+                 "quiet_timing": quiet, "targets_measured": result.targets_measured}))
+        return result
     return fake_run
 
 
@@ -308,7 +318,7 @@ def test_replace_system_splices_one_systems_rows_tuning_and_timing_and_says_so(t
     assert "skipped" not in star and star["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.5)
     assert star["step_ms_p99"] == 2.0 and star["met"]["step_ms_p99"]  # the nozzle's 2.5 ms target
     rerun = after["details"]["reruns"][-1]
-    assert rerun["retuned"] is True and rerun["systems"] == ["nozzle"]
+    assert rerun["retuned"] is True and rerun["systems"] == ["nozzle"] and rerun["runtime_s"] > 0.0
     assert rerun["amended_reductions"] == [{"was": stale, "now": None}]
     assert stale not in after["details"]["reductions"]
     assert after["details"]["reductions"][-1].startswith("nozzle: every row run again at commit")
@@ -366,3 +376,25 @@ def test_quiet_timing_takes_each_systems_set_point_and_the_plans_population(monk
     seen.clear()
     bench_mpc.quiet_timing(("opposing",), 1, 2, 1.0, scenario={"opposing": "Step"}, progress=False)
     assert {s for kind, *rest in seen if kind == "run" for _, s in [rest]} == {"Step"}
+
+
+def test_a_part_spliced_later_keeps_its_commit_and_runtime_and_must_be_one_finished_system(tmp_path, monkeypatch):
+    path = tmp_path / "mpc.json"
+    shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
+    (tmp_path / "part").mkdir()
+    _fake_system_run("nozzle", 1e-4, {})(plan=bench_mpc.FULL, systems=("nozzle",), report_dir=tmp_path / "part",
+                                         write=False)
+    part = tmp_path / "part" / "mpc.json"
+    bench_mpc.splice_system(path, part, "nozzle", "later", report_dir=tmp_path / "r", commit="abc1234")
+    rerun = json.loads(path.read_text())["details"]["reruns"][-1]
+    assert rerun["commit"] == "abc1234" and rerun["runtime_s"] == 42.0 and rerun["machine"] == {"cpus": 2}
+    data = json.loads(part.read_text())
+    data["details"]["partial"] = True
+    part.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="is not a finished run of nozzle alone"):
+        bench_mpc.splice_system(path, part, "nozzle", "x", report_dir=tmp_path / "r")
+    data["details"]["partial"] = False
+    data["rows"][0]["system"] = "opposing"
+    part.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="is not a finished run of nozzle alone"):
+        bench_mpc.splice_system(path, part, "nozzle", "x", report_dir=tmp_path / "r")
