@@ -68,12 +68,16 @@ def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(dat
     t = _targets(data)
     assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.49, abs=0.05)
     assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 1.0
-    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.25, abs=0.05)
+    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.28, abs=0.05)
     assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.13, rel=0.2)
     assert t[("opposing", "Step")]["met"]["ratio_to_converged_known_plant"]
-    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.20, abs=0.05)
-    assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 0.5  # not met at 2 Hz (0.81)
-    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(2.94, rel=0.2)
+    # session 17: the opposing back-off measured again with its margins (24 K / 87 MPa, was 12 K / 40 MPa): every
+    # test wire within the limits, and the sinusoids track worse: 1 Hz 0.20 -> 0.56 of the PI/PID (target 0.5 NOT
+    # met), 2.9x -> 13x the known plant; the step 0.25 -> 0.28 and 1.12x (met)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.555, abs=0.08)
+    assert not t[("opposing", "1.0 Hz")]["met"]["ratio_to_tuned_baseline"]
+    assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 0.5  # not met at 2 Hz (0.97)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(13.0, rel=0.25)
 
 
 def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_observer_beats_the_rti_on_it(data):
@@ -89,25 +93,25 @@ def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_obse
 
 def test_key_numbers_the_plants_limits_over_the_population(data):
     # the population-wide check (issue 17 item 4), as measured: the RTI on the self-calibrated observer keeps every
-    # single SMA-spring wire within 423 K and 600 MPa with no back-off. On the opposing pair, the back-off 12 K / 40 MPa
-    # measured in session 14 held every wire then; the session-16 rerun (margin 0, the machine slower: twice the time
-    # per sample, a third of the samples over the period, so the powers arrive later) takes one wire 0.7 K over at
-    # 0.2 Hz (test wire 19, 423.7 K) and one 3 MPa over at 1 Hz (test wire 11, 603 MPa): NOT met there (session 13's
-    # single crystal lost the rest state of test wires 2 and 8 and let them reach 445 K and 770 MPa); the PI/PID has
-    # no limits (up to about 530 K and 1170 MPa on the mapping)
+    # single SMA-spring wire within 423 K and 600 MPa with no back-off. On the opposing pair, session 16's rerun with
+    # session 14's back-off (12 K / 40 MPa) took one wire 0.7 K over at 0.2 Hz and one 3 MPa over at 1 Hz; session 17
+    # measured the back-off again with its margins kept in every round (24 K / 87 MPa) and every opposing wire stays
+    # within both limits at every set point, the hottest at 411 K and the most loaded at 544 MPa: the back-off, set by
+    # the worst of the training wires and the extreme corner, keeps the test wires 12 K inside the temperature limit.
+    # The nozzle (session 17, self-calibrated, no back-off needed: 379 K and 364 MPa on its training wires) keeps them
+    # too. The PI/PID has no limits (about 510 K and 1140 MPa on the opposing mapping)
     import numpy as np
 
     t = _targets(data)
     rows = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"]}
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
         assert t[("single_spring", scenario)]["met"]["limits"], scenario
+        assert t[("opposing", scenario)]["met"]["limits"], scenario
         wires = rows[("opposing", scenario, "adaptive", "rti")]["per_wire"]
-        hottest, loaded = np.max(wires["peak_temperature_K"]), np.max(wires["peak_stress_MPa"])
-        assert t[("opposing", scenario)]["met"]["limits"] == (hottest <= 423.0 and loaded <= 600.0), scenario
-        assert hottest <= 424.0 and loaded <= 604.0, scenario  # at most 1 K / 4 MPa over, as measured
+        assert np.max(wires["peak_temperature_K"]) <= 412.0 and np.max(wires["peak_stress_MPa"]) <= 545.0, scenario
         assert np.max(wires["measurement_rms_mm"]) < 0.05, scenario  # no wire's state lost (session 13: 0.17 mm)
-    assert not t[("opposing", "0.2 Hz")]["met"]["limits"] and not t[("opposing", "1.0 Hz")]["met"]["limits"]
-    assert t[("opposing", "2.0 Hz")]["met"]["limits"] and t[("opposing", "Step")]["met"]["limits"]
+    for scenario in ("Mercedes star", "circle"):
+        assert t[("nozzle", scenario)]["met"]["limits"], scenario
     assert rows[("opposing", "1.0 Hz", "mapping", "pid")]["peak_temperature_K"] > 500.0
 
 
@@ -123,25 +127,29 @@ def test_key_numbers_the_converged_nmpc_rows(data):
     assert rows[("opposing", "1.0 Hz")]["true_tracking_rms_mm"]["median"] == pytest.approx(0.108, abs=0.01)
 
 
-def test_key_numbers_the_back_off_held_on_the_training_wires_and_not_on_the_test_wires(data):
-    # session 14 (issue 17 items 3 and 4): the RTI on the self-calibrated observer, its settings tuned and its
-    # back-off measured on 10 training wires and the extreme corner. Opposing pair: power_change_scale_W 0.5 of the
-    # four candidates; with no back-off they peaked at 430 K and 630 MPa (session 13's single crystal: 451 K and
-    # 759 MPa), so the back-off is 12.4 K and 40 MPa, which held in the third round (420 K, 585 MPa); it holds on the
-    # test wires too (the limits test). Single spring: 384 K and 313 MPa with none, no back-off
+def test_key_numbers_the_back_off_held_on_the_training_wires_with_its_margins(data):
+    # session 17 (python -m mpc.bench_mpc rerun ... --backoff-wires 10): the RTI on the self-calibrated observer, its
+    # settings tuned in session 14 (power_change_scale_W 0.5 of the four candidates), its back-off measured again on
+    # 10 training wires and the extreme corner with the margins (2 K, 10 MPa) kept in every round: with none they
+    # peaked at 436 K and 665 MPa, and it held in the fourth round at 24 K and 87 MPa (420 K, 572 MPa), the mean
+    # tracking on them 0.067 -> 0.117 mm. Single spring: 384 K and 313 MPa with none, no back-off
     tuning = data["details"]["tuning"]["opposing"]
     backoff = tuning["backoff"]
-    assert backoff["held"] and len(backoff["rounds"]) == 3
-    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(429.7, abs=3.0)
-    assert backoff["temperature_backoff_K"] == pytest.approx(12.4, abs=2.0)
-    assert backoff["stress_backoff_Pa"] == pytest.approx(39.8e6, abs=8e6)
-    assert backoff["rounds"][-1]["peak_temperature_K"] < 423.0 and backoff["rounds"][-1]["peak_stress_MPa"] < 600.0
+    assert backoff["held"] and len(backoff["rounds"]) == 4
+    assert backoff["margin_K"] == 2.0 and backoff["margin_Pa"] == 10e6
+    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(435.8, abs=3.0)
+    assert backoff["temperature_backoff_K"] == pytest.approx(23.9, abs=2.0)
+    assert backoff["stress_backoff_Pa"] == pytest.approx(86.6e6, abs=8e6)
+    assert backoff["rounds"][-1]["peak_temperature_K"] <= 421.0 and backoff["rounds"][-1]["peak_stress_MPa"] <= 590.0
     assert tuning["nmpc"]["adaptive"]["changes"] == {"power_change_scale_W": 0.5}
     for row in data["rows"]:
         if row["system"] == "opposing" and (row["estimator"], row["controller"]) == ("adaptive", "rti"):
             assert row["nmpc_settings"] == {"power_change_scale_W": 0.5,
                                             "temperature_backoff_K": backoff["temperature_backoff_K"],
                                             "stress_backoff_Pa": backoff["stress_backoff_Pa"]}
+    rerun = next(r for r in data["details"]["reruns"] if "backoff_remeasured" in r)
+    assert rerun["backoff_remeasured"]["opposing"]["training_wires"] == 10
+    assert rerun["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(12.4, abs=0.1)
     single = data["details"]["tuning"]["single_spring"]["backoff"]
     assert single["held"] and single["temperature_backoff_K"] == 0.0 and single["stress_backoff_Pa"] == 0.0
 
@@ -171,21 +179,50 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
 
 
 def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
-    # per wire, the RTI on the self-calibrated observer reaching the planned temperature bound (423 K less the 12.4 K
-    # back-off; within 2 K or beyond): 28 of 30 opposing wires at 1 Hz (18 beyond it) and at 2 Hz (19 beyond), 15 at
-    # the step (2 beyond; session 14, whose step was answered late: 2 reaching it, reports/mpc/step_reseed.md); none on
-    # the single SMA-spring (no back-off). The tuned PID on the mapping (no temperature or stress limit) took the opposing wires to 511 K and
-    # 1138 MPa at 1 Hz
+    # per wire, the RTI on the self-calibrated observer reaching the planned temperature bound (423 K less the 23.9 K
+    # back-off: 399.1 K; within 2 K or beyond): every opposing wire at 0.2 Hz and 1 Hz (29 and 24 beyond it: the plant
+    # runs up to 12 K hotter than the NMPC's bound on its prediction), 29 at 2 Hz (22 beyond), 16 at the step (13
+    # beyond); none on the single SMA-spring (no back-off). The tuned PID on the mapping (no temperature or stress
+    # limit) took the opposing wires to 511 K and 1138 MPa at 1 Hz
     t = _targets(data)
-    assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(410.6, abs=0.1)
+    assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(399.1, abs=0.1)
     assert (t[("opposing", "1.0 Hz")]["wires_reaching_temperature_bound"],
-            t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (28, 18)
+            t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (30, 24)
     assert (t[("opposing", "2.0 Hz")]["wires_reaching_temperature_bound"],
-            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (28, 19)
+            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (29, 22)
     assert (t[("opposing", "Step")]["wires_reaching_temperature_bound"],
-            t[("opposing", "Step")]["wires_above_temperature_bound"]) == (15, 2)
+            t[("opposing", "Step")]["wires_above_temperature_bound"]) == (16, 13)
     assert all(t[("single_spring", s)]["wires_reaching_temperature_bound"] == 0
                for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     assert t[("opposing", "1.0 Hz")]["baseline_peak_temperature_K"] == pytest.approx(511, abs=1)
     assert t[("opposing", "1.0 Hz")]["baseline_peak_stress_MPa"] == pytest.approx(1138, abs=2)
     assert all(t[("single_spring", s)]["baseline_peak_temperature_K"] < 423 for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+
+
+def test_key_numbers_the_nozzle_on_its_self_calibrated_observer(data):
+    # session 17 (python -m mpc.bench_mpc replace ... nozzle): the nozzle self-calibrates, every row and its tuning
+    # run again on the same 30 test wires (single crystals). The self-calibrated observer reads the tip within a
+    # twentieth of the mapping's error (per-wire median ratio 0.05 star, 0.08 circle); the RTI on it tracks the star
+    # at 0.31 and the circle at 0.19 of the tuned PI on the mapping (target 0.5: met in the median), but on 6 of the
+    # 30 wires it loses the circle (1.7 to 2.4 mm; p90 ratio 3.1) with the settings its training wires chose (the
+    # defaults; power_change_scale_W 0.5 was second, and tracked every wire in session 12's probe). p99 alone on the
+    # machine 1.73 ms (target 2.5 ms: met); no back-off needed (379 K, 364 MPa on the training wires)
+    import numpy as np
+
+    t = _targets(data)
+    star, circle = t[("nozzle", "Mercedes star")], t[("nozzle", "circle")]
+    assert star["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.305, abs=0.08)
+    assert circle["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.187, abs=0.06)
+    assert circle["ratio_to_tuned_baseline"]["p90"] > 2.0
+    for entry in (star, circle):
+        assert entry["measurement_ratio_to_mapping"]["median"] < 0.1 and entry["wires"] == 30
+        assert all(entry["met"].values()), entry["scenario"]
+        assert entry["step_ms_p99_source"].startswith("alone on the machine, circle, 3 wires")
+    assert data["quiet_timing"]["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(1.73, abs=0.4)
+    rows = {(r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"] if r["system"] == "nozzle"}
+    lost = np.asarray(rows[("circle", "adaptive", "rti")]["per_wire"]["true_tracking_rms_mm"]) > 1.0
+    assert lost.sum() == 6
+    tuning = data["details"]["tuning"]["nozzle"]
+    assert tuning["nmpc"]["adaptive"]["changes"] == {} and tuning["backoff"]["temperature_backoff_K"] == 0.0
+    assert next(r for r in data["details"]["reruns"] if r["systems"] == ["nozzle"])["retuned"] is True
+    assert not any("no self-calibrated observer" in line for line in data["details"]["reductions"])
