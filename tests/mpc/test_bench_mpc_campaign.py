@@ -57,8 +57,9 @@ def test_a_wire_runs_the_serial_order():
     assert order == [("0.2 Hz", *c) for c in per_set_point] + [("Step", *c) for c in per_set_point] + \
         [("Step", "observer", "converged")]
     assert run_order("single_spring", ("0.2 Hz", "Step"), ("Step",), False) == order[:-1]
-    # the nozzle has no self-calibration: no run on the self-calibrated observer
-    nozzle = run_order("nozzle", ("circle",), (), False)
+    # the nozzle self-calibrates too (session 17); a plan without its self-calibration runs nothing on it
+    assert run_order("nozzle", ("circle",), (), False) == [("circle", *c) for c in per_set_point]
+    nozzle = run_order("nozzle", ("circle",), (), False, self_calibrate=False)
     assert nozzle == [("circle", "mapping", "pid"), ("circle", "observer", "pid"), ("circle", "observer", "rti")]
 
 

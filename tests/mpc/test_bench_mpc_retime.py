@@ -53,5 +53,8 @@ def test_retime_replaces_the_quiet_timing_and_the_targets_p99_and_keeps_the_rows
     report = (tmp_path / "report" / "mpc.md").read_text()
     assert "0.50" in report and "(opposing; `python -m mpc.bench_mpc retime`): a test" in report
     assert "round 2, baseline (old): opposing adaptive/pid p99 0.70 ms" in report
+    without = json.loads(path.read_text())
+    del without["quiet_timing"]["nozzle"]  # a JSON whose nozzle was never timed alone
+    path.write_text(json.dumps(without))
     with pytest.raises(ValueError, match="no quiet timing of nozzle"):
         bench_mpc.retime(path, ("nozzle",), "a test", report_dir=tmp_path / "report", progress=False)
