@@ -1163,8 +1163,9 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
     """Rerun the timing alone on the machine (:func:`quiet_timing`) of ``systems`` into a benchmark JSON.
 
     For code that changed the time per sample and nothing else the rows measure: the same configurations, wires,
-    calibration and set point as the JSON's timing, the RTIs with the settings it names; ``quiet_timing``,
-    ``targets_measured`` and the report are rewritten, the rows are kept (their ``step_ms`` were measured beside the
+    calibration and set point as the JSON's timing; ``quiet_timing``,
+    ``targets_measured`` and the report are rewritten, the RTIs run with the rows' settings (:func:`rti_changes` of
+    ``details.tuning``), the rows are kept (their ``step_ms`` were measured beside the
     other worker, by the code that ran them) and ``details.retimed`` records ``note``, every round, the runtime and
     the machine. ``baseline``: another checkout (the code before) timed the same way in alternating rounds, baseline
     first (``rounds`` of each, every one in a process of its own), so the comparison shares the machine's state of
@@ -1183,8 +1184,8 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
     if unknown:
         raise ValueError(f"retime: {json_path} has no quiet timing of {', '.join(unknown)} to rerun "
                          f"(it has: {', '.join(old) or 'none'})")
-    changes = {s: {name.split("/")[0]: v["nmpc_settings"] for name, v in old[s].items() if "nmpc_settings" in v}
-               for s in systems}
+    tuning = details.get("tuning", {})  # the rows' RTI settings now (a rerun may have changed the back-off since)
+    changes = {s: rti_changes(tuning.get(s, {}).get("nmpc", {}), tuning.get(s, {}).get("backoff")) for s in systems}
     scenario = {s: next(iter(old[s].values()))["scenario"] for s in systems}  # each system's, as timed before
     here = Path(__file__).resolve().parents[1]
     checkouts = ([("baseline", Path(baseline).resolve())] if baseline is not None else []) + [("ours", here)]

@@ -41,7 +41,9 @@ def test_retime_replaces_the_quiet_timing_and_the_targets_p99_and_keeps_the_rows
     assert first["systems"] == ("opposing",) and first["wires"] == plan["quiet_timing_wires"]
     assert first["cycles"] == plan["calibration_cycles"] and first["duration_s"] == plan["duration_s"]
     assert first["scenario"] == {"opposing": before["quiet_timing"]["opposing"]["adaptive/rti"]["scenario"]}
-    assert first["changes"]["opposing"]["adaptive"] == before["quiet_timing"]["opposing"]["adaptive/rti"]["nmpc_settings"]
+    rows_rti = next(r for r in before["rows"] if r["system"] == "opposing" and r["estimator"] == "adaptive"
+                    and r["controller"] == "rti")
+    assert first["changes"]["opposing"]["adaptive"] == rows_rti["nmpc_settings"]  # the rows' settings, back-off too
     assert after["rows"] == before["rows"]
     assert after["quiet_timing"]["single_spring"] == before["quiet_timing"]["single_spring"]
     assert after["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == 0.5
