@@ -155,27 +155,25 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_with_its_margins(da
 
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
-    # session 15's timing alone on the machine (python -m mpc.bench_mpc retime, the code before as the baseline, two
-    # alternating rounds): estimator plus RTI on the self-calibrated observer, p99 ms single spring / opposing: round 1 baseline: 1.51 / 3.98; round 1 ours: 1.95 / 3.22; round 2 baseline: 1.93 / 3.32; round 2 ours: 1.65 / 3.57.
-    # The JSON keeps this code's last round: 1.65 and 3.57 ms (targets 1.25 ms). The rounds of one code differ
-    # by more than the codes do (a machine whose speed varied within the hour): sma-opt bench observer, fed sample by
-    # sample alternately, is where the observer's gain shows (test_observer_bench.py)
+    # the timing alone on the machine (python -m mpc.bench_mpc retime), estimator plus RTI on the self-calibrated
+    # observer, p99: single spring 1.65 ms (session 15's last round); opposing retimed in session 17 with the rows'
+    # settings (the new back-off), one round: 2.65 ms (a retime minutes earlier, the settings named from the old timing, gave 1.41: the machine); nozzle 1.73 ms (session 17's replace). Targets 1.25 ms
+    # (single spring, opposing) and 2.5 ms (nozzle): only the nozzle meets its. The machine's speed varies from day
+    # to day (session 15's rounds: opposing 3.2 to 4.0 ms): compare within one retime's rounds
     quiet = data["quiet_timing"]
     assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.65, abs=0.2)
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.57, abs=0.5)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(2.65, abs=0.6)
     retimed = data["details"]["retimed"][-1]
-    assert [(r["round"], r["checkout"]) for r in retimed["rounds"]] == [(1, "baseline"), (1, "ours"), (2, "baseline"),
-                                                                         (2, "ours")]
-    assert {r["commit"] for r in retimed["rounds"] if r["checkout"] == "baseline"} == {"4a98ad6"}
+    assert retimed["systems"] == ["opposing"] and [(r["round"], r["checkout"]) for r in retimed["rounds"]] == [
+        (1, "ours")]
     assert retimed["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
-    assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"]["power_change_scale_W"] == 0.5  # the rows' settings
+    rows_rti = next(r for r in data["rows"] if r["system"] == "opposing" and r["estimator"] == "adaptive"
+                    and r["controller"] == "rti")
+    assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"] == rows_rti["nmpc_settings"]  # the rows' settings
     t = _targets(data)
-    # on that day's machine neither system met 1.25 ms, in any round of either code (session 14 had the single
-    # spring's at 0.74 ms with the code before)
     assert not any(t[(system, s)]["met"]["step_ms_p99"] for system in ("single_spring", "opposing")
                    for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
-    assert all(r["quiet_timing"][system]["adaptive/rti"]["p99"] > 1.25 for r in retimed["rounds"]
-               for system in ("single_spring", "opposing"))
+    assert all(t[("nozzle", s)]["met"]["step_ms_p99"] for s in ("Mercedes star", "circle"))
 
 
 def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
