@@ -1247,7 +1247,7 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     rows, tuning = closed_loop_rows(plan=plan, systems=tuple(systems), progress=progress, workers=workers,
                                     store=store)
     fresh = {row_key(r): r for r in rows if (r["estimator"], r["controller"]) in {tuple(c) for c in configs}}
-    replaced = {"|".join(row_key(r)): row_summary(r) for r in data["rows"] if row_key(r) in fresh and "skipped" not in r}
+    replaced = [r for r in data["rows"] if row_key(r) in fresh]
     merged = [fresh.pop(row_key(r), r) for r in data["rows"]]
     merged += list(fresh.values())
     _sort_rows(merged, details["plan"]["systems"])
@@ -1259,10 +1259,8 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
             details["tuning"][system]["backoff"] = tuning[system]["backoff"]
             remeasured[system] = {"before": old_backoffs[system], "training_wires": backoff_wires}
     names = ", ".join(f"{c} on the {e}" for e, c in configs)
-    details.setdefault("reruns", []).append({"systems": list(systems), "configs": [list(c) for c in configs],
-                                             "note": note, "commit": commit, "runtime_s": time.perf_counter() - began,
-                                             "machine": machine_info(), "replaced": replaced,
-                                             **({"backoff_remeasured": remeasured} if remeasured else {})})
+    _append_rerun(details, systems, configs, note, commit, time.perf_counter() - began, machine_info(), replaced,
+                  **({"backoff_remeasured": remeasured} if remeasured else {}))
     kept = ("gains and RTI settings carried; the back-off measured again on "
             f"{backoff_wires} training wires and the extreme corner ({', '.join(remeasured)})" if remeasured
             else "gains, RTI settings and back-off not remeasured")
@@ -1275,6 +1273,17 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
                  result.targets_measured, result.quiet_timing)
     write_json_atomic(result.to_dict(), path)
     return result
+
+
+def _append_rerun(details: dict, systems, configs, note: str, commit: str, runtime_s: float, machine: dict,
+                  replaced_rows: list[dict], **extra) -> None:
+    """Append a rerun's record to ``details.reruns`` (:func:`rerun_rows`, :func:`splice_system`): systems,
+    configurations, note, commit, runtime, machine, the headline figures of the measured rows it replaced
+    (:func:`row_summary`, keyed ``system|set point|estimator|controller``) and ``extra``."""
+    details.setdefault("reruns", []).append({
+        "systems": list(systems), "configs": [list(c) for c in configs], "note": note, "commit": commit,
+        "runtime_s": runtime_s, "machine": machine,
+        "replaced": {"|".join(row_key(r)): row_summary(r) for r in replaced_rows if "skipped" not in r}, **extra})
 
 
 #: Plan entries a system's replacement (:func:`replace_system`) must share with the JSON it goes into: the same test
@@ -1360,8 +1369,7 @@ def splice_system(json_path: str | Path, part_json: str | Path, system: str, not
     details = data["details"]
     lines = list(details.get("reductions", ()))
     amended = _amended_reductions(lines, amend)
-    replaced = {"|".join(row_key(r)): row_summary(r) for r in data["rows"]
-                if r["system"] == system and "skipped" not in r}
+    replaced = [r for r in data["rows"] if r["system"] == system]
     rows = [r for r in data["rows"] if r["system"] != system] + list(part["rows"])
     _sort_rows(rows, details["plan"]["systems"])
     details["tuning"][system] = part["tuning"][system]
@@ -1370,11 +1378,10 @@ def splice_system(json_path: str | Path, part_json: str | Path, system: str, not
         merged.pop(system, None)
         merged.update({k: v for k, v in new.items() if k == system})
     commit = commit or _commit_of(Path(__file__).resolve().parents[1])
-    details.setdefault("reruns", []).append({
-        "systems": [system], "configs": [list(c) for c in mc.CONFIGS], "note": note, "commit": commit,
-        "runtime_s": part["details"]["runtime_s"] if runtime_s is None else runtime_s,
-        "machine": part["details"].get("machine", machine_info()), "replaced": replaced, "retuned": True,
-        **({"amended_reductions": amended} if amended else {})})
+    _append_rerun(details, (system,), mc.CONFIGS, note, commit,
+                  part["details"]["runtime_s"] if runtime_s is None else runtime_s,
+                  part["details"].get("machine", machine_info()), replaced, retuned=True,
+                  **({"amended_reductions": amended} if amended else {}))
     details["reductions"] = [line for line in lines if line is not None] + [
         f"{system}: every row run again at commit {commit} ({note}), on the same test wires, its PI/PID gains, RTI "
         "settings and back-off tuned again on its training wires (mpc.bench_mpc.FULL's plan)"]
