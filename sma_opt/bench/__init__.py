@@ -167,10 +167,25 @@ def median_time(function: Callable[[], Any], repeats: int, warmup: int = 1) -> f
     return statistics.median(times)
 
 
+def cpu_model() -> str:
+    """The processor's model name (Linux: ``/proc/cpuinfo``; elsewhere :func:`platform.processor`; "unknown" if
+    neither says): timings of two runs compare only on the same processor."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            for line in info:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def machine_info() -> dict[str, Any]:
+    """Where a benchmark ran: Python, architecture, processor model, CPU count and the date (UTC)."""
     return {
         "python": platform.python_version(),
         "machine": platform.machine(),
+        "cpu": cpu_model(),
         "cpus": os.cpu_count(),
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }

@@ -93,3 +93,28 @@ def test_closed_loop_benchmark_rejects_an_unknown_scenario():
     with pytest.raises(ValueError, match="unknown closed-loop scenario 'bat'; available: single_spring, opposing, "
                                          "nozzle, sensor"):
         run_benchmark("closed-loop", repeats=1, scenario="bat")
+
+
+def test_machine_info_names_the_processor(tmp_path, monkeypatch):
+    """Timings compare only on the same processor: machine_info records its model (from /proc/cpuinfo on Linux),
+    and says "unknown" rather than failing where nothing names it."""
+    import builtins
+
+    from sma_opt import bench
+
+    info = bench.machine_info()
+    assert set(info) >= {"python", "machine", "cpu", "cpus", "date"}
+    assert isinstance(info["cpu"], str) and info["cpu"]
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nvendor_id\t: Acme\nmodel name\t: Acme Sprinter 9000 @ 3.0GHz\n")
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, "open", lambda path, *a, **k: real_open(cpuinfo if path == "/proc/cpuinfo" else path,
+                                                                         *a, **k))
+    assert bench.cpu_model() == "Acme Sprinter 9000 @ 3.0GHz"
+
+    def missing(path, *a, **k):
+        raise FileNotFoundError(path)
+
+    monkeypatch.setattr(builtins, "open", missing)
+    monkeypatch.setattr(bench.platform, "processor", lambda: "")
+    assert bench.cpu_model() == "unknown"
