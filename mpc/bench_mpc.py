@@ -229,9 +229,11 @@ QUIET_TIMING_SCENARIOS = {"single_spring": "1.0 Hz", "opposing": "1.0 Hz", "nozz
 
 
 def calibrated_rigs(system: str, n: int, seed: int, spread, cycles: int, self_calibrate: bool, progress: bool = False,
-                    kind: str = "test", started: float | None = None) -> tuple[list, list[dict]]:
+                    kind: str = "test", started: float | None = None,
+                    keep_recording: bool = False) -> tuple[list, list[dict]]:
     """The first ``n`` wires of the draw (``seed``, ``spread``) whose calibration succeeds, as prepared rigs
-    (:func:`mpc.montecarlo.prepare_rig`), and the rejected ones (``{"seed", "index", "why"}``).
+    (:func:`mpc.montecarlo.prepare_rig`, ``keep_recording`` passed on), and the rejected ones
+    (``{"seed", "index", "why"}``).
 
     A wire whose calibration finds no stroke (its preparation left it twinned) is rejected, as at incoming
     inspection, and the next one drawn: at most :data:`REJECTION_FACTOR` times ``n`` draws, else a RuntimeError.
@@ -245,7 +247,8 @@ def calibrated_rigs(system: str, n: int, seed: int, spread, cycles: int, self_ca
         if len(rigs) == n:
             break
         try:
-            rigs.append(mc.prepare_rig(system, wire, cycles, self_calibrate=self_calibrate))
+            rigs.append(mc.prepare_rig(system, wire, cycles, self_calibrate=self_calibrate,
+                                       keep_recording=keep_recording))
         except ValueError as error:
             rejected.append({"seed": seed, "index": wire.index, "why": str(error)})
             if progress:

@@ -100,6 +100,10 @@ class Rig:
     _adaptive_rti: dict = field(default_factory=dict, repr=False)
     #: The plant's :meth:`~mpc.plant.Plant.snapshot` at ``start`` (None: only the state and time are restarted).
     snapshot: dict | None = None
+    #: The self-calibration's :class:`~sma_opt.sensing.adaptive.CalibrationRecorder` (the cycling and the hot hold
+    #: as the observer was given them), kept only when asked (:func:`prepare_rig`'s ``keep_recording``: a study
+    #: that replays or refits it); None otherwise.
+    recording: object = None
 
     def __post_init__(self) -> None:
         if self.snapshot is None and hasattr(self.plant, "snapshot"):
@@ -170,14 +174,15 @@ def nominal_task(system: str, cycles: int = 5) -> Task:
 
 
 def prepare_rig(system: str, wire: Wire | None, cycles: int = 5, compiled: bool = True,
-                self_calibrate: bool = False) -> Rig:
+                self_calibrate: bool = False, keep_recording: bool = False) -> Rig:
     """Build the wire's plant (``None``: the nominal rig), start its observer at the nominal lock, calibrate.
 
     With ``self_calibrate`` (the benchmark's rigs), on a system of :data:`SELF_CALIBRATING`, the cycling is recorded and followed by the
     observer's self-calibration (:func:`mpc.self_calibration.self_calibrate`: the hot hold and rest, the fit, the
     replay), with the nominal observer running along; every run then starts after it.
     ``compiled``: the population's plants share one compiled integrator (:class:`mpc.plant.Plant`), 3x (single
-    crystal) to 10x (polycrystal) faster per step after a compile once per process."""
+    crystal) to 10x (polycrystal) faster per step after a compile once per process. ``keep_recording``: the rig keeps
+    the self-calibration's recording (:attr:`Rig.recording`; off by default: a population's rigs need not carry it)."""
     plant = wire_plant(wire, compiled=compiled) if wire is not None else build_plant(system)
     observer = _observer(system, plant)
     if not (self_calibrate and system in SELF_CALIBRATING):
@@ -191,7 +196,8 @@ def prepare_rig(system: str, wire: Wire | None, cycles: int = 5, compiled: bool 
     calibration, adaptive = self_calibration.self_calibrate(system, plant, recorder,
                                                             load_parameters(NOMINAL_SETS[system]),
                                                             nominal_lock(system))
-    return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire, adaptive, calibration)
+    return Rig(system, plant, mapping, observer, (plant.state.copy(), plant.time_s), wire, adaptive, calibration,
+               recording=recorder if keep_recording else None)
 
 
 def reference(task: Task, scenario: str, start_s: float) -> Callable[[float], object]:

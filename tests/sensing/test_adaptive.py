@@ -342,3 +342,33 @@ def test_a_polycrystalline_observer_follows_the_wire_whose_rest_state_the_single
         assert (result.measurement_rms_m > 0.1e-3) is lost and (result.measurement_rms_m < 0.03e-3) is not lost
         assert observer.consistent is not lost, observer.consistency
         assert observer.status.startswith("inconsistent") is lost, observer.status
+
+
+def test_an_uncalibrated_constant_is_estimated_online_from_its_prior_on_the_models_own_law(nominal):
+    """``estimated_from_prior``: the transformation stress, which the pure-phase fit does not see, estimated by the
+    observer replaying the calibration recording. Even on a single-crystal plant (the observer's own law), noise-free,
+    it only goes part of the way, with a standard deviation that does not cover the rest (measured 0.981 +- 0.003
+    for a drawn 0.96): the filter's linearisation through the transformation fronts and the fit's constants, which
+    the shifted transformation biased, trade against it. On polycrystalline wires it goes the wrong way
+    (problems/backoff_cause_study.py). So the benchmark does not use it; this pins what it does."""
+    from mpc.calibration import calibrate_wire
+    from mpc.self_calibration import self_calibrate
+    from sma_opt.sensing.adaptive import calibrated_observer
+
+    drawn = 0.96
+    plant = build_plant(SYSTEM, _perturbed(nominal, {**TRUE_FACTORS, "transformation_stress_low": drawn}))
+    recorder = CalibrationRecorder(plant.rate_hz)
+    calibrate_wire(SYSTEM, plant, recorder, 2)
+    calibration, _ = self_calibrate(SYSTEM, plant, recorder, nominal, nominal_lock(SYSTEM))
+    observer = calibrated_observer(calibration, SYSTEM, nominal_lock(SYSTEM), recorder,
+                                   estimated_from_prior={"transformation_stress_low": 0.03})
+    assert observer.estimated == ("transformation_stress_low",)
+    factor, std = observer.factors["transformation_stress_low"], observer.factor_std["transformation_stress_low"]
+    print(f"transformation stress factor {factor:.4f} +- {std:.4f} (drawn {drawn})")
+    assert drawn < factor < 1.0 - 0.25 * (1.0 - drawn), (factor, std)  # moved towards the plant's, not all the way
+    assert abs(factor - drawn) > 3.0 * std, (factor, std)  # and its covariance does not say how far it is off
+    assert std < 0.01  # the recording narrowed the prior
+    for bad, why in (({"resistivity_austenite": 0.02}, "was calibrated"), ({"transformation_stress_low": 1.5}, "(0, 1)")):
+        with pytest.raises(CalibrationError, match=why):
+            calibrated_observer(calibration, SYSTEM, nominal_lock(SYSTEM), recorder, estimated_from_prior=bad)
+
