@@ -465,7 +465,11 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         carried = _per_system(plan, "carried_tuning", system, None)
         remeasure = carried is not None and measures_backoff and bool(_per_system(plan, "remeasure_backoff", system,
                                                                                  False))
-        groups = (([] if carried is not None and not remeasure else [(train, backoff_wires, TRAIN_SEED)])
+        # ... or unless it chooses the RTI's settings again (on that many training wires: rerun_rows' nmpc_wires)
+        retune = carried is not None and bool(_per_system(plan, "retune_nmpc", system, False))
+        nmpc_wires = int(_per_system(plan, "nmpc_train_wires", system, 0) or 0) if retune else 0
+        train_count = max(backoff_wires if carried is None or remeasure else 0, nmpc_wires)
+        groups = (([] if carried is not None and not (remeasure or retune) else [(train, train_count, TRAIN_SEED)])
                   + ([] if campaign else [(test, test_wires, TEST_SEED)]))
         for group, n, seed in groups:  # a campaign's tasks calibrate the test wires
             kind = "training" if seed == TRAIN_SEED else "test"
@@ -477,8 +481,19 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             gains = {e: TuningResult((t["kp"], t["ki"], t["kd"]), t["cost"]) for e, t in carried.items()
                      if e in mc.ESTIMATORS}
             nmpc_tuned, backoff = dict(carried.get("nmpc", {})), None
+            if retune:
+                candidates = _per_system(plan, "nmpc_candidates", system, None)
+                tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
+                for estimator in [e for e in ("observer", "adaptive") if candidates
+                                  and mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]:
+                    if progress:
+                        _say(f"{system}: choosing the RTI NMPC's settings on the {estimator} again "
+                             f"({len(candidates)} candidates, {nmpc_wires} training wires)")
+                    nmpc_tuned[estimator] = {**mc.tune_nmpc(task, train[:nmpc_wires], estimator, list(candidates),
+                                                            tuning_scenarios, duration, compute_delay),
+                                             "training_wires": nmpc_wires}
             if remeasure:
-                backoff = backoff_for(system, task, train, spread, cycles, scenarios, duration,
+                backoff = backoff_for(system, task, train[:backoff_wires], spread, cycles, scenarios, duration,
                                       rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
             nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else carried.get("backoff"))
         else:
@@ -900,6 +915,15 @@ def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
                          f"{1e-6 * was.get('stress_backoff_Pa', 0.0):.0f} MPa -> {new.get('temperature_backoff_K', 0.0):.1f} K, "
                          f"{1e-6 * new.get('stress_backoff_Pa', 0.0):.0f} MPa "
                          f"({'held on those wires' if new.get('held') else 'did NOT hold on those wires'})")
+        for system, change in r.get("nmpc_retuned", {}).items():
+            later = [x["nmpc_retuned"][system]["before"] for x in reruns[number + 1:]
+                     if system in x.get("nmpc_retuned", {})]
+            now_settings = {e: t["changes"] for e, t in details.get("tuning", {}).get(system, {}).get("nmpc", {}).items()}
+            new = later[0] if later else now_settings
+            cells = [f"on the {e} {_settings_text(was)} -> {_settings_text(new.get(e, {}))}"
+                     for e, was in change["before"].items()]
+            lines.append(f"  - {system} RTI settings chosen again on {change['training_wires']} training wires: "
+                         + "; ".join(cells))
         for key, before in r.get("replaced", {}).items():
             later = [x["replaced"][key] for x in reruns[number + 1:] if key in x.get("replaced", {})]
             after = later[0] if later else now.get(key)
@@ -913,6 +937,11 @@ def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
                 f"{_figure(before['peak_temperature_K'], '.1f')} / {_figure(before['peak_stress_MPa'], '.0f')} -> "
                 f"{_figure(after['peak_temperature_K'], '.1f')} / {_figure(after['peak_stress_MPa'], '.0f')}")
     return lines
+
+
+def _settings_text(changes: dict) -> str:
+    """NMPC settings changes as text ("the defaults" for none)."""
+    return ", ".join(f"{k} {v:g}" for k, v in changes.items()) if changes else "the defaults"
 
 
 def peer_agreement(peers: dict) -> dict:
@@ -1213,7 +1242,8 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
 
 def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[tuple[str, str], ...], note: str,
                report_dir: str | Path = REPORT_DIR, progress: bool = True, workers: int = 0,
-               store: str | Path | None = None, backoff_wires: int | None = None) -> MpcBenchResult:
+               store: str | Path | None = None, backoff_wires: int | None = None,
+               nmpc_wires: int | None = None) -> MpcBenchResult:
     """Rerun the rows of ``configs`` ((estimator, controller) pairs) of ``systems`` into a benchmark JSON, every set
     point, on the same test wires (the JSON's plan: seed, wires, plants, calibration, durations), with the gains, RTI
     settings and back-off of the run they replace (``details.tuning``, carried: nothing is retuned).
@@ -1225,7 +1255,12 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
 
     ``backoff_wires`` (1 to 30): the RTI's back-off on the self-calibrated observer measured again first, on that many
     training wires and the extreme corner (:func:`backoff_for`, with the carried RTI settings), for a change that moves
-    how close the plans go to the limits; the rerun record keeps the back-off it replaces."""
+    how close the plans go to the limits; the rerun record keeps the back-off it replaces.
+
+    ``nmpc_wires`` (1 to 30): the RTI's settings on the estimators of ``configs`` chosen again first
+    (:func:`mpc.montecarlo.tune_nmpc`, the plan's candidates and tuning set points) on that many training wires (the
+    first of the training draw; the gains stay carried), for a choice that fewer wires made badly; before a
+    back-off measured again, which then uses them. The rerun record keeps the settings it replaces."""
     import json
 
     from mpc import montecarlo as mc
@@ -1243,9 +1278,16 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
         raise ValueError(f"rerun_rows backoff_wires must be an integer in [1, 30] training wires, got {backoff_wires!r}")
     plan = {**details["plan"], "configs": [list(c) for c in configs],
             "carried_tuning": {s: details["tuning"][s] for s in systems}}
+    if nmpc_wires is not None and not (isinstance(nmpc_wires, int) and 1 <= nmpc_wires <= 30):
+        raise ValueError(f"rerun_rows nmpc_wires must be an integer in [1, 30] training wires, got {nmpc_wires!r}")
     if backoff_wires is not None:
         plan.update(remeasure_backoff=True, backoff_train_wires=backoff_wires)
+    if nmpc_wires is not None:
+        if not any(c[1] == "rti" for c in configs):
+            raise ValueError("rerun_rows nmpc_wires: no RTI row among the configs to choose the settings for")
+        plan.update(retune_nmpc=True, nmpc_train_wires=nmpc_wires)
     old_backoffs = {s: details["tuning"][s].get("backoff") for s in systems}
+    old_nmpc = {s: details["tuning"][s].get("nmpc", {}) for s in systems}
     began = time.perf_counter()
     rows, tuning = closed_loop_rows(plan=plan, systems=tuple(systems), progress=progress, workers=workers,
                                     store=store)
@@ -1255,18 +1297,26 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     merged += list(fresh.values())
     _sort_rows(merged, details["plan"]["systems"])
     commit = _commit_of(Path(__file__).resolve().parents[1])
-    remeasured = {}
+    remeasured, retuned = {}, {}
     for system in systems:  # rejected test wires may be new; the carried tuning is the same but a remeasured back-off
         details["tuning"][system]["rejected_wires"] = tuning[system]["rejected_wires"]
         if backoff_wires is not None and tuning[system].get("backoff") is not None:
             details["tuning"][system]["backoff"] = tuning[system]["backoff"]
             remeasured[system] = {"before": old_backoffs[system], "training_wires": backoff_wires}
+        if nmpc_wires is not None:
+            retuned[system] = {"before": {e: old_nmpc[system][e]["changes"] for e in tuning[system].get("nmpc", {})
+                                          if e in old_nmpc[system]},
+                               "training_wires": nmpc_wires}
+            details["tuning"][system]["nmpc"] = tuning[system].get("nmpc", {})
     names = ", ".join(f"{c} on the {e}" for e, c in configs)
     _append_rerun(details, systems, configs, note, commit, time.perf_counter() - began, machine_info(), replaced,
-                  **({"backoff_remeasured": remeasured} if remeasured else {}))
-    kept = ("gains and RTI settings carried; the back-off measured again on "
-            f"{backoff_wires} training wires and the extreme corner ({', '.join(remeasured)})" if remeasured
-            else "gains, RTI settings and back-off not remeasured")
+                  **({"backoff_remeasured": remeasured} if remeasured else {}),
+                  **({"nmpc_retuned": retuned} if retuned else {}))
+    kept = [f"the RTI settings chosen again on {nmpc_wires} training wires ({', '.join(retuned)})"] if retuned else []
+    kept += [f"the back-off measured again on {backoff_wires} training wires and the extreme corner "
+             f"({', '.join(remeasured)})"] if remeasured else []
+    kept = ("gains carried; " + "; ".join(kept) if retuned else "gains and RTI settings carried; " + "; ".join(kept)) \
+        if kept else "gains, RTI settings and back-off not remeasured"
     details["reductions"] = list(details.get("reductions", ())) + [
         f"{', '.join(systems)}: the rows of the {names} rerun at commit {commit} ({note}), with the tuning of the run "
         f"they replace ({kept})"]
@@ -1450,6 +1500,8 @@ def main(argv: list[str] | None = None) -> None:
     rows.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished wires)")
     rows.add_argument("--backoff-wires", type=int, default=None, metavar="N",
                       help="measure the RTI's back-off again first, on N training wires and the extreme corner")
+    rows.add_argument("--nmpc-wires", type=int, default=None, metavar="N",
+                      help="choose the RTI's settings again first (the plan's candidates), on N training wires")
     whole = commands.add_parser("replace", help="every row of a system run again, tuning included (replace_system)")
     whole.add_argument("json", metavar="JSON")
     whole.add_argument("note", metavar="NOTE")
@@ -1483,7 +1535,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         pairs = tuple(tuple(c.split("/")) for c in args.configs.split(","))
         rerun_rows(args.json, tuple(args.systems), pairs, args.note, workers=args.workers, store=args.store,
-                   backoff_wires=args.backoff_wires)
+                   backoff_wires=args.backoff_wires, nmpc_wires=args.nmpc_wires)
 
 
 if __name__ == "__main__":

@@ -112,6 +112,93 @@ def test_a_remeasured_backoff_runs_on_training_wires_with_the_carried_settings_a
     assert carried["backoff"]["temperature_backoff_K"] == 7.0  # the carried entry itself is not changed
 
 
+def test_retuned_rti_settings_are_chosen_on_the_asked_training_wires_and_reach_the_rows_and_the_backoff(monkeypatch):
+    """``retune_nmpc``: the training seed is calibrated for the larger of ``nmpc_train_wires`` and the back-off's wires,
+    the RTI's settings are chosen on the first ``nmpc_train_wires`` of them for the estimators of the rerun's RTI rows
+    (the gains carried, not retuned), the back-off measured again with the new settings, and the rows get both."""
+    from mpc.backoff import BackoffResult
+
+    carried = {"mapping": {"kp": 1.0, "ki": 2.0, "kd": 0.0, "cost": 0.1},
+               "nmpc": {"adaptive": {"changes": {}}, "observer": {"changes": {"power_change_scale_W": 0.5}}},
+               "backoff": {"temperature_backoff_K": 7.0, "stress_backoff_Pa": 2e7, "held": True, "rounds": []}}
+    seeds, chosen, measured, handed = [], [], [], []
+
+    def fake_rigs(system, n, seed, *args, **kwargs):
+        seeds.append((seed, n))
+        return [f"{seed}-rig{k}" for k in range(n)], []
+
+    def fake_tune_nmpc(task, rigs, estimator, candidates, scenarios, duration, delay):
+        chosen.append((estimator, list(rigs), len(candidates)))
+        return {"changes": {"power_change_scale_W": 0.5}, "cost": 0.1, "evaluations": []}
+
+    def fake_backoff(system, task, train, spread, cycles, scenarios, duration, changes, delay, progress):
+        measured.append((list(train), changes))
+        return BackoffResult(15.0, 5e7, True, [])
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the gains are carried")
+
+    monkeypatch.setattr(bench_mpc, "calibrated_rigs", fake_rigs)
+    monkeypatch.setattr(mc, "tune", forbidden)
+    monkeypatch.setattr(mc, "tune_nmpc", fake_tune_nmpc)
+    monkeypatch.setattr(bench_mpc, "backoff_for", fake_backoff)
+    monkeypatch.setattr(mc, "controller_for", lambda rig, task, e, c, tuned, shared, changes:
+                        handed.append(changes) or object())
+    monkeypatch.setattr(mc, "run_one", lambda *a, **k: _result(2e-4))
+    plan = {**bench_mpc.FULL, "systems": ("opposing",), "test_wires": 2, "scenarios": ("1.0 Hz",),
+            "configs": [("adaptive", "rti")], "carried_tuning": {"opposing": carried},
+            "remeasure_backoff": True, "backoff_train_wires": 8, "retune_nmpc": True, "nmpc_train_wires": 6}
+    rows, tuning = bench_mpc.closed_loop_rows(plan=plan, progress=False)
+    assert seeds == [(bench_mpc.TRAIN_SEED, 8), (bench_mpc.TEST_SEED, 2)]
+    train = [f"{bench_mpc.TRAIN_SEED}-rig{k}" for k in range(8)]
+    assert chosen == [("adaptive", train[:6], len(bench_mpc.NMPC_CANDIDATES))]  # only the rerun rows' estimator
+    assert measured == [(train, {"power_change_scale_W": 0.5})]
+    plan.update(backoff_train_wires=4)  # fewer back-off wires than the choice's: the draw is the choice's
+    seeds.clear(), chosen.clear(), measured.clear()
+    bench_mpc.closed_loop_rows(plan=plan, progress=False)
+    assert seeds[0] == (bench_mpc.TRAIN_SEED, 6) and len(chosen[0][1]) == 6 and len(measured[0][0]) == 4
+    assert rows[0]["nmpc_settings"] == {"power_change_scale_W": 0.5, "temperature_backoff_K": 15.0,
+                                        "stress_backoff_Pa": 5e7}
+    assert tuning["opposing"]["nmpc"]["adaptive"]["training_wires"] == 6
+    assert tuning["opposing"]["nmpc"]["observer"] == carried["nmpc"]["observer"]  # not rerun: kept
+    assert carried["nmpc"]["adaptive"]["changes"] == {}  # the carried entry itself is not changed
+
+
+def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, monkeypatch):
+    path = tmp_path / "mpc.json"
+    shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
+    before = json.loads(path.read_text())
+    asked = {}
+    new_nmpc = {**before["details"]["tuning"]["nozzle"]["nmpc"],
+                "adaptive": {"changes": {"power_change_scale_W": 0.5}, "cost": 0.05, "evaluations": [],
+                             "training_wires": 6}}
+
+    def fake_rows(plan=None, systems=None, progress=True, workers=0, store=None):
+        asked.update(plan=plan)
+        rows = [{"system": "nozzle", "scenario": sc, "estimator": "adaptive", "controller": "rti",
+                 **mc.summarise([_result(1e-5)] * 30), "wall_s": 1.0} for sc in mc.SCENARIOS["nozzle"]]
+        return rows, {"nozzle": {**before["details"]["tuning"]["nozzle"], "nmpc": new_nmpc, "rejected_wires": []}}
+
+    monkeypatch.setattr(bench_mpc, "closed_loop_rows", fake_rows)
+    bench_mpc.rerun_rows(path, ("nozzle",), (("adaptive", "rti"),), "lost circles", report_dir=tmp_path / "r",
+                         progress=False, nmpc_wires=6)
+    after = json.loads(path.read_text())
+    assert asked["plan"]["retune_nmpc"] is True and asked["plan"]["nmpc_train_wires"] == 6
+    assert after["details"]["tuning"]["nozzle"]["nmpc"] == new_nmpc
+    old = {e: t["changes"] for e, t in before["details"]["tuning"]["nozzle"]["nmpc"].items()}
+    assert after["details"]["reruns"][-1]["nmpc_retuned"] == {"nozzle": {"before": old, "training_wires": 6}}
+    assert "gains carried; the RTI settings chosen again on 6 training wires (nozzle)" in \
+        after["details"]["reductions"][-1]
+    report = (tmp_path / "r" / "mpc.md").read_text()
+    assert "  - nozzle RTI settings chosen again on 6 training wires: " in report
+    assert f"on the adaptive {bench_mpc._settings_text(old['adaptive'])} -> power_change_scale_W 0.5" in report
+    for bad, why in (({"nmpc_wires": 0}, "nmpc_wires must be an integer in \\[1, 30\\]"),
+                     ({"nmpc_wires": 6, "configs": (("adaptive", "pid"),)}, "no RTI row")):
+        configs = bad.pop("configs", (("adaptive", "rti"),))
+        with pytest.raises(ValueError, match=why):
+            bench_mpc.rerun_rows(path, ("nozzle",), configs, "x", **bad)
+
+
 def test_rerun_rows_with_backoff_wires_replaces_the_backoff_and_keeps_the_one_before(tmp_path, monkeypatch):
     path = tmp_path / "mpc.json"
     shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
@@ -230,12 +317,12 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     bench_mpc.main(["part", "single_spring", "opposing", "out"])
     assert called == [
         ("rerun", ("b.json", ("single_spring", "opposing"), (("observer", "rti"), ("adaptive", "rti")), "why"),
-         {"workers": 2, "store": None, "backoff_wires": None}),
+         {"workers": 2, "store": None, "backoff_wires": None, "nmpc_wires": None}),
         ("retime", ("b.json", ("opposing",), "why"), {"baseline": "old", "rounds": 3}),
         ("part", (), {"systems": ("single_spring", "opposing"), "report_dir": "out", "write": False})]
     called.clear()
-    bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--backoff-wires", "8"])
-    assert called[0][2]["backoff_wires"] == 8
+    bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--backoff-wires", "8", "--nmpc-wires", "6"])
+    assert called[0][2]["backoff_wires"] == 8 and called[0][2]["nmpc_wires"] == 6
     monkeypatch.setattr(bench_mpc, "replace_system", lambda *a, **k: called.append(("replace", a, k)))
     called.clear()
     bench_mpc.main(["replace", "b.json", "why", "nozzle", "--workers", "2", "--amend", "no self", "new text",
