@@ -164,10 +164,19 @@ def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str]) 
     if any("transformation_stress" in r for r in rows):
         lines += ["", "The transformation stress estimated online through the calibration recording (drawn; estimated "
                   "+- its standard deviation):", ""]
+        replays = [first[rig]["transformation_stress"] for rig in rigs if first[rig].get("transformation_stress")]
         for rig in rigs:
             t = first[rig].get("transformation_stress")
             if t:
                 lines.append(f"- {rig}: drawn {t['drawn']:.3f}; estimated {t['estimated']:.3f} +- {t['std']:.3f}")
+        if len(replays) >= 3:
+            from scipy.stats import spearmanr
+
+            rank = spearmanr([t["drawn"] for t in replays], [t["estimated"] for t in replays]).statistic
+            off = [t["estimated"] - t["drawn"] for t in replays]
+            lines += ["", f"Estimated minus drawn: from {min(off):+.3f} to {max(off):+.3f}; within 3 standard deviations: "
+                      f"{sum(abs(o) <= 3.0 * t['std'] for o, t in zip(off, replays))} of {len(replays)}; rank "
+                      f"correlation (Spearman) of estimated and drawn: {rank:.2f}."]
     return "\n".join(lines) + "\n"
 
 
@@ -182,7 +191,15 @@ def main(argv: list[str] | None = None) -> None:
                              "from this prior relative standard deviation")
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's figures")
+    parser.add_argument("--from-json", default=None, help="write the report from the --json of an earlier run")
     args = parser.parse_args(argv)
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        text = report(saved["rows"], saved["settings"], saved["elapsed_s"], saved["argv"])
+        print(text)
+        if args.out:
+            write_text_atomic(text, Path(args.out))
+        return
     if not 1 <= args.wires <= 30:
         parser.error(f"--wires must lie in [1, 30], got {args.wires}")
     if args.transformation_stress_prior is not None and not 0.0 < args.transformation_stress_prior < 1.0:

@@ -1,0 +1,66 @@
+"""The committed back-off cause study (reports/mpc/backoff_cause.*): its report is what its code writes from its
+data, and the key numbers behind docs/mpc.md's account of where the opposing back-off comes from."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+REPORT = ROOT / "reports" / "mpc" / "backoff_cause.json"
+
+
+@pytest.fixture(scope="module")
+def study(problem_script):
+    return problem_script("backoff_cause_study")
+
+
+@pytest.fixture(scope="module")
+def data():
+    if not REPORT.is_file():
+        pytest.skip("no committed back-off cause study")
+    return json.loads(REPORT.read_text())
+
+
+def test_markdown_is_written_from_the_json(data, study):
+    text = study.report(data["rows"], data["settings"], data["elapsed_s"], data["argv"])
+    assert REPORT.with_suffix(".md").read_text() == text
+
+
+def test_the_temperature_error_is_the_observers_and_its_covariance_does_not_cover_it(data):
+    """With no back-off the plant ran past 423 K on rigs where the observer read the hottest sample cold by up to
+    12 K, while its standard deviation there was about 1 K (measured: median error 3.8 K, largest 12.0 K; median
+    std 1.0 K; 8 of 21 runs within 3 std)."""
+    rows = data["rows"]
+    errors = np.array([r["error_at_peak_K"] for r in rows])
+    stds = np.array([r["std_at_peak_K"] for r in rows])
+    assert len(rows) == 21 and data["settings"] == {"power_change_scale_W": 0.5}
+    assert np.max(errors) == pytest.approx(12.0, abs=0.1) and np.median(errors) == pytest.approx(3.8, abs=0.1)
+    assert np.median(stds) == pytest.approx(1.0, abs=0.1)
+    assert int(np.sum(np.abs(errors) <= 3.0 * stds)) == 8
+    over = [r for r in rows if r["peak_true_K"] > 423.0]
+    assert over and all(r["estimate_at_peak_K"] < 423.0 - 2.0 for r in over)  # the plan saw itself inside the limit
+
+
+def test_the_online_transformation_stress_estimate_is_biased_low_on_every_wire(data):
+    """The augmented EKF through the calibration recording: every estimate far below the drawn factor, none within
+    3 std, though in nearly the drawn order (measured: -0.42 to -0.16; rank correlation 0.86)."""
+    replays = {r["rig"]: r["transformation_stress"] for r in data["rows"]}
+    off = np.array([t["estimated"] - t["drawn"] for t in replays.values()])
+    assert len(replays) == 7 and np.all(off < -0.15) and off.min() == pytest.approx(-0.424, abs=0.002)
+    assert all(abs(o) > 3.0 * t["std"] for o, t in zip(off, replays.values()))
+
+
+def test_temperature_error_takes_the_plants_hottest_sample_and_wire(study):
+    class Log:
+        true_K = [[400.0, 410.0], [420.0, 430.0], [405.0, 401.0]]
+        estimate_K = [[401.0, 409.0], [419.0, 421.0], [404.0, 402.0]]
+        std_K = [[1.0, 1.0], [1.0, 2.5], [1.0, 1.0]]
+
+    figures = study.temperature_error(Log())
+    assert figures["peak_true_K"] == 430.0 and figures["estimate_at_peak_K"] == 421.0
+    assert figures["std_at_peak_K"] == 2.5 and figures["error_at_peak_K"] == 9.0  # true minus estimate
+    assert figures["error_mean_K"] == pytest.approx(np.mean([-1, 1, 1, 9, 1, -1]))
