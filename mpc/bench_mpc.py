@@ -482,10 +482,13 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                      if e in mc.ESTIMATORS}
             nmpc_tuned, backoff = dict(carried.get("nmpc", {})), None
             if retune:
-                candidates = _per_system(plan, "nmpc_candidates", system, None)
                 tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
-                for estimator in [e for e in ("observer", "adaptive") if candidates
-                                  and mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]:
+                chosen_again = [e for e in ("observer", "adaptive")
+                                if mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]
+                if not chosen_again:
+                    raise ValueError(f"plan: retune_nmpc on {system}, but no RTI row of the plan to choose settings for")
+                for estimator in chosen_again:
+                    candidates = retune_candidates(plan, system, carried, estimator)
                     if progress:
                         _say(f"{system}: choosing the RTI NMPC's settings on the {estimator} again "
                              f"({len(candidates)} candidates, {nmpc_wires} training wires)")
@@ -632,6 +635,18 @@ def rti_changes(nmpc_tuned: dict, backoff: dict | None = None) -> dict:
     if margins:
         changes["adaptive"] = {**changes.get("adaptive", {}), **margins}
     return changes
+
+
+def retune_candidates(plan: dict, system: str, carried: dict, estimator: str) -> list[dict]:
+    """The RTI settings a rerun chooses among again for ``estimator`` (:func:`rerun_rows`' ``nmpc_wires``): those the
+    carried choice tried (its ``evaluations``: the same candidates on more wires), else the plan's
+    ``nmpc_candidates``; a ValueError if neither names any (a choice among nothing would silently keep the old one)."""
+    tried = [dict(e["changes"]) for e in carried.get("nmpc", {}).get(estimator, {}).get("evaluations", ())]
+    candidates = tried or list(_per_system(plan, "nmpc_candidates", system, None) or ())
+    if not candidates:
+        raise ValueError(f"plan: retune_nmpc on {system}: no RTI settings candidates for the {estimator} (neither the "
+                         "carried tuning's evaluations nor the plan's nmpc_candidates)")
+    return candidates
 
 
 def backoff_for(system: str, task, train: list, spread, cycles: int, scenarios: tuple[str, ...], duration_s: float,

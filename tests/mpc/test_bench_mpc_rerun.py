@@ -153,15 +153,29 @@ def test_retuned_rti_settings_are_chosen_on_the_asked_training_wires_and_reach_t
     train = [f"{bench_mpc.TRAIN_SEED}-rig{k}" for k in range(8)]
     assert chosen == [("adaptive", train[:6], len(bench_mpc.NMPC_CANDIDATES))]  # only the rerun rows' estimator
     assert measured == [(train, {"power_change_scale_W": 0.5})]
-    plan.update(backoff_train_wires=4)  # fewer back-off wires than the choice's: the draw is the choice's
-    seeds.clear(), chosen.clear(), measured.clear()
-    bench_mpc.closed_loop_rows(plan=plan, progress=False)
-    assert seeds[0] == (bench_mpc.TRAIN_SEED, 6) and len(chosen[0][1]) == 6 and len(measured[0][0]) == 4
     assert rows[0]["nmpc_settings"] == {"power_change_scale_W": 0.5, "temperature_backoff_K": 15.0,
                                         "stress_backoff_Pa": 5e7}
     assert tuning["opposing"]["nmpc"]["adaptive"]["training_wires"] == 6
     assert tuning["opposing"]["nmpc"]["observer"] == carried["nmpc"]["observer"]  # not rerun: kept
     assert carried["nmpc"]["adaptive"]["changes"] == {}  # the carried entry itself is not changed
+    plan.update(backoff_train_wires=4)  # fewer back-off wires than the choice's: the draw is the choice's
+    seeds.clear(), chosen.clear(), measured.clear()
+    bench_mpc.closed_loop_rows(plan=plan, progress=False)
+    assert seeds[0] == (bench_mpc.TRAIN_SEED, 6) and len(chosen[0][1]) == 6 and len(measured[0][0]) == 4
+
+
+def test_a_rerun_chooses_again_among_the_candidates_the_carried_choice_tried():
+    """The same candidates on more wires: those of the carried choice's evaluations, else the plan's; none is an
+    error (the committed JSON's plan records no candidates: a silent choice among nothing kept the old settings)."""
+    tried = {"nmpc": {"adaptive": {"changes": {}, "evaluations": [{"changes": {}, "cost": 0.1},
+                                                                  {"changes": {"power_change_scale_W": 0.5}, "cost": 0.2}]}}}
+    assert bench_mpc.retune_candidates({"nmpc_candidates": None}, "nozzle", tried, "adaptive") == [
+        {}, {"power_change_scale_W": 0.5}]
+    assert bench_mpc.retune_candidates(bench_mpc.FULL, "nozzle", {}, "adaptive") == list(bench_mpc.NMPC_CANDIDATES)
+    with pytest.raises(ValueError, match="no RTI settings candidates for the adaptive"):
+        bench_mpc.retune_candidates({"nmpc_candidates": None}, "nozzle", {"nmpc": {}}, "adaptive")
+    committed = json.loads((ROOT / "reports" / "bench" / "mpc.json").read_text())["details"]
+    assert len(bench_mpc.retune_candidates(committed["plan"], "nozzle", committed["tuning"]["nozzle"], "adaptive")) == 4
 
 
 def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, monkeypatch):
