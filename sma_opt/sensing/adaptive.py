@@ -372,14 +372,17 @@ def calibrate_observer(params: ParameterSet, system: str, metadata: dict, time_s
 def calibrated_observer(calibration: ObserverCalibration, system: str, metadata: dict, recorder: CalibrationRecorder,
                         estimated: tuple[str, ...] = (), noise: ObserverNoise | None = None,
                         grain_count: int | None = None, carry_drift: bool = False,
-                        estimated_from_prior: dict[str, float] | None = None) -> ResistanceObserver:
+                        estimated_from_prior: dict[str, float] | None = None,
+                        considered_from_prior: dict[str, float] | None = None) -> ResistanceObserver:
     """A fresh observer on the calibrated constants, started at the lock and run through the recorded cycling.
 
     ``estimated``: constants (calibrated ones) the observer keeps estimating online, starting from the
     calibration's posterior standard deviation. ``estimated_from_prior``: constants the calibration did not fit
     (name -> prior relative standard deviation, in (0, 1)) the observer estimates too, from their value in the
     calibrated set (e.g. the transformation stress, which the pure-phase fit cannot see; see
-    problems/backoff_cause_study.py for what that gave on the opposing pair). ``grain_count``: the observer's wire law is a polycrystal of this
+    problems/backoff_cause_study.py for what that gave on the opposing pair). ``considered_from_prior``: the same, but
+    considered, not estimated (:attr:`ResistanceObserver.considered`: their spread carried in the covariance, their
+    values kept). ``grain_count``: the observer's wire law is a polycrystal of this
     many sub-populations on the calibrated constants, their offsets spread as a Flexinol wire's
     (:func:`sma_opt.model.polycrystal.as_polycrystal`); None: the calibration's own law (the fit's, a single crystal
     unless ``params`` was a polycrystal). The fit is the same either way (it reads the pure phases' levels, where the
@@ -397,19 +400,25 @@ def calibrated_observer(calibration: ObserverCalibration, system: str, metadata:
             raise CalibrationError(f"calibrated_observer: the calibration's constants are already a polycrystal "
                                    f"({params.name}); grain_count must be None")
         params = as_polycrystal(params, grain_count)
-    extra = dict(estimated_from_prior or {})
+    considered = dict(considered_from_prior or {})
+    both = sorted(set(estimated_from_prior or {}) & set(considered))
+    if both:
+        raise CalibrationError(f"calibrated_observer: {both} both estimated and considered")
+    extra = {**(estimated_from_prior or {}), **considered}
     names = list(calibration.factors)
     for k in estimated:
         if k not in calibration.factors:
             raise CalibrationError(f"estimated constant '{k}' was not calibrated (calibrated: {', '.join(names)})")
     for k, spread in extra.items():
         if k in calibration.factors or k in estimated:
-            raise CalibrationError(f"estimated_from_prior: '{k}' was calibrated; name it in estimated instead")
+            raise CalibrationError(f"estimated_from_prior / considered_from_prior: '{k}' was calibrated; name it in "
+                                   "estimated instead")
         if not (isinstance(spread, (int, float)) and 0.0 < spread < 1.0):
-            raise CalibrationError(f"estimated_from_prior: the prior of '{k}' must be a relative standard deviation "
-                                   f"in (0, 1), got {spread!r}")
+            raise CalibrationError(f"estimated_from_prior / considered_from_prior: the prior of '{k}' must be a "
+                                   f"relative standard deviation in (0, 1), got {spread!r}")
     observer = ResistanceObserver(params, system, dict(metadata), recorder.rate_hz, noise=noise,
-                                  estimated=tuple(estimated) + tuple(extra), drift_states=carry_drift)
+                                  estimated=tuple(estimated) + tuple(extra), drift_states=carry_drift,
+                                  considered=tuple(considered))
     observer.start_factors({**{k: calibration.factor_std[k] for k in estimated}, **extra})
     # the fitted drift's standard deviation floored at the observer's own random walk over a second: the fit assumes
     # a drift constant over the recording, which a real contact's is only roughly

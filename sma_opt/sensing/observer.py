@@ -111,6 +111,12 @@ class ResistanceObserver:
         Constants estimated jointly with the state (keys of ``params``, e.g.
         ``("resistivity_austenite", "resistivity_martensite")``), as scale factors on their values
         in ``params``; empty (default): the constants are trusted as given.
+    considered : tuple of str
+        Names among ``estimated`` that are *considered*, not estimated (a Schmidt-Kalman filter): their factors stay
+        at their start values (the gain's rows for them are zero, and they take no random walk), but their
+        covariance with the state is carried, so the state's standard deviations include what their uncertainty
+        (:meth:`start_factors`) does to it. For constants a recording cannot identify but that move the state the
+        model predicts (the transformation stress, the latent heat).
     drift_states : bool
         Each wire's offset drifts at a rate that is itself a state (ohm/s, after the offsets; prior
         :attr:`ObserverNoise.initial_drift_ohm_per_s`, a random walk of
@@ -126,11 +132,17 @@ class ResistanceObserver:
     noise: ObserverNoise = field(default_factory=ObserverNoise)
     estimated: tuple[str, ...] = ()
     drift_states: bool = False
+    considered: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
             raise ValueError(f"ResistanceObserver.rate_hz must be positive, got {self.rate_hz}")
         self.estimated = tuple(self.estimated)
+        self.considered = tuple(self.considered)
+        outside = [k for k in self.considered if k not in self.estimated]
+        if outside:
+            raise ValueError(f"ResistanceObserver.considered: {outside} are not among the estimated constants "
+                             f"({', '.join(self.estimated) or 'none'})")
         for name in self.estimated:
             if name not in self.params.entries:
                 raise ValueError(f"ResistanceObserver.estimated: '{name}' is not a constant of parameter set "
@@ -162,7 +174,11 @@ class ResistanceObserver:
                                          np.full(w, self.noise.initial_offset_ohm ** 2),
                                          np.full(nd, self.noise.initial_drift_ohm_per_s ** 2)]))
         step_noise = np.where(hot, self.noise.temperature_K_per_step, self.noise.fraction_per_step)
-        self.Q = np.diag(np.concatenate([np.square(step_noise), np.full(self._nq, self.noise.parameter_relative_per_step ** 2),
+        walk = np.array([0.0 if k in self.considered else self.noise.parameter_relative_per_step ** 2
+                         for k in self.estimated])
+        self._considered_rows = np.array([self._ns + i for i, k in enumerate(self.estimated) if k in self.considered],
+                                         dtype=int)
+        self.Q = np.diag(np.concatenate([np.square(step_noise), walk,
                                          np.full(w, self.noise.offset_ohm_per_step ** 2),
                                          np.full(nd, self.noise.drift_ohm_per_s_per_step ** 2)]))
         # the contacts' part of every prediction's Jacobian: each offset moves by its drift over a step
@@ -353,6 +369,8 @@ class ResistanceObserver:
         if info != 0:  # a singular innovation covariance (R is positive: not on finite inputs)
             raise FloatingPointError("ResistanceObserver: singular innovation covariance")
         K = solved[:, : HP.shape[1]].T
+        if self._considered_rows.size:
+            K[self._considered_rows] = 0.0  # considered constants: carried in P, never updated (Joseph form holds)
         self.x = self.x + K @ innovation
         # keep fractions in [0, 1] (the estimate, not the model, may overshoot) and temperature physical
         lo, hi = self._state_range

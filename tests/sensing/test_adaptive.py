@@ -372,3 +372,31 @@ def test_an_uncalibrated_constant_is_estimated_online_from_its_prior_on_the_mode
         with pytest.raises(CalibrationError, match=why):
             calibrated_observer(calibration, SYSTEM, nominal_lock(SYSTEM), recorder, estimated_from_prior=bad)
 
+
+
+def test_considered_constants_keep_their_values_and_widen_the_states_uncertainty(nominal):
+    """``considered`` (Schmidt-Kalman): the constant's factor never moves and its variance stays its prior (no gain, no
+    random walk), while its covariance with the state widens the temperature's standard deviation in the
+    transformation, where the transformation stress moves the state; the same readings through the plain filter."""
+    plant = build_plant(SYSTEM, _perturbed(nominal, {"transformation_stress_low": 0.96}),
+                        SensorOptions(noise_ohm=0.01, seed=4))
+    names = ("transformation_stress_low",)
+    plain = ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), plant.rate_hz)
+    considering = ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), plant.rate_hz, estimated=names,
+                                     considered=names)
+    considering.start_factors({names[0]: 0.03})
+    hot = [i for i, n in enumerate(plain._state_names) if n.startswith("temperature")]
+    ratios = []
+    for k in range(1200):  # heat into the transformation
+        readings, power = plant.measure(), np.array([0.35])
+        for observer in (plain, considering):
+            observer.update(readings, power)
+        plant.step(power)
+        ratios.append(np.sqrt(considering.P[hot[0], hot[0]] / plain.P[hot[0], hot[0]]))
+    ns = len(plain._state_names)
+    assert considering.factors[names[0]] == 1.0
+    assert considering.P[ns, ns] == pytest.approx(0.03 ** 2, rel=1e-12)
+    assert max(ratios) > 2.0, max(ratios)  # measured: see the print
+    print(f"considered / plain temperature std: max {max(ratios):.2f}, end {ratios[-1]:.2f}")
+    with pytest.raises(ValueError, match="not among the estimated"):
+        ResistanceObserver(nominal, SYSTEM, nominal_lock(SYSTEM), 400.0, considered=names)
