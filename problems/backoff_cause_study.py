@@ -13,6 +13,12 @@ replays the rig's calibration recording estimating the transformation stress onl
 relative standard deviation ``S``, :func:`sma_opt.sensing.adaptive.calibrated_observer`'s
 ``estimated_from_prior``), and the factor it ends at is set beside the drawn one.
 
+With ``--consider NAME=STD ...`` a shadow observer runs beside the benchmark's, fed the same readings and powers:
+the same calibration with those constants *considered* (:attr:`sma_opt.sensing.observer.ResistanceObserver.considered`,
+a Schmidt-Kalman filter: their spread in the covariance, their values kept). Its estimate and standard deviation
+at the plant's hottest sample are set beside the benchmark observer's: does carrying those constants' uncertainty
+make the temperature's standard deviation honest?
+
     PYTHONPATH=. python problems/backoff_cause_study.py --wires 4 --transformation-stress-prior 0.03 \\
         --out reports/mpc/backoff_cause.md --json reports/mpc/backoff_cause.json
 """
@@ -42,8 +48,9 @@ class TemperatureLog:
     """The estimator of one run, logging at each sample the plant's wire temperatures (K), the observer's estimates of
     them and their standard deviations (K), before it reads the sample. Everything else is the observer's."""
 
-    def __init__(self, observer, plant) -> None:
-        self._observer, self._plant = observer, plant
+    def __init__(self, observer, plant, shadow=None) -> None:
+        self._observer, self._plant, self._shadow = observer, plant, shadow
+        self.shadow_estimate_K, self.shadow_std_K = [], []
         self._true_rows = [i for i, n in enumerate(plant.system.state_names()) if n.startswith("temperature")]
         self._estimate_rows = [i for i, n in enumerate(observer._state_names) if n.startswith("temperature")]
         if len(self._true_rows) != len(self._estimate_rows):
@@ -59,6 +66,10 @@ class TemperatureLog:
         rows = self._estimate_rows
         self.estimate_K.append(self._observer.x[rows].copy())
         self.std_K.append(np.sqrt(np.maximum(np.diag(self._observer.P)[rows], 0.0)))
+        if self._shadow is not None:  # fed what the benchmark's observer was fed; it steers nothing
+            self._shadow.update(readings, powers)
+            self.shadow_estimate_K.append(self._shadow.x[rows].copy())
+            self.shadow_std_K.append(np.sqrt(np.maximum(np.diag(self._shadow.P)[rows], 0.0)))
         return position
 
 
@@ -68,10 +79,15 @@ def temperature_error(log: TemperatureLog) -> dict:
     true, estimate, std = (np.array(a) for a in (log.true_K, log.estimate_K, log.std_K))
     k, w = np.unravel_index(int(np.argmax(true)), true.shape)
     error = true - estimate
-    return {"peak_true_K": float(true[k, w]), "estimate_at_peak_K": float(estimate[k, w]),
-            "std_at_peak_K": float(std[k, w]), "error_at_peak_K": float(error[k, w]),
-            "error_mean_K": float(np.mean(error)), "error_p99_K": float(np.percentile(error, 99)),
-            "std_median_K": float(np.median(std))}
+    figures = {"peak_true_K": float(true[k, w]), "estimate_at_peak_K": float(estimate[k, w]),
+               "std_at_peak_K": float(std[k, w]), "error_at_peak_K": float(error[k, w]),
+               "error_mean_K": float(np.mean(error)), "error_p99_K": float(np.percentile(error, 99)),
+               "std_median_K": float(np.median(std))}
+    if getattr(log, "shadow_estimate_K", None):
+        shadow, shadow_std = np.array(log.shadow_estimate_K), np.array(log.shadow_std_K)
+        figures.update(shadow_estimate_at_peak_K=float(shadow[k, w]), shadow_std_at_peak_K=float(shadow_std[k, w]),
+                       shadow_error_at_peak_K=float(true[k, w] - shadow[k, w]))
+    return figures
 
 
 def rti_settings(system: str, bench: dict) -> dict:
@@ -95,7 +111,18 @@ def transformation_stress_replay(rig, prior: float) -> dict:
             "std": observer.factor_std[TRANSFORMATION_STRESS]}
 
 
-def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_prior: float | None, log) -> list[dict]:
+def shadow_observer(rig, considered: dict[str, float]):
+    """The rig's self-calibrated observer rebuilt with ``considered`` (name -> prior relative standard deviation)
+    considered, replayed through its calibration recording to the rig's start."""
+    from mpc.self_calibration import OBSERVER_GRAINS
+    from sma_opt.sensing.adaptive import calibrated_observer
+
+    return calibrated_observer(rig.calibration, rig.system, nominal_lock(rig.system), rig.recording,
+                               grain_count=OBSERVER_GRAINS.get(rig.system), considered_from_prior=considered)
+
+
+def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_prior: float | None, log,
+        considered: dict[str, float] | None = None) -> list[dict]:
     """Every rig (``wires`` training wires of the benchmark's seed and the extreme corner) and set point, no back-off."""
     bench = json.loads(BENCH_JSON.read_text())
     plan = bench["details"]["plan"]
@@ -103,18 +130,21 @@ def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_pri
     task = mc.nominal_task(system, cycles)
     changes = rti_settings(system, bench)
     log(f"{system}: calibrating {wires} training wires and the extreme corner")
-    rigs, _ = calibrated_rigs(system, wires, TRAIN_SEED, spread, cycles, True, keep_recording=ts_prior is not None)
+    recorded = ts_prior is not None or bool(considered)
+    rigs, _ = calibrated_rigs(system, wires, TRAIN_SEED, spread, cycles, True, keep_recording=recorded)
     rigs.append(mc.prepare_rig(system, extreme_wire(system, spread), cycles, self_calibrate=True,
-                               keep_recording=ts_prior is not None))
+                               keep_recording=recorded))
     rows = []
     for i, rig in enumerate(rigs):
         label = "corner" if i == len(rigs) - 1 else f"training {i}"
         factors = {k: float(v) for k, v in (rig.wire.factors if rig.wire is not None else {}).items()}
         replay = transformation_stress_replay(rig, ts_prior) if ts_prior is not None else None
+        shadow = shadow_observer(rig, considered) if considered else None
         for scenario in scenarios:
             controller = rig.adaptive_rti(task, changes)
             rig.restart()
-            estimate = TemperatureLog(mc.make_estimator(rig, "adaptive"), rig.plant)
+            estimate = TemperatureLog(mc.make_estimator(rig, "adaptive"), rig.plant,
+                                      shadow.clone() if shadow is not None else None)
             result = mc._run_from_start(rig, task, estimate, controller, scenario,
                                         mc.run_duration(system, scenario, duration_s, True), True)
             metrics = result.metrics()
@@ -124,6 +154,8 @@ def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_pri
                    "true_tracking_rms_mm": metrics["true_tracking_rms_mm"]}
             if replay is not None:
                 row["transformation_stress"] = replay
+            if considered:
+                row["considered"] = dict(considered)
             rows.append(row)
             log(f"{label} {scenario}: peak {row['peak_true_K']:.1f} K, estimate there {row['estimate_at_peak_K']:.1f} "
                 f"+- {row['std_at_peak_K']:.1f} K")
@@ -161,6 +193,19 @@ def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str]) 
         cells = [f"{r['factors'].get(k, 1.0):.3f}" + (f" ({r['calibrated'][k]:.3f})" if k in r["calibrated"] else "")
                  for k in names]
         lines.append(f"| {rig} | " + " | ".join(cells) + " |")
+    shadowed = [r for r in rows if "shadow_std_at_peak_K" in r]
+    if shadowed:
+        shadow_errors = np.array([r["shadow_error_at_peak_K"] for r in shadowed])
+        shadow_stds = np.array([r["shadow_std_at_peak_K"] for r in shadowed])
+        lines += ["", f"The shadow observer with {considered_text(shadowed[0])} considered, at the plant's hottest "
+                  f"sample: error median {np.median(shadow_errors):.1f} K, largest {np.max(shadow_errors):.1f} K; "
+                  f"standard deviation median {np.median(shadow_stds):.1f} K; within 3 standard deviations: "
+                  f"{int(np.sum(np.abs(shadow_errors) <= 3.0 * shadow_stds))} of {len(shadowed)} runs.", "",
+                  "| rig | set point | peak true K | benchmark's estimate +- std K | shadow's estimate +- std K |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {r['rig']} | {r['scenario']} | {r['peak_true_K']:.1f} | {r['estimate_at_peak_K']:.1f} +- "
+                  f"{r['std_at_peak_K']:.2f} | {r['shadow_estimate_at_peak_K']:.1f} +- {r['shadow_std_at_peak_K']:.2f} |"
+                  for r in shadowed]
     if any("transformation_stress" in r for r in rows):
         lines += ["", "The transformation stress estimated online through the calibration recording (drawn; estimated "
                   "+- its standard deviation):", ""]
@@ -180,6 +225,26 @@ def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str]) 
     return "\n".join(lines) + "\n"
 
 
+def considered_text(row: dict) -> str:
+    """The considered constants of a row's shadow observer, with their priors."""
+    return ", ".join(f"{k} (+-{v:g})" for k, v in row.get("considered", {}).items())
+
+
+def parse_considered(items: list[str]) -> dict[str, float]:
+    """``NAME=STD`` items -> {name: prior relative standard deviation in (0, 1)}; a ValueError naming a bad one."""
+    considered = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        try:
+            std = float(value)
+        except ValueError:
+            std = float("nan")
+        if not name or not 0.0 < std < 1.0:
+            raise ValueError(f"--consider takes NAME=STD with STD a relative standard deviation in (0, 1), got '{item}'")
+        considered[name] = std
+    return considered
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--system", default="opposing", help="single_spring or opposing")
@@ -189,6 +254,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--transformation-stress-prior", type=float, default=None,
                         help="also estimate the transformation stress online through the calibration recording, "
                              "from this prior relative standard deviation")
+    parser.add_argument("--consider", nargs="+", default=[], metavar="NAME=STD",
+                        help="a shadow observer with these constants considered (Schmidt-Kalman), from these priors")
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's figures")
     parser.add_argument("--from-json", default=None, help="write the report from the --json of an earlier run")
@@ -209,7 +276,12 @@ def main(argv: list[str] | None = None) -> None:
     def log(message: str) -> None:
         print(f"[{time.time() - begin:6.0f} s] {message}", file=sys.stderr, flush=True)
 
-    rows = run(args.system, args.wires, args.scenarios, args.duration, args.transformation_stress_prior, log)
+    try:
+        considered = parse_considered(args.consider)
+    except ValueError as error:
+        parser.error(str(error))
+    rows = run(args.system, args.wires, args.scenarios, args.duration, args.transformation_stress_prior, log,
+               considered)
     argv = list(argv if argv is not None else sys.argv[1:])
     elapsed = time.time() - begin
     settings = rti_settings(args.system, json.loads(BENCH_JSON.read_text()))

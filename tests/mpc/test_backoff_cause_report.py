@@ -64,3 +64,21 @@ def test_temperature_error_takes_the_plants_hottest_sample_and_wire(study):
     assert figures["peak_true_K"] == 430.0 and figures["estimate_at_peak_K"] == 421.0
     assert figures["std_at_peak_K"] == 2.5 and figures["error_at_peak_K"] == 9.0  # true minus estimate
     assert figures["error_mean_K"] == pytest.approx(np.mean([-1, 1, 1, 9, 1, -1]))
+
+
+def test_the_shadow_observers_figures_are_at_the_same_sample_and_its_priors_are_checked(study):
+    class Log:
+        true_K = [[400.0, 410.0], [420.0, 430.0]]
+        estimate_K = [[401.0, 409.0], [419.0, 421.0]]
+        std_K = [[1.0, 1.0], [1.0, 2.5]]
+        shadow_estimate_K = [[400.0, 411.0], [420.0, 426.0]]
+        shadow_std_K = [[1.0, 1.0], [1.0, 3.0]]
+
+    figures = study.temperature_error(Log())
+    assert figures["shadow_estimate_at_peak_K"] == 426.0 and figures["shadow_std_at_peak_K"] == 3.0
+    assert figures["shadow_error_at_peak_K"] == 4.0
+    assert study.parse_considered(["latent_heat=0.058", "hysteresis_width=0.05"]) == {"latent_heat": 0.058,
+                                                                                     "hysteresis_width": 0.05}
+    for bad in ("latent_heat", "latent_heat=1.5", "=0.1", "latent_heat=x"):
+        with pytest.raises(ValueError, match="NAME=STD"):
+            study.parse_considered([bad])
