@@ -154,6 +154,10 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_with_its_margins(da
     assert single["held"] and single["temperature_backoff_K"] == 0.0 and single["stress_backoff_Pa"] == 0.0
 
 
+#: The nozzle's estimator plus RTI p99 alone on the machine (ms), session 18's retime with the rows' settings.
+NOZZLE_P99_MS = 3.14
+
+
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     # the timing alone on the machine (python -m mpc.bench_mpc retime), estimator plus RTI on the self-calibrated
     # observer, p99: single spring 1.65 ms (session 15's last round); opposing retimed in session 17 with the rows'
@@ -163,17 +167,22 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     quiet = data["quiet_timing"]
     assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.65, abs=0.2)
     assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(2.65, abs=0.6)
-    retimed = data["details"]["retimed"][-1]
-    assert retimed["systems"] == ["opposing"] and [(r["round"], r["checkout"]) for r in retimed["rounds"]] == [
-        (1, "ours")]
+    retimed = [r for r in data["details"]["retimed"] if r["systems"] == ["opposing"]][-1]
+    assert [(r["round"], r["checkout"]) for r in retimed["rounds"]] == [(1, "ours")]
     assert retimed["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
+    nozzle = data["details"]["retimed"][-1]  # session 18: after the nozzle's RTI settings were chosen again
+    assert nozzle["systems"] == ["nozzle"] and nozzle["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
+    assert quiet["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(NOZZLE_P99_MS, abs=0.5)
     rows_rti = next(r for r in data["rows"] if r["system"] == "opposing" and r["estimator"] == "adaptive"
                     and r["controller"] == "rti")
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"] == rows_rti["nmpc_settings"]  # the rows' settings
     t = _targets(data)
     assert not any(t[(system, s)]["met"]["step_ms_p99"] for system in ("single_spring", "opposing")
                    for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
-    assert all(t[("nozzle", s)]["met"]["step_ms_p99"] for s in ("Mercedes star", "circle"))
+    # session 18's nozzle retime (alone on the machine, the rows' settings): 3.14 ms, over the 2.5 ms target; the
+    # nozzle's RTI on the observer, whose settings did not change, went from 1.73 to 3.49 ms in the same retime
+    assert not any(t[("nozzle", s)]["met"]["step_ms_p99"] for s in ("Mercedes star", "circle"))
+    assert quiet["nozzle"]["observer/rti"]["p99"] > 2.5
 
 
 def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
@@ -200,27 +209,38 @@ def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_
 def test_key_numbers_the_nozzle_on_its_self_calibrated_observer(data):
     # session 17 (python -m mpc.bench_mpc replace ... nozzle): the nozzle self-calibrates, every row and its tuning
     # run again on the same 30 test wires (single crystals). The self-calibrated observer reads the tip within a
-    # twentieth of the mapping's error (per-wire median ratio 0.05 star, 0.08 circle); the RTI on it tracks the star
-    # at 0.31 and the circle at 0.19 of the tuned PI on the mapping (target 0.5: met in the median), but on 6 of the
-    # 30 wires it loses the circle (1.7 to 2.4 mm; p90 ratio 3.1) with the settings its training wires chose (the
-    # defaults; power_change_scale_W 0.5 was second, and tracked every wire in session 12's probe). p99 alone on the
-    # machine 1.73 ms (target 2.5 ms: met); no back-off needed (379 K, 364 MPa on the training wires)
+    # twentieth of the mapping's error (per-wire median ratio 0.05 star, 0.08 circle). Session 18 (rerun ... adaptive/rti
+    # nozzle --nmpc-wires 6): the RTI's settings chosen again on 6 training wires (2 had chosen the defaults, with which
+    # 6 of the 30 test wires lost the circle, 1.7 to 2.4 mm): power_change_scale_W 0.5 (training cost 0.149 against
+    # 0.430 mm for the defaults), and no test wire loses the circle now; the RTI on the self-calibrated observer tracks
+    # the star at 0.31 (p90 0.43) and the circle at 0.15 (p90 0.48) of the tuned PI on the mapping (target 0.5: met in
+    # the median and at the 90th percentile); within the limits (379 K, 349 MPa); no back-off needed. The p99 alone on
+    # the machine, retimed with the new settings: 3.14 ms, over the 2.5 ms target (test of the timing below)
     import numpy as np
 
     t = _targets(data)
     star, circle = t[("nozzle", "Mercedes star")], t[("nozzle", "circle")]
-    assert star["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.305, abs=0.08)
-    assert circle["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.187, abs=0.06)
-    assert circle["ratio_to_tuned_baseline"]["p90"] > 2.0
+    assert star["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.308, abs=0.08)
+    assert circle["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.151, abs=0.05)
+    assert star["ratio_to_tuned_baseline"]["p90"] < 0.5 and circle["ratio_to_tuned_baseline"]["p90"] < 0.5
     for entry in (star, circle):
         assert entry["measurement_ratio_to_mapping"]["median"] < 0.1 and entry["wires"] == 30
-        assert all(entry["met"].values()), entry["scenario"]
+        assert all(v for k, v in entry["met"].items() if k != "step_ms_p99"), entry["scenario"]
         assert entry["step_ms_p99_source"].startswith("alone on the machine, circle, 3 wires")
-    assert data["quiet_timing"]["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(1.73, abs=0.4)
     rows = {(r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"] if r["system"] == "nozzle"}
-    lost = np.asarray(rows[("circle", "adaptive", "rti")]["per_wire"]["true_tracking_rms_mm"]) > 1.0
-    assert lost.sum() == 6
+    for scenario in ("Mercedes star", "circle"):
+        row = rows[(scenario, "adaptive", "rti")]
+        assert np.max(row["per_wire"]["true_tracking_rms_mm"]) < 1.0, scenario  # no wire loses its set point
+        assert row["nmpc_settings"] == {"power_change_scale_W": 0.5}
+    # the timing alone on the machine with the rows' settings (retimed after the rerun)
+    assert data["quiet_timing"]["nozzle"]["adaptive/rti"]["nmpc_settings"] == {"power_change_scale_W": 0.5}
     tuning = data["details"]["tuning"]["nozzle"]
-    assert tuning["nmpc"]["adaptive"]["changes"] == {} and tuning["backoff"]["temperature_backoff_K"] == 0.0
+    assert tuning["nmpc"]["adaptive"]["changes"] == {"power_change_scale_W": 0.5}
+    assert tuning["nmpc"]["adaptive"]["training_wires"] == 6 and tuning["backoff"]["temperature_backoff_K"] == 0.0
+    costs = {json.dumps(e["changes"], sort_keys=True): e["cost"] for e in tuning["nmpc"]["adaptive"]["evaluations"]}
+    assert costs["{}"] == pytest.approx(0.430, abs=0.01) and costs['{"power_change_scale_W": 0.5}'] == pytest.approx(
+        0.149, abs=0.01)
+    retuned = [r for r in data["details"]["reruns"] if "nmpc_retuned" in r]
+    assert retuned[-1]["nmpc_retuned"]["nozzle"]["before"]["adaptive"] == {}
     assert next(r for r in data["details"]["reruns"] if r["systems"] == ["nozzle"])["retuned"] is True
     assert not any("no self-calibrated observer" in line for line in data["details"]["reductions"])
