@@ -935,8 +935,9 @@ def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
                      if system in x.get("nmpc_retuned", {})]
             now_settings = {e: t["changes"] for e, t in details.get("tuning", {}).get(system, {}).get("nmpc", {}).items()}
             new = later[0] if later else now_settings
+            rerun_rti = {e for e, c in r.get("configs", ()) if c == "rti"}  # records before session 19 list them all
             cells = [f"on the {e} {_settings_text(was)} -> {_settings_text(new.get(e, {}))}"
-                     for e, was in change["before"].items()]
+                     for e, was in change["before"].items() if e in rerun_rti]
             lines.append(f"  - {system} RTI settings chosen again on {change['training_wires']} training wires: "
                          + "; ".join(cells))
         for key, before in r.get("replaced", {}).items():
@@ -1319,8 +1320,9 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
             details["tuning"][system]["backoff"] = tuning[system]["backoff"]
             remeasured[system] = {"before": old_backoffs[system], "training_wires": backoff_wires}
         if nmpc_wires is not None:
+            rerun_rti = {e for e, c in configs if c == "rti"}  # only those chosen again: the others are carried
             retuned[system] = {"before": {e: old_nmpc[system][e]["changes"] for e in tuning[system].get("nmpc", {})
-                                          if e in old_nmpc[system]},
+                                          if e in old_nmpc[system] and e in rerun_rti},
                                "training_wires": nmpc_wires}
             details["tuning"][system]["nmpc"] = tuning[system].get("nmpc", {})
     names = ", ".join(f"{c} on the {e}" for e, c in configs)

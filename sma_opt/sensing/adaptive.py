@@ -9,8 +9,8 @@ cycling with the powers and resistances alone:
 1. :class:`CalibrationRecorder` logs what the observer was given during the cycling (the resistance
    readings and the powers applied over each interval), as the rig runs;
 2. :func:`calibrate_observer` fits the constants that vary from wire to wire (:data:`DEFAULT_PRIOR`:
-   both resistivities, their temperature coefficients, the convection coefficient, the
-   transformation stress and the hysteresis width) and one contact-resistance offset per wire, by
+   both resistivities, their temperature coefficients and the convection coefficient; the
+   transformation's constants are not fitted, see there) and one contact-resistance offset per wire, by
    single shooting on the model (:class:`sma_opt.identify.shooting.ShootingProblem`, the fit's own
    discretisation and sensitivities) from the known locked state. The cost is the measurement
    misfit plus a Gaussian prior on every factor (their spread between wires): a maximum a

@@ -160,17 +160,18 @@ NOZZLE_P99_MS = 3.14
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     # the timing alone on the machine (python -m mpc.bench_mpc retime), estimator plus RTI on the self-calibrated
-    # observer, p99: single spring 1.65 ms (session 15's last round); opposing retimed in session 17 with the rows'
-    # settings (the new back-off), one round: 2.65 ms (a retime minutes earlier, the settings named from the old timing, gave 1.41: the machine); nozzle 1.73 ms (session 17's replace). Targets 1.25 ms
-    # (single spring, opposing) and 2.5 ms (nozzle): only the nozzle meets its. The machine's speed varies from day
-    # to day (session 15's rounds: opposing 3.2 to 4.0 ms): compare within one retime's rounds
+    # observer, p99: single spring 1.60 ms and opposing 3.92 ms (session 19's retime, one round; session 15 had 1.65,
+    # session 17 2.65 on the opposing pair); nozzle 3.14 ms (session 18). Targets 1.25 ms (single spring, opposing)
+    # and 2.5 ms (nozzle): none meets its. The machine's speed varies within minutes (session 19's probe, the same
+    # opposing configuration on one wire four times over: median 1.29 to 2.59 ms): compare within one retime's rounds
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.65, abs=0.2)
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(2.65, abs=0.6)
-    retimed = [r for r in data["details"]["retimed"] if r["systems"] == ["opposing"]][-1]
-    assert [(r["round"], r["checkout"]) for r in retimed["rounds"]] == [(1, "ours")]
-    assert retimed["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
-    nozzle = data["details"]["retimed"][-1]  # session 18: after the nozzle's RTI settings were chosen again
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.60, abs=0.2)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.92, abs=0.6)
+    both = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring", "opposing"]][-1]
+    assert [(r["round"], r["checkout"]) for r in both["rounds"]] == [(1, "ours")]
+    assert both["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
+    assert both["rounds"][-1]["quiet_timing"]["single_spring"] == quiet["single_spring"]
+    nozzle = [r for r in data["details"]["retimed"] if r["systems"] == ["nozzle"]][-1]  # session 18: new settings
     assert nozzle["systems"] == ["nozzle"] and nozzle["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
     assert quiet["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(NOZZLE_P99_MS, abs=0.5)
     rows_rti = next(r for r in data["rows"] if r["system"] == "opposing" and r["estimator"] == "adaptive"

@@ -200,12 +200,15 @@ def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, m
     assert asked["plan"]["retune_nmpc"] is True and asked["plan"]["nmpc_train_wires"] == 6
     assert after["details"]["tuning"]["nozzle"]["nmpc"] == new_nmpc
     old = {e: t["changes"] for e, t in before["details"]["tuning"]["nozzle"]["nmpc"].items()}
-    assert after["details"]["reruns"][-1]["nmpc_retuned"] == {"nozzle": {"before": old, "training_wires": 6}}
+    # only the estimator whose RTI was chosen again: the observer's settings are carried, not "before -> after"
+    assert after["details"]["reruns"][-1]["nmpc_retuned"] == {"nozzle": {"before": {"adaptive": old["adaptive"]},
+                                                                          "training_wires": 6}}
     assert "gains carried; the RTI settings chosen again on 6 training wires (nozzle)" in \
         after["details"]["reductions"][-1]
     report = (tmp_path / "r" / "mpc.md").read_text()
     assert "  - nozzle RTI settings chosen again on 6 training wires: " in report
     assert f"on the adaptive {bench_mpc._settings_text(old['adaptive'])} -> power_change_scale_W 0.5" in report
+    assert "on the observer" not in report.split("  - nozzle RTI settings chosen again")[-1].split("\n")[0]
     for bad, why in (({"nmpc_wires": 0}, "nmpc_wires must be an integer in \\[1, 30\\]"),
                      ({"nmpc_wires": 6, "configs": (("adaptive", "pid"),)}, "no RTI row")):
         configs = bad.pop("configs", (("adaptive", "rti"),))
