@@ -30,6 +30,7 @@ from mpc.plant import Plant
 from sma_opt.model.wire import WireModel
 from sma_opt.parameters import ParameterSet
 from sma_opt.sensing.adaptive import CalibrationRecorder, ObserverCalibration, calibrate_observer, calibrated_observer
+from sma_opt.sensing.observer import ObserverNoise
 
 #: Steady temperatures (K) of the nominal wire during the hot hold: the first fully transforms it, the second (on
 #: the cooling branch, above the reverse transformation) gives the austenite resistance a second level, so its
@@ -56,6 +57,18 @@ HOLD_TEMPERATURE_MAX_K = {"nozzle": 420.0}
 #: a spring, no such rest state) three sub-populations read no better than the crystal (1 and 2 Hz on test wires 0,
 #: 1, 3: 0.006-0.038 against 0.005-0.031 mm): it keeps the crystal.
 OBSERVER_GRAINS = {"opposing": 3}
+#: Temperature process noise (K per control step) of the calibrated observer per system (absent: the
+#: :class:`~sma_opt.sensing.observer.ObserverNoise` default, 0.2 K, which is sized for the nominal observer's
+#: uncalibrated convection). Once the fit has the convection within about 1 %, the heat balance's error per step is
+#: about (T - T0) x 1 % x dt / tau: 130 K x 0.01 x 2.5 ms / 0.1 s = 0.03 K on the hot opposing wire. With the looser
+#: default the filter follows the resistance instead wherever the wire transforms under load: there its
+#: sub-populations' phase-temperature relation is not the plant's (3 against the plant's 8 grains), a small error in
+#: phase reads as kelvins, and the hot wire was read up to 12 K cold at about 600 MPa (reports/mpc/backoff_cause.md
+#: of session 18). Session 19's probe (the RTI without back-off, 1 Hz; error true minus estimate at the plant's
+#: hottest sample, and the tip's measurement RMS): extreme corner 10.3 K, 0.023 mm at 0.2 K -> 3.9 K, 0.012 mm at
+#: 0.05 K (3.4 K at 0.02 K); training wire 0 8.7 K -> 3.9 K. The single spring and the nozzle keep the default (not
+#: re-measured).
+OBSERVER_TEMPERATURE_NOISE_K = {"opposing": 0.05}
 #: Constants whose non-identification by the fit (:attr:`ObserverCalibration.unidentified`) repeats the hot hold at
 #: the powers that hold a wire of the *calibrated* constants at :data:`HOLD_TEMPERATURES_K`, and refits on the whole
 #: recording. A wire with much more convection than nominal stays below the nominal wire's temperatures at its
@@ -115,6 +128,13 @@ def calibrate_rig(system: str, plant: Plant, params: ParameterSet, metadata: dic
     return mapping, calibration, observer
 
 
+def observer_noise(system: str) -> ObserverNoise:
+    """The calibrated observer's noise on ``system``: the defaults with :data:`OBSERVER_TEMPERATURE_NOISE_K`."""
+    if system in OBSERVER_TEMPERATURE_NOISE_K:
+        return ObserverNoise(temperature_K_per_step=OBSERVER_TEMPERATURE_NOISE_K[system])
+    return ObserverNoise()
+
+
 def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, params: ParameterSet, metadata: dict,
                    estimated: tuple[str, ...] = (), hold_temperature_max_K: float | None = None,
                    grain_count: int | None | str = "default", carry_drift: bool = False,
@@ -135,5 +155,6 @@ def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, par
         hot_hold(plant, recorder, calibration.params, temperature_max_K=cap)
         calibration = calibrate_observer(params, system, metadata, *recorder.arrays(), **options)
     return calibration, calibrated_observer(calibration, system, metadata, recorder, estimated,
+                                            noise=observer_noise(system),
                                             grain_count=OBSERVER_GRAINS.get(system) if grain_count == "default"
                                             else grain_count, carry_drift=carry_drift)

@@ -100,11 +100,11 @@ def rti_settings(system: str, bench: dict) -> dict:
 def transformation_stress_replay(rig, prior: float) -> dict:
     """The observer replaying ``rig``'s calibration recording with the transformation stress estimated online from
     ``prior`` (relative standard deviation): the factor and its standard deviation at the end, and the drawn one."""
-    from mpc.self_calibration import OBSERVER_GRAINS
+    from mpc.self_calibration import OBSERVER_GRAINS, observer_noise
     from sma_opt.sensing.adaptive import calibrated_observer
 
     observer = calibrated_observer(rig.calibration, rig.system, nominal_lock(rig.system), rig.recording,
-                                   grain_count=OBSERVER_GRAINS.get(rig.system),
+                                   noise=observer_noise(rig.system), grain_count=OBSERVER_GRAINS.get(rig.system),
                                    estimated_from_prior={TRANSFORMATION_STRESS: prior})
     drawn = rig.wire.factors.get(TRANSFORMATION_STRESS, 1.0) if rig.wire is not None else 1.0
     return {"drawn": float(drawn), "estimated": observer.factors[TRANSFORMATION_STRESS],
@@ -114,11 +114,12 @@ def transformation_stress_replay(rig, prior: float) -> dict:
 def shadow_observer(rig, considered: dict[str, float]):
     """The rig's self-calibrated observer rebuilt with ``considered`` (name -> prior relative standard deviation)
     considered, replayed through its calibration recording to the rig's start."""
-    from mpc.self_calibration import OBSERVER_GRAINS
+    from mpc.self_calibration import OBSERVER_GRAINS, observer_noise
     from sma_opt.sensing.adaptive import calibrated_observer
 
     return calibrated_observer(rig.calibration, rig.system, nominal_lock(rig.system), rig.recording,
-                               grain_count=OBSERVER_GRAINS.get(rig.system), considered_from_prior=considered)
+                               noise=observer_noise(rig.system), grain_count=OBSERVER_GRAINS.get(rig.system),
+                               considered_from_prior=considered)
 
 
 def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_prior: float | None, log,
