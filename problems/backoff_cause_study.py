@@ -19,6 +19,13 @@ a Schmidt-Kalman filter: their spread in the covariance, their values kept). Its
 at the plant's hottest sample are set beside the benchmark observer's: does carrying those constants' uncertainty
 make the temperature's standard deviation honest?
 
+What it found (session 18's committed report, with the observer's temperature process noise then 0.2 K per step):
+the hot wire read several kelvins cold at about 600 MPa, with a standard deviation of about 1 K. Session 19 found
+why: there the wire transforms under load, its sub-populations' phase-temperature relation is not the plant's, and
+the loose temperature noise let each resistance innovation move the temperature off the calibrated heat balance.
+The self-calibrated opposing observer now runs at 0.05 K per step (:data:`mpc.self_calibration.OBSERVER_TEMPERATURE_NOISE_K`);
+``--temperature-noise K`` runs the study at another.
+
     PYTHONPATH=. python problems/backoff_cause_study.py --wires 4 --transformation-stress-prior 0.03 \\
         --out reports/mpc/backoff_cause.md --json reports/mpc/backoff_cause.json
 """
@@ -163,8 +170,9 @@ def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_pri
     return rows
 
 
-def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str]) -> str:
-    """The markdown report of :func:`run`'s rows."""
+def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str], noise_K: float) -> str:
+    """The markdown report of :func:`run`'s rows; ``noise_K``: the self-calibrated observer's temperature process noise
+    (K per step) the rows ran with."""
     errors = np.array([r["error_at_peak_K"] for r in rows])
     stds = np.array([r["std_at_peak_K"] for r in rows])
     covered = int(np.sum(np.abs(errors) <= 3.0 * stds))
@@ -172,7 +180,10 @@ def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str]) 
              f"Written by `python problems/backoff_cause_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min); "
              "the diagnosis is in the study's docstring. The RTI NMPC on each rig's self-calibrated observer, the "
              f"benchmark's settings for that row without the back-off ({settings or 'the defaults'}), the computation "
-             "time delaying the plant as in the benchmark.", "",
+             "time delaying the plant as in the benchmark. The self-calibrated observer's temperature process noise: "
+             f"{noise_K:g} K per step" + ("" if "--temperature-noise" in argv else
+                                          f" (the default then; to run it again: add `--temperature-noise {noise_K:g}`)")
+             + ".", "",
              f"- The observer's temperature error at the plant's hottest sample (true minus estimate, that wire): "
              f"median {np.median(errors):.1f} K, largest {np.max(errors):.1f} K; the filter's standard deviation "
              f"there: median {np.median(stds):.1f} K. Within 3 standard deviations: {covered} of {len(rows)} runs.",
@@ -257,13 +268,18 @@ def main(argv: list[str] | None = None) -> None:
                              "from this prior relative standard deviation")
     parser.add_argument("--consider", nargs="+", default=[], metavar="NAME=STD",
                         help="a shadow observer with these constants considered (Schmidt-Kalman), from these priors")
+    parser.add_argument("--temperature-noise", type=float, default=None, metavar="K",
+                        help="the self-calibrated observer's temperature process noise, K per step (default: the "
+                             "system's, mpc.self_calibration.observer_noise)")
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's figures")
     parser.add_argument("--from-json", default=None, help="write the report from the --json of an earlier run")
     args = parser.parse_args(argv)
     if args.from_json:
         saved = json.loads(Path(args.from_json).read_text())
-        text = report(saved["rows"], saved["settings"], saved["elapsed_s"], saved["argv"])
+        # runs before session 19 recorded no noise: theirs was the ObserverNoise default of then, 0.2 K per step
+        text = report(saved["rows"], saved["settings"], saved["elapsed_s"], saved["argv"],
+                      saved.get("temperature_noise_K_per_step", 0.2))
         print(text)
         if args.out:
             write_text_atomic(text, Path(args.out))
@@ -281,15 +297,23 @@ def main(argv: list[str] | None = None) -> None:
         considered = parse_considered(args.consider)
     except ValueError as error:
         parser.error(str(error))
+    from mpc import self_calibration
+
+    if args.temperature_noise is not None:
+        if not 0.0 < args.temperature_noise < 100.0:
+            parser.error(f"--temperature-noise must lie in (0, 100) K per step, got {args.temperature_noise}")
+        self_calibration.OBSERVER_TEMPERATURE_NOISE_K[args.system] = args.temperature_noise
+    noise_K = self_calibration.observer_noise(args.system).temperature_K_per_step
     rows = run(args.system, args.wires, args.scenarios, args.duration, args.transformation_stress_prior, log,
                considered)
     argv = list(argv if argv is not None else sys.argv[1:])
     elapsed = time.time() - begin
     settings = rti_settings(args.system, json.loads(BENCH_JSON.read_text()))
-    text = report(rows, settings, elapsed, argv)
+    text = report(rows, settings, elapsed, argv, noise_K)
     print(text)
     if args.json:
-        write_json_atomic({"argv": argv, "elapsed_s": elapsed, "settings": settings, "rows": rows}, Path(args.json))
+        write_json_atomic({"argv": argv, "elapsed_s": elapsed, "settings": settings, "rows": rows,
+                           "temperature_noise_K_per_step": noise_K}, Path(args.json))
     if args.out:
         write_text_atomic(text, Path(args.out))
 

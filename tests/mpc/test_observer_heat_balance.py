@@ -8,7 +8,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from mpc import montecarlo as mc
 from mpc.self_calibration import OBSERVER_GRAINS, OBSERVER_TEMPERATURE_NOISE_K, observer_noise
