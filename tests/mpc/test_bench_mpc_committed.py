@@ -68,16 +68,19 @@ def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(dat
     t = _targets(data)
     assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.49, abs=0.05)
     assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 1.0
-    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.28, abs=0.05)
-    assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.13, rel=0.2)
+    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.295, abs=0.05)
+    assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.38, rel=0.2)
     assert t[("opposing", "Step")]["met"]["ratio_to_converged_known_plant"]
-    # session 17: the opposing back-off measured again with its margins (24 K / 87 MPa, was 12 K / 40 MPa): every
-    # test wire within the limits, and the sinusoids track worse: 1 Hz 0.20 -> 0.56 of the PI/PID (target 0.5 NOT
-    # met), 2.9x -> 13x the known plant; the step 0.25 -> 0.28 and 1.12x (met)
-    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.555, abs=0.08)
-    assert not t[("opposing", "1.0 Hz")]["met"]["ratio_to_tuned_baseline"]
-    assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 0.5  # not met at 2 Hz (0.97)
-    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(13.0, rel=0.25)
+    # session 17: the opposing back-off measured again with its margins (24 K / 87 MPa): 1 Hz 0.56 of the PI/PID. Session
+    # 19: the self-calibrated observer's temperature noise 0.05 K per step (it no longer reads the hot, loaded wire
+    # 10 K cold), the back-off measured again (5.8 K / 15 MPa): 1 Hz 0.17 (met), 2 Hz 0.97 -> 0.63 (not met), the step
+    # 0.30 (met); against the converged NMPC on the known plant 1 Hz 13 -> 3.8x, 2 Hz 3.7 -> 2.5x, the step 1.38x (met)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.174, abs=0.05)
+    assert t[("opposing", "1.0 Hz")]["met"]["ratio_to_tuned_baseline"]
+    assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.63, abs=0.08)
+    assert not t[("opposing", "2.0 Hz")]["met"]["ratio_to_tuned_baseline"]
+    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(3.8, rel=0.25)
+    assert t[("opposing", "2.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(2.46, rel=0.25)
 
 
 def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_observer_beats_the_rti_on_it(data):
@@ -93,23 +96,26 @@ def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_obse
 
 def test_key_numbers_the_plants_limits_over_the_population(data):
     # the population-wide check (issue 17 item 4), as measured: the RTI on the self-calibrated observer keeps every
-    # single SMA-spring wire within 423 K and 600 MPa with no back-off. On the opposing pair, session 16's rerun with
-    # session 14's back-off (12 K / 40 MPa) took one wire 0.7 K over at 0.2 Hz and one 3 MPa over at 1 Hz; session 17
-    # measured the back-off again with its margins kept in every round (24 K / 87 MPa) and every opposing wire stays
-    # within both limits at every set point, the hottest at 411 K and the most loaded at 544 MPa: the back-off, set by
-    # the worst of the training wires and the extreme corner, keeps the test wires 12 K inside the temperature limit.
-    # The nozzle (session 17, self-calibrated, no back-off needed: 379 K and 364 MPa on its training wires) keeps them
-    # too. The PI/PID has no limits (about 510 K and 1140 MPa on the opposing mapping)
+    # single SMA-spring wire within 423 K and 600 MPa with no back-off. On the opposing pair, session 17's 24 K / 87 MPa
+    # back-off kept every wire 12 K inside the temperature limit; session 19's observer (temperature noise 0.05 K per
+    # step) and its back-off measured again (5.8 K / 15 MPa; its last round's peaks on the training wires and the
+    # corner 421.2 K and 590 MPa, the temperature 0.2 K short of its margin) keep every test wire within both limits at 0.2 Hz, 2 Hz and the step, hottest 422.1 K, most loaded
+    # 597 MPa; at 1 Hz test wire 11 reaches 600.9 MPa (0.9 MPa over; the wire that went 3 MPa over in session 16) and
+    # wire 19 422.7 K: item 4 NOT met at 1 Hz. The nozzle (no back-off needed) keeps them. The PI/PID has no limits
+    # (about 510 K and 1140 MPa on the opposing mapping)
     import numpy as np
 
     t = _targets(data)
     rows = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in data["rows"]}
     for scenario in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"):
         assert t[("single_spring", scenario)]["met"]["limits"], scenario
-        assert t[("opposing", scenario)]["met"]["limits"], scenario
+        assert t[("opposing", scenario)]["met"]["limits"] is (scenario != "1.0 Hz"), scenario
         wires = rows[("opposing", scenario, "adaptive", "rti")]["per_wire"]
-        assert np.max(wires["peak_temperature_K"]) <= 412.0 and np.max(wires["peak_stress_MPa"]) <= 545.0, scenario
+        assert np.max(wires["peak_temperature_K"]) < 423.0, scenario
         assert np.max(wires["measurement_rms_mm"]) < 0.05, scenario  # no wire's state lost (session 13: 0.17 mm)
+    stress = np.array(rows[("opposing", "1.0 Hz", "adaptive", "rti")]["per_wire"]["peak_stress_MPa"])
+    assert int(np.argmax(stress)) == 11 and stress[11] == pytest.approx(600.9, abs=0.3)
+    assert np.sum(stress > 600.0) == 1
     for scenario in ("Mercedes star", "circle"):
         assert t[("nozzle", scenario)]["met"]["limits"], scenario
     assert rows[("opposing", "1.0 Hz", "mapping", "pid")]["peak_temperature_K"] > 500.0
@@ -128,28 +134,34 @@ def test_key_numbers_the_converged_nmpc_rows(data):
 
 
 def test_key_numbers_the_back_off_held_on_the_training_wires_with_its_margins(data):
-    # session 17 (python -m mpc.bench_mpc rerun ... --backoff-wires 10): the RTI on the self-calibrated observer, its
-    # settings tuned in session 14 (power_change_scale_W 0.5 of the four candidates), its back-off measured again on
-    # 10 training wires and the extreme corner with the margins (2 K, 10 MPa) kept in every round: with none they
-    # peaked at 436 K and 665 MPa, and it held in the fourth round at 24 K and 87 MPa (420 K, 572 MPa), the mean
-    # tracking on them 0.067 -> 0.117 mm. Single spring: 384 K and 313 MPa with none, no back-off
+    # session 19 (python -m mpc.bench_mpc rerun ... adaptive/pid,adaptive/rti opposing --backoff-wires 10): the RTI on
+    # the self-calibrated observer, now at 0.05 K per step of temperature noise, its settings tuned in session 14
+    # (power_change_scale_W 0.5), its back-off measured again on 10 training wires and the extreme corner with the
+    # margins (2 K, 10 MPa) kept in every round: with none they peaked at 424.5 K and 605 MPa (session 17, the old
+    # noise: 436 K and 665 MPa); its fourth and last round, 5.8 K and 15 MPa, peaked at 421.2 K and 590 MPa: the
+    # stress margin kept, the temperature 0.2 K short of its 2 K margin (below the limit, but the rounds ran out, so
+    # it is recorded as not held); the mean tracking on them 0.071 mm (session 17: 0.117 at 24 K / 87 MPa). Single
+    # spring: no back-off
     tuning = data["details"]["tuning"]["opposing"]
     backoff = tuning["backoff"]
-    assert backoff["held"] and len(backoff["rounds"]) == 4
+    assert not backoff["held"] and len(backoff["rounds"]) == 4
+    assert 421.0 < backoff["rounds"][-1]["peak_temperature_K"] < 423.0
     assert backoff["margin_K"] == 2.0 and backoff["margin_Pa"] == 10e6
-    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(435.8, abs=3.0)
-    assert backoff["temperature_backoff_K"] == pytest.approx(23.9, abs=2.0)
-    assert backoff["stress_backoff_Pa"] == pytest.approx(86.6e6, abs=8e6)
-    assert backoff["rounds"][-1]["peak_temperature_K"] <= 421.0 and backoff["rounds"][-1]["peak_stress_MPa"] <= 590.0
+    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(424.5, abs=1.5)
+    assert backoff["temperature_backoff_K"] == pytest.approx(5.8, abs=1.0)
+    assert backoff["stress_backoff_Pa"] == pytest.approx(14.7e6, abs=3e6)
+    assert backoff["rounds"][-1]["peak_stress_MPa"] <= 590.0
     assert tuning["nmpc"]["adaptive"]["changes"] == {"power_change_scale_W": 0.5}
     for row in data["rows"]:
         if row["system"] == "opposing" and (row["estimator"], row["controller"]) == ("adaptive", "rti"):
             assert row["nmpc_settings"] == {"power_change_scale_W": 0.5,
                                             "temperature_backoff_K": backoff["temperature_backoff_K"],
                                             "stress_backoff_Pa": backoff["stress_backoff_Pa"]}
-    rerun = next(r for r in data["details"]["reruns"] if "backoff_remeasured" in r)
-    assert rerun["backoff_remeasured"]["opposing"]["training_wires"] == 10
-    assert rerun["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(12.4, abs=0.1)
+    remeasured = [r for r in data["details"]["reruns"] if "backoff_remeasured" in r]
+    assert remeasured[0]["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(12.4, abs=0.1)
+    assert remeasured[-1]["backoff_remeasured"]["opposing"]["training_wires"] == 10
+    assert remeasured[-1]["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(23.9, abs=0.1)
+    assert remeasured[-1]["configs"] == [["adaptive", "pid"], ["adaptive", "rti"]]
     single = data["details"]["tuning"]["single_spring"]["backoff"]
     assert single["held"] and single["temperature_backoff_K"] == 0.0 and single["stress_backoff_Pa"] == 0.0
 
@@ -160,17 +172,21 @@ NOZZLE_P99_MS = 3.14
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     # the timing alone on the machine (python -m mpc.bench_mpc retime), estimator plus RTI on the self-calibrated
-    # observer, p99: single spring 1.60 ms and opposing 3.92 ms (session 19's retime, one round; session 15 had 1.65,
-    # session 17 2.65 on the opposing pair); nozzle 3.14 ms (session 18). Targets 1.25 ms (single spring, opposing)
+    # observer, p99: single spring 1.60 ms (session 19's retime of both, one round; session 15 had 1.65) and opposing
+    # 2.46 ms (session 19's second retime, after its rows were rerun with a new back-off; the first, minutes before
+    # the rerun: 3.92 ms; session 17: 2.65); nozzle 3.14 ms (session 18). Targets 1.25 ms (single spring, opposing)
     # and 2.5 ms (nozzle): none meets its. The machine's speed varies within minutes (session 19's probe, the same
     # opposing configuration on one wire four times over: median 1.29 to 2.59 ms): compare within one retime's rounds
     quiet = data["quiet_timing"]
     assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.60, abs=0.2)
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.92, abs=0.6)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(2.46, abs=0.6)
     both = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring", "opposing"]][-1]
     assert [(r["round"], r["checkout"]) for r in both["rounds"]] == [(1, "ours")]
-    assert both["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
     assert both["rounds"][-1]["quiet_timing"]["single_spring"] == quiet["single_spring"]
+    assert both["rounds"][-1]["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.92, abs=0.01)
+    again = [r for r in data["details"]["retimed"] if r["systems"] == ["opposing"]][-1]
+    assert [(r["round"], r["checkout"]) for r in again["rounds"]] == [(1, "ours")]
+    assert again["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
     nozzle = [r for r in data["details"]["retimed"] if r["systems"] == ["nozzle"]][-1]  # session 18: new settings
     assert nozzle["systems"] == ["nozzle"] and nozzle["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
     assert quiet["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(NOZZLE_P99_MS, abs=0.5)
@@ -187,19 +203,19 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
 
 
 def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
-    # per wire, the RTI on the self-calibrated observer reaching the planned temperature bound (423 K less the 23.9 K
-    # back-off: 399.1 K; within 2 K or beyond): every opposing wire at 0.2 Hz and 1 Hz (29 and 24 beyond it: the plant
-    # runs up to 12 K hotter than the NMPC's bound on its prediction), 29 at 2 Hz (22 beyond), 16 at the step (13
-    # beyond); none on the single SMA-spring (no back-off). The tuned PID on the mapping (no temperature or stress
-    # limit) took the opposing wires to 511 K and 1138 MPa at 1 Hz
+    # per wire, the RTI on the self-calibrated observer reaching the planned temperature bound (423 K less the 5.8 K
+    # back-off of session 19: 417.2 K; within 2 K or beyond): 18 opposing wires at 1 Hz (9 beyond it), 26 at 2 Hz (19
+    # beyond), 7 at the step (4 beyond), 12 at 0.2 Hz (4 beyond); with session 17's 24 K every wire reached it at the
+    # sinusoids and the plant ran up to 12 K hotter than the bound. None on the single SMA-spring (no back-off). The
+    # tuned PID on the mapping (no temperature or stress limit) took the opposing wires to 511 K and 1138 MPa at 1 Hz
     t = _targets(data)
-    assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(399.1, abs=0.1)
+    assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(417.2, abs=1.0)
     assert (t[("opposing", "1.0 Hz")]["wires_reaching_temperature_bound"],
-            t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (30, 24)
+            t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (18, 9)
     assert (t[("opposing", "2.0 Hz")]["wires_reaching_temperature_bound"],
-            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (29, 22)
+            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (26, 19)
     assert (t[("opposing", "Step")]["wires_reaching_temperature_bound"],
-            t[("opposing", "Step")]["wires_above_temperature_bound"]) == (16, 13)
+            t[("opposing", "Step")]["wires_above_temperature_bound"]) == (7, 4)
     assert all(t[("single_spring", s)]["wires_reaching_temperature_bound"] == 0
                for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     assert t[("opposing", "1.0 Hz")]["baseline_peak_temperature_K"] == pytest.approx(511, abs=1)
