@@ -497,7 +497,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                                              "training_wires": nmpc_wires}
             if remeasure:
                 backoff = backoff_for(system, task, train[:backoff_wires], spread, cycles, scenarios, duration,
-                                      rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
+                                      rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress,
+                                      backoff_options(plan, system))
             nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else carried.get("backoff"))
         else:
             backoff_rigs, train = train, train[:train_wires]  # the tuning's training wires: the first of the draw
@@ -531,7 +532,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             backoff = None
             if measures_backoff:
                 backoff = backoff_for(system, task, backoff_rigs, spread, cycles, scenarios, duration,
-                                      rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress)
+                                      rti_changes(nmpc_tuned).get("adaptive"), compute_delay, progress,
+                                      backoff_options(plan, system))
             nmpc_changes = rti_changes(nmpc_tuned, backoff.to_dict() if backoff is not None else None)
         if campaign:
             from mpc.mc_campaign import runs_of_test_wires
@@ -650,10 +652,12 @@ def retune_candidates(plan: dict, system: str, carried: dict, estimator: str) ->
 
 
 def backoff_for(system: str, task, train: list, spread, cycles: int, scenarios: tuple[str, ...], duration_s: float,
-                changes: dict | None, compute_delay: bool, progress: bool):
+                changes: dict | None, compute_delay: bool, progress: bool, options: dict | None = None):
     """The RTI NMPC's constraint back-offs on the self-calibrated observer (:func:`mpc.montecarlo.measure_backoff`),
     measured on the training rigs and the population's extreme corner (:func:`mpc.population.extreme_wire`, with
-    ``spread``'s plants) over ``scenarios``; the corner is left out, and said, if its calibration finds no stroke."""
+    ``spread``'s plants) over ``scenarios``; the corner is left out, and said, if its calibration finds no stroke.
+    ``options``: the measurement's ``rounds``, ``margin_K`` and ``margin_Pa`` (:func:`backoff_options` of the plan;
+    default :mod:`mpc.backoff`'s)."""
     from mpc import montecarlo as mc
     from mpc.population import extreme_wire
 
@@ -667,7 +671,18 @@ def backoff_for(system: str, task, train: list, spread, cycles: int, scenarios: 
         _say(f"{system}: measuring the RTI NMPC's constraint back-off on {len(rigs)} wires "
              f"({len(rigs) - len(train)} extreme), {len(scenarios)} set points")
     return mc.measure_backoff(task, rigs, tuple(scenarios), duration_s, changes, compute_delay,
-                              say=_say if progress else None)
+                              say=_say if progress else None, **(options or {}))
+
+
+#: Plan entries (one value or a dict by system) that change how :func:`backoff_for` measures, and the
+#: :func:`mpc.backoff.measure_backoff` argument each sets.
+BACKOFF_OPTIONS = {"backoff_rounds": "rounds", "backoff_margin_K": "margin_K", "backoff_margin_Pa": "margin_Pa"}
+
+
+def backoff_options(plan: dict, system: str) -> dict:
+    """The back-off measurement's options the plan sets for ``system`` (:data:`BACKOFF_OPTIONS`; absent: none)."""
+    return {argument: _per_system(plan, key, system, None) for key, argument in BACKOFF_OPTIONS.items()
+            if _per_system(plan, key, system, None) is not None}
 
 
 def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_run: dict, gains: dict,
@@ -1259,7 +1274,7 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
 def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[tuple[str, str], ...], note: str,
                report_dir: str | Path = REPORT_DIR, progress: bool = True, workers: int = 0,
                store: str | Path | None = None, backoff_wires: int | None = None,
-               nmpc_wires: int | None = None) -> MpcBenchResult:
+               nmpc_wires: int | None = None, backoff: dict | None = None) -> MpcBenchResult:
     """Rerun the rows of ``configs`` ((estimator, controller) pairs) of ``systems`` into a benchmark JSON, every set
     point, on the same test wires (the JSON's plan: seed, wires, plants, calibration, durations), with the gains, RTI
     settings and back-off of the run they replace (``details.tuning``, carried: nothing is retuned).
@@ -1276,7 +1291,10 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     ``nmpc_wires`` (1 to 30): the RTI's settings on the estimators of ``configs`` chosen again first
     (:func:`mpc.montecarlo.tune_nmpc`, the plan's candidates and tuning set points) on that many training wires (the
     first of the training draw; the gains stay carried), for a choice that fewer wires made badly; before a
-    back-off measured again, which then uses them. The rerun record keeps the settings it replaces."""
+    back-off measured again, which then uses them. The rerun record keeps the settings it replaces.
+
+    ``backoff``: how that back-off is measured, plan entries of :data:`BACKOFF_OPTIONS` (``backoff_rounds``,
+    ``backoff_margin_K``, ``backoff_margin_Pa``; only with ``backoff_wires``); the result records its margins."""
     import json
 
     from mpc import montecarlo as mc
@@ -1296,8 +1314,13 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
             "carried_tuning": {s: details["tuning"][s] for s in systems}}
     if nmpc_wires is not None and not (isinstance(nmpc_wires, int) and 1 <= nmpc_wires <= 30):
         raise ValueError(f"rerun_rows nmpc_wires must be an integer in [1, 30] training wires, got {nmpc_wires!r}")
+    if backoff and backoff_wires is None:
+        raise ValueError("rerun_rows backoff options need backoff_wires (the back-off is only measured again with them)")
+    unknown_options = sorted(set(backoff or {}) - set(BACKOFF_OPTIONS))
+    if unknown_options:
+        raise ValueError(f"rerun_rows backoff options must be of {', '.join(BACKOFF_OPTIONS)}, got {unknown_options}")
     if backoff_wires is not None:
-        plan.update(remeasure_backoff=True, backoff_train_wires=backoff_wires)
+        plan.update(remeasure_backoff=True, backoff_train_wires=backoff_wires, **(backoff or {}))
     if nmpc_wires is not None:
         if not any(c[1] == "rti" for c in configs):
             raise ValueError("rerun_rows nmpc_wires: no RTI row among the configs to choose the settings for")
@@ -1517,6 +1540,12 @@ def main(argv: list[str] | None = None) -> None:
     rows.add_argument("--store", default=None, help="the campaign's results folder (a rerun skips finished wires)")
     rows.add_argument("--backoff-wires", type=int, default=None, metavar="N",
                       help="measure the RTI's back-off again first, on N training wires and the extreme corner")
+    rows.add_argument("--backoff-margin-mpa", type=float, default=None, metavar="MPA",
+                      help="with --backoff-wires: the stress margin every rig's peak must keep (default 10 MPa)")
+    rows.add_argument("--backoff-margin-k", type=float, default=None, metavar="K",
+                      help="with --backoff-wires: the temperature margin every rig's peak must keep (default 2 K)")
+    rows.add_argument("--backoff-rounds", type=int, default=None, metavar="N",
+                      help="with --backoff-wires: rounds of the measurement at most (default 4)")
     rows.add_argument("--nmpc-wires", type=int, default=None, metavar="N",
                       help="choose the RTI's settings again first (the plan's candidates), on N training wires")
     whole = commands.add_parser("replace", help="every row of a system run again, tuning included (replace_system)")
@@ -1551,8 +1580,11 @@ def main(argv: list[str] | None = None) -> None:
         retime(args.json, tuple(args.systems), args.note, baseline=args.baseline, rounds=args.rounds)
     else:
         pairs = tuple(tuple(c.split("/")) for c in args.configs.split(","))
+        options = {"backoff_margin_Pa": None if args.backoff_margin_mpa is None else 1e6 * args.backoff_margin_mpa,
+                   "backoff_margin_K": args.backoff_margin_k, "backoff_rounds": args.backoff_rounds}
         rerun_rows(args.json, tuple(args.systems), pairs, args.note, workers=args.workers, store=args.store,
-                   backoff_wires=args.backoff_wires, nmpc_wires=args.nmpc_wires)
+                   backoff_wires=args.backoff_wires, nmpc_wires=args.nmpc_wires,
+                   backoff={k: v for k, v in options.items() if v is not None})
 
 
 if __name__ == "__main__":

@@ -394,10 +394,12 @@ def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict
 
 
 def measure_backoff(task: Task, rigs: list[Rig], scenarios: tuple[str, ...], duration_s: float,
-                    changes: dict | None = None, compute_delay: bool = True, whole_period: bool = True, say=None):
+                    changes: dict | None = None, compute_delay: bool = True, whole_period: bool = True, say=None,
+                    **options):
     """The constraint back-offs (:func:`mpc.backoff.measure_backoff`) with which the RTI NMPC on each rig's
     self-calibrated observer (:meth:`Rig.adaptive_rti`, settings ``changes`` besides the back-offs) keeps every rig's
-    plant within the limits on ``scenarios``; a :class:`mpc.backoff.BackoffResult`."""
+    plant within the limits on ``scenarios``; a :class:`mpc.backoff.BackoffResult`. ``options``: that function's
+    ``rounds``, ``margin_K``, ``margin_Pa``."""
     from mpc import backoff
 
     base = {k: v for k, v in (changes or {}).items() if k not in BACKOFF_SETTINGS}
@@ -408,7 +410,7 @@ def measure_backoff(task: Task, rigs: list[Rig], scenarios: tuple[str, ...], dur
                         whole_period).metrics()
                 for rig in rigs for scenario in scenarios]
 
-    return backoff.measure_backoff(run_round, say=say)
+    return backoff.measure_backoff(run_round, say=say, **options)
 
 
 class PlantState:

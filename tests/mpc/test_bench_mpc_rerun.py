@@ -85,7 +85,7 @@ def test_a_remeasured_backoff_runs_on_training_wires_with_the_carried_settings_a
         seeds.append((seed, n))
         return [f"{seed}-rig{k}" for k in range(n)], []
 
-    def fake_backoff(system, task, train, spread, cycles, scenarios, duration, changes, delay, progress):
+    def fake_backoff(system, task, train, spread, cycles, scenarios, duration, changes, delay, progress, options=None):
         measured.append((list(train), changes))
         return BackoffResult(15.0, 5e7, True, [])
 
@@ -131,7 +131,7 @@ def test_retuned_rti_settings_are_chosen_on_the_asked_training_wires_and_reach_t
         chosen.append((estimator, list(rigs), len(candidates)))
         return {"changes": {"power_change_scale_W": 0.5}, "cost": 0.1, "evaluations": []}
 
-    def fake_backoff(system, task, train, spread, cycles, scenarios, duration, changes, delay, progress):
+    def fake_backoff(system, task, train, spread, cycles, scenarios, duration, changes, delay, progress, options=None):
         measured.append((list(train), changes))
         return BackoffResult(15.0, 5e7, True, [])
 
@@ -247,6 +247,29 @@ def test_rerun_rows_with_backoff_wires_replaces_the_backoff_and_keeps_the_one_be
             "(held on those wires)") in report
     with pytest.raises(ValueError, match="backoff_wires must be an integer in \\[1, 30\\]"):
         bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "rti"),), "x", backoff_wires=0)
+    bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "rti"),), "wider margin", report_dir=tmp_path / "r",
+                         progress=False, backoff_wires=8, backoff={"backoff_margin_Pa": 20e6, "backoff_rounds": 6})
+    assert asked["plan"]["backoff_margin_Pa"] == 20e6 and asked["plan"]["backoff_rounds"] == 6
+    assert bench_mpc.backoff_options(asked["plan"], "opposing") == {"margin_Pa": 20e6, "rounds": 6}
+    with pytest.raises(ValueError, match="backoff options need backoff_wires"):
+        bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "rti"),), "x", backoff={"backoff_rounds": 6})
+    with pytest.raises(ValueError, match="backoff options must be of"):
+        bench_mpc.rerun_rows(path, ("opposing",), (("adaptive", "rti"),), "x", backoff_wires=8,
+                             backoff={"margin": 1.0})
+
+
+def test_the_back_off_measurement_takes_the_plans_margins_and_rounds(monkeypatch):
+    # the plan's entries reach mpc.backoff.measure_backoff (a per-system dict too); absent, its defaults
+    import mpc.backoff
+
+    seen = []
+    monkeypatch.setattr(mpc.backoff, "measure_backoff", lambda run_round, say=None, **options: seen.append(options))
+    monkeypatch.setattr(mc, "prepare_rig", lambda *a, **k: (_ for _ in ()).throw(ValueError("no stroke")))
+    plan = {"backoff_margin_Pa": {"opposing": 25e6}, "backoff_rounds": 6}
+    for options in (bench_mpc.backoff_options(plan, "opposing"), bench_mpc.backoff_options({}, "opposing")):
+        bench_mpc.backoff_for("opposing", None, [], None, 2, ("1.0 Hz",), 2.0, {}, True, False, options)
+    assert seen == [{"margin_Pa": 25e6, "rounds": 6}, {}]
+    assert bench_mpc.backoff_options(plan, "single_spring") == {"rounds": 6}
 
 
 def test_an_earlier_rerun_reads_after_as_the_row_the_next_rerun_replaced():
@@ -334,12 +357,16 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     bench_mpc.main(["part", "single_spring", "opposing", "out"])
     assert called == [
         ("rerun", ("b.json", ("single_spring", "opposing"), (("observer", "rti"), ("adaptive", "rti")), "why"),
-         {"workers": 2, "store": None, "backoff_wires": None, "nmpc_wires": None}),
+         {"workers": 2, "store": None, "backoff_wires": None, "nmpc_wires": None, "backoff": {}}),
         ("retime", ("b.json", ("opposing",), "why"), {"baseline": "old", "rounds": 3}),
         ("part", (), {"systems": ("single_spring", "opposing"), "report_dir": "out", "write": False})]
     called.clear()
     bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--backoff-wires", "8", "--nmpc-wires", "6"])
     assert called[0][2]["backoff_wires"] == 8 and called[0][2]["nmpc_wires"] == 6
+    called.clear()
+    bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--backoff-wires", "10",
+                    "--backoff-margin-mpa", "20", "--backoff-rounds", "6"])
+    assert called[0][2]["backoff"] == {"backoff_margin_Pa": 20e6, "backoff_rounds": 6}
     monkeypatch.setattr(bench_mpc, "replace_system", lambda *a, **k: called.append(("replace", a, k)))
     called.clear()
     bench_mpc.main(["replace", "b.json", "why", "nozzle", "--workers", "2", "--amend", "no self", "new text",
