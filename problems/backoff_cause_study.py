@@ -182,7 +182,7 @@ def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str], 
              f"benchmark's settings for that row without the back-off ({settings or 'the defaults'}), the computation "
              "time delaying the plant as in the benchmark. The self-calibrated observer's temperature process noise: "
              f"{noise_K:g} K per step" + ("" if "--temperature-noise" in argv else
-                                          f" (the default then; to run it again: add `--temperature-noise {noise_K:g}`)")
+                                          f" (the default of the code that ran it; `--temperature-noise {noise_K:g}` runs it so with any code)")
              + ".", "",
              f"- The observer's temperature error at the plant's hottest sample (true minus estimate, that wire): "
              f"median {np.median(errors):.1f} K, largest {np.max(errors):.1f} K; the filter's standard deviation "

@@ -83,3 +83,28 @@ def test_the_shadow_observers_figures_are_at_the_same_sample_and_its_priors_are_
     for bad in ("latent_heat", "latent_heat=1.5", "=0.1", "latent_heat=x"):
         with pytest.raises(ValueError, match="NAME=STD"):
             study.parse_considered([bad])
+
+
+AFTER = ROOT / "reports" / "mpc" / "backoff_cause_after.json"
+
+
+def test_after_the_heat_balance_fix_the_hot_sample_is_read_within_a_few_kelvins(data, study):
+    """The same study on the same rigs with the observer's temperature noise 0.05 K per step (session 19,
+    mpc.self_calibration.OBSERVER_TEMPERATURE_NOISE_K): at the plant's hottest sample the error's median 3.8 -> 0.2 K,
+    its largest 12.0 -> 4.4 K, the run's largest 99th percentile 14.0 -> 5.4 K, the hottest sample 430.2 -> 424.5 K;
+    the report is what the code writes from its JSON."""
+    if not AFTER.is_file():
+        pytest.skip("no committed after-fix study")
+    after = json.loads(AFTER.read_text())
+    text = study.report(after["rows"], after["settings"], after["elapsed_s"], after["argv"],
+                        after["temperature_noise_K_per_step"])
+    assert AFTER.with_suffix(".md").read_text() == text
+    assert after["temperature_noise_K_per_step"] == 0.05 and data.get("temperature_noise_K_per_step") is None
+    rigs = [(r["rig"], r["scenario"]) for r in after["rows"]]
+    assert rigs == [(r["rig"], r["scenario"]) for r in data["rows"]]  # the same rigs and set points
+    errors = np.array([r["error_at_peak_K"] for r in after["rows"]])
+    before = np.array([r["error_at_peak_K"] for r in data["rows"]])
+    assert np.median(errors) == pytest.approx(0.17, abs=0.1) and np.max(errors) == pytest.approx(4.4, abs=0.1)
+    assert np.max(errors) < 0.5 * np.max(before) and np.median(errors) < 0.25 * np.median(before)
+    assert max(r["error_p99_K"] for r in after["rows"]) == pytest.approx(5.4, abs=0.1)
+    assert max(r["peak_true_K"] for r in after["rows"]) == pytest.approx(424.5, abs=0.1)
