@@ -681,8 +681,8 @@ BACKOFF_OPTIONS = {"backoff_rounds": "rounds", "backoff_margin_K": "margin_K", "
 
 def backoff_options(plan: dict, system: str) -> dict:
     """The back-off measurement's options the plan sets for ``system`` (:data:`BACKOFF_OPTIONS`; absent: none)."""
-    return {argument: _per_system(plan, key, system, None) for key, argument in BACKOFF_OPTIONS.items()
-            if _per_system(plan, key, system, None) is not None}
+    values = {argument: _per_system(plan, key, system, None) for key, argument in BACKOFF_OPTIONS.items()}
+    return {argument: value for argument, value in values.items() if value is not None}
 
 
 def _stored_row(system: str, scenario: str, estimator: str, controller: str, by_run: dict, gains: dict,
@@ -1337,13 +1337,13 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     _sort_rows(merged, details["plan"]["systems"])
     commit = _commit_of(Path(__file__).resolve().parents[1])
     remeasured, retuned = {}, {}
+    rerun_rti = {e for e, c in configs if c == "rti"}  # the estimators whose RTI settings are chosen again
     for system in systems:  # rejected test wires may be new; the carried tuning is the same but a remeasured back-off
         details["tuning"][system]["rejected_wires"] = tuning[system]["rejected_wires"]
         if backoff_wires is not None and tuning[system].get("backoff") is not None:
             details["tuning"][system]["backoff"] = tuning[system]["backoff"]
             remeasured[system] = {"before": old_backoffs[system], "training_wires": backoff_wires}
         if nmpc_wires is not None:
-            rerun_rti = {e for e, c in configs if c == "rti"}  # only those chosen again: the others are carried
             retuned[system] = {"before": {e: old_nmpc[system][e]["changes"] for e in tuning[system].get("nmpc", {})
                                           if e in old_nmpc[system] and e in rerun_rti},
                                "training_wires": nmpc_wires}

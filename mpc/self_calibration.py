@@ -135,6 +135,16 @@ def observer_noise(system: str) -> ObserverNoise:
     return ObserverNoise()
 
 
+def system_observer(calibration: ObserverCalibration, system: str, metadata: dict, recorder: CalibrationRecorder,
+                    grain_count: int | None | str = "default", **options):
+    """The calibrated observer (:func:`~sma_opt.sensing.adaptive.calibrated_observer`) with the system's defaults: its
+    :func:`observer_noise` and, for ``grain_count="default"``, its :data:`OBSERVER_GRAINS` (None: the fit's single
+    crystal). ``options`` go to ``calibrated_observer``."""
+    grains = OBSERVER_GRAINS.get(system) if grain_count == "default" else grain_count
+    return calibrated_observer(calibration, system, metadata, recorder, noise=observer_noise(system),
+                               grain_count=grains, **options)
+
+
 def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, params: ParameterSet, metadata: dict,
                    estimated: tuple[str, ...] = (), hold_temperature_max_K: float | None = None,
                    grain_count: int | None | str = "default", carry_drift: bool = False,
@@ -154,7 +164,5 @@ def self_calibrate(system: str, plant: Plant, recorder: CalibrationRecorder, par
     if set(calibration.unidentified) & set(RETRY_IF_UNIDENTIFIED):  # the hold again, as the calibrated wire needs it
         hot_hold(plant, recorder, calibration.params, temperature_max_K=cap)
         calibration = calibrate_observer(params, system, metadata, *recorder.arrays(), **options)
-    return calibration, calibrated_observer(calibration, system, metadata, recorder, estimated,
-                                            noise=observer_noise(system),
-                                            grain_count=OBSERVER_GRAINS.get(system) if grain_count == "default"
-                                            else grain_count, carry_drift=carry_drift)
+    return calibration, system_observer(calibration, system, metadata, recorder, grain_count, estimated=estimated,
+                                        carry_drift=carry_drift)

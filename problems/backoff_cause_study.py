@@ -107,12 +107,10 @@ def rti_settings(system: str, bench: dict) -> dict:
 def transformation_stress_replay(rig, prior: float) -> dict:
     """The observer replaying ``rig``'s calibration recording with the transformation stress estimated online from
     ``prior`` (relative standard deviation): the factor and its standard deviation at the end, and the drawn one."""
-    from mpc.self_calibration import OBSERVER_GRAINS, observer_noise
-    from sma_opt.sensing.adaptive import calibrated_observer
+    from mpc.self_calibration import system_observer
 
-    observer = calibrated_observer(rig.calibration, rig.system, nominal_lock(rig.system), rig.recording,
-                                   noise=observer_noise(rig.system), grain_count=OBSERVER_GRAINS.get(rig.system),
-                                   estimated_from_prior={TRANSFORMATION_STRESS: prior})
+    observer = system_observer(rig.calibration, rig.system, nominal_lock(rig.system), rig.recording,
+                               estimated_from_prior={TRANSFORMATION_STRESS: prior})
     drawn = rig.wire.factors.get(TRANSFORMATION_STRESS, 1.0) if rig.wire is not None else 1.0
     return {"drawn": float(drawn), "estimated": observer.factors[TRANSFORMATION_STRESS],
             "std": observer.factor_std[TRANSFORMATION_STRESS]}
@@ -121,12 +119,10 @@ def transformation_stress_replay(rig, prior: float) -> dict:
 def shadow_observer(rig, considered: dict[str, float]):
     """The rig's self-calibrated observer rebuilt with ``considered`` (name -> prior relative standard deviation)
     considered, replayed through its calibration recording to the rig's start."""
-    from mpc.self_calibration import OBSERVER_GRAINS, observer_noise
-    from sma_opt.sensing.adaptive import calibrated_observer
+    from mpc.self_calibration import system_observer
 
-    return calibrated_observer(rig.calibration, rig.system, nominal_lock(rig.system), rig.recording,
-                               noise=observer_noise(rig.system), grain_count=OBSERVER_GRAINS.get(rig.system),
-                               considered_from_prior=considered)
+    return system_observer(rig.calibration, rig.system, nominal_lock(rig.system), rig.recording,
+                           considered_from_prior=considered)
 
 
 def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_prior: float | None, log,
@@ -168,6 +164,12 @@ def run(system: str, wires: int, scenarios: list[str], duration_s: float, ts_pri
             log(f"{label} {scenario}: peak {row['peak_true_K']:.1f} K, estimate there {row['estimate_at_peak_K']:.1f} "
                 f"+- {row['std_at_peak_K']:.1f} K")
     return rows
+
+
+def saved_noise_K(saved: dict) -> float:
+    """The observer's temperature process noise (K per step) a saved run (its ``--json``) ran with: runs before
+    session 19 recorded none, and theirs was the ObserverNoise default of then, 0.2 K per step."""
+    return saved.get("temperature_noise_K_per_step", 0.2)
 
 
 def report(rows: list[dict], settings: dict, elapsed_s: float, argv: list[str], noise_K: float) -> str:
@@ -277,9 +279,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.from_json:
         saved = json.loads(Path(args.from_json).read_text())
-        # runs before session 19 recorded no noise: theirs was the ObserverNoise default of then, 0.2 K per step
-        text = report(saved["rows"], saved["settings"], saved["elapsed_s"], saved["argv"],
-                      saved.get("temperature_noise_K_per_step", 0.2))
+        text = report(saved["rows"], saved["settings"], saved["elapsed_s"], saved["argv"], saved_noise_K(saved))
         print(text)
         if args.out:
             write_text_atomic(text, Path(args.out))

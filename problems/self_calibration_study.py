@@ -31,11 +31,11 @@ import numpy as np
 
 from mpc import montecarlo as mc
 from mpc.population import NOMINAL_SETS, WireSpread, nominal_lock, wire_plant
-from mpc.self_calibration import HOLD_S, HOLD_TEMPERATURES_K, OBSERVER_GRAINS, observer_noise, self_calibrate
+from mpc.self_calibration import HOLD_S, HOLD_TEMPERATURES_K, self_calibrate, system_observer
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 from sma_opt.model.wire import WireModel
 from sma_opt.parameters import load_parameters
-from sma_opt.sensing.adaptive import CalibrationRecorder, calibrated_observer
+from sma_opt.sensing.adaptive import CalibrationRecorder
 from sma_opt.sensing.observer import ObserverNoise, ResistanceObserver
 
 ESTIMATORS = ("mapping", "nominal observer", "joint EKF observer", "self-calibrated observer")
@@ -100,8 +100,7 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
     start = (plant.state.copy(), plant.time_s)
     estimators = dict(zip(ESTIMATORS, (None, observer, joint, calibrated)))
     if carry_drift:
-        estimators[CARRIED] = calibrated_observer(calibration, system, meta, recorder, carry_drift=True,
-                                                  noise=observer_noise(system), grain_count=OBSERVER_GRAINS.get(system))
+        estimators[CARRIED] = system_observer(calibration, system, meta, recorder, carry_drift=True)
     controllers = {}
     if rti:
         from mpc.nmpc import NonlinearMPC

@@ -26,8 +26,7 @@ def data():
 
 
 def test_markdown_is_written_from_the_json(data, study):
-    text = study.report(data["rows"], data["settings"], data["elapsed_s"], data["argv"],
-                        data.get("temperature_noise_K_per_step", 0.2))
+    text = study.report(data["rows"], data["settings"], data["elapsed_s"], data["argv"], study.saved_noise_K(data))
     assert REPORT.with_suffix(".md").read_text() == text
 
 
