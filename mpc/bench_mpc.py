@@ -30,6 +30,7 @@ reports/closed_loop and docs/mpc.md from the JSON.
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -642,9 +643,12 @@ def rti_changes(nmpc_tuned: dict, backoff: dict | None = None) -> dict:
 def retune_candidates(plan: dict, system: str, carried: dict, estimator: str) -> list[dict]:
     """The RTI settings a rerun chooses among again for ``estimator`` (:func:`rerun_rows`' ``nmpc_wires``): those the
     carried choice tried (its ``evaluations``: the same candidates on more wires), else the plan's
-    ``nmpc_candidates``; a ValueError if neither names any (a choice among nothing would silently keep the old one)."""
+    ``nmpc_candidates``, and then the plan's ``added_nmpc_candidates`` not among them (new candidates of a rerun); a
+    ValueError if none is named (a choice among nothing would silently keep the old one)."""
     tried = [dict(e["changes"]) for e in carried.get("nmpc", {}).get(estimator, {}).get("evaluations", ())]
     candidates = tried or list(_per_system(plan, "nmpc_candidates", system, None) or ())
+    # a rerun's added candidates (rerun_rows' added_candidates), each once
+    candidates += [dict(c) for c in plan.get("added_nmpc_candidates", ()) if dict(c) not in candidates]
     if not candidates:
         raise ValueError(f"plan: retune_nmpc on {system}: no RTI settings candidates for the {estimator} (neither the "
                          "carried tuning's evaluations nor the plan's nmpc_candidates)")
@@ -1274,7 +1278,8 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
 def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[tuple[str, str], ...], note: str,
                report_dir: str | Path = REPORT_DIR, progress: bool = True, workers: int = 0,
                store: str | Path | None = None, backoff_wires: int | None = None,
-               nmpc_wires: int | None = None, backoff: dict | None = None) -> MpcBenchResult:
+               nmpc_wires: int | None = None, backoff: dict | None = None,
+               added_candidates: list[dict] | None = None) -> MpcBenchResult:
     """Rerun the rows of ``configs`` ((estimator, controller) pairs) of ``systems`` into a benchmark JSON, every set
     point, on the same test wires (the JSON's plan: seed, wires, plants, calibration, durations), with the gains, RTI
     settings and back-off of the run they replace (``details.tuning``, carried: nothing is retuned).
@@ -1292,6 +1297,9 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     (:func:`mpc.montecarlo.tune_nmpc`, the plan's candidates and tuning set points) on that many training wires (the
     first of the training draw; the gains stay carried), for a choice that fewer wires made badly; before a
     back-off measured again, which then uses them. The rerun record keeps the settings it replaces.
+
+    ``added_candidates`` (only with ``nmpc_wires``): RTI settings changes tried beside the carried choice's
+    candidates (:func:`retune_candidates`; each a dict of :data:`mpc.montecarlo.NMPC_SETTING_CHANGES`).
 
     ``backoff``: how that back-off is measured, plan entries of :data:`BACKOFF_OPTIONS` (``backoff_rounds``,
     ``backoff_margin_K``, ``backoff_margin_Pa``; only with ``backoff_wires``); the result records its margins."""
@@ -1325,6 +1333,12 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
         if not any(c[1] == "rti" for c in configs):
             raise ValueError("rerun_rows nmpc_wires: no RTI row among the configs to choose the settings for")
         plan.update(retune_nmpc=True, nmpc_train_wires=nmpc_wires)
+    if added_candidates:
+        if nmpc_wires is None:
+            raise ValueError("rerun_rows added_candidates need nmpc_wires (the settings are only chosen again with them)")
+        for changes in added_candidates:
+            mc.nmpc_settings(systems[0], changes)  # a name or value it cannot take fails here, before any run
+        plan["added_nmpc_candidates"] = [dict(c) for c in added_candidates]
     old_backoffs = {s: details["tuning"][s].get("backoff") for s in systems}
     old_nmpc = {s: details["tuning"][s].get("nmpc", {}) for s in systems}
     began = time.perf_counter()
@@ -1548,6 +1562,9 @@ def main(argv: list[str] | None = None) -> None:
                       help="with --backoff-wires: rounds of the measurement at most (default 4)")
     rows.add_argument("--nmpc-wires", type=int, default=None, metavar="N",
                       help="choose the RTI's settings again first (the plan's candidates), on N training wires")
+    rows.add_argument("--add-candidate", action="append", default=[], metavar="JSON",
+                      help='with --nmpc-wires: an RTI settings candidate tried beside them, as JSON '
+                           '(e.g. \'{"fine_intervals": 10, "fine_interval_s": 0.01}\'; repeatable)')
     whole = commands.add_parser("replace", help="every row of a system run again, tuning included (replace_system)")
     whole.add_argument("json", metavar="JSON")
     whole.add_argument("note", metavar="NOTE")
@@ -1584,7 +1601,8 @@ def main(argv: list[str] | None = None) -> None:
                    "backoff_margin_K": args.backoff_margin_k, "backoff_rounds": args.backoff_rounds}
         rerun_rows(args.json, tuple(args.systems), pairs, args.note, workers=args.workers, store=args.store,
                    backoff_wires=args.backoff_wires, nmpc_wires=args.nmpc_wires,
-                   backoff={k: v for k, v in options.items() if v is not None})
+                   backoff={k: v for k, v in options.items() if v is not None},
+                   added_candidates=[json.loads(c) for c in args.add_candidate] or None)
 
 
 if __name__ == "__main__":

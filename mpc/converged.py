@@ -197,7 +197,7 @@ class ConvergedMPC:
         slack = ca.MX.sym("slack", 2)
         x_hat, refs, u_prev = ca.MX.sym("x_hat", ns), ca.MX.sym("refs", ny, N), ca.MX.sym("u_prev", nu)
         t = data.temperature_rows
-        residuals = _outputs_only(data.interval, (0,)).map(N)(Z, X[:, :N], U, s.interval_s)
+        residuals = _outputs_only(data.interval, (0,)).map(N)(Z, X[:, :N], U, ca.DM(s.interval_lengths_s).T)
         sigma = _outputs_only(data.state_outputs, (2,)).map(N)(X[:, 1:])
         continuity = Z[ns * (d - 1):, :] - X[:, 1:]
         stress = sigma / 1e8 - slack[0]

@@ -42,6 +42,9 @@ class LinearMPC:
     def __init__(self, params, system: str, metadata: dict, power_limits_W, observer=None,
                  settings: MpcSettings | None = None, operating_powers_W=None) -> None:
         self.settings = settings or default_settings(system)
+        if not self.settings.uniform_grid:  # one discretisation (A, B) for every interval
+            raise MpcError(f"LinearMPC needs a uniform prediction grid (MpcSettings.fine_intervals 0), got "
+                           f"{self.settings.fine_intervals} fine intervals")
         self.model = model_class(system)(params, None, dict(metadata))
         self.data = OcpData(self.model, self.settings, power_limits_W)
         self.observer = observer

@@ -302,9 +302,10 @@ def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str
 
 
 #: The RTI NMPC's settings the benchmark may tune per estimator (:func:`tune_nmpc`): the tracking weight against
-#: the power changes' (``power_change_scale_W``) and the offset-free tracking (``tracking_integral_*``).
+#: the power changes' (``power_change_scale_W``), the offset-free tracking (``tracking_integral_*``) and the
+#: prediction grid's fine first intervals (``fine_interval*``; the horizon's number of intervals stays).
 TUNABLE_NMPC_SETTINGS = ("power_change_scale_W", "power_weight", "position_scale_m", "tracking_integral_per_s",
-                         "tracking_integral_max_m", "tracking_integral_band_m")
+                         "tracking_integral_max_m", "tracking_integral_band_m", "fine_intervals", "fine_interval_s")
 
 
 #: Every NMPC setting (the tuned ones, and the constraint back-offs of :mod:`mpc.backoff`, measured after the tuning) a benchmark run may change from the system's defaults.
@@ -322,7 +323,8 @@ def nmpc_settings(system: str, changes: dict | None = None):
     unknown = sorted(set(changes) - set(NMPC_SETTING_CHANGES))
     if unknown:
         raise ValueError(f"NMPC settings {unknown} cannot be changed; allowed: {', '.join(NMPC_SETTING_CHANGES)}")
-    return replace(default_settings(system), **{k: float(v) for k, v in changes.items()})
+    base = default_settings(system)
+    return replace(base, **{k: type(getattr(base, k))(v) for k, v in changes.items()})
 
 
 def controller_for(rig: Rig, task: Task, estimator: str, controller: str, gains: dict,

@@ -79,6 +79,14 @@ class MpcSettings:
     shift back to zero. Off by default: measured in reports/mpc/rti_tracking_gap.md (written by
     problems/rti_tracking_gap_study.py), it removes the single spring's 0.2 Hz offset but makes its
     1 Hz and the opposing pair's 0.2 Hz worse.
+
+    ``fine_intervals`` (0 = off) of ``fine_interval_s`` (s) first, then ``interval_s``: a prediction grid fine where
+    the plan's first powers are decided and coarse further out, for the same ``horizon`` (the QP's size). The powers
+    applied at every sample are the first interval's, held over it in the plan: with a 50 ms first interval they are
+    the mean the next 50 ms need, a lag of about half of it. On the single spring's nominal rig with its own model
+    and state (no delay), 10 x 10 ms then 10 x 50 ms tracked 1 Hz at 0.0044 mm RMS against 0.0216 mm on the 20 x 50 ms
+    grid, 2 Hz 0.032 against 0.064 mm, the steps 0.033 against 0.043 mm, at the same time per sample
+    (session 20 probe). The linear MPC and the do-mpc peer take a uniform grid only.
     """
 
     horizon: int = 20
@@ -103,6 +111,8 @@ class MpcSettings:
     tracking_integral_max_m: float = 1e-4
     tracking_integral_band_m: float = 1e-2
     sample_period_s: float = 1.0 / 400.0
+    fine_intervals: int = 0
+    fine_interval_s: float = 0.01
 
     def __post_init__(self) -> None:
         checks = {"horizon": (self.horizon, 1, 500), "interval_s": (self.interval_s, 1e-4, 1.0),
@@ -118,12 +128,35 @@ class MpcSettings:
                   "tracking_integral_per_s": (self.tracking_integral_per_s, 0.0, 1e3),
                   "tracking_integral_max_m": (self.tracking_integral_max_m, 0.0, 1e-2),
                   "tracking_integral_band_m": (self.tracking_integral_band_m, 0.0, 1e-2),
-                  "sample_period_s": (self.sample_period_s, 1e-5, 1.0)}
+                  "sample_period_s": (self.sample_period_s, 1e-5, 1.0),
+                  "fine_intervals": (self.fine_intervals, 0, self.horizon),
+                  "fine_interval_s": (self.fine_interval_s, 1e-4, 1.0)}
         for name, (value, lo, hi) in checks.items():
             if not lo <= value <= hi:
                 raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
         if self.qp_solver not in QP_SOLVERS:
             raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
+        if int(self.fine_intervals) != self.fine_intervals:
+            raise MpcError(f"MpcSettings.fine_intervals must be a whole number of intervals, got {self.fine_intervals}")
+
+    @property
+    def interval_lengths_s(self) -> np.ndarray:
+        """Each prediction interval's length (s), ``horizon`` of them: ``fine_intervals`` of ``fine_interval_s``
+        first, then ``interval_s``."""
+        fine = int(self.fine_intervals)
+        return np.array([self.fine_interval_s] * fine + [self.interval_s] * (self.horizon - fine))
+
+    @property
+    def interval_ends_s(self) -> np.ndarray:
+        """The times (s from now) of the intervals' ends, where the plan's positions are compared with the set point."""
+        fine = int(self.fine_intervals)
+        return np.concatenate([self.fine_interval_s * np.arange(1, fine + 1),
+                               fine * self.fine_interval_s + self.interval_s * np.arange(1, self.horizon - fine + 1)])
+
+    @property
+    def uniform_grid(self) -> bool:
+        """Every interval ``interval_s`` long (no fine intervals first)."""
+        return int(self.fine_intervals) == 0 or self.fine_interval_s == self.interval_s
 
     @property
     def stress_backoff_max_Pa(self) -> float:
@@ -242,7 +275,7 @@ def _qp_data_function(data: OcpData) -> ca.Function:
     refs, u_prev = sym.sym("refs", data.ny, N), sym.sym("u_prev", nu)
     end = slice(ns * (d - 1), ns * d)
     nv = nu * N
-    G, Gz, Gx, Gu = data.interval.map(N)(Z, X[:, :N], U, s.interval_s)
+    G, Gz, Gx, Gu = data.interval.map(N)(Z, X[:, :N], U, ca.DM(s.interval_lengths_s).T)
     stages = []
     for k in range(N):
         rhs = ca.horzcat(G[:, k], Gx[:, k * ns:(k + 1) * ns], Gu[:, k * nu:(k + 1) * nu])
@@ -307,7 +340,7 @@ def rollout_function(data: OcpData, newton_iterations: int = 8) -> ca.Function:
     s, ns, nu, N = data.settings, data.ns, data.nu, data.settings.horizon
     x_hat, U = ca.MX.sym("x_hat", ns), ca.MX.sym("U", nu, N)
     refs, u_prev = ca.MX.sym("refs", data.ny, N), ca.MX.sym("u_prev", nu)
-    X, Z = held_rollout(data.problem, N, s.interval_s, newton_iterations)(x_hat, U, ca.DM.zeros(0))
+    X, Z = held_rollout(data.problem, N, s.interval_lengths_s, newton_iterations)(x_hat, U, ca.DM.zeros(0))
     return ca.Function("nmpc_rollout", [x_hat, U, refs, u_prev], [X, Z, data.cost(X, U, refs, u_prev)],
                        ["x_hat", "U", "refs", "u_prev"], ["X", "Z", "cost"])
 
@@ -417,17 +450,17 @@ def checked_state(state, ns: int) -> np.ndarray:
 
 def preview_references(preview, target, settings: MpcSettings) -> np.ndarray:
     """Set points at the ends of the horizon's intervals (``ny x N``): from ``preview(ahead)``, else ``target`` held."""
-    h, N = settings.interval_s, settings.horizon
+    ends, N = settings.interval_ends_s, settings.horizon
     if preview is None:
         return np.tile(np.atleast_1d(np.asarray(target, dtype=float))[:, None], (1, N))
     ny = np.atleast_1d(np.asarray(target, dtype=float)).size
     try:  # a set point written with numpy (a sinusoid, a circle) takes all the times at once: one call, not N
-        refs = np.asarray(preview(h * np.arange(1, N + 1)), dtype=float)
+        refs = np.asarray(preview(ends), dtype=float)
         if refs.shape == (ny, N) or (ny == 1 and refs.shape == (N,)):
             return refs.reshape(ny, N)
     except (TypeError, ValueError, IndexError):  # written for one time (int(), if, indexing): one call per time
         pass
-    return np.column_stack([np.atleast_1d(np.asarray(preview((k + 1) * h), dtype=float)) for k in range(N)])
+    return np.column_stack([np.atleast_1d(np.asarray(preview(float(ends[k])), dtype=float)) for k in range(N)])
 
 
 class NonlinearMPC:
@@ -642,8 +675,9 @@ class NonlinearMPC:
         refs = self._references(target)
         g, lbg, ubg = [X[:, 0] - state], [np.zeros(ns)], [np.zeros(ns)]
         t = data.temperature_rows
+        lengths = s.interval_lengths_s
         for k in range(N):
-            residual = data.interval(Z[:, k], X[:, k], U[:, k], s.interval_s)[0]
+            residual = data.interval(Z[:, k], X[:, k], U[:, k], float(lengths[k]))[0]
             g += [residual, Z[ns * (d - 1):, k] - X[:, k + 1]]
             lbg += [np.zeros(ns * d), np.zeros(ns)]
             ubg += [np.zeros(ns * d), np.zeros(ns)]

@@ -222,8 +222,9 @@ def integrate(kernel: StepKernel, inputs: np.ndarray, times: np.ndarray, theta: 
     return states, stages, dstates
 
 
-def held_rollout(problem: RadauProblem, horizon: int, h: float, newton_iterations: int = 8) -> ca.Function:
-    """``(x0, U, theta) -> (X, Z)``: the states and stages of ``horizon`` steps of ``h`` seconds, inputs held.
+def held_rollout(problem: RadauProblem, horizon: int, h, newton_iterations: int = 8) -> ca.Function:
+    """``(x0, U, theta) -> (X, Z)``: the states and stages of ``horizon`` steps of ``h`` seconds (one length for
+    every step, or one per step), inputs held.
 
     A symbolic graph for code generation, to price candidate input plans cheaply: each interval's
     equations get a fixed number of full Newton steps (the same :func:`newton_function`) from the
@@ -238,8 +239,9 @@ def held_rollout(problem: RadauProblem, horizon: int, h: float, newton_iteration
     if horizon < 1 or newton_iterations < 1:
         raise ValueError(f"held_rollout needs horizon >= 1 and newton_iterations >= 1, got {horizon} and "
                          f"{newton_iterations}")
-    if not h > 0:
-        raise ValueError(f"held_rollout needs a step h > 0 s, got {h}")
+    lengths = np.broadcast_to(np.asarray(h, dtype=float), (horizon,)) if np.ndim(h) == 0 else np.asarray(h, float)
+    if lengths.shape != (horizon,) or not np.all(lengths > 0):
+        raise ValueError(f"held_rollout needs a step h > 0 s, or {horizon} of them, got {h}")
     newton = newton_function(problem)
     ns, nu, d = problem.ns, problem.nu, problem.degree
     x0, U = ca.MX.sym("x0", ns), ca.MX.sym("U", nu, horizon)
@@ -247,7 +249,7 @@ def held_rollout(problem: RadauProblem, horizon: int, h: float, newton_iteration
     x, states, stages = x0, [x0], []
     for k in range(horizon):
         z = ca.repmat(x, d, 1)
-        p = ca.vertcat(x, U[:, k], U[:, k], h, theta)
+        p = ca.vertcat(x, U[:, k], U[:, k], float(lengths[k]), theta)
         for _ in range(newton_iterations):  # full Newton: simplified Newton diverges on hot 100 ms intervals
             g, J = newton(z, p)
             z = z - ca.solve(J, g, "qr")

@@ -176,6 +176,10 @@ def test_a_rerun_chooses_again_among_the_candidates_the_carried_choice_tried():
         bench_mpc.retune_candidates({"nmpc_candidates": None}, "nozzle", {"nmpc": {}}, "adaptive")
     committed = json.loads((ROOT / "reports" / "bench" / "mpc.json").read_text())["details"]
     assert len(bench_mpc.retune_candidates(committed["plan"], "nozzle", committed["tuning"]["nozzle"], "adaptive")) == 4
+    # a rerun's added candidates come after the tried ones, each once
+    added = {"nmpc_candidates": None, "added_nmpc_candidates": [{"power_change_scale_W": 0.5}, {"fine_intervals": 10}]}
+    assert bench_mpc.retune_candidates(added, "nozzle", tried, "adaptive") == [
+        {}, {"power_change_scale_W": 0.5}, {"fine_intervals": 10}]
 
 
 def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, monkeypatch):
@@ -210,7 +214,9 @@ def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, m
     assert f"on the adaptive {bench_mpc._settings_text(old['adaptive'])} -> power_change_scale_W 0.5" in report
     assert "on the observer" not in report.split("  - nozzle RTI settings chosen again")[-1].split("\n")[0]
     for bad, why in (({"nmpc_wires": 0}, "nmpc_wires must be an integer in \\[1, 30\\]"),
-                     ({"nmpc_wires": 6, "configs": (("adaptive", "pid"),)}, "no RTI row")):
+                     ({"nmpc_wires": 6, "configs": (("adaptive", "pid"),)}, "no RTI row"),
+                     ({"added_candidates": [{"fine_intervals": 10}]}, "added_candidates need nmpc_wires"),
+                     ({"nmpc_wires": 6, "added_candidates": [{"horizon": 40}]}, "cannot be changed")):
         configs = bad.pop("configs", (("adaptive", "rti"),))
         with pytest.raises(ValueError, match=why):
             bench_mpc.rerun_rows(path, ("nozzle",), configs, "x", **bad)
@@ -357,7 +363,8 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     bench_mpc.main(["part", "single_spring", "opposing", "out"])
     assert called == [
         ("rerun", ("b.json", ("single_spring", "opposing"), (("observer", "rti"), ("adaptive", "rti")), "why"),
-         {"workers": 2, "store": None, "backoff_wires": None, "nmpc_wires": None, "backoff": {}}),
+         {"workers": 2, "store": None, "backoff_wires": None, "nmpc_wires": None, "backoff": {},
+          "added_candidates": None}),
         ("retime", ("b.json", ("opposing",), "why"), {"baseline": "old", "rounds": 3}),
         ("part", (), {"systems": ("single_spring", "opposing"), "report_dir": "out", "write": False})]
     called.clear()
@@ -367,6 +374,10 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--backoff-wires", "10",
                     "--backoff-margin-mpa", "20", "--backoff-rounds", "6"])
     assert called[0][2]["backoff"] == {"backoff_margin_Pa": 20e6, "backoff_rounds": 6}
+    called.clear()
+    bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "single_spring", "--nmpc-wires", "3", "--add-candidate",
+                    '{"fine_intervals": 10, "fine_interval_s": 0.01}', "--add-candidate", '{"power_weight": 0.01}'])
+    assert called[0][2]["added_candidates"] == [{"fine_intervals": 10, "fine_interval_s": 0.01}, {"power_weight": 0.01}]
     monkeypatch.setattr(bench_mpc, "replace_system", lambda *a, **k: called.append(("replace", a, k)))
     called.clear()
     bench_mpc.main(["replace", "b.json", "why", "nozzle", "--workers", "2", "--amend", "no self", "new text",

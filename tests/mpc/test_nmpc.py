@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -211,6 +213,12 @@ def test_preview_references_are_the_set_points_at_the_interval_ends(shape):
                                 for k in range(settings.horizon)])
     assert refs.shape == expected.shape and np.array_equal(refs, expected)
     assert np.unique(refs, axis=1).shape[1] > 1  # the horizon spans more than one set point
+    # a grid with fine first intervals: 5 of 4 ms (ends 4..20 ms), then the interval_s ones from 20 ms on
+    fine = replace(settings, fine_intervals=5, fine_interval_s=0.004)
+    times = [0.004 * (k + 1) for k in range(5)] + [0.02 + fine.interval_s * (k + 1) for k in range(fine.horizon - 5)]
+    refs = preview_references(lambda ahead: reference(now + ahead), reference(now), fine)
+    expected = np.column_stack([np.atleast_1d(reference(now + t)) for t in times])
+    assert refs.shape == expected.shape and np.allclose(refs, expected, rtol=0.0, atol=1e-12)
 
 
 def test_the_crystal_nmpc_reads_a_polycrystalline_observer_s_collapsed_state():
@@ -253,3 +261,47 @@ def test_the_stall_search_replaces_the_plan_by_a_candidate_cheaper_by_the_margin
     assert np.array_equal(controller.U, candidate[2] if replaced else U)
     with pytest.raises(MpcError, match=r"reseed_improvement must lie in \[0, 0.9\]"):
         MpcSettings(reseed_improvement=1.0)
+
+
+def test_fine_first_intervals_are_the_plan_s_grid(warm_spring):
+    """With ``fine_intervals`` the first intervals are ``fine_interval_s`` long: the converged plan's states at the
+    interval ends are the model's ODE (scipy's Radau, tight tolerances) under the plan's held powers on that grid,
+    Ipopt on the same grid finds the same plan, and the preview is read at those ends."""
+    from scipy.integrate import solve_ivp
+
+    plant, meta, _ = warm_spring
+    settings = MpcSettings(horizon=8, interval_s=0.05, fine_intervals=4, fine_interval_s=0.01)
+    np.testing.assert_allclose(settings.interval_lengths_s, [0.01] * 4 + [0.05] * 4, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(settings.interval_ends_s, np.cumsum(settings.interval_lengths_s), rtol=0, atol=1e-15)
+    assert not settings.uniform_grid and MpcSettings().uniform_grid
+    controller = NonlinearMPC(plant.system.params, "single_spring", meta, LIMITS, settings=settings)
+    state = plant.state.copy()
+    controller.reset(state, [0.3])
+    controller.u_prev = np.array([0.3])
+    controller.set_preview(_reference)
+    for _ in range(40):
+        controller.iterate(state, _reference(0.0))
+    np.testing.assert_allclose(controller._references(0.0)[0], _reference(settings.interval_ends_s), rtol=0, atol=1e-15)
+    x, u = ca.SX.sym("x", controller.data.ns), ca.SX.sym("u", 1)
+    rhs = ca.Function("rhs", [x, u], [controller.model.rhs(x, u)])
+    t, ends, y = 0.0, [], state.copy()
+    for k, h in enumerate(settings.interval_lengths_s):
+        sol = solve_ivp(lambda _, s: np.array(rhs(s, controller.U[0, k])).ravel(), (t, t + h), y, method="Radau",
+                        rtol=1e-10, atol=1e-12)
+        y, t = sol.y[:, -1], t + h
+        ends.append(y)
+    position = lambda s: float(controller.data.state_outputs(s)[0])  # noqa: E731
+    errors = [abs(position(e) - position(controller.X[:, k + 1])) for k, e in enumerate(ends)]
+    # the collocation's error (seen: 0.8 um in the stiff first interval, below 0.2 um after); the plan on a uniform
+    # 50 ms grid is 110-200 um off this integration
+    assert max(errors) < 5e-6, errors
+    converged = controller.solve_converged(state, _reference(0.0))
+    assert converged["status"] == "Solve_Succeeded"
+    np.testing.assert_allclose(converged["U"], controller.U, atol=1e-6)
+    with pytest.raises(MpcError, match=r"MpcSettings.fine_intervals must lie in \[0, 8\]"):
+        MpcSettings(horizon=8, fine_intervals=9)
+    with pytest.raises(MpcError, match="whole number"):
+        MpcSettings(fine_intervals=2.5)
+    from mpc.linear_mpc import LinearMPC
+    with pytest.raises(MpcError, match="uniform prediction grid"):
+        LinearMPC(plant.system.params, "single_spring", meta, LIMITS, settings=settings)
