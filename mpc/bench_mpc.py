@@ -63,9 +63,13 @@ KNOWN_PLANT_SCENARIOS = {"opposing": ("1.0 Hz", "2.0 Hz", "Step")}
 #: defaults, a lighter and a heavier penalty on the power changes, and offset-free tracking (the gains of
 #: reports/mpc/rti_tracking_gap.md's best column: 10/s, within 0.1 mm, on estimate errors within 0.05 mm). That
 #: study ran on test wires (seed 2): the choice among the candidates is made on the training wires, the list itself
-#: is not free of the test wires (said in docs/mpc.md). The converged NMPC keeps the default settings.
+#: is not free of the test wires (said in docs/mpc.md). Then (session 20) a prediction grid with 10 fine intervals of
+#: 10 ms first, alone and with a lighter power-change penalty (reports/mpc/prediction_grid.md: on the known plants,
+#: not the population). The converged NMPC keeps the default settings.
+FINE_GRID = {"fine_intervals": 10, "fine_interval_s": 0.01}
 NMPC_CANDIDATES = ({}, {"power_change_scale_W": 0.1}, {"power_change_scale_W": 0.5},
-                   {"tracking_integral_per_s": 10.0, "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5})
+                   {"tracking_integral_per_s": 10.0, "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5},
+                   FINE_GRID, {**FINE_GRID, "power_change_scale_W": 1.0})
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,

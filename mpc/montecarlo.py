@@ -303,7 +303,8 @@ def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str
 
 #: The RTI NMPC's settings the benchmark may tune per estimator (:func:`tune_nmpc`): the tracking weight against
 #: the power changes' (``power_change_scale_W``), the offset-free tracking (``tracking_integral_*``) and the
-#: prediction grid's fine first intervals (``fine_interval*``; the horizon's number of intervals stays).
+#: prediction grid's fine first intervals (``fine_interval*``; the number of intervals, the QP's size, and the
+#: horizon's length stay).
 TUNABLE_NMPC_SETTINGS = ("power_change_scale_W", "power_weight", "position_scale_m", "tracking_integral_per_s",
                          "tracking_integral_max_m", "tracking_integral_band_m", "fine_intervals", "fine_interval_s")
 

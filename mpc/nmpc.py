@@ -80,13 +80,15 @@ class MpcSettings:
     problems/rti_tracking_gap_study.py), it removes the single spring's 0.2 Hz offset but makes its
     1 Hz and the opposing pair's 0.2 Hz worse.
 
-    ``fine_intervals`` (0 = off) of ``fine_interval_s`` (s) first, then ``interval_s``: a prediction grid fine where
-    the plan's first powers are decided and coarse further out, for the same ``horizon`` (the QP's size). The powers
-    applied at every sample are the first interval's, held over it in the plan: with a 50 ms first interval they are
-    the mean the next 50 ms need, a lag of about half of it. On the single spring's nominal rig with its own model
-    and state (no delay), 10 x 10 ms then 10 x 50 ms tracked 1 Hz at 0.0044 mm RMS against 0.0216 mm on the 20 x 50 ms
-    grid, 2 Hz 0.032 against 0.064 mm, the steps 0.033 against 0.043 mm, at the same time per sample
-    (session 20 probe). The linear MPC and the do-mpc peer take a uniform grid only.
+    ``fine_intervals`` (0 = off) of ``fine_interval_s`` (s, shorter than ``interval_s``) first, the other intervals
+    sharing what is left of the horizon (:attr:`coarse_interval_s`): a prediction grid fine where the plan's first
+    powers are decided and coarser further out, with the same number of intervals (the QP's size) and the same horizon
+    ``horizon`` x ``interval_s`` (s). The powers applied at every sample are the first interval's, held over it in the
+    plan: with a 50 ms first interval they are the mean the next 50 ms need, a lag of about half of it. The horizon's
+    length matters too: 10 x 10 ms then 10 x 50 ms (0.6 s) lost the single spring's 0.2 Hz set point on its own
+    nominal rig (the Gauss-Newton step saw no gain from heating a cold wire within 0.6 s), 10 x 10 ms then 10 x 90 ms
+    did not. Measured in reports/mpc/prediction_grid.md (problems/prediction_grid_study.py). The linear MPC and the
+    do-mpc peer take a uniform grid only.
     """
 
     horizon: int = 20
@@ -129,7 +131,7 @@ class MpcSettings:
                   "tracking_integral_max_m": (self.tracking_integral_max_m, 0.0, 1e-2),
                   "tracking_integral_band_m": (self.tracking_integral_band_m, 0.0, 1e-2),
                   "sample_period_s": (self.sample_period_s, 1e-5, 1.0),
-                  "fine_intervals": (self.fine_intervals, 0, self.horizon),
+                  "fine_intervals": (self.fine_intervals, 0, self.horizon - 1),
                   "fine_interval_s": (self.fine_interval_s, 1e-4, 1.0)}
         for name, (value, lo, hi) in checks.items():
             if not lo <= value <= hi:
@@ -138,20 +140,37 @@ class MpcSettings:
             raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
         if int(self.fine_intervals) != self.fine_intervals:
             raise MpcError(f"MpcSettings.fine_intervals must be a whole number of intervals, got {self.fine_intervals}")
+        if self.fine_intervals and not self.fine_interval_s < self.interval_s:
+            raise MpcError(f"MpcSettings.fine_interval_s must be shorter than interval_s ({self.interval_s} s) for "
+                           f"fine intervals, got {self.fine_interval_s}")
+
+    @property
+    def horizon_s(self) -> float:
+        """The prediction horizon (s): ``horizon`` x ``interval_s``, on any grid."""
+        return self.horizon * self.interval_s
+
+    @property
+    def coarse_interval_s(self) -> float:
+        """The length (s) of the intervals after the fine ones: ``interval_s`` on a uniform grid, else what is left of
+        the horizon shared among them."""
+        fine = int(self.fine_intervals)
+        if fine == 0:
+            return self.interval_s
+        return (self.horizon_s - fine * self.fine_interval_s) / (self.horizon - fine)
 
     @property
     def interval_lengths_s(self) -> np.ndarray:
         """Each prediction interval's length (s), ``horizon`` of them: ``fine_intervals`` of ``fine_interval_s``
-        first, then ``interval_s``."""
+        first, then :attr:`coarse_interval_s`."""
         fine = int(self.fine_intervals)
-        return np.array([self.fine_interval_s] * fine + [self.interval_s] * (self.horizon - fine))
+        return np.array([self.fine_interval_s] * fine + [self.coarse_interval_s] * (self.horizon - fine))
 
     @property
     def interval_ends_s(self) -> np.ndarray:
         """The times (s from now) of the intervals' ends, where the plan's positions are compared with the set point."""
         fine = int(self.fine_intervals)
         return np.concatenate([self.fine_interval_s * np.arange(1, fine + 1),
-                               fine * self.fine_interval_s + self.interval_s * np.arange(1, self.horizon - fine + 1)])
+                               fine * self.fine_interval_s + self.coarse_interval_s * np.arange(1, self.horizon - fine + 1)])
 
     @property
     def uniform_grid(self) -> bool:

@@ -213,9 +213,10 @@ def test_preview_references_are_the_set_points_at_the_interval_ends(shape):
                                 for k in range(settings.horizon)])
     assert refs.shape == expected.shape and np.array_equal(refs, expected)
     assert np.unique(refs, axis=1).shape[1] > 1  # the horizon spans more than one set point
-    # a grid with fine first intervals: 5 of 4 ms (ends 4..20 ms), then the interval_s ones from 20 ms on
+    # a grid with fine first intervals: 5 of 4 ms (ends 4..20 ms), then 15 sharing the rest of the horizon
     fine = replace(settings, fine_intervals=5, fine_interval_s=0.004)
-    times = [0.004 * (k + 1) for k in range(5)] + [0.02 + fine.interval_s * (k + 1) for k in range(fine.horizon - 5)]
+    coarse = (fine.horizon * fine.interval_s - 0.02) / (fine.horizon - 5)
+    times = [0.004 * (k + 1) for k in range(5)] + [0.02 + coarse * (k + 1) for k in range(fine.horizon - 5)]
     refs = preview_references(lambda ahead: reference(now + ahead), reference(now), fine)
     expected = np.column_stack([np.atleast_1d(reference(now + t)) for t in times])
     assert refs.shape == expected.shape and np.allclose(refs, expected, rtol=0.0, atol=1e-12)
@@ -271,7 +272,9 @@ def test_fine_first_intervals_are_the_plan_s_grid(warm_spring):
 
     plant, meta, _ = warm_spring
     settings = MpcSettings(horizon=8, interval_s=0.05, fine_intervals=4, fine_interval_s=0.01)
-    np.testing.assert_allclose(settings.interval_lengths_s, [0.01] * 4 + [0.05] * 4, rtol=0, atol=1e-15)
+    # the horizon stays 8 x 50 ms: the other 4 intervals share the 0.36 s the fine ones leave
+    np.testing.assert_allclose(settings.interval_lengths_s, [0.01] * 4 + [0.09] * 4, rtol=0, atol=1e-15)
+    assert settings.interval_ends_s[-1] == pytest.approx(0.4, abs=1e-15) and settings.horizon_s == pytest.approx(0.4)
     np.testing.assert_allclose(settings.interval_ends_s, np.cumsum(settings.interval_lengths_s), rtol=0, atol=1e-15)
     assert not settings.uniform_grid and MpcSettings().uniform_grid
     controller = NonlinearMPC(plant.system.params, "single_spring", meta, LIMITS, settings=settings)
@@ -292,14 +295,16 @@ def test_fine_first_intervals_are_the_plan_s_grid(warm_spring):
         ends.append(y)
     position = lambda s: float(controller.data.state_outputs(s)[0])  # noqa: E731
     errors = [abs(position(e) - position(controller.X[:, k + 1])) for k, e in enumerate(ends)]
-    # the collocation's error (seen: 0.8 um in the stiff first interval, below 0.2 um after); the plan on a uniform
-    # 50 ms grid is 110-200 um off this integration
+    # the collocation's error (seen: 0.8 um in the stiff first interval, below 0.2 um after); with the QP's
+    # linearisation on the uniform grid instead (the mapped intervals all interval_s long) the plan is 60 um off
     assert max(errors) < 5e-6, errors
     converged = controller.solve_converged(state, _reference(0.0))
     assert converged["status"] == "Solve_Succeeded"
     np.testing.assert_allclose(converged["U"], controller.U, atol=1e-6)
-    with pytest.raises(MpcError, match=r"MpcSettings.fine_intervals must lie in \[0, 8\]"):
-        MpcSettings(horizon=8, fine_intervals=9)
+    with pytest.raises(MpcError, match=r"MpcSettings.fine_intervals must lie in \[0, 7\]"):
+        MpcSettings(horizon=8, fine_intervals=8)
+    with pytest.raises(MpcError, match="fine_interval_s must be shorter than interval_s"):
+        MpcSettings(interval_s=0.05, fine_intervals=4, fine_interval_s=0.05)
     with pytest.raises(MpcError, match="whole number"):
         MpcSettings(fine_intervals=2.5)
     from mpc.linear_mpc import LinearMPC
