@@ -9,7 +9,8 @@ chosen fine grid: whether the grid or the iteration limits the tracking. Errors:
 three quarters of the run (a sinusoid's window a whole period); the controller's time per sample from the same run
 (the machine shared with other jobs: only a rough cost).
 
-    python problems/prediction_grid_study.py --out reports/mpc/prediction_grid.md --json reports/mpc/prediction_grid.json
+    python problems/prediction_grid_study.py --converged-on single_spring \
+        --out reports/mpc/prediction_grid.md --json reports/mpc/prediction_grid.json
 """
 
 from __future__ import annotations
@@ -117,7 +118,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--systems", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--duration", type=float, default=2.0, help="s per set point (default 2)")
-    parser.add_argument("--no-converged", action="store_true", help="leave the converged NMPC out")
+    parser.add_argument("--converged-on", nargs="*", default=list(VARIANTS), choices=list(VARIANTS), metavar="SYSTEM",
+                        help="the systems the converged NMPC runs on too (default every one; none: no system)")
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's numbers")
     args = parser.parse_args(argv)
@@ -127,7 +129,8 @@ def main(argv=None) -> None:
     def log(message):
         print(f"[{time.time() - begin:6.0f} s] {message}", flush=True)
 
-    rows = [row for system in args.systems for row in run_system(system, args.duration, not args.no_converged, log)]
+    rows = [row for system in args.systems
+            for row in run_system(system, args.duration, system in args.converged_on, log)]
     text = report(rows, argv, time.time() - begin)
     print(text)
     if args.json:

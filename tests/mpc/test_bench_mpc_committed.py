@@ -66,8 +66,19 @@ def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(dat
     # search's margin 0 (reports/mpc/step_reseed.md): 0.25 of the tuned PI/PID (session 14, margin 0.1: 0.37) and 1.13x
     # the converged NMPC on the known plant (the target 1.5x met there; session 14: 2.8x)
     t = _targets(data)
-    assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.49, abs=0.05)
-    assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] > 1.0
+    # session 20 (rerun ... adaptive/rti single_spring --nmpc-wires 3 --add-candidate ...): the single spring's RTI
+    # settings chosen again among the carried candidates and three with a prediction grid of 10 fine intervals of 10 ms
+    # first (training cost 0.065 -> 0.051 mm with the offset-free integral): 1 Hz 1.30 -> 0.70 (not met), 2 Hz 0.49 ->
+    # 0.42, the step 0.52 -> 0.45 (met)
+    assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.424, abs=0.05)
+    assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.705, abs=0.08)
+    assert not t[("single_spring", "1.0 Hz")]["met"]["ratio_to_tuned_baseline"]
+    assert t[("single_spring", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.454, abs=0.04)
+    assert t[("single_spring", "Step")]["met"]["ratio_to_tuned_baseline"]
+    nmpc = data["details"]["tuning"]["single_spring"]["nmpc"]["adaptive"]
+    assert nmpc["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01, "tracking_integral_per_s": 10.0,
+                               "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5}
+    assert len(nmpc["evaluations"]) == 7 and nmpc["training_wires"] == 3
     assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.295, abs=0.05)
     assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.38, rel=0.2)
     assert t[("opposing", "Step")]["met"]["ratio_to_converged_known_plant"]
@@ -184,13 +195,21 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     # the rerun: 3.92 ms; session 17: 2.65); nozzle 3.14 ms (session 18). Targets 1.25 ms (single spring, opposing)
     # and 2.5 ms (nozzle): none meets its. The machine's speed varies within minutes (session 19's probe, the same
     # opposing configuration on one wire four times over: median 1.29 to 2.59 ms): compare within one retime's rounds
+    # session 20: the single spring retimed alone with its new RTI settings (the fine first intervals, the same QP
+    # size), once and then three rounds in a row: p99 1.05, then 1.13 / 1.04 / 1.08 ms, within the 1.25 ms target (the
+    # PI on the same observer was faster that day too: p99 0.44-0.50 against 0.64 ms in session 19)
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.60, abs=0.2)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.08, abs=0.15)
+    single = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring"]]
+    assert [len(r["rounds"]) for r in single] == [1, 3]
+    assert all(one["quiet_timing"]["single_spring"]["adaptive/rti"]["p99"] < 1.25 for r in single for one in r["rounds"])
+    assert single[-1]["rounds"][-1]["quiet_timing"]["single_spring"] == quiet["single_spring"]
+    assert quiet["single_spring"]["adaptive/rti"]["nmpc_settings"] == \
+        data["details"]["tuning"]["single_spring"]["nmpc"]["adaptive"]["changes"]
     # session 20: the opposing pair retimed alone after its rerun (20 MPa margin): 1.74 ms
     assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.74, abs=0.6)
     both = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring", "opposing"]][-1]
     assert [(r["round"], r["checkout"]) for r in both["rounds"]] == [(1, "ours")]
-    assert both["rounds"][-1]["quiet_timing"]["single_spring"] == quiet["single_spring"]
     assert both["rounds"][-1]["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.92, abs=0.01)
     again = [r for r in data["details"]["retimed"] if r["systems"] == ["opposing"]][-1]
     assert [(r["round"], r["checkout"]) for r in again["rounds"]] == [(1, "ours")]
@@ -202,8 +221,8 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
                     and r["controller"] == "rti")
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"] == rows_rti["nmpc_settings"]  # the rows' settings
     t = _targets(data)
-    assert not any(t[(system, s)]["met"]["step_ms_p99"] for system in ("single_spring", "opposing")
-                   for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+    assert all(t[("single_spring", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
+    assert not any(t[("opposing", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     # session 18's nozzle retime (alone on the machine, the rows' settings): 3.14 ms, over the 2.5 ms target; the
     # nozzle's RTI on the observer, whose settings did not change, went from 1.73 to 3.49 ms in the same retime
     assert not any(t[("nozzle", s)]["met"]["step_ms_p99"] for s in ("Mercedes star", "circle"))
@@ -265,7 +284,7 @@ def test_key_numbers_the_nozzle_on_its_self_calibrated_observer(data):
     costs = {json.dumps(e["changes"], sort_keys=True): e["cost"] for e in tuning["nmpc"]["adaptive"]["evaluations"]}
     assert costs["{}"] == pytest.approx(0.430, abs=0.01) and costs['{"power_change_scale_W": 0.5}'] == pytest.approx(
         0.149, abs=0.01)
-    retuned = [r for r in data["details"]["reruns"] if "nmpc_retuned" in r]
+    retuned = [r for r in data["details"]["reruns"] if "nozzle" in r.get("nmpc_retuned", {})]
     assert retuned[-1]["nmpc_retuned"]["nozzle"]["before"]["adaptive"] == {}
     assert next(r for r in data["details"]["reruns"] if r["systems"] == ["nozzle"])["retuned"] is True
     assert not any("no self-calibrated observer" in line for line in data["details"]["reductions"])
