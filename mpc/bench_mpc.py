@@ -63,26 +63,30 @@ KNOWN_PLANT_SCENARIOS = {"opposing": ("1.0 Hz", "2.0 Hz", "Step")}
 #: defaults, a lighter and a heavier penalty on the power changes, and offset-free tracking (the gains of
 #: reports/mpc/rti_tracking_gap.md's best column: 10/s, within 0.1 mm, on estimate errors within 0.05 mm). That
 #: study ran on test wires (seed 2): the choice among the candidates is made on the training wires, the list itself
-#: is not free of the test wires (said in docs/mpc.md). Then (session 20) a prediction grid with 10 fine intervals of
-#: 10 ms first, alone and with a lighter power-change penalty (reports/mpc/prediction_grid.md: on the known plants,
-#: not the population). The converged NMPC keeps the default settings.
-FINE_GRID = {"fine_intervals": 10, "fine_interval_s": 0.01}
+#: is not free of the test wires (said in docs/mpc.md). The converged NMPC keeps the default settings.
 NMPC_CANDIDATES = ({}, {"power_change_scale_W": 0.1}, {"power_change_scale_W": 0.5},
-                   {"tracking_integral_per_s": 10.0, "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5},
-                   FINE_GRID, {**FINE_GRID, "power_change_scale_W": 1.0})
+                   {"tracking_integral_per_s": 10.0, "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5})
+#: A prediction grid with 10 fine intervals of 10 ms first (session 20, reports/mpc/prediction_grid.md), alone, with a
+#: lighter power-change penalty and with the offset-free integral: measured on the known plants of the single spring
+#: and the opposing pair only (not the nozzle, whose coarse intervals would become 190 ms).
+FINE_GRID = {"fine_intervals": 10, "fine_interval_s": 0.01}
+FINE_GRID_CANDIDATES = (FINE_GRID, {**FINE_GRID, "power_change_scale_W": 1.0}, {**FINE_GRID, **NMPC_CANDIDATES[3]})
+#: The candidates per system of a fresh run.
+SYSTEM_NMPC_CANDIDATES = {"single_spring": NMPC_CANDIDATES + FINE_GRID_CANDIDATES,
+                          "opposing": NMPC_CANDIDATES + FINE_GRID_CANDIDATES, "nozzle": NMPC_CANDIDATES}
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
              "compile_dompc": True, "compile_peers": True, "duration_s": 10.0, "calibration_cycles": 5,
              "tuning_scenarios": None, "refine_evaluations": 20, "edge_steps": 3, "grids": "full",
-             "polycrystal": True, "nmpc_candidates": NMPC_CANDIDATES, "backoff": True}
+             "polycrystal": True, "nmpc_candidates": SYSTEM_NMPC_CANDIDATES, "backoff": True}
 #: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` reduced to fit a session on this shared 2-core
 #: machine (:func:`run_parts` runs the nozzle beside the other two); every reduction is named in ``reductions`` (and
 #: goes into the JSON's details and the report).
 FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 2, "peer_steps": 400,
         "compile_dompc": True, "compile_peers": True, "duration_s": 2.0, "calibration_cycles": 2,
         "tuning_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ("circle",)},
-        "refine_evaluations": 0, "edge_steps": 3, "grids": "full", "nmpc_candidates": NMPC_CANDIDATES,
+        "refine_evaluations": 0, "edge_steps": 3, "grids": "full", "nmpc_candidates": SYSTEM_NMPC_CANDIDATES,
         "backoff": True, "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
@@ -136,7 +140,8 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
                + " without Nelder-Mead refinement")]
     if not plan.get("nmpc_candidates"):
         said.append("the RTI NMPC's settings not tuned on the training wires (the defaults of mpc.nmpc.MpcSettings; "
-                    f"SPECIFIED tries {len(SPECIFIED['nmpc_candidates'])} candidates per estimator)")
+                    f"SPECIFIED tries {len(NMPC_CANDIDATES)} to {len(SYSTEM_NMPC_CANDIDATES['single_spring'])} "
+                    "candidates per estimator)")
     from mpc.montecarlo import SELF_CALIBRATING
 
     unbacked = [s for s in systems if s in SELF_CALIBRATING and not _per_system(plan, "backoff", s, False)]
@@ -651,8 +656,9 @@ def retune_candidates(plan: dict, system: str, carried: dict, estimator: str) ->
     ValueError if none is named (a choice among nothing would silently keep the old one)."""
     tried = [dict(e["changes"]) for e in carried.get("nmpc", {}).get(estimator, {}).get("evaluations", ())]
     candidates = tried or list(_per_system(plan, "nmpc_candidates", system, None) or ())
-    # a rerun's added candidates (rerun_rows' added_candidates), each once
-    candidates += [dict(c) for c in plan.get("added_nmpc_candidates", ()) if dict(c) not in candidates]
+    for added in plan.get("added_nmpc_candidates", ()):  # a rerun's added candidates (rerun_rows'), each once
+        if dict(added) not in candidates:
+            candidates.append(dict(added))
     if not candidates:
         raise ValueError(f"plan: retune_nmpc on {system}: no RTI settings candidates for the {estimator} (neither the "
                          "carried tuning's evaluations nor the plan's nmpc_candidates)")
@@ -1340,8 +1346,11 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     if added_candidates:
         if nmpc_wires is None:
             raise ValueError("rerun_rows added_candidates need nmpc_wires (the settings are only chosen again with them)")
-        for changes in added_candidates:
-            mc.nmpc_settings(systems[0], changes)  # a name or value it cannot take fails here, before any run
+        for changes in added_candidates:  # a name or value a system cannot take fails here, before any run
+            if not isinstance(changes, dict):
+                raise ValueError(f"rerun_rows added_candidates must be settings changes (objects), got {changes!r}")
+            for system in systems:
+                mc.nmpc_settings(system, changes)
         plan["added_nmpc_candidates"] = [dict(c) for c in added_candidates]
     old_backoffs = {s: details["tuning"][s].get("backoff") for s in systems}
     old_nmpc = {s: details["tuning"][s].get("nmpc", {}) for s in systems}
@@ -1364,7 +1373,8 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
         if nmpc_wires is not None:
             retuned[system] = {"before": {e: old_nmpc[system][e]["changes"] for e in tuning[system].get("nmpc", {})
                                           if e in old_nmpc[system] and e in rerun_rti},
-                               "training_wires": nmpc_wires}
+                               "training_wires": nmpc_wires,
+                               **({"added_candidates": plan["added_nmpc_candidates"]} if added_candidates else {})}
             details["tuning"][system]["nmpc"] = tuning[system].get("nmpc", {})
     names = ", ".join(f"{c} on the {e}" for e, c in configs)
     _append_rerun(details, systems, configs, note, commit, time.perf_counter() - began, machine_info(), replaced,

@@ -27,6 +27,8 @@ class DoMpcController:
 
     def __init__(self, data: OcpData, best: bool = False, tolerance: float = 1e-6, compile: bool = False,
                  workdir: str | None = None) -> None:
+        if not data.settings.uniform_grid:
+            raise MpcError("do-mpc takes one step length (t_step): the baseline needs MpcSettings.fine_intervals 0")
         try:
             import do_mpc
         except ImportError:
@@ -36,8 +38,6 @@ class DoMpcController:
         s, ns, nu, ny = data.settings, data.ns, data.nu, data.ny
         if s.degree != 2:
             raise MpcError("the do-mpc baseline is set up for Radau collocation of degree 2")
-        if not s.uniform_grid:
-            raise MpcError("do-mpc takes one step length (t_step): the baseline needs MpcSettings.fine_intervals 0")
         model = do_mpc.model.Model("continuous", "SX")
         x = model.set_variable("_x", "x", (ns, 1))
         u = model.set_variable("_u", "u", (nu, 1))

@@ -325,7 +325,15 @@ def nmpc_settings(system: str, changes: dict | None = None):
     if unknown:
         raise ValueError(f"NMPC settings {unknown} cannot be changed; allowed: {', '.join(NMPC_SETTING_CHANGES)}")
     base = default_settings(system)
-    return replace(base, **{k: type(getattr(base, k))(v) for k, v in changes.items()})
+    cast = {}
+    for name, value in changes.items():
+        kind = type(getattr(base, name))
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                (kind is int and not float(value).is_integer()):
+            raise ValueError(f"NMPC setting {name} must be {'a whole number' if kind is int else 'a number'}, "
+                             f"got {value!r}")
+        cast[name] = kind(value)
+    return replace(base, **cast)
 
 
 def controller_for(rig: Rig, task: Task, estimator: str, controller: str, gains: dict,

@@ -87,8 +87,11 @@ class MpcSettings:
     plan: with a 50 ms first interval they are the mean the next 50 ms need, a lag of about half of it. The horizon's
     length matters too: 10 x 10 ms then 10 x 50 ms (0.6 s) lost the single spring's 0.2 Hz set point on its own
     nominal rig (the Gauss-Newton step saw no gain from heating a cold wire within 0.6 s), 10 x 10 ms then 10 x 90 ms
-    did not. Measured in reports/mpc/prediction_grid.md (problems/prediction_grid_study.py). The linear MPC and the
-    do-mpc peer take a uniform grid only.
+    did not. The cost weighs every interval's end alike, so on a fine grid the first intervals carry more of the
+    tracking weight and of the power-change terms; a probe weighting each end by its interval's length tracked 1 Hz
+    worse (0.010 against 0.0045 mm on the single spring's known plant) and was not kept. Measured in
+    reports/mpc/prediction_grid.md (problems/prediction_grid_study.py). The linear MPC and the do-mpc peer take a
+    uniform grid only.
     """
 
     horizon: int = 20

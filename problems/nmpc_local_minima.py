@@ -84,7 +84,7 @@ def study() -> dict:
     u, eps = U.ravel("F"), 1e-6
     fd = np.array([(J(u + eps * e) - J(u - eps * e)) / (2 * eps) for e in np.eye(nv)])
     Us = ca.MX.sym("U", nu, N)
-    Xs, _ = held_rollout(rti.data.problem, N, s.interval_s, 12)(x0, Us, ca.DM.zeros(0))
+    Xs, _ = held_rollout(rti.data.problem, N, s.interval_lengths_s, 12)(x0, Us, ca.DM.zeros(0))
     exact = np.array(ca.Function("H", [Us], [ca.hessian(rti.data.cost(Xs, Us, ca.DM(refs), ca.DM(warm)),
                                                         ca.vec(Us))[0]])(U))
     _, wdu, wu = rti.data.weights()

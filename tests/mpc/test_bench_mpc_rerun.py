@@ -151,7 +151,7 @@ def test_retuned_rti_settings_are_chosen_on_the_asked_training_wires_and_reach_t
     rows, tuning = bench_mpc.closed_loop_rows(plan=plan, progress=False)
     assert seeds == [(bench_mpc.TRAIN_SEED, 8), (bench_mpc.TEST_SEED, 2)]
     train = [f"{bench_mpc.TRAIN_SEED}-rig{k}" for k in range(8)]
-    assert chosen == [("adaptive", train[:6], len(bench_mpc.NMPC_CANDIDATES))]  # only the rerun rows' estimator
+    assert chosen == [("adaptive", train[:6], len(bench_mpc.SYSTEM_NMPC_CANDIDATES["opposing"]))]  # the rerun rows' estimator
     assert measured == [(train, {"power_change_scale_W": 0.5})]
     assert rows[0]["nmpc_settings"] == {"power_change_scale_W": 0.5, "temperature_backoff_K": 15.0,
                                         "stress_backoff_Pa": 5e7}
@@ -177,7 +177,8 @@ def test_a_rerun_chooses_again_among_the_candidates_the_carried_choice_tried():
     committed = json.loads((ROOT / "reports" / "bench" / "mpc.json").read_text())["details"]
     assert len(bench_mpc.retune_candidates(committed["plan"], "nozzle", committed["tuning"]["nozzle"], "adaptive")) == 4
     # a rerun's added candidates come after the tried ones, each once
-    added = {"nmpc_candidates": None, "added_nmpc_candidates": [{"power_change_scale_W": 0.5}, {"fine_intervals": 10}]}
+    added = {"nmpc_candidates": None, "added_nmpc_candidates": [{"power_change_scale_W": 0.5}, {"fine_intervals": 10},
+                                                                {"fine_intervals": 10}]}
     assert bench_mpc.retune_candidates(added, "nozzle", tried, "adaptive") == [
         {}, {"power_change_scale_W": 0.5}, {"fine_intervals": 10}]
 
@@ -213,10 +214,19 @@ def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, m
     assert "  - nozzle RTI settings chosen again on 6 training wires: " in report
     assert f"on the adaptive {bench_mpc._settings_text(old['adaptive'])} -> power_change_scale_W 0.5" in report
     assert "on the observer" not in report.split("  - nozzle RTI settings chosen again")[-1].split("\n")[0]
+    bench_mpc.rerun_rows(path, ("nozzle",), (("adaptive", "rti"),), "more", report_dir=tmp_path / "r", progress=False,
+                         nmpc_wires=6, added_candidates=[{"power_change_scale_W": 0.3}])
+    assert asked["plan"]["added_nmpc_candidates"] == [{"power_change_scale_W": 0.3}]
+    again = json.loads(path.read_text())["details"]["reruns"][-1]["nmpc_retuned"]["nozzle"]
+    assert again["added_candidates"] == [{"power_change_scale_W": 0.3}]
     for bad, why in (({"nmpc_wires": 0}, "nmpc_wires must be an integer in \\[1, 30\\]"),
                      ({"nmpc_wires": 6, "configs": (("adaptive", "pid"),)}, "no RTI row"),
                      ({"added_candidates": [{"fine_intervals": 10}]}, "added_candidates need nmpc_wires"),
-                     ({"nmpc_wires": 6, "added_candidates": [{"horizon": 40}]}, "cannot be changed")):
+                     ({"nmpc_wires": 6, "added_candidates": [{"horizon": 40}]}, "cannot be changed"),
+                     ({"nmpc_wires": 6, "added_candidates": [5]}, "must be settings changes"),
+                     ({"nmpc_wires": 6, "added_candidates": [{"fine_intervals": 10.5}]}, "must be a whole number"),
+                     ({"nmpc_wires": 6, "added_candidates": [{"fine_intervals": 4, "fine_interval_s": 0.2}]},
+                      "fine_interval_s must be shorter than interval_s")):
         configs = bad.pop("configs", (("adaptive", "rti"),))
         with pytest.raises(ValueError, match=why):
             bench_mpc.rerun_rows(path, ("nozzle",), configs, "x", **bad)

@@ -301,12 +301,28 @@ def test_fine_first_intervals_are_the_plan_s_grid(warm_spring):
     converged = controller.solve_converged(state, _reference(0.0))
     assert converged["status"] == "Solve_Succeeded"
     np.testing.assert_allclose(converged["U"], controller.U, atol=1e-6)
+    # the stall search's rollout of the plan's powers lands on the plan's states (a rollout on another grid: tens of um)
+    rolled, _, _ = controller._rollout(state, controller.U, controller._references(0.0), controller.u_prev)
+    rolled = np.array(rolled)
+    assert max(abs(position(rolled[:, k + 1]) - position(controller.X[:, k + 1])) for k in range(8)) < 1e-7
+    # and the converged NMPC's own NLP (mpc.converged, Ipopt from a constant start) finds the same first powers
+    from mpc.converged import ConvergedMPC, system_settings
+    own = ConvergedMPC(plant.system.params, "single_spring", meta, LIMITS, settings=replace(settings, recover_stalls=False),
+                       solver=system_settings("single_spring", compile=False, rti_start=False))
+    own.reset(state, [0.3])
+    own.u_prev = np.array([0.3])
+    own.set_preview(_reference)
+    own.control(state, _reference(0.0))
+    np.testing.assert_allclose(own.plan()["U"], controller.U, atol=1e-5)
     with pytest.raises(MpcError, match=r"MpcSettings.fine_intervals must lie in \[0, 7\]"):
         MpcSettings(horizon=8, fine_intervals=8)
     with pytest.raises(MpcError, match="fine_interval_s must be shorter than interval_s"):
         MpcSettings(interval_s=0.05, fine_intervals=4, fine_interval_s=0.05)
     with pytest.raises(MpcError, match="whole number"):
         MpcSettings(fine_intervals=2.5)
+    from mpc.dompc_baseline import DoMpcController
     from mpc.linear_mpc import LinearMPC
     with pytest.raises(MpcError, match="uniform prediction grid"):
         LinearMPC(plant.system.params, "single_spring", meta, LIMITS, settings=settings)
+    with pytest.raises(MpcError, match="one step length"):
+        DoMpcController(controller.data)
