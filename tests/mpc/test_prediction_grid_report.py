@@ -47,3 +47,16 @@ def test_the_converged_nmpc_on_the_default_grid_is_no_closer_than_the_rti_on_the
     for scenario in ("1.0 Hz", "2.0 Hz"):
         converged = _error(data, "single_spring", "converged", "default", scenario)
         assert _error(data, "single_spring", "rti", "10 x 10 ms, then 10 x 90 ms", scenario) < converged, scenario
+
+
+def test_on_the_opposing_pair_the_fine_grid_tightens_the_known_plant_reference_too(data):
+    """Measured (session 20): the converged NMPC on 10 x 10 ms then 10 x 30 ms tracks 1 Hz at 0.0048 against 0.0087 mm
+    on the default grid: an RTI moved to a fine grid must be compared with the converged NMPC on it. At 2 Hz the fine
+    grids do not help the RTI (0.077 to 0.110 against 0.079 mm)."""
+    fine = "10 x 10 ms, then 10 x 30 ms"
+    assert _error(data, "opposing", "converged", fine, "1.0 Hz") < 0.7 * _error(data, "opposing", "converged", "default",
+                                                                                  "1.0 Hz")
+    assert _error(data, "opposing", "rti", fine, "1.0 Hz") < 0.7 * _error(data, "opposing", "rti", "default", "1.0 Hz")
+    default_2hz = _error(data, "opposing", "rti", "default", "2.0 Hz")
+    assert all(r["true_tracking_rms_mm"] > 0.95 * default_2hz for r in data["rows"]
+               if r["system"] == "opposing" and r["controller"] == "rti" and r["scenario"] == "2.0 Hz")
