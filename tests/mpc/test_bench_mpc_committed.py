@@ -184,8 +184,9 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_with_its_margins(da
     assert single["held"] and single["temperature_backoff_K"] == 0.0 and single["stress_backoff_Pa"] == 0.0
 
 
-#: The nozzle's estimator plus RTI p99 alone on the machine (ms), session 18's retime with the rows' settings.
-NOZZLE_P99_MS = 3.14
+#: The nozzle's estimator plus RTI p99 alone on the machine (ms): session 18's retime with the rows' settings had
+#: 3.14; session 20's, the same settings, on the day the other two systems were retimed: 2.28.
+NOZZLE_P99_MS = 2.28
 
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
@@ -214,9 +215,12 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     again = [r for r in data["details"]["retimed"] if r["systems"] == ["opposing"]][-1]
     assert [(r["round"], r["checkout"]) for r in again["rounds"]] == [(1, "ours")]
     assert again["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
-    nozzle = [r for r in data["details"]["retimed"] if r["systems"] == ["nozzle"]][-1]  # session 18: new settings
-    assert nozzle["systems"] == ["nozzle"] and nozzle["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
+    nozzle = [r for r in data["details"]["retimed"] if r["systems"] == ["nozzle"]]  # session 18: new settings; 20
+    assert len(nozzle) == 2 and nozzle[-1]["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
+    assert nozzle[0]["rounds"][-1]["quiet_timing"]["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(3.14, abs=0.01)
     assert quiet["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(NOZZLE_P99_MS, abs=0.5)
+    # within the p99 target, but not "no sample beyond the period": 0.7 % of the samples over 2.5 ms, the longest 114 ms
+    assert quiet["nozzle"]["adaptive/rti"]["over_period_share"] > 0.0 and quiet["nozzle"]["adaptive/rti"]["max"] > 25.0
     rows_rti = next(r for r in data["rows"] if r["system"] == "opposing" and r["estimator"] == "adaptive"
                     and r["controller"] == "rti")
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"] == rows_rti["nmpc_settings"]  # the rows' settings
@@ -224,8 +228,9 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     assert all(t[("single_spring", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     assert not any(t[("opposing", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     # session 18's nozzle retime (alone on the machine, the rows' settings): 3.14 ms, over the 2.5 ms target; the
-    # nozzle's RTI on the observer, whose settings did not change, went from 1.73 to 3.49 ms in the same retime
-    assert not any(t[("nozzle", s)]["met"]["step_ms_p99"] for s in ("Mercedes star", "circle"))
+    # nozzle's RTI on the observer, whose settings did not change, went from 1.73 to 3.49 ms in the same retime.
+    # Session 20's: 2.28 ms, within it (the RTI on the nominal observer 2.63 ms)
+    assert all(t[("nozzle", s)]["met"]["step_ms_p99"] for s in ("Mercedes star", "circle"))
     assert quiet["nozzle"]["observer/rti"]["p99"] > 2.5
 
 
@@ -259,7 +264,8 @@ def test_key_numbers_the_nozzle_on_its_self_calibrated_observer(data):
     # 0.430 mm for the defaults), and no test wire loses the circle now; the RTI on the self-calibrated observer tracks
     # the star at 0.31 (p90 0.43) and the circle at 0.15 (p90 0.48) of the tuned PI on the mapping (target 0.5: met in
     # the median and at the 90th percentile); within the limits (379 K, 349 MPa); no back-off needed. The p99 alone on
-    # the machine, retimed with the new settings: 3.14 ms, over the 2.5 ms target (test of the timing below)
+    # the machine, retimed with the new settings: 3.14 ms, over the 2.5 ms target; session 20's retime 2.28 ms (test of
+    # the timing below)
     import numpy as np
 
     t = _targets(data)
