@@ -143,6 +143,7 @@ class MpcSettings:
             raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
         if int(self.fine_intervals) != self.fine_intervals:
             raise MpcError(f"MpcSettings.fine_intervals must be a whole number of intervals, got {self.fine_intervals}")
+        object.__setattr__(self, "fine_intervals", int(self.fine_intervals))  # 10.0 from a JSON file: 10
         if self.fine_intervals and not self.fine_interval_s < self.interval_s:
             raise MpcError(f"MpcSettings.fine_interval_s must be shorter than interval_s ({self.interval_s} s) for "
                            f"fine intervals, got {self.fine_interval_s}")
@@ -156,7 +157,7 @@ class MpcSettings:
     def coarse_interval_s(self) -> float:
         """The length (s) of the intervals after the fine ones: ``interval_s`` on a uniform grid, else what is left of
         the horizon shared among them."""
-        fine = int(self.fine_intervals)
+        fine = self.fine_intervals
         if fine == 0:
             return self.interval_s
         return (self.horizon_s - fine * self.fine_interval_s) / (self.horizon - fine)
@@ -165,20 +166,20 @@ class MpcSettings:
     def interval_lengths_s(self) -> np.ndarray:
         """Each prediction interval's length (s), ``horizon`` of them: ``fine_intervals`` of ``fine_interval_s``
         first, then :attr:`coarse_interval_s`."""
-        fine = int(self.fine_intervals)
+        fine = self.fine_intervals
         return np.array([self.fine_interval_s] * fine + [self.coarse_interval_s] * (self.horizon - fine))
 
     @property
     def interval_ends_s(self) -> np.ndarray:
         """The times (s from now) of the intervals' ends, where the plan's positions are compared with the set point."""
-        fine = int(self.fine_intervals)
+        fine = self.fine_intervals
         return np.concatenate([self.fine_interval_s * np.arange(1, fine + 1),
                                fine * self.fine_interval_s + self.coarse_interval_s * np.arange(1, self.horizon - fine + 1)])
 
     @property
     def uniform_grid(self) -> bool:
         """Every interval ``interval_s`` long (no fine intervals first)."""
-        return int(self.fine_intervals) == 0 or self.fine_interval_s == self.interval_s
+        return self.fine_intervals == 0
 
     @property
     def stress_backoff_max_Pa(self) -> float:

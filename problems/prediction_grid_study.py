@@ -71,17 +71,17 @@ def run_system(system: str, duration_s: float, converged: bool, log) -> list[dic
         controller = NonlinearMPC(params, system, meta, list(task.limits), settings=settings)
         for scenario in mc.SCENARIOS[system]:
             rows.append({"system": system, "controller": "rti", "grid": name, "changes": changes, "scenario": scenario,
-                         "horizon_s": float(settings.interval_ends_s[-1]), **_run(system, scenario, duration_s,
-                                                                                   controller)})
+                         "horizon_s": settings.horizon_s, **_run(system, scenario, duration_s, controller)})
             log(f"{system} RTI {name} {scenario}: {rows[-1]['true_tracking_rms_mm']:.4f} mm")
     if converged:
         for name in ("default", CONVERGED_FINE[system]):
             changes = VARIANTS[system][name]
-            controller = ConvergedMPC(params, system, meta, list(task.limits), settings=replace(base, **changes),
+            settings = replace(base, **changes)
+            controller = ConvergedMPC(params, system, meta, list(task.limits), settings=settings,
                                       solver=system_settings(system))
             for scenario in mc.SCENARIOS[system]:
                 rows.append({"system": system, "controller": "converged", "grid": name, "changes": changes,
-                             "scenario": scenario, "horizon_s": float(replace(base, **changes).interval_ends_s[-1]),
+                             "scenario": scenario, "horizon_s": settings.horizon_s,
                              **_run(system, scenario, duration_s, controller)})
                 log(f"{system} converged {name} {scenario}: {rows[-1]['true_tracking_rms_mm']:.4f} mm")
     return rows
