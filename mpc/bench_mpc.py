@@ -74,12 +74,17 @@ FINE_GRID_CANDIDATES = (FINE_GRID, {**FINE_GRID, "power_change_scale_W": 1.0}, {
 #: The candidates per system of a fresh run.
 SYSTEM_NMPC_CANDIDATES = {"single_spring": NMPC_CANDIDATES + FINE_GRID_CANDIDATES,
                           "opposing": NMPC_CANDIDATES + FINE_GRID_CANDIDATES, "nozzle": NMPC_CANDIDATES}
+#: The converged NMPC's settings changes on the perfectly known plant (:func:`known_plant_rows`), per system: the
+#: reference at its best. On the opposing pair the fine grid beats the uniform one at every set point the targets
+#: compare with it (reports/mpc/prediction_grid.md, converged rows; tests/mpc/test_prediction_grid_report.py checks it).
+KNOWN_PLANT_CHANGES = {"opposing": FINE_GRID}
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
              "compile_dompc": True, "compile_peers": True, "duration_s": 10.0, "calibration_cycles": 5,
              "tuning_scenarios": None, "refine_evaluations": 20, "edge_steps": 3, "grids": "full",
-             "polycrystal": True, "nmpc_candidates": SYSTEM_NMPC_CANDIDATES, "backoff": True}
+             "polycrystal": True, "nmpc_candidates": SYSTEM_NMPC_CANDIDATES, "backoff": True,
+             "known_plant": KNOWN_PLANT_SCENARIOS, "known_plant_changes": KNOWN_PLANT_CHANGES}
 #: What ``sma-opt bench mpc`` (not --quick) runs: :data:`SPECIFIED` reduced to fit a session on this shared 2-core
 #: machine (:func:`run_parts` runs the nozzle beside the other two); every reduction is named in ``reductions`` (and
 #: goes into the JSON's details and the report).
@@ -92,7 +97,7 @@ FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "t
         "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
                                 "opposing": ("1.0 Hz", "2.0 Hz", "Step"), "nozzle": ()},
         "converged_wires": {"opposing": 10},
-        "known_plant": KNOWN_PLANT_SCENARIOS, "quiet_timing_wires": 3}
+        "known_plant": KNOWN_PLANT_SCENARIOS, "known_plant_changes": KNOWN_PLANT_CHANGES, "quiet_timing_wires": 3}
 
 
 def _per_system(plan: dict, key: str, system: str, default):
@@ -204,10 +209,11 @@ class MpcBenchResult(BenchResult):
 
 
 def known_plant_rows(scenarios: dict[str, tuple[str, ...]], duration_s: float, cycles: int,
-                     compile_nlp: dict | bool = True, progress: bool = True) -> dict:
-    """``{system: {set point: {"true_tracking_rms_mm", "step_ms"...}}}``: the converged NMPC on the nominal rig with
-    its true state fed back, no computation delay (:func:`mpc.montecarlo.known_plant_run`), per set point of
-    ``scenarios`` (system -> set points); ``compile_nlp`` one flag or per system."""
+                     compile_nlp: dict | bool = True, progress: bool = True, changes: dict | None = None) -> dict:
+    """``{system: {set point: {"true_tracking_rms_mm", "step_ms", "changes"...}}}``: the converged NMPC on the nominal
+    rig with its true state fed back, no computation delay (:func:`mpc.montecarlo.known_plant_run`), per set point of
+    ``scenarios`` (system -> set points); ``compile_nlp`` one flag or per system; ``changes``: system -> the converged
+    NMPC's settings changes (:func:`mpc.montecarlo.nmpc_settings`; absent: the system's defaults)."""
     import numpy as np
 
     from mpc import montecarlo as mc
@@ -215,7 +221,9 @@ def known_plant_rows(scenarios: dict[str, tuple[str, ...]], duration_s: float, c
     out: dict = {}
     for system, names in scenarios.items():
         compiled = compile_nlp.get(system, True) if isinstance(compile_nlp, dict) else bool(compile_nlp)
-        controller = mc.model_controllers(mc.nominal_task(system, cycles), ("converged",), compiled)["converged"]
+        settings_changes = dict((changes or {}).get(system, {}))
+        controller = mc.model_controllers(mc.nominal_task(system, cycles), ("converged",), compiled,
+                                          converged_changes=settings_changes)["converged"]
         for scenario in names:
             begin, failures = time.perf_counter(), controller.failures
             result = mc.known_plant_run(system, scenario, duration_s, controller, cycles)
@@ -225,6 +233,7 @@ def known_plant_rows(scenarios: dict[str, tuple[str, ...]], duration_s: float, c
                 "step_ms": {"median": 1e3 * float(np.median(result.compute_s)),
                             "p99": 1e3 * float(np.percentile(result.compute_s, 99))},
                 "compiled": bool(controller.compiled), "failures": int(controller.failures - failures),  # this run's
+                "changes": settings_changes,
                 "wall_s": time.perf_counter() - begin}
             if progress:
                 _say(f"known plant {system} {scenario}: converged NMPC, state feedback: true tracking "
@@ -814,7 +823,7 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
                      f"{t['median']:.3f} / {t['p90']:.3f} | {m['median']:.4f} / {m['p90']:.4f} | "
                      f"{s['median']:.2f} / {s['p99']:.2f} / {s['max']:.2f} | {100 * r['over_period_share']:.1f} % |")
     lines += [""] + target_lines(targets or [], known_plant or {}, quiet or {})
-    lines += retimed_lines(details) + rerun_lines(details, rows)
+    lines += retimed_lines(details) + known_plant_rerun_lines(details, known_plant or {}) + rerun_lines(details, rows)
     lines += ["", "## Reductions against the specified benchmark (issue 16; mpc/bench_mpc.py SPECIFIED)", ""]
     lines += [f"- {why}" for why in details.get("reductions", ())] or ["- none"]
     lines += ["", "## Tuned PI/PID gains (kp W/m, ki W/(m s), kd W s/m; mean true tracking error on the training wires)",
@@ -888,8 +897,9 @@ def target_lines(targets: list[dict], known_plant: dict, quiet: dict | None = No
     lines += ["", "Converged NMPC on a perfectly known plant (the nominal rig, its own model; true state fed back; no "
               "computation delay): true tracking mm RMS.", ""]
     for system, by in known_plant.items():
-        lines += [f"- {system}, {sc}: {v['true_tracking_rms_mm']:.4f} mm (compiled: {v['compiled']})"
-                  for sc, v in by.items()]
+        lines += [f"- {system}, {sc}: {v['true_tracking_rms_mm']:.4f} mm (settings: "
+                  f"{_settings_text(v.get('changes', {}))}; compiled: {v['compiled']}; "
+                  f"{v.get('failures', 0)} samples where Ipopt did not converge)" for sc, v in by.items()]
     if not known_plant:
         lines.append("- none run")
     lines += ["", "Estimator plus controller per sample, alone on the machine (the campaign's workers stopped; ms, "
@@ -1032,7 +1042,8 @@ def run(repeats: int = 1, quick: bool = False, report_dir: str | Path = REPORT_D
                                     on_row=save_partial, workers=workers, scheduler=scheduler, store=store)
     known_scenarios = {s: v for s, v in plan.get("known_plant", {}).items() if s in (systems or plan["systems"])}
     known = known_plant_rows(known_scenarios, plan["duration_s"], plan["calibration_cycles"],
-                             plan.get("converged_compile", {}), progress) if known_scenarios else {}
+                             plan.get("converged_compile", {}), progress,
+                             plan.get("known_plant_changes", {})) if known_scenarios else {}
     from mpc.montecarlo import SELF_CALIBRATING
 
     timed = tuple(s for s in (systems or plan["systems"]) if s in SELF_CALIBRATING)
@@ -1283,6 +1294,73 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
                  result.targets_measured, merged)
     write_json_atomic(result.to_dict(), path)
     return result
+
+
+def rerun_known_plant(json_path: str | Path, systems: tuple[str, ...], note: str, changes: dict | None = None,
+                      report_dir: str | Path = REPORT_DIR, progress: bool = True) -> MpcBenchResult:
+    """Run the converged NMPC on the perfectly known plant (:func:`known_plant_rows`) of ``systems`` again into a
+    benchmark JSON, on the set points of its plan's ``known_plant``, with ``changes`` (system -> the converged NMPC's
+    settings changes; default: the plan's ``known_plant_changes``, else :data:`KNOWN_PLANT_CHANGES`).
+
+    For a reference whose settings change (its grid, say): ``known_plant``, ``targets_measured`` and the report are
+    rewritten, the plan records the settings, and ``details.known_plant_reruns`` records ``note``, the commit, the
+    references replaced (their true tracking and settings), the runtime and the machine. The rows are kept (the
+    reference is the nominal rig's, independent of the test wires and of the machine's load)."""
+    from sma_opt.atomic import write_json_atomic
+
+    path = Path(json_path)
+    data = json.loads(path.read_text())
+    details, plan = data["details"], data["details"]["plan"]
+    scenarios = plan.get("known_plant", KNOWN_PLANT_SCENARIOS)
+    unknown = [s for s in systems if s not in scenarios]
+    if unknown:
+        raise ValueError(f"rerun_known_plant: {json_path}'s plan has no known-plant set points of "
+                         f"{', '.join(unknown)} (it has: {', '.join(scenarios) or 'none'})")
+    chosen = dict(plan.get("known_plant_changes", KNOWN_PLANT_CHANGES))
+    chosen.update(changes or {})
+    from mpc.montecarlo import nmpc_settings
+
+    for system in systems:  # a name or value the system cannot take fails here, before any run
+        nmpc_settings(system, chosen.get(system))
+    began = time.perf_counter()
+    known = known_plant_rows({s: tuple(scenarios[s]) for s in systems}, plan["duration_s"], plan["calibration_cycles"],
+                             plan.get("converged_compile", {}), progress, chosen)
+    old = data.get("known_plant", {})
+    replaced = {s: {sc: {"true_tracking_rms_mm": v["true_tracking_rms_mm"], "changes": v.get("changes", {}),
+                         "failures": v.get("failures", 0)} for sc, v in old.get(s, {}).items()} for s in systems}
+    merged = {**old, **known}
+    plan["known_plant_changes"] = {**plan.get("known_plant_changes", {}), **{s: chosen.get(s, {}) for s in systems}}
+    details.setdefault("known_plant_reruns", []).append({
+        "systems": list(systems), "note": note, "commit": _commit_of(Path(__file__).resolve().parents[1]),
+        "replaced": replaced, "runtime_s": time.perf_counter() - began, "machine": machine_info()})
+    result = _bench_result(data["rows"], data.get("peers", {}), details, merged, data.get("quiet_timing", {}))
+    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
+                 result.targets_measured, result.quiet_timing)
+    write_json_atomic(result.to_dict(), path)
+    return result
+
+
+def known_plant_rerun_lines(details: dict, known_plant: dict) -> list[str]:
+    """The list items of each rerun of the known-plant references (:func:`rerun_known_plant`): why, at which commit,
+    and per set point the true tracking and settings before -> after (the reference a later rerun replaced, else the
+    one now)."""
+    reruns = list(details.get("known_plant_reruns", ()))
+    lines = []
+    for number, r in enumerate(reruns):
+        lines.append(f"- known-plant references rerun at commit {r['commit']} ({', '.join(r['systems'])}; "
+                     f"`python -m mpc.bench_mpc known`): {r['note']}. Per set point, before -> after: true tracking "
+                     "mm RMS (the converged NMPC's settings)")
+        for system, by in r["replaced"].items():
+            for scenario, before in by.items():
+                later = [x["replaced"][system][scenario] for x in reruns[number + 1:]
+                         if scenario in x["replaced"].get(system, {})]
+                after = later[0] if later else known_plant.get(system, {}).get(scenario)
+                if after is None:
+                    continue
+                lines.append(f"  - {system} {scenario}: {before['true_tracking_rms_mm']:.4f} "
+                             f"({_settings_text(before.get('changes', {}))}) -> {after['true_tracking_rms_mm']:.4f} "
+                             f"({_settings_text(after.get('changes', {}))})")
+    return lines
 
 
 def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[tuple[str, str], ...], note: str,
@@ -1545,7 +1623,7 @@ def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m mpc.bench_mpc part|retime|rerun|replace|splice ...``: the maintenance commands of the committed benchmark."""
+    """``python -m mpc.bench_mpc part|retime|known|rerun|replace|splice ...``: the maintenance commands of the committed benchmark."""
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m mpc.bench_mpc", description=main.__doc__)
@@ -1559,6 +1637,14 @@ def main(argv: list[str] | None = None) -> None:
     again.add_argument("systems", nargs="+", metavar="SYSTEM")
     again.add_argument("--baseline", default=None, help="a checkout of the code before, timed in alternating rounds")
     again.add_argument("--rounds", type=int, default=1, help="rounds of each checkout (default 1)")
+    reference = commands.add_parser("known", help="the converged NMPC on the known plant rerun into JSON "
+                                                  "(rerun_known_plant)")
+    reference.add_argument("json", metavar="JSON")
+    reference.add_argument("note", metavar="NOTE")
+    reference.add_argument("systems", nargs="+", metavar="SYSTEM")
+    reference.add_argument("--changes", default=None, metavar="JSON",
+                           help="the converged NMPC's settings changes, as JSON (default: the plan's "
+                                "known_plant_changes, else KNOWN_PLANT_CHANGES)")
     rows = commands.add_parser("rerun", help="rows of some configurations rerun with the JSON's tuning (rerun_rows)")
     rows.add_argument("json", metavar="JSON")
     rows.add_argument("note", metavar="NOTE")
@@ -1607,6 +1693,12 @@ def main(argv: list[str] | None = None) -> None:
                        work_dir=args.work_dir, amend=amend)
     elif args.command == "part":
         run(systems=tuple(args.systems), report_dir=args.dir, write=False)
+    elif args.command == "known":
+        given = json.loads(args.changes) if args.changes is not None else None
+        if given is not None and not isinstance(given, dict):
+            raise SystemExit(f"--changes must be a JSON object of settings changes, got {args.changes!r}")
+        rerun_known_plant(args.json, tuple(args.systems), args.note,
+                          changes=None if given is None else {s: given for s in args.systems})
     elif args.command == "retime":
         retime(args.json, tuple(args.systems), args.note, baseline=args.baseline, rounds=args.rounds)
     else:

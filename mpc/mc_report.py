@@ -97,11 +97,13 @@ def tables(data: dict) -> str:
             lines.append(f"| {LABELS[config]} | {len(run)} | {median:.2f} / {worst['step_ms']['p99']:.2f} / "
                          f"{max(r['step_ms']['max'] for r in run):.2f} | up to {100 * share:.1f} % | {failures} |")
         lines.append("")
-    from mpc.bench_mpc import gain_lines, nmpc_tuning_lines, rerun_lines, retimed_lines, target_lines
+    from mpc.bench_mpc import (gain_lines, known_plant_rerun_lines, nmpc_tuning_lines, rerun_lines, retimed_lines,
+                               target_lines)
 
     lines += [line.replace("## ", "#### ", 1) if line.startswith("## ") else line
               for line in target_lines(data.get("targets_measured", []), data.get("known_plant", {}),
                                        data.get("quiet_timing", {}))] + retimed_lines(details)
+    lines += known_plant_rerun_lines(details, data.get("known_plant", {}))
     lines += rerun_lines(details, data["rows"]) + [""]
     reductions = details.get("reductions") or []
     if reductions:

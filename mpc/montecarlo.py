@@ -451,10 +451,10 @@ def known_plant_run(system: str, scenario: str, duration_s: float, controller, c
 
 
 def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True,
-                      rti_changes: dict | None = None) -> dict:
+                      rti_changes: dict | None = None, converged_changes: dict | None = None) -> dict:
     """The NMPCs on the nominal constants and lock, within the task's limits (built once per system); ``compile_nlp``:
-    the converged NMPC's NLP compiled (else in CasADi's virtual machine); ``rti_changes``: the RTI's settings changes
-    (:func:`nmpc_settings`)."""
+    the converged NMPC's NLP compiled (else in CasADi's virtual machine); ``rti_changes`` and ``converged_changes``:
+    each one's settings changes (:func:`nmpc_settings`; absent: the system's defaults)."""
     from mpc.converged import ConvergedMPC, system_settings
     from mpc.nmpc import NonlinearMPC
 
@@ -465,6 +465,7 @@ def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool 
                                   settings=nmpc_settings(task.system, rti_changes))
     if "converged" in kinds:
         out["converged"] = ConvergedMPC(params, task.system, meta, list(task.limits),
+                                        settings=nmpc_settings(task.system, converged_changes),
                                         solver=system_settings(task.system, compile=compile_nlp))
     return out
 

@@ -60,3 +60,48 @@ def test_retime_replaces_the_quiet_timing_and_the_targets_p99_and_keeps_the_rows
     path.write_text(json.dumps(without))
     with pytest.raises(ValueError, match="no quiet timing of nozzle"):
         bench_mpc.retime(path, ("nozzle",), "a test", report_dir=tmp_path / "report", progress=False)
+
+
+def test_rerun_known_plant_replaces_the_reference_and_the_ratios_and_keeps_what_it_replaced(tmp_path, monkeypatch):
+    """A stand-in for the converged runs (the real ones take half an hour): what rerun_known_plant asks for (the
+    plan's set points, duration, cycles and compile flags, the given settings) and what it writes (the new reference,
+    the targets' ratios against it, the plan's settings, the replaced references in details and the report)."""
+    path = tmp_path / "mpc.json"
+    shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
+    before = json.loads(path.read_text())
+    plan, asked = before["details"]["plan"], []
+
+    def fake_rows(scenarios, duration_s, cycles, compile_nlp=True, progress=True, changes=None):
+        asked.append(dict(scenarios=scenarios, duration_s=duration_s, cycles=cycles, compile_nlp=compile_nlp,
+                          changes=changes))
+        return {s: {sc: {**before["known_plant"][s][sc], "true_tracking_rms_mm": 0.5 * before["known_plant"][s][sc][
+            "true_tracking_rms_mm"], "changes": dict(changes[s])} for sc in names} for s, names in scenarios.items()}
+
+    monkeypatch.setattr(bench_mpc, "known_plant_rows", fake_rows)
+    grid = {"fine_intervals": 10, "fine_interval_s": 0.01}
+    bench_mpc.rerun_known_plant(path, ("opposing",), "a test", changes={"opposing": grid},
+                                report_dir=tmp_path / "report", progress=False)
+    after = json.loads(path.read_text())
+    (one,) = asked
+    assert one["scenarios"] == {"opposing": tuple(plan["known_plant"]["opposing"])}
+    assert one["duration_s"] == plan["duration_s"] and one["cycles"] == plan["calibration_cycles"]
+    assert one["compile_nlp"] == plan.get("converged_compile", {}) and one["changes"]["opposing"] == grid
+    assert after["rows"] == before["rows"] and after["quiet_timing"] == before["quiet_timing"]
+    assert after["details"]["plan"]["known_plant_changes"]["opposing"] == grid
+    for entry_before, entry_after in zip(before["targets_measured"], after["targets_measured"]):
+        if "ratio_to_converged_known_plant" in entry_before:  # the reference halved: every ratio doubles
+            for key in ("median", "p90"):
+                assert entry_after["ratio_to_converged_known_plant"][key] == pytest.approx(
+                    2 * entry_before["ratio_to_converged_known_plant"][key], rel=1e-9)
+    record = after["details"]["known_plant_reruns"][-1]
+    old = before["known_plant"]["opposing"]["1.0 Hz"]
+    assert record["note"] == "a test" and record["replaced"]["opposing"]["1.0 Hz"]["true_tracking_rms_mm"] == \
+        old["true_tracking_rms_mm"]
+    report = (tmp_path / "report" / "mpc.md").read_text()
+    assert (f"  - opposing 1.0 Hz: {old['true_tracking_rms_mm']:.4f} ({bench_mpc._settings_text(old.get('changes', {}))})"
+            f" -> {0.5 * old['true_tracking_rms_mm']:.4f} (fine_intervals 10, fine_interval_s 0.01)") in report
+    with pytest.raises(ValueError, match="no known-plant set points of nozzle"):
+        bench_mpc.rerun_known_plant(path, ("nozzle",), "a test", report_dir=tmp_path / "report", progress=False)
+    with pytest.raises(ValueError, match="cannot be changed"):
+        bench_mpc.rerun_known_plant(path, ("opposing",), "a test", changes={"opposing": {"horizon_s": 1.0}},
+                                    report_dir=tmp_path / "report", progress=False)

@@ -142,3 +142,17 @@ def test_a_campaign_task_hands_its_nmpc_settings_to_the_controllers(monkeypatch)
     mc_campaign.wire_runs(plan, [("1.0 Hz", "adaptive", "rti"), ("1.0 Hz", "observer", "rti")], None, TASK)
     assert asked == [("adaptive", changes), ("observer", changes)]
     assert built == [{"power_change_scale_W": 0.5}, None]
+
+
+def test_model_controllers_builds_the_converged_nmpc_on_its_settings_changes():
+    """The known-plant reference (mpc.bench_mpc.known_plant_rows) reaches the converged NMPC's grid through
+    ``converged_changes``; without them it keeps the system's defaults; a name it cannot take is refused."""
+    task = mc.nominal_task("single_spring", 2)
+    fine = mc.model_controllers(task, ("converged",), False,
+                                converged_changes={"fine_intervals": 10, "fine_interval_s": 0.01})["converged"]
+    assert fine.settings.fine_intervals == 10 and fine.settings.interval_lengths_s[0] == pytest.approx(0.01)
+    assert fine.settings.horizon_s == pytest.approx(mc.nmpc_settings("single_spring").horizon_s, rel=1e-12)
+    default = mc.model_controllers(task, ("converged",), False)["converged"]
+    assert default.settings == mc.nmpc_settings("single_spring")
+    with pytest.raises(ValueError, match="cannot be changed"):
+        mc.model_controllers(task, ("converged",), False, converged_changes={"horizon": 40})

@@ -60,3 +60,17 @@ def test_on_the_opposing_pair_the_fine_grid_tightens_the_known_plant_reference_t
     default_2hz = _error(data, "opposing", "rti", "default", "2.0 Hz")
     assert all(r["true_tracking_rms_mm"] > 0.95 * default_2hz for r in data["rows"]
                if r["system"] == "opposing" and r["controller"] == "rti" and r["scenario"] == "2.0 Hz")
+
+
+def test_the_known_plant_reference_runs_on_the_grid_that_tracks_closest(data):
+    """mpc.bench_mpc.KNOWN_PLANT_CHANGES (the converged NMPC on the perfectly known plant, the reference of the
+    targets) is the converged grid of this study that tracks every set point the targets compare with at least as
+    close as the other: the reference at its best."""
+    from mpc.bench_mpc import KNOWN_PLANT_CHANGES, KNOWN_PLANT_SCENARIOS
+
+    for system, scenarios in KNOWN_PLANT_SCENARIOS.items():
+        converged = [r for r in data["rows"] if r["system"] == system and r["controller"] == "converged"]
+        (chosen,) = {r["grid"] for r in converged if r["changes"] == KNOWN_PLANT_CHANGES.get(system, {})}
+        for scenario in scenarios:
+            best = min(r["true_tracking_rms_mm"] for r in converged if r["scenario"] == scenario)
+            assert _error(data, system, "converged", chosen, scenario) == best, (system, scenario)
