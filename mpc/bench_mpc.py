@@ -91,7 +91,7 @@ SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 3
 FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 2, "peer_steps": 400,
         "compile_dompc": True, "compile_peers": True, "duration_s": 2.0, "calibration_cycles": 2,
         "tuning_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ("1.0 Hz",), "nozzle": ("circle",)},
-        "refine_evaluations": 0, "edge_steps": 3, "grids": "full", "nmpc_candidates": SYSTEM_NMPC_CANDIDATES,
+        "nmpc_tuning_scenarios": TRACKING_TARGET_SCENARIOS, "refine_evaluations": 0, "edge_steps": 3, "grids": "full", "nmpc_candidates": SYSTEM_NMPC_CANDIDATES,
         "backoff": True, "polycrystal": {"single_spring": True, "opposing": True, "nozzle": False},
         "peer_systems": (),
         "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
@@ -119,6 +119,20 @@ def plan_spread(plan: dict, system: str):
     return WireSpread() if _per_system(plan, "polycrystal", system, False) else WireSpread(polycrystal_stress_spread=None)
 
 
+def nmpc_tuning_scenarios(plan: dict, system: str, scenarios: tuple[str, ...]) -> tuple[str, ...]:
+    """The set points the RTI's settings are chosen on: the plan's ``nmpc_tuning_scenarios`` (one tuple or by
+    system), else its ``tuning_scenarios`` (the PI/PID's), else ``scenarios``; a ValueError for a set point the
+    system does not have."""
+    from mpc import montecarlo as mc
+
+    chosen = tuple(_per_system(plan, "nmpc_tuning_scenarios", system, None)
+                   or _per_system(plan, "tuning_scenarios", system, None) or scenarios)
+    unknown = [sc for sc in chosen if sc not in mc.SCENARIOS[system]]
+    if unknown:
+        raise ValueError(f"plan: nmpc_tuning_scenarios {unknown} are not {system}'s ({', '.join(mc.SCENARIOS[system])})")
+    return chosen
+
+
 def _commit_of(checkout: Path) -> str:
     """The short commit of the git working tree ``checkout`` ("unknown" outside one)."""
     import subprocess
@@ -143,6 +157,10 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
             + ("" if plan["refine_evaluations"] else ", the full grid"
                + (f" and up to {plan['edge_steps']} steps beyond each of its edges" if plan.get("edge_steps") else "")
                + " without Nelder-Mead refinement")]
+    if plan.get("nmpc_candidates"):
+        said.append("the RTI NMPC's settings chosen among the candidates on "
+                    + "; ".join(f"{s}: {', '.join(nmpc_tuning_scenarios(plan, s, ()) or ('every set point',))}"
+                                for s in systems))
     if not plan.get("nmpc_candidates"):
         said.append("the RTI NMPC's settings not tuned on the training wires (the defaults of mpc.nmpc.MpcSettings; "
                     f"SPECIFIED tries {len(NMPC_CANDIDATES)} to {len(SYSTEM_NMPC_CANDIDATES['single_spring'])} "
@@ -501,7 +519,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                      if e in mc.ESTIMATORS}
             nmpc_tuned, backoff = dict(carried.get("nmpc", {})), None
             if retune:
-                tuning_scenarios = _per_system(plan, "tuning_scenarios", system, None) or scenarios
+                tuning_scenarios = nmpc_tuning_scenarios(plan, system, scenarios)
                 chosen_again = [e for e in ("observer", "adaptive")
                                 if mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]
                 if not chosen_again:
@@ -546,7 +564,8 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                 if progress:
                     _say(f"{system}: tuning the RTI NMPC's settings on the {estimator} ({len(candidates)} candidates, "
                          f"{len(train)} training wires)")
-                nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates), tuning_scenarios, duration,
+                nmpc_tuned[estimator] = mc.tune_nmpc(task, train, estimator, list(candidates),
+                                                     nmpc_tuning_scenarios(plan, system, scenarios), duration,
                                                      compute_delay)
             backoff = None
             if measures_backoff:
@@ -768,13 +787,23 @@ def gain_lines(tuning: dict, names: dict | None = None) -> list[str]:
 
 
 def nmpc_tuning_lines(tuning: dict) -> list[str]:
-    """Markdown lines of the RTI NMPC's tuned settings per system and estimator (none when nothing was tuned)."""
+    """Markdown lines of the RTI NMPC's tuned settings per system and estimator (none when nothing was tuned): each
+    candidate's cost (mm; chosen on several set points, the relative cost and each set point's mean error)."""
+    def said(evaluation: dict, relative: bool) -> str:
+        if not relative:
+            return f"{evaluation['cost']:.4f} mm"
+        return (f"{evaluation['cost']:.3f} (" + ", ".join(f"{sc} {v:.4f} mm" for sc, v in
+                                                          evaluation["by_scenario"].items()) + ")")
+
     lines = []
     for system, by_estimator in tuning.items():
         for estimator, t in by_estimator.get("nmpc", {}).items():
-            tried = "; ".join(f"{_changes_text(e['changes'])}: {e['cost']:.4f} mm" for e in t["evaluations"])
-            lines.append(f"- {system}, RTI on the {estimator}: {_changes_text(t['changes'])}, {t['cost']:.4f} mm "
-                         f"(tried: {tried})")
+            relative = "mean over the set points" in t.get("cost_rule", "")
+            chosen = next((e for e in t["evaluations"] if e["changes"] == t["changes"]), t)
+            tried = "; ".join(f"{_changes_text(e['changes'])}: {said(e, relative)}" for e in t["evaluations"])
+            rule = f"; cost: {t['cost_rule']}" if "cost_rule" in t else ""
+            lines.append(f"- {system}, RTI on the {estimator}: {_changes_text(t['changes'])}, {said(chosen, relative)} "
+                         f"(tried{rule}: {tried})")
     head = (["", "RTI NMPC settings tuned on the training wires (mean true tracking error):", ""] + lines) if lines else []
     return head + backoff_lines(tuning)
 
@@ -1367,7 +1396,8 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
                report_dir: str | Path = REPORT_DIR, progress: bool = True, workers: int = 0,
                store: str | Path | None = None, backoff_wires: int | None = None,
                nmpc_wires: int | None = None, backoff: dict | None = None,
-               added_candidates: list[dict] | None = None) -> MpcBenchResult:
+               added_candidates: list[dict] | None = None,
+               nmpc_scenarios: tuple[str, ...] | None = None) -> MpcBenchResult:
     """Rerun the rows of ``configs`` ((estimator, controller) pairs) of ``systems`` into a benchmark JSON, every set
     point, on the same test wires (the JSON's plan: seed, wires, plants, calibration, durations), with the gains, RTI
     settings and back-off of the run they replace (``details.tuning``, carried: nothing is retuned).
@@ -1388,6 +1418,8 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
 
     ``added_candidates`` (only with ``nmpc_wires``): RTI settings changes tried beside the carried choice's
     candidates (:func:`retune_candidates`; each a dict of :data:`mpc.montecarlo.NMPC_SETTING_CHANGES`).
+    ``nmpc_scenarios`` (only with ``nmpc_wires``): the set points the choice is made on (default the plan's,
+    :func:`nmpc_tuning_scenarios`; on several, :func:`mpc.montecarlo.tune_nmpc`'s relative cost).
 
     ``backoff``: how that back-off is measured, plan entries of :data:`BACKOFF_OPTIONS` (``backoff_rounds``,
     ``backoff_margin_K``, ``backoff_margin_Pa``; only with ``backoff_wires``); the result records its margins."""
@@ -1430,6 +1462,12 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
             for system in systems:
                 mc.nmpc_settings(system, changes)
         plan["added_nmpc_candidates"] = [dict(c) for c in added_candidates]
+    if nmpc_scenarios:
+        if nmpc_wires is None:
+            raise ValueError("rerun_rows nmpc_scenarios need nmpc_wires (the settings are only chosen again with them)")
+        plan["nmpc_tuning_scenarios"] = tuple(nmpc_scenarios)
+        for system in systems:  # a set point a system does not have fails here, before any run
+            nmpc_tuning_scenarios(plan, system, ())
     old_backoffs = {s: details["tuning"][s].get("backoff") for s in systems}
     old_nmpc = {s: details["tuning"][s].get("nmpc", {}) for s in systems}
     began = time.perf_counter()
@@ -1452,6 +1490,7 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
             retuned[system] = {"before": {e: old_nmpc[system][e]["changes"] for e in tuning[system].get("nmpc", {})
                                           if e in old_nmpc[system] and e in rerun_rti},
                                "training_wires": nmpc_wires,
+                               "scenarios": list(nmpc_tuning_scenarios(plan, system, ())),
                                **({"added_candidates": plan["added_nmpc_candidates"]} if added_candidates else {})}
             details["tuning"][system]["nmpc"] = tuning[system].get("nmpc", {})
     names = ", ".join(f"{c} on the {e}" for e, c in configs)
@@ -1662,6 +1701,8 @@ def main(argv: list[str] | None = None) -> None:
                       help="with --backoff-wires: rounds of the measurement at most (default 4)")
     rows.add_argument("--nmpc-wires", type=int, default=None, metavar="N",
                       help="choose the RTI's settings again first (the plan's candidates), on N training wires")
+    rows.add_argument("--nmpc-scenarios", nargs="+", default=None, metavar="SET_POINT",
+                      help="with --nmpc-wires: the set points the settings are chosen on (default the plan's)")
     rows.add_argument("--add-candidate", action="append", default=[], metavar="JSON",
                       help='with --nmpc-wires: an RTI settings candidate tried beside them, as JSON '
                            '(e.g. \'{"fine_intervals": 10, "fine_interval_s": 0.01}\'; repeatable)')
@@ -1708,7 +1749,8 @@ def main(argv: list[str] | None = None) -> None:
         rerun_rows(args.json, tuple(args.systems), pairs, args.note, workers=args.workers, store=args.store,
                    backoff_wires=args.backoff_wires, nmpc_wires=args.nmpc_wires,
                    backoff={k: v for k, v in options.items() if v is not None},
-                   added_candidates=[json.loads(c) for c in args.add_candidate] or None)
+                   added_candidates=[json.loads(c) for c in args.add_candidate] or None,
+                   nmpc_scenarios=tuple(args.nmpc_scenarios) if args.nmpc_scenarios else None)
 
 
 if __name__ == "__main__":

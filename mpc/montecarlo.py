@@ -379,29 +379,47 @@ def shared_nmpcs(task: Task, built: dict | None = None) -> Callable[..., object]
 def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict], scenarios: tuple[str, ...],
               duration_s: float, compute_delay: bool = True, whole_period: bool = True) -> dict:
     """The RTI NMPC's settings on ``estimator`` ("observer": the NMPC on the nominal constants; "adaptive": on each
-    wire's calibrated constants) minimising the mean true tracking error (mm RMS) on ``rigs`` (training wires) over
-    ``candidates`` (each a dict of :func:`nmpc_settings` changes; ``{}`` is the defaults), as the PI/PID's gains are
-    searched. Returns ``{"changes", "cost", "evaluations": [{"changes", "cost"}, ...]}`` (a cost that is not finite
-    counts as +inf)."""
+    wire's calibrated constants) minimising the true tracking error on ``rigs`` (training wires) over ``candidates``
+    (each a dict of :func:`nmpc_settings` changes; ``{}`` is the defaults), as the PI/PID's gains are searched.
+
+    The cost on one set point: the mean true tracking error (mm RMS) over the rigs. On several: each set point's mean
+    relative to the first candidate's on it, averaged over the set points (so that a 2 Hz sinusoid's larger errors do
+    not outweigh a 1 Hz one's; the first candidate scores 1, a lower cost is better; with one set point the choice
+    is the mean's). Returns ``{"changes", "cost", "cost_rule", "evaluations": [{"changes", "cost", "by_scenario":
+    {set point: mean mm}}, ...]}`` (a cost that is not finite counts as +inf)."""
     if estimator not in ("observer", "adaptive"):
         raise ValueError(f"tune_nmpc estimator must be 'observer' or 'adaptive', got '{estimator}'")
     if not candidates:
         raise ValueError("tune_nmpc needs at least one candidate")
+    if not scenarios:
+        raise ValueError("tune_nmpc needs at least one set point")
     for changes in candidates:
         nmpc_settings(task.system, changes)  # a bad candidate fails before any run
     shared = shared_nmpcs(task)
     evaluations = []
     for changes in candidates:
-        values = []
-        for rig in rigs:
-            for scenario in scenarios:
+        by_scenario = {}
+        for scenario in scenarios:
+            values = []
+            for rig in rigs:
                 control = controller_for(rig, task, estimator, "rti", {}, shared, {estimator: changes})
                 values.append(run_one(rig, task, estimator, control, scenario, duration_s, compute_delay, whole_period)
                               .metrics()["true_tracking_rms_mm"])
-        cost = float(np.mean(values))
-        evaluations.append({"changes": dict(changes), "cost": cost if np.isfinite(cost) else float("inf")})
+            mean = float(np.mean(values))
+            by_scenario[scenario] = mean if np.isfinite(mean) else float("inf")
+        evaluations.append({"changes": dict(changes), "by_scenario": by_scenario})
+    relative = len(scenarios) > 1
+    first = evaluations[0]["by_scenario"]
+    for e in evaluations:
+        if relative:
+            cost = float(np.mean([e["by_scenario"][sc] / first[sc] for sc in scenarios]))
+        else:
+            cost = e["by_scenario"][scenarios[0]]
+        e["cost"] = cost if np.isfinite(cost) else float("inf")
     best = min(evaluations, key=lambda e: e["cost"])
-    return {"changes": best["changes"], "cost": best["cost"], "evaluations": evaluations}
+    return {"changes": best["changes"], "cost": best["cost"], "evaluations": evaluations,
+            "cost_rule": "mean over the set points of the mean error relative to the first candidate's" if relative
+            else "mean error (mm)"}
 
 
 def measure_backoff(task: Task, rigs: list[Rig], scenarios: tuple[str, ...], duration_s: float,

@@ -129,6 +129,7 @@ def test_retuned_rti_settings_are_chosen_on_the_asked_training_wires_and_reach_t
 
     def fake_tune_nmpc(task, rigs, estimator, candidates, scenarios, duration, delay):
         chosen.append((estimator, list(rigs), len(candidates)))
+        assert tuple(scenarios) == bench_mpc.FULL["nmpc_tuning_scenarios"]["opposing"]  # the plan's, not the gains'
         return {"changes": {"power_change_scale_W": 0.5}, "cost": 0.1, "evaluations": []}
 
     def fake_backoff(system, task, train, spread, cycles, scenarios, duration, changes, delay, progress, options=None):
@@ -207,7 +208,8 @@ def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, m
     old = {e: t["changes"] for e, t in before["details"]["tuning"]["nozzle"]["nmpc"].items()}
     # only the estimator whose RTI was chosen again: the observer's settings are carried, not "before -> after"
     assert after["details"]["reruns"][-1]["nmpc_retuned"] == {"nozzle": {"before": {"adaptive": old["adaptive"]},
-                                                                          "training_wires": 6}}
+                                                                          "training_wires": 6,
+                                                                          "scenarios": ["circle"]}}
     assert "gains carried; the RTI settings chosen again on 6 training wires (nozzle)" in \
         after["details"]["reductions"][-1]
     report = (tmp_path / "r" / "mpc.md").read_text()
@@ -219,11 +221,18 @@ def test_rerun_rows_with_nmpc_wires_records_the_settings_it_replaces(tmp_path, m
     assert asked["plan"]["added_nmpc_candidates"] == [{"power_change_scale_W": 0.3}]
     again = json.loads(path.read_text())["details"]["reruns"][-1]["nmpc_retuned"]["nozzle"]
     assert again["added_candidates"] == [{"power_change_scale_W": 0.3}]
+    bench_mpc.rerun_rows(path, ("nozzle",), (("adaptive", "rti"),), "both", report_dir=tmp_path / "r", progress=False,
+                         nmpc_wires=6, nmpc_scenarios=("Mercedes star", "circle"))
+    assert asked["plan"]["nmpc_tuning_scenarios"] == ("Mercedes star", "circle")
+    again = json.loads(path.read_text())["details"]["reruns"][-1]["nmpc_retuned"]["nozzle"]
+    assert again["scenarios"] == ["Mercedes star", "circle"]
     for bad, why in (({"nmpc_wires": 0}, "nmpc_wires must be an integer in \\[1, 30\\]"),
                      ({"nmpc_wires": 6, "configs": (("adaptive", "pid"),)}, "no RTI row"),
                      ({"added_candidates": [{"fine_intervals": 10}]}, "added_candidates need nmpc_wires"),
                      ({"nmpc_wires": 6, "added_candidates": [{"horizon": 40}]}, "cannot be changed"),
                      ({"nmpc_wires": 6, "added_candidates": [5]}, "must be settings changes"),
+                     ({"nmpc_scenarios": ("circle",)}, "nmpc_scenarios need nmpc_wires"),
+                     ({"nmpc_wires": 6, "nmpc_scenarios": ("2.0 Hz",)}, "are not nozzle's"),
                      ({"nmpc_wires": 6, "added_candidates": [{"fine_intervals": 10.5}]}, "must be a whole number"),
                      ({"nmpc_wires": 6, "added_candidates": [{"fine_intervals": 4, "fine_interval_s": 0.2}]},
                       "fine_interval_s must be shorter than interval_s")):
@@ -374,7 +383,7 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     assert called == [
         ("rerun", ("b.json", ("single_spring", "opposing"), (("observer", "rti"), ("adaptive", "rti")), "why"),
          {"workers": 2, "store": None, "backoff_wires": None, "nmpc_wires": None, "backoff": {},
-          "added_candidates": None}),
+          "added_candidates": None, "nmpc_scenarios": None}),
         ("retime", ("b.json", ("opposing",), "why"), {"baseline": "old", "rounds": 3}),
         ("part", (), {"systems": ("single_spring", "opposing"), "report_dir": "out", "write": False})]
     called.clear()
@@ -388,6 +397,10 @@ def test_the_command_line_hands_each_subcommand_its_arguments(monkeypatch):
     bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "single_spring", "--nmpc-wires", "3", "--add-candidate",
                     '{"fine_intervals": 10, "fine_interval_s": 0.01}', "--add-candidate", '{"power_weight": 0.01}'])
     assert called[0][2]["added_candidates"] == [{"fine_intervals": 10, "fine_interval_s": 0.01}, {"power_weight": 0.01}]
+    called.clear()
+    bench_mpc.main(["rerun", "b.json", "why", "adaptive/rti", "opposing", "--nmpc-wires", "3", "--nmpc-scenarios",
+                    "1.0 Hz", "2.0 Hz", "Step"])
+    assert called[0][2]["nmpc_scenarios"] == ("1.0 Hz", "2.0 Hz", "Step")
     monkeypatch.setattr(bench_mpc, "replace_system", lambda *a, **k: called.append(("replace", a, k)))
     called.clear()
     bench_mpc.main(["replace", "b.json", "why", "nozzle", "--workers", "2", "--amend", "no self", "new text",

@@ -56,13 +56,18 @@ def test_the_search_picks_the_candidate_of_least_true_error(monkeypatch, estimat
     rigs = [_Rig(), _Rig()]
     result = mc.tune_nmpc(TASK, rigs, estimator, CANDIDATES, ("1.0 Hz", "Step"), 2.0)
     assert result["changes"] == {"power_change_scale_W": 0.8}
-    assert result["cost"] == pytest.approx(0.1 + 0.01)
-    assert [e["cost"] for e in result["evaluations"]] == pytest.approx([0.51, 0.66, 0.11])
+    # two set points: each one's mean error relative to the first candidate's, averaged
+    assert result["cost"] == pytest.approx(0.11 / 0.51)
+    assert [e["cost"] for e in result["evaluations"]] == pytest.approx([1.0, 0.66 / 0.51, 0.11 / 0.51])
+    assert result["evaluations"][2]["by_scenario"] == pytest.approx({"1.0 Hz": 0.11, "Step": 0.11})
     assert len(runs) == 3 * 2 * 2  # every candidate on every training wire and set point
     if estimator == "adaptive":  # each wire's own calibrated NMPC, with the candidate's settings
         assert rigs[0].asked == [c for c in CANDIDATES for _ in ("1.0 Hz", "Step")]
     else:  # the shared nominal NMPC, built once per candidate
         assert rigs[0].asked == [] and len({id(r[2]) for r in runs}) == 3
+    single = mc.tune_nmpc(TASK, rigs, estimator, CANDIDATES, ("1.0 Hz",), 2.0)  # one set point: the mean, in mm
+    assert [e["cost"] for e in single["evaluations"]] == pytest.approx([0.51, 0.66, 0.11])
+    assert single["cost_rule"] == "mean error (mm)"
 
 
 def test_a_candidate_outside_the_tunable_settings_fails_before_any_run(monkeypatch):
@@ -156,3 +161,25 @@ def test_model_controllers_builds_the_converged_nmpc_on_its_settings_changes():
     assert default.settings == mc.nmpc_settings("single_spring")
     with pytest.raises(ValueError, match="cannot be changed"):
         mc.model_controllers(task, ("converged",), False, converged_changes={"horizon": 40})
+
+
+def test_on_several_set_points_a_large_error_set_point_does_not_outweigh_the_others(monkeypatch):
+    """2 Hz errors ten times 1 Hz's: the arithmetic mean would choose by 2 Hz alone; the relative cost weighs a 20 %
+    gain at 1 Hz as a 20 % gain at 2 Hz."""
+    errors = {"1.0 Hz": {0.3: 0.010, 0.5: 0.005}, "2.0 Hz": {0.3: 0.100, 0.5: 0.110}}
+    monkeypatch.setattr(mc, "model_controllers",
+                        lambda task, kinds, compile_nlp=True, rti_changes=None:
+                        {"rti": _Stub(mc.nmpc_settings(task.system, rti_changes))})
+
+    def run_one(rig, task, estimator, control, scenario, duration_s, compute_delay=True, whole_period=False):
+        error = errors[scenario][control.settings.power_change_scale_W]
+        return SimpleNamespace(metrics=lambda: {"true_tracking_rms_mm": error})
+
+    monkeypatch.setattr(mc, "run_one", run_one)
+    candidates = [{"power_change_scale_W": 0.3}, {"power_change_scale_W": 0.5}]
+    result = mc.tune_nmpc(TASK, [_Rig()], "observer", candidates, ("1.0 Hz", "2.0 Hz"), 2.0)
+    assert result["changes"] == {"power_change_scale_W": 0.5}  # 1 Hz halved, 2 Hz 10 % worse
+    assert result["cost"] == pytest.approx((0.5 + 1.1) / 2)
+    assert "relative to the first candidate" in result["cost_rule"]
+    with pytest.raises(ValueError, match="at least one set point"):
+        mc.tune_nmpc(TASK, [_Rig()], "observer", candidates, (), 2.0)
