@@ -788,23 +788,22 @@ def gain_lines(tuning: dict, names: dict | None = None) -> list[str]:
 
 def nmpc_tuning_lines(tuning: dict) -> list[str]:
     """Markdown lines of the RTI NMPC's tuned settings per system and estimator (none when nothing was tuned): each
-    candidate's cost (mm; chosen on several set points, the relative cost and each set point's mean error)."""
-    def said(evaluation: dict, relative: bool) -> str:
-        if not relative:
-            return f"{evaluation['cost']:.4f} mm"
-        return (f"{evaluation['cost']:.3f} (" + ", ".join(f"{sc} {v:.4f} mm" for sc, v in
-                                                          evaluation["by_scenario"].items()) + ")")
+    candidate's cost (mm; chosen on several set points, also each set point's mean error)."""
+    def said(evaluation: dict) -> str:
+        by = evaluation.get("by_scenario", {})
+        return f"{evaluation['cost']:.4f} mm" + (
+            " (" + ", ".join(f"{sc} {v:.4f}" for sc, v in by.items()) + ")" if len(by) > 1 else "")
 
     lines = []
     for system, by_estimator in tuning.items():
         for estimator, t in by_estimator.get("nmpc", {}).items():
-            relative = "mean over the set points" in t.get("cost_rule", "")
             chosen = next((e for e in t["evaluations"] if e["changes"] == t["changes"]), t)
-            tried = "; ".join(f"{_changes_text(e['changes'])}: {said(e, relative)}" for e in t["evaluations"])
+            tried = "; ".join(f"{_changes_text(e['changes'])}: {said(e)}" for e in t["evaluations"])
             rule = f"; cost: {t['cost_rule']}" if "cost_rule" in t else ""
-            lines.append(f"- {system}, RTI on the {estimator}: {_changes_text(t['changes'])}, {said(chosen, relative)} "
+            lines.append(f"- {system}, RTI on the {estimator}: {_changes_text(t['changes'])}, {said(chosen)} "
                          f"(tried{rule}: {tried})")
-    head = (["", "RTI NMPC settings tuned on the training wires (mean true tracking error):", ""] + lines) if lines else []
+    head = (["", "RTI NMPC settings tuned on the training wires (mean true tracking error; on several set points "
+             "their geometric mean):", ""] + lines) if lines else []
     return head + backoff_lines(tuning)
 
 
@@ -1006,7 +1005,8 @@ def rerun_lines(details: dict, rows: list[dict]) -> list[str]:
             rerun_rti = {e for e, c in r.get("configs", ()) if c == "rti"}  # records before session 19 list them all
             cells = [f"on the {e} {_settings_text(was)} -> {_settings_text(new.get(e, {}))}"
                      for e, was in change["before"].items() if e in rerun_rti]
-            lines.append(f"  - {system} RTI settings chosen again on {change['training_wires']} training wires: "
+            on = f" at {', '.join(change['scenarios'])}" if change.get("scenarios") else ""
+            lines.append(f"  - {system} RTI settings chosen again on {change['training_wires']} training wires{on}: "
                          + "; ".join(cells))
         for key, before in r.get("replaced", {}).items():
             later = [x["replaced"][key] for x in reruns[number + 1:] if key in x.get("replaced", {})]
@@ -1497,7 +1497,8 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     _append_rerun(details, systems, configs, note, commit, time.perf_counter() - began, machine_info(), replaced,
                   **({"backoff_remeasured": remeasured} if remeasured else {}),
                   **({"nmpc_retuned": retuned} if retuned else {}))
-    kept = [f"the RTI settings chosen again on {nmpc_wires} training wires ({', '.join(retuned)})"] if retuned else []
+    kept = [f"the RTI settings chosen again on {nmpc_wires} training wires ({', '.join(retuned)}) at "
+            f"{', '.join(next(iter(retuned.values()))['scenarios']) or 'the plan set points'}"] if retuned else []
     kept += [f"the back-off measured again on {backoff_wires} training wires and the extreme corner "
              f"({', '.join(remeasured)})"] if remeasured else []
     kept = ("gains carried; " + "; ".join(kept) if retuned else "gains and RTI settings carried; " + "; ".join(kept)) \

@@ -382,11 +382,12 @@ def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict
     wire's calibrated constants) minimising the true tracking error on ``rigs`` (training wires) over ``candidates``
     (each a dict of :func:`nmpc_settings` changes; ``{}`` is the defaults), as the PI/PID's gains are searched.
 
-    The cost on one set point: the mean true tracking error (mm RMS) over the rigs. On several: each set point's mean
-    relative to the first candidate's on it, averaged over the set points (so that a 2 Hz sinusoid's larger errors do
-    not outweigh a 1 Hz one's; the first candidate scores 1, a lower cost is better; with one set point the choice
-    is the mean's). Returns ``{"changes", "cost", "cost_rule", "evaluations": [{"changes", "cost", "by_scenario":
-    {set point: mean mm}}, ...]}`` (a cost that is not finite counts as +inf)."""
+    The cost: per set point the mean true tracking error (mm RMS) over the rigs, then the geometric mean of those over
+    the set points (mm; with one set point its mean). The geometric mean weighs a 20 % gain at 1 Hz as a 20 % gain at
+    2 Hz, where an arithmetic mean would let the sinusoid with the larger errors decide alone, and it does not depend
+    on the candidates' order. Returns ``{"changes", "cost", "cost_rule", "evaluations": [{"changes", "cost",
+    "by_scenario": {set point: mean mm}}, ...]}`` (a candidate whose error is not finite on some set point costs
+    +inf)."""
     if estimator not in ("observer", "adaptive"):
         raise ValueError(f"tune_nmpc estimator must be 'observer' or 'adaptive', got '{estimator}'")
     if not candidates:
@@ -408,17 +409,14 @@ def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict
             mean = float(np.mean(values))
             by_scenario[scenario] = mean if np.isfinite(mean) else float("inf")
         evaluations.append({"changes": dict(changes), "by_scenario": by_scenario})
-    relative = len(scenarios) > 1
-    first = evaluations[0]["by_scenario"]
     for e in evaluations:
-        if relative:
-            cost = float(np.mean([e["by_scenario"][sc] / first[sc] for sc in scenarios]))
-        else:
-            cost = e["by_scenario"][scenarios[0]]
-        e["cost"] = cost if np.isfinite(cost) else float("inf")
+        means = np.array([e["by_scenario"][sc] for sc in scenarios])
+        with np.errstate(divide="ignore"):  # a zero mean error is a perfect score (log 0 = -inf, cost 0)
+            cost = float(np.exp(np.mean(np.log(means)))) if np.all(np.isfinite(means)) else float("inf")
+        e["cost"] = cost
     best = min(evaluations, key=lambda e: e["cost"])
     return {"changes": best["changes"], "cost": best["cost"], "evaluations": evaluations,
-            "cost_rule": "mean over the set points of the mean error relative to the first candidate's" if relative
+            "cost_rule": "geometric mean over the set points of the mean error (mm)" if len(scenarios) > 1
             else "mean error (mm)"}
 
 

@@ -56,9 +56,9 @@ def test_the_search_picks_the_candidate_of_least_true_error(monkeypatch, estimat
     rigs = [_Rig(), _Rig()]
     result = mc.tune_nmpc(TASK, rigs, estimator, CANDIDATES, ("1.0 Hz", "Step"), 2.0)
     assert result["changes"] == {"power_change_scale_W": 0.8}
-    # two set points: each one's mean error relative to the first candidate's, averaged
-    assert result["cost"] == pytest.approx(0.11 / 0.51)
-    assert [e["cost"] for e in result["evaluations"]] == pytest.approx([1.0, 0.66 / 0.51, 0.11 / 0.51])
+    # two set points with the same errors: their geometric mean is that error
+    assert result["cost"] == pytest.approx(0.1 + 0.01)
+    assert [e["cost"] for e in result["evaluations"]] == pytest.approx([0.51, 0.66, 0.11])
     assert result["evaluations"][2]["by_scenario"] == pytest.approx({"1.0 Hz": 0.11, "Step": 0.11})
     assert len(runs) == 3 * 2 * 2  # every candidate on every training wire and set point
     if estimator == "adaptive":  # each wire's own calibrated NMPC, with the candidate's settings
@@ -164,8 +164,8 @@ def test_model_controllers_builds_the_converged_nmpc_on_its_settings_changes():
 
 
 def test_on_several_set_points_a_large_error_set_point_does_not_outweigh_the_others(monkeypatch):
-    """2 Hz errors ten times 1 Hz's: the arithmetic mean would choose by 2 Hz alone; the relative cost weighs a 20 %
-    gain at 1 Hz as a 20 % gain at 2 Hz."""
+    """2 Hz errors ten times 1 Hz's: the arithmetic mean would choose by 2 Hz alone; the geometric mean weighs a 20 %
+    gain at 1 Hz as a 20 % gain at 2 Hz, whatever the candidates' order; a candidate lost on one set point loses."""
     errors = {"1.0 Hz": {0.3: 0.010, 0.5: 0.005}, "2.0 Hz": {0.3: 0.100, 0.5: 0.110}}
     monkeypatch.setattr(mc, "model_controllers",
                         lambda task, kinds, compile_nlp=True, rti_changes=None:
@@ -179,7 +179,14 @@ def test_on_several_set_points_a_large_error_set_point_does_not_outweigh_the_oth
     candidates = [{"power_change_scale_W": 0.3}, {"power_change_scale_W": 0.5}]
     result = mc.tune_nmpc(TASK, [_Rig()], "observer", candidates, ("1.0 Hz", "2.0 Hz"), 2.0)
     assert result["changes"] == {"power_change_scale_W": 0.5}  # 1 Hz halved, 2 Hz 10 % worse
-    assert result["cost"] == pytest.approx((0.5 + 1.1) / 2)
-    assert "relative to the first candidate" in result["cost_rule"]
+    assert result["cost"] == pytest.approx((0.005 * 0.110) ** 0.5)
+    assert result["cost_rule"] == "geometric mean over the set points of the mean error (mm)"
+    reordered = mc.tune_nmpc(TASK, [_Rig()], "observer", candidates[::-1], ("1.0 Hz", "2.0 Hz"), 2.0)
+    assert reordered["changes"] == result["changes"]  # the candidates' order does not matter
+    errors["2.0 Hz"][0.3] = float("inf")  # lost on one set point: out, however good elsewhere
+    errors["1.0 Hz"][0.3] = 0.0001
+    errors["2.0 Hz"][0.5] = 0.5
+    assert mc.tune_nmpc(TASK, [_Rig()], "observer", candidates, ("1.0 Hz", "2.0 Hz"), 2.0)["changes"] == \
+        {"power_change_scale_W": 0.5}
     with pytest.raises(ValueError, match="at least one set point"):
         mc.tune_nmpc(TASK, [_Rig()], "observer", candidates, (), 2.0)

@@ -68,3 +68,30 @@ def test_summary_ratios_per_wire(problem_script):
     assert s["wires"] == 3 and s["ratio_median"] == pytest.approx(0.5)
     assert s["mostly_limited_wires"] == 1 and s["ratio_median_mostly_limited"] == pytest.approx(1.0)
     assert s["ratio_median_others"] == pytest.approx(0.375) and s["bench_agreement_mm"] == pytest.approx(1e-3)
+
+
+REPORT = __import__("pathlib").Path(__file__).resolve().parents[2] / "reports" / "mpc" / "saturation.json"
+
+
+def test_the_committed_report_is_written_from_its_json_and_agrees_with_the_benchmark_rows(problem_script):
+    """reports/mpc/saturation.md is what the script writes from its JSON; its runs are the benchmark's (per wire within
+    0.03 mm of the row, the computation delay as measured that day; 1 Hz and 2 Hz within 2 um), and its key numbers
+    (session 21): at 1 Hz 13 of 30 wires have most of the RTI's error at a power limit, where the RTI is 0.85 of the
+    tuned PI against 0.56 on the other wires; at 2 Hz every wire does."""
+    import json
+
+    study = problem_script("saturation_study")
+    data = json.loads(REPORT.read_text())
+    assert REPORT.with_suffix(".md").read_text() == study.report(data["rows"], data["meta"], data["argv"],
+                                                                 data["elapsed_s"])
+    one, two, step = (study.summary(data["rows"], sc) for sc in ("1.0 Hz", "2.0 Hz", "Step"))
+    assert one["wires"] == two["wires"] == step["wires"] == 30
+    assert one["bench_agreement_mm"] < 2e-3 and two["bench_agreement_mm"] < 2e-3 and step["bench_agreement_mm"] < 0.03
+    assert one["ratio_median"] == pytest.approx(0.70, abs=0.02)
+    assert one["mostly_limited_wires"] == 13
+    assert one["ratio_median_mostly_limited"] == pytest.approx(0.85, abs=0.02)
+    assert one["ratio_median_others"] == pytest.approx(0.56, abs=0.02)
+    assert two["mostly_limited_wires"] == 30
+    motion = [r["heating_motion_mm_per_s"] * study.HEATING_SIGN for r in data["rows"]
+              if r["heating_motion_mm_per_s"] == r["heating_motion_mm_per_s"]]  # runs with samples at the maximum
+    assert min(motion) >= 0.0 and sum(m > 0 for m in motion) >= 0.9 * len(motion)  # heating lowered the position
