@@ -1,20 +1,23 @@
-"""Where the single spring's tracking error is the power ceiling's: the share of each test wire's true error that
-falls in samples whose power sits at the limit the error asks past.
+"""Where the single spring's tracking error is made at the power limits: the share of each test wire's true error
+that falls in samples whose power sits at the limit that acts against the error.
 
 The benchmark's targets compare the RTI NMPC on the self-calibrated observer with the tuned PI on the wire's
-calibrated mapping, per wire. Where a wire's error is made while the power is already at its ceiling (the wire
-needs more heat to contract onto the set point) or at zero (it needs to cool faster than it does), a controller
-within the same power limits can do little about it, and both controllers' errors are the wire's. This study reruns
-the benchmark's test wires (reports/bench/mpc.json: its plan's wire population, seed, calibration, tuned gains and RTI
-settings, the computation delay as in the rows) for the RTI on the self-calibrated observer and the PI on the
-mapping, and splits each run's squared true error (the RMS window: the last three quarters) into the samples where
-the applied power is at its maximum with the wire short of the set point (heating-limited), at its minimum with the
+calibrated mapping, per wire. In a sample where the wire is short of the set point while the power is already at its
+ceiling (it needs more heat than it may have), or past it while the power is at its minimum (it needs to cool faster
+than it does), no controller within the same limits could do more at that instant; whether acting earlier (heating
+ahead of the set point, not overshooting before a descent) would have avoided the error is the controller's part, so
+a limited error is not all the wire's. This study reruns the benchmark's test wires (reports/bench/mpc.json: its
+plan's wire population, seed, calibration, tuned gains and RTI settings, the computation delay measured live as in
+the rows, so a run may differ from its row: the report says by how much) for the RTI on the self-calibrated observer
+and the PI on the mapping, and splits each run's squared true error (the RMS window: the last three quarters) into
+the samples at the maximum power with the wire short of the set point (heating-limited), at the minimum with the
 wire past it (cooling-limited), and the rest. On the single spring more power contracts the wire and the position
-falls (:data:`HEATING_SIGN`; every run checks it: the position's mean motion in its samples at the maximum power), so
-short of the set point while heating is ``true > reference``.
+falls (:data:`HEATING_SIGN`; every run checks it: the position's mean motion in its samples at the maximum power),
+so short of the set point while heating is ``true > reference``.
 
     python problems/saturation_study.py --wires 30 \
         --out reports/mpc/saturation.md --json reports/mpc/saturation.json
+    python problems/saturation_study.py --render reports/mpc/saturation.json --out reports/mpc/saturation.md
 """
 
 from __future__ import annotations
@@ -46,8 +49,12 @@ def error_split(reference_m: np.ndarray, true_m: np.ndarray, power_W: np.ndarray
     samples at the maximum power with the wire short of the set point in the heating direction (:data:`HEATING_SIGN`)
     / at the minimum with it past the set point that way; ``at_max_share`` / ``at_min_share``: the shares of the
     window's samples at each limit; ``unlimited_rms_mm``: the RMS over the window with the limited samples' error set
-    to zero; ``heating_motion_mm_per_s``: the position's mean rate over the samples at the maximum power (its sign
+    to zero (a lower bound of the error outside the limits, not an achievable one); ``heating_motion_mm_per_s``: the position's mean rate over the samples at the maximum power (its sign
     should be :data:`HEATING_SIGN`'s; NaN without such samples)."""
+    if np.ndim(power_W) != 1:
+        raise ValueError(f"error_split: one wire's power (1-D), got an array of shape {np.shape(power_W)}")
+    if np.size(reference_m) < 4:
+        raise ValueError(f"error_split: a run of at least 4 samples, got {np.size(reference_m)}")
     window = slice(np.size(reference_m) // 4, None)
     true = np.asarray(true_m, float)
     error = (np.asarray(reference_m, float) - true)[window]
@@ -68,6 +75,15 @@ def error_split(reference_m: np.ndarray, true_m: np.ndarray, power_W: np.ndarray
             "unlimited_rms_mm": 1e3 * float(np.sqrt(np.mean(unlimited))),
             "heating_motion_mm_per_s": 1e3 * float(np.mean(rate[at_max])) if rate is not None and at_max.any()
             else float("nan")}
+
+
+def check_heating_direction(split: dict, label: str) -> None:
+    """A RuntimeError when a run's position moved against :data:`HEATING_SIGN` on average at the maximum power (the
+    split's heating and cooling would be swapped); runs never at the maximum pass."""
+    motion = split["heating_motion_mm_per_s"]
+    if motion == motion and motion * HEATING_SIGN < 0:
+        raise RuntimeError(f"{label}: the position moved {motion:.3g} mm/s on average at the maximum power, against "
+                           f"HEATING_SIGN ({HEATING_SIGN:+g})")
 
 
 def run(bench_json: Path, wires: int, scenarios: tuple[str, ...], log) -> tuple[list[dict], dict]:
@@ -92,10 +108,7 @@ def run(bench_json: Path, wires: int, scenarios: tuple[str, ...], log) -> tuple[
                                     whole_period=True)
                 split = error_split(result.reference_m, result.true_m, result.power_W, result.power_limits_W,
                                     result.time_s)
-                if split["heating_motion_mm_per_s"] * HEATING_SIGN < 0:
-                    raise RuntimeError(f"wire {index} {scenario} {estimator}/{controller}: the position moved "
-                                       f"{split['heating_motion_mm_per_s']:.3g} mm/s on average at the maximum power, "
-                                       f"against HEATING_SIGN ({HEATING_SIGN:+g})")
+                check_heating_direction(split, f"wire {index} {scenario} {estimator}/{controller}")
                 rows.append({"wire": index, "scenario": scenario, "estimator": estimator, "controller": controller,
                              **split, "bench_rms_mm": bench[(scenario, estimator, controller)][index]})
         log(f"wire {index + 1}/{len(rigs)}: " + "; ".join(
@@ -106,13 +119,18 @@ def run(bench_json: Path, wires: int, scenarios: tuple[str, ...], log) -> tuple[
 
 
 def summary(rows: list[dict], scenario: str) -> dict:
-    """Per set point, over the wires: the RTI's ratio to the PI per wire, its limited share, and the median ratio on
-    the wires whose RTI error is at most half limited and on the others."""
+    """Per set point, over the wires: the RTI's ratio to the PI per wire, both controllers' limited shares, and the
+    median ratio on the wires where more than half of the RTI's squared error is limited and on the others; the
+    largest difference of a run's error from its benchmark row's (mm)."""
     def by(estimator, controller):
         return {r["wire"]: r for r in rows if r["scenario"] == scenario and (r["estimator"], r["controller"])
                 == (estimator, controller)}
     rti, pid = by("adaptive", "rti"), by("mapping", "pid")
     wires = sorted(set(rti) & set(pid))
+    if not wires:
+        raise ValueError(f"summary: no wire with both configurations at {scenario}")
+    if any(pid[w]["rms_mm"] <= 0 for w in wires):
+        raise ValueError(f"summary: a PI error of zero at {scenario} (no ratio to it)")
     ratio = np.array([rti[w]["rms_mm"] / pid[w]["rms_mm"] for w in wires])
     limited = np.array([rti[w]["heating_limited_share"] + rti[w]["cooling_limited_share"] for w in wires])
     pid_limited = np.array([pid[w]["heating_limited_share"] + pid[w]["cooling_limited_share"] for w in wires])
@@ -122,7 +140,6 @@ def summary(rows: list[dict], scenario: str) -> dict:
             "mostly_limited_wires": int(np.sum(mostly)),
             "ratio_median_mostly_limited": float(np.median(ratio[mostly])) if mostly.any() else float("nan"),
             "ratio_median_others": float(np.median(ratio[~mostly])) if (~mostly).any() else float("nan"),
-            "unlimited_ratio_median": float(np.median([rti[w]["unlimited_rms_mm"] / pid[w]["rms_mm"] for w in wires])),
             "bench_agreement_mm": float(max(abs(r["rms_mm"] - r["bench_rms_mm"]) for r in rows
                                             if r["scenario"] == scenario))}
 
@@ -131,25 +148,26 @@ def report(rows: list[dict], meta: dict, argv: list[str], elapsed_s: float) -> s
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     lines = ["# The single spring's tracking error at the power limits", "",
              f"Written by `python problems/saturation_study.py {' '.join(argv)}` ({elapsed_s / 60:.0f} min) from the "
-             "benchmark's test wires (reports/bench/mpc.json: its wires, calibration, tuned PI gains and RTI settings, "
-             "the computation delay as in its rows). Per wire, the RTI NMPC on the self-calibrated observer and the tuned "
-             "PI on the calibrated mapping; their squared true error in the RMS window (the last three quarters) split "
-             "into samples at the maximum power with the wire short of the set point (heating-limited), at the minimum "
-             "power with the wire past it (cooling-limited), and the rest. A wire counts as mostly limited when more than half "
-             "of the RTI's squared error is limited. 'Unlimited' ratio: the RTI's RMS with its limited samples' error "
-             "set to zero, over the PI's whole RMS (what the RTI's error would be if the limited part were free: not an "
-             "achievable figure, a measure of how much of the gap the power limits explain).", "",
+             "benchmark's test wires (reports/bench/mpc.json: its wires, calibration, tuned PI gains and RTI settings). "
+             "Per wire, the RTI NMPC on the self-calibrated observer and the tuned PI on the calibrated mapping; their "
+             "squared true error in the RMS window (the last three quarters) split into samples at the maximum power "
+             "with the wire short of the set point (heating-limited), at the minimum power with the wire past it "
+             "(cooling-limited), and the rest. At a limited sample no controller within the same limits could do more "
+             "at that instant, but acting earlier might have avoided it, so a limited error is not all the wire's. A "
+             "wire counts as mostly limited when more than half of the RTI's squared error is limited. The computation "
+             "delay is measured live, as in the benchmark's rows, so a run may differ from its row: the last column "
+             "says by how much.", "",
              f"RTI settings: {bm._settings_text(meta['settings'])}; PI gains on the mapping (kp, ki, kd): "
              f"{', '.join(f'{g:g}' for g in meta['gains'])}.", "",
              "| set point | wires | RTI / PI, median | RTI's limited share, median | PI's limited share, median | "
-             "mostly limited wires | RTI / PI on those | on the others | 'unlimited' RTI / PI | largest difference "
-             "from the benchmark's rows (mm) |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "mostly limited wires | RTI / PI on those | on the others | largest difference from the benchmark's "
+             "rows (mm) |", "|---|---|---|---|---|---|---|---|---|"]
     for scenario in scenarios:
         s = summary(rows, scenario)
         lines.append(f"| {scenario} | {s['wires']} | {s['ratio_median']:.2f} | {100 * s['limited_share_median']:.0f} % | "
                      f"{100 * s['pid_limited_share_median']:.0f} % | {s['mostly_limited_wires']} | "
-                     f"{s['ratio_median_mostly_limited']:.2f} | {s['ratio_median_others']:.2f} | "
-                     f"{s['unlimited_ratio_median']:.2f} | {s['bench_agreement_mm']:.4f} |")
+                     f"{_figure(s['ratio_median_mostly_limited'])} | {_figure(s['ratio_median_others'])} | "
+                     f"{s['bench_agreement_mm']:.4f} |")
     lines += ["", "Per wire (RTI error mm, heating- / cooling-limited share; PI error mm; ratio):", ""]
     for scenario in scenarios:
         cells = []
@@ -163,6 +181,11 @@ def report(rows: list[dict], meta: dict, argv: list[str], elapsed_s: float) -> s
     return "\n".join(lines) + "\n"
 
 
+def _figure(value: float) -> str:
+    """A ratio to two decimals, or "-" where no wire had it (NaN)."""
+    return f"{value:.2f}" if value == value else "-"
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bench", default="reports/bench/mpc.json", help="the benchmark JSON whose wires and tuning")
@@ -171,7 +194,16 @@ def main(argv=None) -> None:
                         choices=list(mc.SCENARIOS[SYSTEM]))
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's numbers")
+    parser.add_argument("--render", default=None, metavar="JSON",
+                        help="write the report of an earlier run's JSON (to --out) instead of running")
     args = parser.parse_args(argv)
+    if args.render:
+        data = json.loads(Path(args.render).read_text())
+        text = report(data["rows"], data["meta"], data["argv"], data["elapsed_s"])
+        print(text)
+        if args.out:
+            write_text_atomic(text, Path(args.out))
+        return
     if not 1 <= args.wires <= 30:
         parser.error(f"--wires must be 1 to 30 (the benchmark's test wires), got {args.wires}")
     argv = list(argv if argv is not None else sys.argv[1:])

@@ -105,3 +105,15 @@ def test_rerun_known_plant_replaces_the_reference_and_the_ratios_and_keeps_what_
     with pytest.raises(ValueError, match="cannot be changed"):
         bench_mpc.rerun_known_plant(path, ("opposing",), "a test", changes={"opposing": {"horizon_s": 1.0}},
                                     report_dir=tmp_path / "report", progress=False)
+
+
+def test_the_known_subcommand_hands_its_arguments_and_refuses_changes_that_are_not_an_object(monkeypatch):
+    called = []
+    monkeypatch.setattr(bench_mpc, "rerun_known_plant", lambda *a, **k: called.append((a, k)))
+    bench_mpc.main(["known", "b.json", "why", "opposing"])
+    bench_mpc.main(["known", "b.json", "why", "opposing", "--changes", '{"fine_intervals": 5, "fine_interval_s": 0.01}'])
+    assert called == [(("b.json", ("opposing",), "why"), {"changes": None}),
+                      (("b.json", ("opposing",), "why"),
+                       {"changes": {"opposing": {"fine_intervals": 5, "fine_interval_s": 0.01}}})]
+    with pytest.raises(SystemExit, match="must be a JSON object"):
+        bench_mpc.main(["known", "b.json", "why", "opposing", "--changes", "[1, 2]"])

@@ -95,3 +95,25 @@ def test_the_committed_report_is_written_from_its_json_and_agrees_with_the_bench
     motion = [r["heating_motion_mm_per_s"] * study.HEATING_SIGN for r in data["rows"]
               if r["heating_motion_mm_per_s"] == r["heating_motion_mm_per_s"]]  # runs with samples at the maximum
     assert min(motion) >= 0.0 and sum(m > 0 for m in motion) >= 0.9 * len(motion)  # heating lowered the position
+
+
+def test_a_run_moving_against_the_heating_sign_is_refused_and_bad_input_is_named(problem_script):
+    study = problem_script("saturation_study")
+    t, reference, true, power = _signals()
+    split = study.error_split(reference, true, power, (0.06, 0.4), t)
+    study.check_heating_direction(split, "ok")  # falls at the maximum: passes
+    rising = study.error_split(reference, true[::-1].copy(), power, (0.06, 0.4), t)  # rises at the maximum
+    with pytest.raises(RuntimeError, match="against HEATING_SIGN"):
+        study.check_heating_direction(rising, "reversed")
+    study.check_heating_direction({**split, "heating_motion_mm_per_s": float("nan")}, "never at the maximum")
+    with pytest.raises(ValueError, match="one wire's power"):
+        study.error_split(reference, true, np.c_[power, power], (0.06, 0.4), t)
+    with pytest.raises(ValueError, match="no wire with both configurations at 2.0 Hz"):
+        study.summary([], "2.0 Hz")
+
+
+def test_render_rewrites_the_report_from_the_json(problem_script, tmp_path):
+    study = problem_script("saturation_study")
+    out = tmp_path / "saturation.md"
+    study.main(["--render", str(REPORT), "--out", str(out)])
+    assert out.read_text() == REPORT.with_suffix(".md").read_text()
