@@ -79,21 +79,34 @@ def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(dat
     assert nmpc["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01, "tracking_integral_per_s": 10.0,
                                "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5}
     assert len(nmpc["evaluations"]) == 7 and nmpc["training_wires"] == 3
-    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.295, abs=0.05)
-    assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.38, rel=0.2)
-    assert t[("opposing", "Step")]["met"]["ratio_to_converged_known_plant"]
+    assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.325, abs=0.05)
+    # session 21: the known-plant reference on its best grid (the fine one): the step 1.36 -> 1.55x, just beyond 1.5x
+    assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.55, rel=0.2)
+    assert not t[("opposing", "Step")]["met"]["ratio_to_converged_known_plant"]
     # session 17: the opposing back-off measured again with its margins (24 K / 87 MPa): 1 Hz 0.56 of the PI/PID. Session
     # 19: the self-calibrated observer's temperature noise 0.05 K per step (it no longer reads the hot, loaded wire
     # 10 K cold), the back-off measured again (5.8 K / 15 MPa): 1 Hz 0.17 (met), 2 Hz 0.97 -> 0.63 (not met), the step
     # 0.30 (met); against the converged NMPC on the known plant 1 Hz 13 -> 3.8x, 2 Hz 3.7 -> 2.5x, the step 1.38x (met).
     # Session 20: the back-off measured again with a 20 MPa stress margin (3.8 K / 26 MPa): 1 Hz 0.20, 2 Hz 0.67, the
-    # step 0.30; known plant 3.7x, 2.5x, 1.36x
-    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.198, abs=0.05)
+    # step 0.30; known plant 3.7x, 2.5x, 1.36x. Session 21: the RTI's settings chosen again with the fine-grid
+    # candidates, on the three target set points (the fine grid with power_change_scale_W 1): 1 Hz 0.17, 2 Hz 0.80
+    # (worse: the training wires did not show it), the step 0.33; the known-plant reference on the fine grid (1 Hz
+    # 0.0091 -> 0.0048 mm, 2 Hz 0.075 -> 0.069, the step 0.035 -> 0.029): 6.1x, 3.3x, 1.55x
+    assert t[("opposing", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.171, abs=0.05)
     assert t[("opposing", "1.0 Hz")]["met"]["ratio_to_tuned_baseline"]
-    assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.67, abs=0.08)
+    assert t[("opposing", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.80, abs=0.08)
     assert not t[("opposing", "2.0 Hz")]["met"]["ratio_to_tuned_baseline"]
-    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(3.71, rel=0.25)
-    assert t[("opposing", "2.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(2.52, rel=0.25)
+    assert t[("opposing", "1.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(6.14, rel=0.25)
+    assert t[("opposing", "2.0 Hz")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(3.30, rel=0.25)
+    opposing = data["details"]["tuning"]["opposing"]["nmpc"]["adaptive"]
+    assert opposing["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01, "power_change_scale_W": 1.0}
+    assert len(opposing["evaluations"]) == 7 and opposing["training_wires"] == 3
+    assert list(opposing["evaluations"][0]["by_scenario"]) == ["1.0 Hz", "2.0 Hz", "Step"]
+    known = data["known_plant"]["opposing"]
+    assert all(v["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01} and v["compiled"] for v in known.values())
+    assert known["1.0 Hz"]["true_tracking_rms_mm"] == pytest.approx(0.0048, abs=5e-4)
+    (reference,) = data["details"]["known_plant_reruns"]
+    assert reference["replaced"]["opposing"]["1.0 Hz"]["true_tracking_rms_mm"] == pytest.approx(0.0091, abs=5e-4)
 
 
 def test_key_numbers_on_the_opposing_pair_the_pi_pid_on_the_self_calibrated_observer_beats_the_rti_on_it(data):
@@ -116,7 +129,9 @@ def test_key_numbers_the_plants_limits_over_the_population(data):
     # 597 MPa; at 1 Hz test wire 11 reaches 600.9 MPa (0.9 MPa over; the wire that went 3 MPa over in session 16) and
     # wire 19 422.7 K: item 4 NOT met at 1 Hz. Session 20: the back-off measured again with a 20 MPa stress margin (chosen
     # after seeing wire 11; 3.8 K / 26 MPa, held in its third round): every opposing test wire within both limits at
-    # every set point, the hottest 421.9 K (0.2 Hz), the most loaded 591.3 MPa (wire 11 at 1 Hz). The nozzle (no
+    # every set point, the hottest 421.9 K (0.2 Hz), the most loaded 591.3 MPa (wire 11 at 1 Hz). Session 21 (the fine
+    # grid with power_change_scale_W 1, its back-off 3.7 K / 31 MPa): the hottest 421.3 K (wire 19, 1 Hz), the most
+    # loaded 593.6 MPa (wire 26, 2 Hz; wire 11 at 1 Hz 593.2). The nozzle (no
     # back-off needed) keeps them. The PI/PID has no limits (about 510 K and 1140 MPa on the opposing mapping)
     import numpy as np
 
@@ -129,8 +144,9 @@ def test_key_numbers_the_plants_limits_over_the_population(data):
         assert np.max(wires["peak_temperature_K"]) < 423.0, scenario
         assert np.max(wires["measurement_rms_mm"]) < 0.05, scenario  # no wire's state lost (session 13: 0.17 mm)
     stress = np.array(rows[("opposing", "1.0 Hz", "adaptive", "rti")]["per_wire"]["peak_stress_MPa"])
-    assert int(np.argmax(stress)) == 11 and stress[11] == pytest.approx(591.3, abs=0.5)
-    assert np.all(stress < 595.0)
+    assert int(np.argmax(stress)) == 11 and stress[11] == pytest.approx(593.2, abs=0.5)
+    assert max(max(rows[("opposing", sc, "adaptive", "rti")]["per_wire"]["peak_stress_MPa"])
+               for sc in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step")) == pytest.approx(593.6, abs=0.5)
     for scenario in ("Mercedes star", "circle"):
         assert t[("nozzle", scenario)]["met"]["limits"], scenario
     assert rows[("opposing", "1.0 Hz", "mapping", "pid")]["peak_temperature_K"] > 500.0
@@ -158,28 +174,35 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_with_its_margins(da
     # it is recorded as not held); the mean tracking on them 0.071 mm (session 17: 0.117 at 24 K / 87 MPa). Single
     # spring: no back-off. Session 20 (rerun ... adaptive/rti opposing --backoff-wires 10 --backoff-margin-mpa 20
     # --backoff-rounds 6; the 20 MPa chosen after test wire 11 went 0.9 MPa over at 1 Hz): held in its third round,
-    # 3.8 K and 26 MPa, peaking at 420.0 K and 580 MPa on the training wires and the corner (none: 424.8 K, 604 MPa)
+    # 3.8 K and 26 MPa, peaking at 420.0 K and 580 MPa on the training wires and the corner (none: 424.8 K, 604 MPa).
+    # Session 21, with the settings chosen again (the fine grid, power_change_scale_W 1) on the three target set
+    # points: held in its third round (the second already within), 3.7 K and 31 MPa, peaking at 420.5 K and 579 MPa
+    # (none: 424.7 K, 611 MPa)
     tuning = data["details"]["tuning"]["opposing"]
     backoff = tuning["backoff"]
     assert backoff["held"] and len(backoff["rounds"]) == 3
     assert backoff["rounds"][-1]["peak_temperature_K"] <= 421.0 and backoff["rounds"][-1]["peak_stress_MPa"] <= 580.0
     assert backoff["margin_K"] == 2.0 and backoff["margin_Pa"] == 20e6
-    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(424.8, abs=1.5)
-    assert backoff["temperature_backoff_K"] == pytest.approx(3.8, abs=1.0)
-    assert backoff["stress_backoff_Pa"] == pytest.approx(25.5e6, abs=3e6)
-    assert tuning["nmpc"]["adaptive"]["changes"] == {"power_change_scale_W": 0.5}
+    assert backoff["rounds"][0]["peak_temperature_K"] == pytest.approx(424.7, abs=1.5)
+    assert backoff["temperature_backoff_K"] == pytest.approx(3.7, abs=1.0)
+    assert backoff["stress_backoff_Pa"] == pytest.approx(30.9e6, abs=3e6)
+    assert tuning["nmpc"]["adaptive"]["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01,
+                                                     "power_change_scale_W": 1.0}
     for row in data["rows"]:
         if row["system"] == "opposing" and (row["estimator"], row["controller"]) == ("adaptive", "rti"):
-            assert row["nmpc_settings"] == {"power_change_scale_W": 0.5,
+            assert row["nmpc_settings"] == {**tuning["nmpc"]["adaptive"]["changes"],
                                             "temperature_backoff_K": backoff["temperature_backoff_K"],
                                             "stress_backoff_Pa": backoff["stress_backoff_Pa"]}
     remeasured = [r for r in data["details"]["reruns"] if "backoff_remeasured" in r]
     assert remeasured[0]["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(12.4, abs=0.1)
     assert remeasured[-1]["backoff_remeasured"]["opposing"]["training_wires"] == 10
-    assert remeasured[-2]["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(23.9, abs=0.1)
-    assert remeasured[-2]["configs"] == [["adaptive", "pid"], ["adaptive", "rti"]]
-    assert remeasured[-1]["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(5.8, abs=0.1)
-    assert remeasured[-1]["configs"] == [["adaptive", "rti"]]
+    assert remeasured[1]["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(23.9, abs=0.1)
+    assert remeasured[1]["configs"] == [["adaptive", "pid"], ["adaptive", "rti"]]
+    assert remeasured[2]["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] == pytest.approx(5.8, abs=0.1)
+    assert [r["backoff_remeasured"]["opposing"]["before"]["temperature_backoff_K"] for r in remeasured[3:]] == \
+        pytest.approx([3.8, 4.0], abs=0.1)  # session 21's two reruns (on 1 Hz, then on the three set points)
+    assert all(r["configs"] == [["adaptive", "rti"]] for r in remeasured[3:])
+    assert remeasured[-1]["nmpc_retuned"]["opposing"]["scenarios"] == ["1.0 Hz", "2.0 Hz", "Step"]
     single = data["details"]["tuning"]["single_spring"]["backoff"]
     assert single["held"] and single["temperature_backoff_K"] == 0.0 and single["stress_backoff_Pa"] == 0.0
 
@@ -237,17 +260,18 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
 def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
     # per wire, the RTI on the self-calibrated observer reaching the planned temperature bound (423 K less the 3.8 K
     # back-off of session 20: 419.2 K; within 2 K or beyond): 4 opposing wires at 1 Hz (1 beyond it), 11 at 2 Hz (3
-    # beyond), 4 at the step (2 beyond); session 19's 5.8 K: 18 (9), 26 (19), 7 (4); with session 17's 24 K every wire
+    # beyond), 4 at the step (2 beyond); session 21's (3.7 K: 419.3 K): 4 (1), 12 (4), 3 (0);
+    # session 19's 5.8 K: 18 (9), 26 (19), 7 (4); with session 17's 24 K every wire
     # reached it at the sinusoids and the plant ran up to 12 K hotter than the bound. None on the single SMA-spring (no back-off). The
     # tuned PID on the mapping (no temperature or stress limit) took the opposing wires to 511 K and 1138 MPa at 1 Hz
     t = _targets(data)
-    assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(419.2, abs=1.0)
+    assert t[("opposing", "1.0 Hz")]["temperature_bound_K"] == pytest.approx(419.3, abs=1.0)
     assert (t[("opposing", "1.0 Hz")]["wires_reaching_temperature_bound"],
             t[("opposing", "1.0 Hz")]["wires_above_temperature_bound"]) == (4, 1)
     assert (t[("opposing", "2.0 Hz")]["wires_reaching_temperature_bound"],
-            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (11, 3)
+            t[("opposing", "2.0 Hz")]["wires_above_temperature_bound"]) == (12, 4)
     assert (t[("opposing", "Step")]["wires_reaching_temperature_bound"],
-            t[("opposing", "Step")]["wires_above_temperature_bound"]) == (4, 2)
+            t[("opposing", "Step")]["wires_above_temperature_bound"]) == (3, 0)
     assert all(t[("single_spring", s)]["wires_reaching_temperature_bound"] == 0
                for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     assert t[("opposing", "1.0 Hz")]["baseline_peak_temperature_K"] == pytest.approx(511, abs=1)
