@@ -69,16 +69,18 @@ def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(dat
     # session 20 (rerun ... adaptive/rti single_spring --nmpc-wires 3 --add-candidate ...): the single spring's RTI
     # settings chosen again among the carried candidates and three with a prediction grid of 10 fine intervals of 10 ms
     # first (training cost 0.065 -> 0.051 mm with the offset-free integral): 1 Hz 1.30 -> 0.70 (not met), 2 Hz 0.49 ->
-    # 0.42, the step 0.52 -> 0.45 (met)
-    assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.424, abs=0.05)
-    assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.705, abs=0.08)
+    # 0.42, the step 0.52 -> 0.45 (met). Session 21: chosen again on the three target set points (the geometric mean):
+    # the fine grid alone (the integral on it had won at 1 Hz alone, and lost at the step): 1 Hz 0.70, 2 Hz 0.42, the
+    # step 0.43
+    assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.425, abs=0.05)
+    assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.702, abs=0.08)
     assert not t[("single_spring", "1.0 Hz")]["met"]["ratio_to_tuned_baseline"]
-    assert t[("single_spring", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.454, abs=0.04)
+    assert t[("single_spring", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.427, abs=0.04)
     assert t[("single_spring", "Step")]["met"]["ratio_to_tuned_baseline"]
     nmpc = data["details"]["tuning"]["single_spring"]["nmpc"]["adaptive"]
-    assert nmpc["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01, "tracking_integral_per_s": 10.0,
-                               "tracking_integral_max_m": 1e-4, "tracking_integral_band_m": 5e-5}
+    assert nmpc["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01}
     assert len(nmpc["evaluations"]) == 7 and nmpc["training_wires"] == 3
+    assert nmpc["cost_rule"] == "geometric mean over the set points of the mean error (mm)"
     assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.325, abs=0.05)
     # session 21: the known-plant reference on its best grid (the fine one): the step 1.36 -> 1.55x, just beyond 1.5x
     assert t[("opposing", "Step")]["ratio_to_converged_known_plant"]["median"] == pytest.approx(1.55, rel=0.2)
@@ -222,22 +224,30 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     # session 20: the single spring retimed alone with its new RTI settings (the fine first intervals, the same QP
     # size), once and then three rounds in a row: p99 1.05, then 1.13 / 1.04 / 1.08 ms, within the 1.25 ms target (the
     # PI on the same observer was faster that day too: p99 0.44-0.50 against 0.64 ms in session 19)
+    # Session 21: both retimed alone after their settings were chosen again (the fine grids): single spring 0.67 ms,
+    # opposing 1.22 ms, then the opposing pair three rounds in a row: 1.24 / 1.28 / 1.51 ms (the JSON keeps the last:
+    # not met). The PI/PID and the RTI on the nominal observer, whose settings did not change, timed about a fifth
+    # faster than in session 20 in the first rounds: much of the drop is the machine's
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(1.08, abs=0.15)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.67, abs=0.3)
     single = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring"]]
     assert [len(r["rounds"]) for r in single] == [1, 3]
     assert all(one["quiet_timing"]["single_spring"]["adaptive/rti"]["p99"] < 1.25 for r in single for one in r["rounds"])
-    assert single[-1]["rounds"][-1]["quiet_timing"]["single_spring"] == quiet["single_spring"]
+    both = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring", "opposing"]]
+    assert both[-1]["rounds"][-1]["quiet_timing"]["single_spring"] == quiet["single_spring"]
+    assert both[-1]["rounds"][-1]["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.22, abs=0.01)
     assert quiet["single_spring"]["adaptive/rti"]["nmpc_settings"] == \
         data["details"]["tuning"]["single_spring"]["nmpc"]["adaptive"]["changes"]
-    # session 20: the opposing pair retimed alone after its rerun (20 MPa margin): 1.74 ms
-    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.74, abs=0.6)
-    both = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring", "opposing"]][-1]
-    assert [(r["round"], r["checkout"]) for r in both["rounds"]] == [(1, "ours")]
-    assert both["rounds"][-1]["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.92, abs=0.01)
-    again = [r for r in data["details"]["retimed"] if r["systems"] == ["opposing"]][-1]
-    assert [(r["round"], r["checkout"]) for r in again["rounds"]] == [(1, "ours")]
-    assert again["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
+    # the opposing pair's last round of session 21 (session 20, alone after its rerun with the 20 MPa margin: 1.74 ms)
+    assert quiet["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.51, abs=0.6)
+    assert [(r["round"], r["checkout"]) for r in both[-2]["rounds"]] == [(1, "ours")]
+    assert both[-2]["rounds"][-1]["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == pytest.approx(3.92, abs=0.01)
+    again = [r for r in data["details"]["retimed"] if r["systems"] == ["opposing"]]
+    assert [(r["round"], r["checkout"]) for r in again[-1]["rounds"]] == [(1, "ours"), (2, "ours"), (3, "ours")]
+    assert again[-1]["rounds"][-1]["quiet_timing"]["opposing"] == quiet["opposing"]
+    assert again[-2]["rounds"][-1]["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.74, abs=0.01)
+    rounds = [one["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] for one in again[-1]["rounds"]]
+    assert min(rounds) < 1.25 < max(rounds)  # the spread straddles the target
     nozzle = [r for r in data["details"]["retimed"] if r["systems"] == ["nozzle"]]  # session 18: new settings; 20
     assert len(nozzle) == 2 and nozzle[-1]["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
     assert nozzle[0]["rounds"][-1]["quiet_timing"]["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(3.14, abs=0.01)

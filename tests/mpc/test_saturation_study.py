@@ -76,8 +76,8 @@ REPORT = __import__("pathlib").Path(__file__).resolve().parents[2] / "reports" /
 def test_the_committed_report_is_written_from_its_json_and_agrees_with_the_benchmark_rows(problem_script):
     """reports/mpc/saturation.md is what the script writes from its JSON; its runs are the benchmark's (per wire within
     0.03 mm of the row, the computation delay as measured that day; 1 Hz and 2 Hz within 2 um), and its key numbers
-    (session 21): at 1 Hz 13 of 30 wires have most of the RTI's error at a power limit, where the RTI is 0.85 of the
-    tuned PI against 0.56 on the other wires; at 2 Hz every wire does."""
+    (session 21, the rows' fine grid): at 1 Hz 13 of 30 wires have most of the RTI's error at a power limit, where the
+    RTI is 0.84 of the tuned PI against 0.65 on the other wires; at 2 Hz every wire does."""
     import json
 
     study = problem_script("saturation_study")
@@ -89,8 +89,9 @@ def test_the_committed_report_is_written_from_its_json_and_agrees_with_the_bench
     assert one["bench_agreement_mm"] < 2e-3 and two["bench_agreement_mm"] < 2e-3 and step["bench_agreement_mm"] < 0.03
     assert one["ratio_median"] == pytest.approx(0.70, abs=0.02)
     assert one["mostly_limited_wires"] == 13
-    assert one["ratio_median_mostly_limited"] == pytest.approx(0.85, abs=0.02)
-    assert one["ratio_median_others"] == pytest.approx(0.56, abs=0.02)
+    assert one["ratio_median_mostly_limited"] == pytest.approx(0.84, abs=0.02)
+    assert one["ratio_median_others"] == pytest.approx(0.65, abs=0.02)
+    assert data["meta"]["settings"] == {"fine_intervals": 10, "fine_interval_s": 0.01}  # the rows' RTI settings
     assert two["mostly_limited_wires"] == 30
     motion = [r["heating_motion_mm_per_s"] * study.HEATING_SIGN for r in data["rows"]
               if r["heating_motion_mm_per_s"] == r["heating_motion_mm_per_s"]]  # runs with samples at the maximum
