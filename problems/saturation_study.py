@@ -17,7 +17,7 @@ so short of the set point while heating is ``true > reference``.
 
     python problems/saturation_study.py --wires 30 \
         --out reports/mpc/saturation.md --json reports/mpc/saturation.json
-    python problems/saturation_study.py --render reports/mpc/saturation.json --out reports/mpc/saturation.md
+    python problems/saturation_study.py --from-json reports/mpc/saturation.json --out reports/mpc/saturation.md
 """
 
 from __future__ import annotations
@@ -194,11 +194,11 @@ def main(argv=None) -> None:
                         choices=list(mc.SCENARIOS[SYSTEM]))
     parser.add_argument("--out", default=None, help="markdown report")
     parser.add_argument("--json", default=None, help="every run's numbers")
-    parser.add_argument("--render", default=None, metavar="JSON",
+    parser.add_argument("--from-json", default=None, metavar="JSON",
                         help="write the report of an earlier run's JSON (to --out) instead of running")
     args = parser.parse_args(argv)
-    if args.render:
-        data = json.loads(Path(args.render).read_text())
+    if args.from_json:
+        data = json.loads(Path(args.from_json).read_text())
         text = report(data["rows"], data["meta"], data["argv"], data["elapsed_s"])
         print(text)
         if args.out:

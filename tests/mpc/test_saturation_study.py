@@ -116,5 +116,5 @@ def test_a_run_moving_against_the_heating_sign_is_refused_and_bad_input_is_named
 def test_render_rewrites_the_report_from_the_json(problem_script, tmp_path):
     study = problem_script("saturation_study")
     out = tmp_path / "saturation.md"
-    study.main(["--render", str(REPORT), "--out", str(out)])
+    study.main(["--from-json", str(REPORT), "--out", str(out)])
     assert out.read_text() == REPORT.with_suffix(".md").read_text()
