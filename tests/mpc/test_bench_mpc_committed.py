@@ -210,8 +210,9 @@ def test_key_numbers_the_back_off_held_on_the_training_wires_with_its_margins(da
 
 
 #: The nozzle's estimator plus RTI p99 alone on the machine (ms): session 18's retime with the rows' settings had
-#: 3.14; session 20's, the same settings, on the day the other two systems were retimed: 2.28.
-NOZZLE_P99_MS = 2.28
+#: 3.14; session 20's, the same settings, on the day the other two systems were retimed: 2.28; session 21's, the same
+#: settings again, on the day the other two were: 2.14 (0.26 % of the samples over the period, the longest 21 ms).
+NOZZLE_P99_MS = 2.14
 
 
 def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
@@ -249,11 +250,13 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     rounds = [one["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] for one in again[-1]["rounds"]]
     assert min(rounds) < 1.25 < max(rounds)  # the spread straddles the target
     nozzle = [r for r in data["details"]["retimed"] if r["systems"] == ["nozzle"]]  # session 18: new settings; 20
-    assert len(nozzle) == 2 and nozzle[-1]["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
+    assert len(nozzle) == 3 and nozzle[-1]["rounds"][-1]["quiet_timing"]["nozzle"] == quiet["nozzle"]
+    assert nozzle[1]["rounds"][-1]["quiet_timing"]["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(2.28, abs=0.01)
     assert nozzle[0]["rounds"][-1]["quiet_timing"]["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(3.14, abs=0.01)
     assert quiet["nozzle"]["adaptive/rti"]["p99"] == pytest.approx(NOZZLE_P99_MS, abs=0.5)
-    # within the p99 target, but not "no sample beyond the period": 0.7 % of the samples over 2.5 ms, the longest 114 ms
-    assert quiet["nozzle"]["adaptive/rti"]["over_period_share"] > 0.0 and quiet["nozzle"]["adaptive/rti"]["max"] > 25.0
+    # within the p99 target, but not "no sample beyond the period": session 20 0.7 % of the samples over 2.5 ms, the
+    # longest 114 ms; session 21 0.26 %, 21 ms
+    assert quiet["nozzle"]["adaptive/rti"]["over_period_share"] > 0.0 and quiet["nozzle"]["adaptive/rti"]["max"] > 10.0
     rows_rti = next(r for r in data["rows"] if r["system"] == "opposing" and r["estimator"] == "adaptive"
                     and r["controller"] == "rti")
     assert quiet["opposing"]["adaptive/rti"]["nmpc_settings"] == rows_rti["nmpc_settings"]  # the rows' settings
@@ -262,9 +265,10 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     assert not any(t[("opposing", s)]["met"]["step_ms_p99"] for s in ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"))
     # session 18's nozzle retime (alone on the machine, the rows' settings): 3.14 ms, over the 2.5 ms target; the
     # nozzle's RTI on the observer, whose settings did not change, went from 1.73 to 3.49 ms in the same retime.
-    # Session 20's: 2.28 ms, within it (the RTI on the nominal observer 2.63 ms)
+    # Session 20's: 2.28 ms, within it (the RTI on the nominal observer 2.63 ms); session 21's 2.14 (2.11 ms)
     assert all(t[("nozzle", s)]["met"]["step_ms_p99"] for s in ("Mercedes star", "circle"))
-    assert quiet["nozzle"]["observer/rti"]["p99"] > 2.5
+    assert nozzle[1]["rounds"][-1]["quiet_timing"]["nozzle"]["observer/rti"]["p99"] > 2.5
+    assert quiet["nozzle"]["observer/rti"]["p99"] == pytest.approx(2.11, abs=0.6)
 
 
 def test_key_numbers_where_the_planned_bounds_are_reached_and_what_the_baseline_took_the_wires_to(data):
