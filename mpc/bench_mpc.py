@@ -119,12 +119,15 @@ def plan_spread(plan: dict, system: str):
     return WireSpread() if _per_system(plan, "polycrystal", system, False) else WireSpread(polycrystal_stress_spread=None)
 
 
-def nmpc_tuning_scenarios(plan: dict, system: str, scenarios: tuple[str, ...]) -> tuple[str, ...]:
+def nmpc_tuning_scenarios(plan: dict, system: str, scenarios: tuple[str, ...] | None = None) -> tuple[str, ...]:
     """The set points the RTI's settings are chosen on: the plan's ``nmpc_tuning_scenarios`` (one tuple or by
-    system), else its ``tuning_scenarios`` (the PI/PID's), else ``scenarios``; a ValueError for a set point the
-    system does not have."""
+    system), else its ``tuning_scenarios`` (the PI/PID's), else ``scenarios`` (default: the plan's ``scenarios`` of the
+    system, else all of them, as :func:`closed_loop_rows` runs); a ValueError for a set point the system does not
+    have."""
     from mpc import montecarlo as mc
 
+    if scenarios is None:
+        scenarios = tuple(_per_system(plan, "scenarios", system, None) or mc.SCENARIOS[system])
     chosen = tuple(_per_system(plan, "nmpc_tuning_scenarios", system, None)
                    or _per_system(plan, "tuning_scenarios", system, None) or scenarios)
     unknown = [sc for sc in chosen if sc not in mc.SCENARIOS[system]]
@@ -161,7 +164,7 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
         said.append("the RTI NMPC's settings chosen among the candidates on "
                     + "; ".join(f"{s}: {', '.join(nmpc_tuning_scenarios(plan, s, ()) or ('every set point',))}"
                                 for s in systems))
-    if not plan.get("nmpc_candidates"):
+    else:
         said.append("the RTI NMPC's settings not tuned on the training wires (the defaults of mpc.nmpc.MpcSettings; "
                     f"SPECIFIED tries {len(NMPC_CANDIDATES)} to {len(SYSTEM_NMPC_CANDIDATES['single_spring'])} "
                     "candidates per estimator)")
@@ -519,7 +522,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                      if e in mc.ESTIMATORS}
             nmpc_tuned, backoff = dict(carried.get("nmpc", {})), None
             if retune:
-                tuning_scenarios = nmpc_tuning_scenarios(plan, system, scenarios)
+                choice_scenarios = nmpc_tuning_scenarios(plan, system, scenarios)
                 chosen_again = [e for e in ("observer", "adaptive")
                                 if mc.skip_reason(system, e, self_calibrate) is None and runs(e, "rti")]
                 if not chosen_again:
@@ -530,7 +533,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         _say(f"{system}: choosing the RTI NMPC's settings on the {estimator} again "
                              f"({len(candidates)} candidates, {nmpc_wires} training wires)")
                     nmpc_tuned[estimator] = {**mc.tune_nmpc(task, train[:nmpc_wires], estimator, list(candidates),
-                                                            tuning_scenarios, duration, compute_delay),
+                                                            choice_scenarios, duration, compute_delay),
                                              "training_wires": nmpc_wires}
             if remeasure:
                 backoff = backoff_for(system, task, train[:backoff_wires], spread, cycles, scenarios, duration,
@@ -1125,6 +1128,17 @@ def _bench_result(rows: list[dict], peers: dict, details: dict, known_plant: dic
                           quiet_timing=quiet or {}, targets_measured=targets_measured(rows, known_plant or {}, quiet))
 
 
+def _write_result(result: MpcBenchResult, details: dict, path: Path, report_dir: str | Path) -> MpcBenchResult:
+    """A maintenance command's end: the report under ``report_dir`` (:func:`write_report`) and the benchmark JSON at
+    ``path`` (written whole, then renamed) from ``result`` and ``details``; returns ``result``."""
+    from sma_opt.atomic import write_json_atomic
+
+    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
+                 result.targets_measured, result.quiet_timing)
+    write_json_atomic(result.to_dict(), path)
+    return result
+
+
 def run_parts(parts: tuple[tuple[str, ...], ...], work_dir: str | Path, plan: dict | None = None,
               peers_from: str | Path | None = None, report_dir: str | Path = REPORT_DIR,
               json_path: str | Path = Path("reports") / "bench" / "mpc.json") -> MpcBenchResult:
@@ -1289,8 +1303,6 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
     the day; the JSON keeps this checkout's last round. Run it alone on the machine."""
     import json
 
-    from sma_opt.atomic import write_json_atomic
-
     if rounds < 1:
         raise ValueError(f"retime: rounds must be at least 1, got {rounds}")
     path = Path(json_path)
@@ -1318,11 +1330,8 @@ def retime(json_path: str | Path, systems: tuple[str, ...], note: str, report_di
     merged = {**old, **quiet}
     details.setdefault("retimed", []).append({"systems": list(systems), "note": note, "rounds": done,
                                               "runtime_s": time.perf_counter() - began, "machine": machine_info()})
-    result = _bench_result(data["rows"], data.get("peers", {}), details, data.get("known_plant", {}), merged)
-    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
-                 result.targets_measured, merged)
-    write_json_atomic(result.to_dict(), path)
-    return result
+    return _write_result(_bench_result(data["rows"], data.get("peers", {}), details, data.get("known_plant", {}),
+                                       merged), details, path, report_dir)
 
 
 def rerun_known_plant(json_path: str | Path, systems: tuple[str, ...], note: str, changes: dict | None = None,
@@ -1335,8 +1344,6 @@ def rerun_known_plant(json_path: str | Path, systems: tuple[str, ...], note: str
     rewritten, the plan records the settings, and ``details.known_plant_reruns`` records ``note``, the commit, the
     references replaced (their true tracking and settings), the runtime and the machine. The rows are kept (the
     reference is the nominal rig's, independent of the test wires and of the machine's load)."""
-    from sma_opt.atomic import write_json_atomic
-
     path = Path(json_path)
     data = json.loads(path.read_text())
     details, plan = data["details"], data["details"]["plan"]
@@ -1363,10 +1370,7 @@ def rerun_known_plant(json_path: str | Path, systems: tuple[str, ...], note: str
         "systems": list(systems), "note": note, "commit": _commit_of(Path(__file__).resolve().parents[1]),
         "replaced": replaced, "runtime_s": time.perf_counter() - began, "machine": machine_info()})
     result = _bench_result(data["rows"], data.get("peers", {}), details, merged, data.get("quiet_timing", {}))
-    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
-                 result.targets_measured, result.quiet_timing)
-    write_json_atomic(result.to_dict(), path)
-    return result
+    return _write_result(result, details, path, report_dir)
 
 
 def known_plant_rerun_lines(details: dict, known_plant: dict) -> list[str]:
@@ -1419,14 +1423,13 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
     ``added_candidates`` (only with ``nmpc_wires``): RTI settings changes tried beside the carried choice's
     candidates (:func:`retune_candidates`; each a dict of :data:`mpc.montecarlo.NMPC_SETTING_CHANGES`).
     ``nmpc_scenarios`` (only with ``nmpc_wires``): the set points the choice is made on (default the plan's,
-    :func:`nmpc_tuning_scenarios`; on several, :func:`mpc.montecarlo.tune_nmpc`'s relative cost).
+    :func:`nmpc_tuning_scenarios`; on several, :func:`mpc.montecarlo.tune_nmpc`'s geometric mean).
 
     ``backoff``: how that back-off is measured, plan entries of :data:`BACKOFF_OPTIONS` (``backoff_rounds``,
     ``backoff_margin_K``, ``backoff_margin_Pa``; only with ``backoff_wires``); the result records its margins."""
     import json
 
     from mpc import montecarlo as mc
-    from sma_opt.atomic import write_json_atomic
 
     path = Path(json_path)
     data = json.loads(path.read_text())
@@ -1467,7 +1470,7 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
             raise ValueError("rerun_rows nmpc_scenarios need nmpc_wires (the settings are only chosen again with them)")
         plan["nmpc_tuning_scenarios"] = tuple(nmpc_scenarios)
         for system in systems:  # a set point a system does not have fails here, before any run
-            nmpc_tuning_scenarios(plan, system, ())
+            nmpc_tuning_scenarios(plan, system)
     old_backoffs = {s: details["tuning"][s].get("backoff") for s in systems}
     old_nmpc = {s: details["tuning"][s].get("nmpc", {}) for s in systems}
     began = time.perf_counter()
@@ -1490,7 +1493,7 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
             retuned[system] = {"before": {e: old_nmpc[system][e]["changes"] for e in tuning[system].get("nmpc", {})
                                           if e in old_nmpc[system] and e in rerun_rti},
                                "training_wires": nmpc_wires,
-                               "scenarios": list(nmpc_tuning_scenarios(plan, system, ())),
+                               "scenarios": list(nmpc_tuning_scenarios(plan, system)),
                                **({"added_candidates": plan["added_nmpc_candidates"]} if added_candidates else {})}
             details["tuning"][system]["nmpc"] = tuning[system].get("nmpc", {})
     names = ", ".join(f"{c} on the {e}" for e, c in configs)
@@ -1498,7 +1501,7 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
                   **({"backoff_remeasured": remeasured} if remeasured else {}),
                   **({"nmpc_retuned": retuned} if retuned else {}))
     kept = [f"the RTI settings chosen again on {nmpc_wires} training wires ({', '.join(retuned)}) at "
-            f"{', '.join(next(iter(retuned.values()))['scenarios']) or 'the plan set points'}"] if retuned else []
+            f"{', '.join(next(iter(retuned.values()))['scenarios'])}"] if retuned else []
     kept += [f"the back-off measured again on {backoff_wires} training wires and the extreme corner "
              f"({', '.join(remeasured)})"] if remeasured else []
     kept = ("gains carried; " + "; ".join(kept) if retuned else "gains and RTI settings carried; " + "; ".join(kept)) \
@@ -1508,10 +1511,7 @@ def rerun_rows(json_path: str | Path, systems: tuple[str, ...], configs: tuple[t
         f"they replace ({kept})"]
     result = _bench_result(merged, data.get("peers", {}), details, data.get("known_plant", {}),
                            data.get("quiet_timing", {}))
-    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
-                 result.targets_measured, result.quiet_timing)
-    write_json_atomic(result.to_dict(), path)
-    return result
+    return _write_result(result, details, path, report_dir)
 
 
 def _append_rerun(details: dict, systems, configs, note: str, commit: str, runtime_s: float, machine: dict,
@@ -1598,7 +1598,6 @@ def splice_system(json_path: str | Path, part_json: str | Path, system: str, not
     import json
 
     from mpc import montecarlo as mc
-    from sma_opt.atomic import write_json_atomic
 
     path = Path(json_path)
     data, part = json.loads(path.read_text()), json.loads(Path(part_json).read_text())
@@ -1625,10 +1624,7 @@ def splice_system(json_path: str | Path, part_json: str | Path, system: str, not
         f"{system}: every row run again at commit {commit} ({note}), on the same test wires, its PI/PID gains, RTI "
         "settings and back-off tuned again on its training wires (mpc.bench_mpc.FULL's plan)"]
     result = _bench_result(rows, data.get("peers", {}), details, known, quiet)
-    write_report(Path(report_dir), result.rows, result.peers, details["tuning"], details, result.known_plant,
-                 result.targets_measured, result.quiet_timing)
-    write_json_atomic(result.to_dict(), path)
-    return result
+    return _write_result(result, details, path, report_dir)
 
 
 def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -> MpcBenchResult:
