@@ -29,6 +29,12 @@ import numpy as np
 from mpc.plant import Plant
 
 
+def rms_window(samples: int) -> slice:
+    """The samples every closed-loop RMS is taken over, of a run of ``samples``: the last three quarters (the first
+    quarter is the start-up transient)."""
+    return slice(samples // 4, None)
+
+
 @dataclass(frozen=True)
 class ClosedLoopResult:
     """Signals (arrays over the control steps, SI) and metrics of one run."""
@@ -48,7 +54,7 @@ class ClosedLoopResult:
     peak_stress_Pa: np.ndarray | None = None
 
     def _tail(self) -> slice:
-        return slice(self.time_s.size // 4, None)  # the last three quarters
+        return rms_window(self.time_s.size)
 
     def _rms(self, a: np.ndarray, b: np.ndarray) -> float:
         """RMS over the last three quarters of ``a - b`` (its Euclidean norm for vector positions)."""

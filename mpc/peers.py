@@ -30,6 +30,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from mpc.harness import rms_window
+
 PEERS = ("ours_rti", "ours_converged", "casadi_sqp1", "dompc_default", "dompc_best")
 
 
@@ -79,7 +81,7 @@ def state_feedback_run(plant, controller: Callable, reference: Callable, steps: 
         cost += wy * float(e @ e) + wdu * float(du @ du) + wu * float(powers @ powers)
         last = powers
         plant.step(powers)
-    tail = errors[steps // 4:]
+    tail = errors[rms_window(steps)]
     return {"times_s": times, "cost": cost / steps, "true_tracking_rms_mm": 1e3 * float(np.sqrt(np.mean(tail ** 2)))}
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from mpc import montecarlo as mc
+from mpc.harness import rms_window
 from mpc.nmpc import NonlinearMPC, default_settings
 from mpc.population import NOMINAL_SETS, WireSpread, nominal_lock, wire_plant
 from mpc.self_calibration import calibrate_rig
@@ -42,7 +43,7 @@ def _scalar(a):
 
 def diagnose(result, task, scenario) -> dict:
     """Where the error is: estimate tracking split by phase, steady offset, power at the limits."""
-    tail = slice(result.time_s.size // 4, None)
+    tail = rms_window(result.time_s.size)
     r, y, true = _scalar(result.reference_m)[tail], _scalar(result.measured_m)[tail], _scalar(result.true_m)[tail]
     e = r - y
     powers = np.atleast_2d(result.power_W.T).T if result.power_W.ndim == 1 else result.power_W

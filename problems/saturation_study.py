@@ -32,6 +32,7 @@ import numpy as np
 
 from mpc import bench_mpc as bm
 from mpc import montecarlo as mc
+from mpc.harness import rms_window
 from sma_opt.atomic import write_json_atomic, write_text_atomic
 
 SYSTEM = "single_spring"
@@ -44,7 +45,7 @@ HEATING_SIGN = -1.0
 
 def error_split(reference_m: np.ndarray, true_m: np.ndarray, power_W: np.ndarray, limits_W: tuple[float, float],
                 time_s: np.ndarray | None = None) -> dict:
-    """The RMS window's true error (the last three quarters, as :class:`mpc.harness.ClosedLoopResult`) split by the
+    """The RMS window's true error (:func:`mpc.harness.rms_window`: the last three quarters) split by the
     power: ``rms_mm``; ``heating_limited_share`` / ``cooling_limited_share``: the shares of the squared error in
     samples at the maximum power with the wire short of the set point in the heating direction (:data:`HEATING_SIGN`)
     / at the minimum with it past the set point that way; ``at_max_share`` / ``at_min_share``: the shares of the
@@ -55,7 +56,7 @@ def error_split(reference_m: np.ndarray, true_m: np.ndarray, power_W: np.ndarray
         raise ValueError(f"error_split: one wire's power (1-D), got an array of shape {np.shape(power_W)}")
     if np.size(reference_m) < 4:
         raise ValueError(f"error_split: a run of at least 4 samples, got {np.size(reference_m)}")
-    window = slice(np.size(reference_m) // 4, None)
+    window = rms_window(np.size(reference_m))
     true = np.asarray(true_m, float)
     error = (np.asarray(reference_m, float) - true)[window]
     power = np.ravel(np.asarray(power_W, float))[window]
