@@ -408,12 +408,10 @@ def tune_nmpc(task: Task, rigs: list[Rig], estimator: str, candidates: list[dict
                               .metrics()["true_tracking_rms_mm"])
             mean = float(np.mean(values))
             by_scenario[scenario] = mean if np.isfinite(mean) else float("inf")
-        evaluations.append({"changes": dict(changes), "by_scenario": by_scenario})
-    for e in evaluations:
-        means = np.array([e["by_scenario"][sc] for sc in scenarios])
+        means = np.array(list(by_scenario.values()))
         with np.errstate(divide="ignore"):  # a zero mean error is a perfect score (log 0 = -inf, cost 0)
             cost = float(np.exp(np.mean(np.log(means)))) if np.all(np.isfinite(means)) else float("inf")
-        e["cost"] = cost
+        evaluations.append({"changes": dict(changes), "by_scenario": by_scenario, "cost": cost})
     best = min(evaluations, key=lambda e: e["cost"])
     return {"changes": best["changes"], "cost": best["cost"], "evaluations": evaluations,
             "cost_rule": "geometric mean over the set points of the mean error (mm)" if len(scenarios) > 1
