@@ -78,6 +78,8 @@ SYSTEM_NMPC_CANDIDATES = {"single_spring": NMPC_CANDIDATES + FINE_GRID_CANDIDATE
 #: reference at its best. On the opposing pair the fine grid beats the uniform one at every set point the targets
 #: compare with it (reports/mpc/prediction_grid.md, converged rows; tests/mpc/test_prediction_grid_report.py checks it).
 KNOWN_PLANT_CHANGES = {"opposing": FINE_GRID}
+#: The reduction a plan without peers records (:func:`plan_reductions`); :func:`rerun_peers` replaces it.
+PEERS_CARRIED_PREFIX = "peers not run in this campaign"
 #: The benchmark as the issue specifies it (10 s per set point, 5 calibration cycles, every system, scenario and
 #: configuration, the peers): about a day on one core of this machine (see docs/mpc.md); not what ``run`` does.
 SPECIFIED = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "train_wires": 3, "peer_steps": 400,
@@ -195,7 +197,7 @@ def plan_reductions(plan: dict) -> tuple[str, ...]:
         said.append(f"no self-calibrated observer (its rows skipped) on {', '.join(without)}: its self-calibration "
                     "is not built")
     if not plan.get("peer_systems", systems):
-        said.append("peers not run in this campaign: those of the previous benchmark JSON (state feedback on the "
+        said.append(f"{PEERS_CARRIED_PREFIX}: those of the previous benchmark JSON (state feedback on the "
                     "nominal rigs, independent of the plants; details.peers_from)")
     return tuple(said)
 
@@ -874,6 +876,11 @@ def write_report(report_dir: Path, rows: list[dict], peers: dict, tuning: dict, 
     for system, p in peers.items():
         cells = [f"{p[f'{n}_ms']:.2f} ms; {p[f'{n}_cost']:.3g}; {p[f'{n}_true_tracking_rms_mm']:.4f}" for n in PEERS]
         lines.append(f"| {system} | " + " | ".join(cells) + " |")
+    if peers:
+        lines += ["", "Compiled (the NLP's C built and loaded; else CasADi's virtual machine): " + "; ".join(
+            f"{system}: " + ", ".join(f"{n} {p[f'{n}_compiled']}" for n in PEERS if f"{n}_compiled" in p)
+            for system, p in peers.items())]
+    lines += peer_rerun_lines(details)
     write_text_atomic("\n".join(lines) + "\n", Path(report_dir) / "mpc.md")
     write_json_atomic({"rows": rows, "peers": peers, "tuning": tuning, "details": details,
                        "known_plant": known_plant or {}, "quiet_timing": quiet or {},
@@ -1267,6 +1274,61 @@ def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400,
          "machine": machine_info()})
     write_json_atomic(data, path)
     return data
+
+
+def rerun_peers(json_path: str | Path, systems: tuple[str, ...], note: str, steps: int | None = None,
+                compiled: bool = True, report_dir: str | Path = REPORT_DIR, progress: bool = True) -> MpcBenchResult:
+    """Run the peers of ``systems`` (:func:`mpc.peers.peer_rows`, ``steps`` per run: default the plan's
+    ``peer_steps``; ``compiled``: every NLP compiled where it builds, the peers at their best) again into a benchmark
+    JSON.
+
+    The peers are state feedback on the nominal rigs, independent of the test wires, so the rows are kept; ``peers``,
+    the agreement figures, the headline timing (do-mpc at its best against our RTI) and the report are rewritten;
+    ``details.peer_reruns`` records ``note``, the commit, what each peer measured before (median ms, closed-loop cost,
+    true tracking, compiled), the runtime and the machine; the reduction saying the peers were carried from an earlier
+    JSON is replaced by one naming this rerun."""
+    from mpc.peers import PEERS, peer_rows
+
+    path = Path(json_path)
+    data = json.loads(path.read_text())
+    details = data["details"]
+    steps = int(details["plan"].get("peer_steps", 400) if steps is None else steps)
+    if steps < 8:
+        raise ValueError(f"rerun_peers: steps must be at least 8 (the RMS window needs a run), got {steps}")
+    began = time.perf_counter()
+    fresh = peer_rows(systems, steps, compile_dompc=compiled, compile_nlp=compiled,
+                      progress=_say if progress else None)
+    old = data.get("peers", {})
+    replaced = {s: {n: {k: old[s].get(f"{n}_{k}") for k in ("ms", "cost", "true_tracking_rms_mm", "compiled")}
+                    for n in PEERS} for s in systems if s in old}
+    peers = {**old, **fresh}
+    commit = _commit_of(Path(__file__).resolve().parents[1])
+    details.setdefault("peer_reruns", []).append({
+        "systems": list(systems), "note": note, "commit": commit, "steps": steps, "compiled": compiled,
+        "replaced": replaced, "runtime_s": time.perf_counter() - began, "machine": machine_info()})
+    kept = [r for r in details.get("reductions", []) if not r.startswith(PEERS_CARRIED_PREFIX)]
+    carried = [s for s in peers if s not in systems]
+    kept.append(f"peers of {', '.join(systems)} rerun at commit {commit} ({note}; {steps} steps, "
+                f"{'compiled where it builds' if compiled else 'uncompiled'}; details.peer_reruns)"
+                + (f"; those of {', '.join(carried)} carried (details.peers_from)" if carried else ""))
+    details["reductions"] = kept
+    result = _bench_result(data["rows"], peers, details, data.get("known_plant", {}), data.get("quiet_timing", {}))
+    return _write_result(result, details, path, report_dir)
+
+
+def peer_rerun_lines(details: dict) -> list[str]:
+    """The list items of each rerun of the peers (:func:`rerun_peers`): why, at which commit, and per peer what it
+    measured before (median ms per sample, closed-loop cost, true tracking mm, compiled)."""
+    lines = []
+    for r in details.get("peer_reruns", ()):
+        lines += ["", f"- peers rerun at commit {r['commit']} ({', '.join(r['systems'])}; {r['steps']} steps, "
+                      f"{'compiled where it builds' if r['compiled'] else 'uncompiled'}; {r['runtime_s'] / 60:.0f} min): "
+                      f"{r['note']}. Before (median ms; cost; true tracking mm; compiled):"]
+        for system, by in r["replaced"].items():
+            lines.append(f"  - {system}: " + "; ".join(
+                f"{n} {v['ms']:.2f} ms, {v['cost']:.3g}, {v['true_tracking_rms_mm']:.4f}, {v['compiled']}"
+                for n, v in by.items() if v["ms"] is not None))
+    return lines
 
 
 def time_checkout(checkout: Path, systems: tuple[str, ...], wires: int, cycles: int, duration_s: float,
@@ -1681,6 +1743,14 @@ def main(argv: list[str] | None = None) -> None:
     reference.add_argument("--changes", default=None, metavar="JSON",
                            help="the converged NMPC's settings changes, as JSON (default: the plan's "
                                 "known_plant_changes, else KNOWN_PLANT_CHANGES)")
+    peers = commands.add_parser("peers", help="the peers (state feedback on the nominal rigs) rerun into JSON "
+                                              "(rerun_peers)")
+    peers.add_argument("json", metavar="JSON")
+    peers.add_argument("note", metavar="NOTE")
+    peers.add_argument("systems", nargs="+", metavar="SYSTEM", choices=("single_spring", "opposing", "nozzle"))
+    peers.add_argument("--steps", type=int, default=None, help="control steps per peer run (default: the plan's)")
+    peers.add_argument("--uncompiled", action="store_true",
+                       help="every NLP in CasADi's virtual machine (default: compiled where it builds)")
     rows = commands.add_parser("rerun", help="rows of some configurations rerun with the JSON's tuning (rerun_rows)")
     rows.add_argument("json", metavar="JSON")
     rows.add_argument("note", metavar="NOTE")
@@ -1731,6 +1801,8 @@ def main(argv: list[str] | None = None) -> None:
                        work_dir=args.work_dir, amend=amend)
     elif args.command == "part":
         run(systems=tuple(args.systems), report_dir=args.dir, write=False)
+    elif args.command == "peers":
+        rerun_peers(args.json, tuple(args.systems), args.note, steps=args.steps, compiled=not args.uncompiled)
     elif args.command == "known":
         given = json.loads(args.changes) if args.changes is not None else None
         if given is not None and not isinstance(given, dict):

@@ -304,9 +304,10 @@ def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str
 #: The RTI NMPC's settings the benchmark may tune per estimator (:func:`tune_nmpc`): the tracking weight against
 #: the power changes' (``power_change_scale_W``), the offset-free tracking (``tracking_integral_*``) and the
 #: prediction grid's fine first intervals (``fine_interval*``; the number of intervals, the QP's size, and the
-#: horizon's length stay).
+#: horizon's length stay) and the Gauss-Newton steps per sample (``iterations_per_sample``).
 TUNABLE_NMPC_SETTINGS = ("power_change_scale_W", "power_weight", "position_scale_m", "tracking_integral_per_s",
-                         "tracking_integral_max_m", "tracking_integral_band_m", "fine_intervals", "fine_interval_s")
+                         "tracking_integral_max_m", "tracking_integral_band_m", "fine_intervals", "fine_interval_s",
+                         "iterations_per_sample")
 
 
 #: Every NMPC setting (the tuned ones, and the constraint back-offs of :mod:`mpc.backoff`, measured after the tuning) a benchmark run may change from the system's defaults.
@@ -454,14 +455,21 @@ class PlantState:
         return self._position(self.plant)
 
 
-def known_plant_run(system: str, scenario: str, duration_s: float, controller, cycles: int = 2) -> ClosedLoopResult:
+def known_plant_run(system: str, scenario: str, duration_s: float, controller, cycles: int = 2,
+                    rig: Rig | None = None) -> ClosedLoopResult:
     """``controller`` (an NMPC on the nominal constants) on the nominal rig, its own model, with the true state fed
     back and no computation delay: the reference of what an NMPC does on a perfectly known plant. The rig is
-    prepared as every test wire (calibration cycling, self-calibration), so the run starts from the same protocol."""
-    rig = prepare_rig(system, None, cycles, self_calibrate=True)
+    prepared as every test wire (calibration cycling, self-calibration), so the run starts from the same protocol;
+    ``rig``: one prepared so before (:func:`known_plant_rig`), for several runs."""
+    rig = known_plant_rig(system, cycles) if rig is None else rig
     rig.restart()
     return _run_from_start(rig, nominal_task(system, cycles), PlantState(rig.plant, system), controller, scenario,
                            run_duration(system, scenario, duration_s, True), compute_delay=False)
+
+
+def known_plant_rig(system: str, cycles: int = 2) -> Rig:
+    """The nominal rig prepared as every test wire (:func:`known_plant_run`'s)."""
+    return prepare_rig(system, None, cycles, self_calibrate=True)
 
 
 def model_controllers(task: Task, kinds=("rti", "converged"), compile_nlp: bool = True,

@@ -92,6 +92,11 @@ class MpcSettings:
     worse (0.010 against 0.0045 mm on the single spring's known plant) and was not kept. Measured in
     reports/mpc/prediction_grid.md (problems/prediction_grid_study.py). The linear MPC and the do-mpc peer take a
     uniform grid only.
+
+    ``iterations_per_sample`` (default 1, the real-time iteration): Gauss-Newton steps per control call, each
+    linearised along the plan the one before left, from the same estimate; more of them bring the plan closer to the
+    converged NMPC's at about that many times the controller's time per sample. Measured in
+    reports/mpc/iteration_scheme.md (problems/iteration_scheme_study.py).
     """
 
     horizon: int = 20
@@ -118,6 +123,7 @@ class MpcSettings:
     sample_period_s: float = 1.0 / 400.0
     fine_intervals: int = 0
     fine_interval_s: float = 0.01
+    iterations_per_sample: int = 1
 
     def __post_init__(self) -> None:
         checks = {"horizon": (self.horizon, 1, 500), "interval_s": (self.interval_s, 1e-4, 1.0),
@@ -135,15 +141,18 @@ class MpcSettings:
                   "tracking_integral_band_m": (self.tracking_integral_band_m, 0.0, 1e-2),
                   "sample_period_s": (self.sample_period_s, 1e-5, 1.0),
                   "fine_intervals": (self.fine_intervals, 0, self.horizon - 1),
-                  "fine_interval_s": (self.fine_interval_s, 1e-4, 1.0)}
+                  "fine_interval_s": (self.fine_interval_s, 1e-4, 1.0),
+                  "iterations_per_sample": (self.iterations_per_sample, 1, 50)}
         for name, (value, lo, hi) in checks.items():
             if not lo <= value <= hi:
                 raise MpcError(f"MpcSettings.{name} must lie in [{lo:g}, {hi:g}], got {value}")
         if self.qp_solver not in QP_SOLVERS:
             raise MpcError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got '{self.qp_solver}'")
-        if int(self.fine_intervals) != self.fine_intervals:
-            raise MpcError(f"MpcSettings.fine_intervals must be a whole number of intervals, got {self.fine_intervals}")
-        object.__setattr__(self, "fine_intervals", int(self.fine_intervals))  # 10.0 from a JSON file: 10
+        for name in ("fine_intervals", "iterations_per_sample"):
+            value = getattr(self, name)
+            if int(value) != value:
+                raise MpcError(f"MpcSettings.{name} must be a whole number, got {value}")
+            object.__setattr__(self, name, int(value))  # 10.0 from a JSON file: 10
         if self.fine_intervals and not self.fine_interval_s < self.interval_s:
             raise MpcError(f"MpcSettings.fine_interval_s must be shorter than interval_s ({self.interval_s} s) for "
                            f"fine intervals, got {self.fine_interval_s}")
@@ -583,7 +592,7 @@ class NonlinearMPC:
         """One real-time iteration from ``state``; the powers (W) to apply now (remembered as the last applied)."""
         state = checked_state(state, self.data.ns)
         self._integrate_tracking_error(state, target)
-        powers = self.iterate(state, target)
+        powers = self.iterate(state, target, self.settings.iterations_per_sample)
         self.u_prev = powers.copy()
         # anti-windup: the shift is held while the plan has a power at a limit anywhere along the horizon (holding
         # it only while the first powers were saturated let it wind up at 1-2 Hz: in a 3-wire pilot the 2 Hz errors
@@ -593,11 +602,24 @@ class NonlinearMPC:
         self._saturated = bool(np.any((self.U <= lo) | (self.U >= hi)))
         return powers
 
-    def iterate(self, state: np.ndarray, target) -> np.ndarray:
-        """One Gauss-Newton SQP step on the problem at ``state`` (the plan is updated, the last applied powers
-        are not); returns the first powers of the plan, or the minimum powers if the QP failed."""
+    def iterate(self, state: np.ndarray, target, iterations: int = 1) -> np.ndarray:
+        """``iterations`` Gauss-Newton SQP steps on the problem at ``state``, each linearised along the plan the one
+        before left (the plan is updated, the last applied powers are not), then the stall search
+        (:meth:`_stall_search_step`, judging the plan still by its change over all of them); returns the first powers
+        of the plan, or the minimum powers if a QP failed."""
         state = checked_state(state, self.data.ns)
         refs = self._references(target)
+        start = self.U.copy()
+        for _ in range(iterations):
+            if not self._gauss_newton_step(state, refs):
+                return self.data.power_min.copy()
+        if self.settings.recover_stalls:
+            self._stall_search_step(state, refs, float(np.max(np.abs(self.U - start))) < STALL_STEP_W)
+        return np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
+
+    def _gauss_newton_step(self, state: np.ndarray, refs: np.ndarray) -> bool:
+        """One Gauss-Newton step of the plan (X, Z, U) towards ``refs`` from ``state``; False (the plan restarted at
+        the estimate, :attr:`failures` counted) if its QP failed."""
         H, g, A, lba, uba, lbx, ubx, Phi, phi, a, P, Q = self._qp_data(state, self.X, self.Z, self.U, refs,
                                                                       self.u_prev)
         step = self._qp.solve(H, g, A, lba, uba, lbx, ubx)
@@ -606,7 +628,7 @@ class NonlinearMPC:
             # degrade gracefully: the minimum powers, and restart the iteration from the estimate
             self.failures += 1
             self.reset(state)
-            return self.data.power_min.copy()
+            return False
         ns, nu, N = self.data.ns, self.data.nu, self.settings.horizon
         du = step[: nu * N]
         self.last_slack = step[nu * N:].copy()
@@ -615,9 +637,7 @@ class NonlinearMPC:
         # stage steps of every interval: a_k + P_k dx_k + Q_k du_k
         dZ = a + np.einsum("ikj,jk->ik", P.reshape(-1, N, ns), dX[:, :N]) + np.einsum("ikj,jk->ik", Q.reshape(-1, N, nu), dU)
         self.X, self.Z, self.U = self.X + dX, self.Z + dZ, self.U + dU
-        if self.settings.recover_stalls:
-            self._stall_search_step(state, refs, float(np.max(np.abs(dU))) < STALL_STEP_W)
-        return np.clip(self.U[:, 0], self.data.power_min, self.data.power_max)  # the QP's bound tolerance only
+        return True
 
     def _candidate_plans(self) -> list[np.ndarray]:
         return candidate_plans(self.data)

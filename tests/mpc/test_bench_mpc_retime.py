@@ -117,3 +117,51 @@ def test_the_known_subcommand_hands_its_arguments_and_refuses_changes_that_are_n
                        {"changes": {"opposing": {"fine_intervals": 5, "fine_interval_s": 0.01}}})]
     with pytest.raises(SystemExit, match="must be a JSON object"):
         bench_mpc.main(["known", "b.json", "why", "opposing", "--changes", "[1, 2]"])
+
+
+def test_rerun_peers_replaces_them_and_the_headline_keeps_the_rows_and_says_what_it_replaced(tmp_path, monkeypatch):
+    """A stand-in for the peer runs (the real ones compile NLPs for minutes): what rerun_peers asks for (the plan's
+    steps, compiled) and what it writes (the new peers, the headline ratio from them, the rows untouched, the
+    carried-peers reduction replaced, the peers before in details and the report)."""
+    path = tmp_path / "mpc.json"
+    shutil.copy(ROOT / "reports" / "bench" / "mpc.json", path)
+    before = json.loads(path.read_text())
+    asked = []
+
+    def fake_peer_rows(systems, steps=400, dompc_steps=None, compile_dompc=True, compile_nlp=True, progress=None):
+        asked.append(dict(systems=systems, steps=steps, compile_dompc=compile_dompc, compile_nlp=compile_nlp))
+        out = {s: json.loads(json.dumps(before["peers"][s])) for s in systems}
+        for p in out.values():
+            p["dompc_best_ms"], p["ours_rti_ms"], p["dompc_best_compiled"] = 10.0, 0.5, True
+        return out
+
+    monkeypatch.setattr("mpc.peers.peer_rows", fake_peer_rows)
+    bench_mpc.rerun_peers(path, ("opposing",), "a test", report_dir=tmp_path / "report", progress=False)
+    after = json.loads(path.read_text())
+    assert asked == [dict(systems=("opposing",), steps=before["details"]["plan"]["peer_steps"], compile_dompc=True,
+                          compile_nlp=True)]
+    assert after["rows"] == before["rows"] and after["known_plant"] == before["known_plant"]
+    assert after["peers"]["single_spring"] == before["peers"]["single_spring"]  # not rerun: carried
+    assert after["speedup"] == pytest.approx(20.0) and after["baseline_s"] == pytest.approx(0.010)
+    record = after["details"]["peer_reruns"][-1]
+    assert record["note"] == "a test" and record["compiled"] is True
+    assert record["replaced"]["opposing"]["dompc_best"]["ms"] == before["peers"]["opposing"]["dompc_best_ms"]
+    reductions = after["details"]["reductions"]
+    assert not any(r.startswith(bench_mpc.PEERS_CARRIED_PREFIX) for r in reductions)
+    assert any(r.startswith("peers of opposing rerun at commit") and "single_spring carried" in r for r in reductions)
+    report = (tmp_path / "report" / "mpc.md").read_text()
+    assert "- peers rerun at commit" in report and "(opposing; 400 steps, compiled where it builds" in report
+    assert "opposing: ours_converged" in report and "dompc_best True" in report
+    with pytest.raises(ValueError, match="steps must be at least 8"):
+        bench_mpc.rerun_peers(path, ("opposing",), "a test", steps=2, report_dir=tmp_path / "report", progress=False)
+
+
+def test_the_peers_subcommand_hands_its_arguments(monkeypatch):
+    called = []
+    monkeypatch.setattr(bench_mpc, "rerun_peers", lambda *a, **k: called.append((a, k)))
+    bench_mpc.main(["peers", "b.json", "why", "opposing", "single_spring"])
+    bench_mpc.main(["peers", "b.json", "why", "opposing", "--steps", "100", "--uncompiled"])
+    assert called == [(("b.json", ("opposing", "single_spring"), "why"), {"steps": None, "compiled": True}),
+                      (("b.json", ("opposing",), "why"), {"steps": 100, "compiled": False})]
+    with pytest.raises(SystemExit):
+        bench_mpc.main(["peers", "b.json", "why", "toaster"])

@@ -40,6 +40,42 @@ def test_settings_and_inputs_are_checked():
         NonlinearMPC(plant.system.params, "single_spring", meta, [(0.3, 0.1)], settings=MpcSettings(compile=False))
 
 
+def test_several_gauss_newton_steps_per_sample_repeat_the_iteration_and_approach_the_converged_plan(warm_spring):
+    """``iterations_per_sample`` k: one control call takes k Gauss-Newton steps from the same estimate, the plan of
+    k single-step calls (to the last bit), each step closer to the plan the iteration converges to."""
+    with pytest.raises(MpcError, match=r"iterations_per_sample must lie in \[1, 50\]"):
+        MpcSettings(iterations_per_sample=0)
+    with pytest.raises(MpcError, match="iterations_per_sample must be a whole number"):
+        MpcSettings(iterations_per_sample=2.5)
+    assert MpcSettings(iterations_per_sample=2.0).iterations_per_sample == 2  # from a JSON file
+    plant, _, controller = warm_spring
+    state = plant.state.copy()
+    single = controller.settings
+
+    def start():
+        controller.reset(state, [0.3])
+        controller.u_prev = np.array([0.3])
+        controller.set_preview(_reference)
+
+    try:
+        controller.settings = replace(single, recover_stalls=False, iterations_per_sample=3)
+        start()
+        applied = controller.control(state, _reference(0.0))
+        three = controller.U.copy()
+        np.testing.assert_array_equal(applied, np.clip(three[:, 0], *LIMITS[0]))
+        controller.settings = replace(single, recover_stalls=False)
+        start()
+        plans = []
+        for _ in range(40):
+            controller.iterate(state, _reference(0.0))
+            plans.append(controller.U.copy())
+        np.testing.assert_array_equal(three, plans[2])
+        distances = [float(np.abs(plan - plans[-1]).max()) for plan in plans[:3]]
+        assert distances[0] > distances[1] > distances[2] > 0.0, distances
+    finally:
+        controller.settings = single
+
+
 def test_rti_converges_to_a_kkt_point_of_the_full_problem(warm_spring):
     """Iterated on a fixed problem, the Gauss-Newton steps contract and stop where Ipopt (exact Hessian,
     started there) finds nothing better: the same plan to 1e-6 W and the same cost."""
