@@ -92,6 +92,10 @@ class DoMpcController:
 
             folder = workdir or tempfile.mkdtemp(prefix="dompc_nlp_")
             cwd = os.getcwd()
+            import do_mpc.optimizer
+
+            if not hasattr(do_mpc.optimizer, "nlpsol"):  # do-mpc 5.1.2's compile_nlp calls nlpsol without importing it
+                do_mpc.optimizer.nlpsol = ca.nlpsol
             try:  # compile_nlp writes the C file and library into the working directory
                 os.chdir(folder)
                 mpc.compile_nlp(overwrite=True)

@@ -362,3 +362,23 @@ def test_fine_first_intervals_are_the_plan_s_grid(warm_spring):
         LinearMPC(plant.system.params, "single_spring", meta, LIMITS, settings=settings)
     with pytest.raises(MpcError, match="one step length"):
         DoMpcController(controller.data)
+
+
+def test_dompc_at_its_best_compiles_and_solves_as_uncompiled(warm_spring, tmp_path):
+    """do-mpc's compile_nlp (which in do-mpc 5.1.2 calls nlpsol without importing it: the peers' best do-mpc ran
+    uncompiled until session 22) builds and loads, and the compiled NLP gives the uncompiled one's first powers."""
+    pytest.importorskip("do_mpc")
+    from mpc.dompc_baseline import DoMpcController
+
+    plant, meta, _ = warm_spring
+    small = NonlinearMPC(plant.system.params, "single_spring", meta, LIMITS,
+                         settings=MpcSettings(horizon=3, compile=False))
+    state = plant.state.copy()
+    refs = np.full((1, 3), -0.5e-3)
+    powers = {}
+    for compiled in (False, True):
+        peer = DoMpcController(small.data, best=True, compile=compiled, workdir=str(tmp_path))
+        assert peer.compiled is compiled
+        powers[compiled] = peer.control(state, refs, np.array([0.3]))
+    assert np.all(np.isfinite(powers[True]))
+    np.testing.assert_allclose(powers[True], powers[False], atol=1e-6)
