@@ -98,7 +98,9 @@ class DoMpcController:
                 do_mpc.optimizer.nlpsol = ca.nlpsol
             try:  # compile_nlp writes the C file and library into the working directory
                 os.chdir(folder)
-                mpc.compile_nlp(overwrite=True)
+                # the library by its absolute name: a second one loaded by the same relative name ("nlp.so") would be
+                # the first one again (the loader's cache), and an NLP of another size fails on its first call
+                mpc.compile_nlp(overwrite=True, libname=os.path.join(os.getcwd(), "nlp.so"))
                 self.compiled = True
             finally:
                 os.chdir(cwd)

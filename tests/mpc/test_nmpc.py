@@ -382,3 +382,8 @@ def test_dompc_at_its_best_compiles_and_solves_as_uncompiled(warm_spring, tmp_pa
         powers[compiled] = peer.control(state, refs, np.array([0.3]))
     assert np.all(np.isfinite(powers[True]))
     np.testing.assert_allclose(powers[True], powers[False], atol=1e-6)
+    # a second compiled NLP of another size in the same process is its own (not the first library again)
+    longer = NonlinearMPC(plant.system.params, "single_spring", meta, LIMITS,
+                          settings=MpcSettings(horizon=4, compile=False))
+    other = DoMpcController(longer.data, best=True, compile=True)
+    assert np.all(np.isfinite(other.control(state, np.full((1, 4), -0.5e-3), np.array([0.3]))))
