@@ -332,3 +332,24 @@ def test_key_numbers_the_nozzle_on_its_self_calibrated_observer(data):
     assert retuned[-1]["nmpc_retuned"]["nozzle"]["before"]["adaptive"] == {}
     assert next(r for r in data["details"]["reruns"] if r["systems"] == ["nozzle"])["retuned"] is True
     assert not any("no self-calibrated observer" in line for line in data["details"]["reductions"])
+
+
+def test_key_numbers_the_peers_ran_at_their_best(data):
+    """Session 22's rerun (`python -m mpc.bench_mpc peers ...`): every peer NLP that can be compiled was (do-mpc's
+    own default configuration is uncompiled by definition); the solutions are those of session 11's run in CasADi's
+    virtual machine (the closed-loop costs within 1e-5: compiled and interpreted round differently), only the times changed: our converged NMPC on the opposing
+    pair about 60 ms per sample (was 158), do-mpc at its best about 17 ms (was 26), our RTI about 0.5 ms."""
+    peers = data["peers"]
+    assert set(peers) == {"single_spring", "opposing"}
+    for system, p in peers.items():
+        for name in ("ours_converged", "casadi_sqp1", "dompc_best"):
+            assert p[f"{name}_compiled"] is True, (system, name)
+        assert "dompc_best_compile_error" not in p
+        assert p["ours_rti_ms"] < p["casadi_sqp1_ms"] < p["dompc_best_ms"] < p["dompc_default_ms"]
+    rerun = data["details"]["peer_reruns"][-1]
+    for system, before in rerun["replaced"].items():
+        for name, was in before.items():
+            assert peers[system][f"{name}_cost"] == pytest.approx(was["cost"], rel=1e-5), (system, name)
+            assert was["compiled"] in (False, None)  # session 11's: the virtual machine
+    assert 30 < peers["opposing"]["ours_converged_ms"] < 120 and data["speedup"] > 10
+    assert not any(r.startswith(bench_mpc.PEERS_CARRIED_PREFIX) for r in data["details"]["reductions"])
