@@ -73,24 +73,19 @@ def known_plant(system: str, changes: dict, iterations: list[int], scenarios: tu
     task = mc.nominal_task(system, cycles)
     built = mc.model_controllers(task, ("rti", "converged"), True, rti_changes=changes, converged_changes=changes)
     rig = mc.known_plant_rig(system, cycles)
+    runs = [("converged", None)] + [("rti", k) for k in iterations]
     rows = []
     for scenario in scenarios:
-        begin = time.perf_counter()
-        converged = built["converged"]
-        failures = converged.failures
-        result = mc.known_plant_run(system, scenario, duration_s, converged, cycles, rig=rig)
-        rows.append(_run_record(result, part="known", system=system, scenario=scenario, controller="converged",
-                                iterations=None, failures=int(converged.failures - failures), settings=changes))
-        log(f"known {system} {scenario} converged: {rows[-1]['true_tracking_rms_mm']:.4f} mm "
-            f"({time.perf_counter() - begin:.0f} s)")
-        for k in iterations:
-            rti = with_iterations(built["rti"], k)
-            failures = rti.failures
-            result = mc.known_plant_run(system, scenario, duration_s, rti, cycles, rig=rig)
-            rows.append(_run_record(result, part="known", system=system, scenario=scenario, controller="rti",
-                                    iterations=k, failures=int(rti.failures - failures), settings=changes))
-            log(f"known {system} {scenario} rti x{k}: {rows[-1]['true_tracking_rms_mm']:.4f} mm, "
-                f"{rows[-1]['step_median_ms']:.2f} / {rows[-1]['step_p99_ms']:.2f} ms")
+        for controller, k in runs:
+            begin = time.perf_counter()
+            nmpc = built["converged"] if k is None else with_iterations(built["rti"], k)
+            failures = nmpc.failures
+            result = mc.known_plant_run(system, scenario, duration_s, nmpc, cycles, rig=rig)
+            rows.append(_run_record(result, part="known", system=system, scenario=scenario, controller=controller,
+                                    iterations=k, failures=int(nmpc.failures - failures), settings=changes))
+            log(f"known {system} {scenario} {controller}{'' if k is None else f' x{k}'}: "
+                f"{rows[-1]['true_tracking_rms_mm']:.4f} mm, {rows[-1]['step_median_ms']:.2f} / "
+                f"{rows[-1]['step_p99_ms']:.2f} ms ({time.perf_counter() - begin:.0f} s)")
     return rows
 
 
