@@ -520,7 +520,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             if why:
                 rejected.setdefault(system, []).extend(why)
         if carried is not None:
-            gains = {e: TuningResult((t["kp"], t["ki"], t["kd"]), t["cost"]) for e, t in carried.items()
+            gains = {e: TuningResult(tuned_gains(t), t["cost"]) for e, t in carried.items()
                      if e in mc.ESTIMATORS}
             nmpc_tuned, backoff = dict(carried.get("nmpc", {})), None
             if retune:
@@ -667,6 +667,11 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
             _say(f"{system}: done in {time.perf_counter() - started:.0f} s")
     _sort_rows(rows, systems)
     return rows, tuning
+
+
+def tuned_gains(entry: dict) -> tuple[float, float, float]:
+    """``(kp, ki, kd)`` (W/m, W/(m s), W s/m) of one PI/PID tuning entry (``tuning[system][estimator]``)."""
+    return entry["kp"], entry["ki"], entry["kd"]
 
 
 def rti_changes(nmpc_tuned: dict, backoff: dict | None = None) -> dict:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from mpc import montecarlo as mc
-from mpc.bench_mpc import FULL, TEST_SEED
+from mpc.bench_mpc import FULL, TEST_SEED, tuned_gains
 from mpc.nmpc import MpcSettings
 from mpc.population import POLYCRYSTAL_STRESS_SPREAD, WireSpread, draw
 from sma_opt.atomic import write_json_atomic, write_text_atomic
@@ -43,7 +43,7 @@ def committed_settings(system: str, bench: dict) -> tuple[tuple[float, float, fl
     tuned = bench["details"]["tuning"][system]["mapping"]
     row = next(r for r in bench["rows"] if r["system"] == system and r["estimator"] == "adaptive"
                and r["controller"] == "rti" and "skipped" not in r)
-    return (tuned["kp"], tuned["ki"], tuned["kd"]), dict(row.get("nmpc_settings", {}))
+    return tuned_gains(tuned), dict(row.get("nmpc_settings", {}))
 
 
 def run(system: str, n_wires: int, factors: list[float], scenarios: list[str], duration_s: float, log) -> list[dict]:

@@ -44,9 +44,8 @@ SYSTEMS = ("single_spring", "opposing")
 def _run_record(result, **labels) -> dict:
     """The numbers a row keeps of one closed-loop run."""
     m = result.metrics()
-    timing = result.step_timing()
     return {**labels, "true_tracking_rms_mm": m["true_tracking_rms_mm"], "measurement_rms_mm": m["measurement_rms_mm"],
-            "step_median_ms": timing["median_ms"], "step_p99_ms": timing["p99_ms"],
+            "step_median_ms": 1e-3 * m["compute_median_us"], "step_p99_ms": 1e-3 * m["compute_p99_us"],
             "peak_temperature_K": m.get("peak_temperature_K"), "peak_stress_MPa": m.get("peak_stress_MPa")}
 
 
@@ -94,7 +93,7 @@ def population(system: str, bench: dict, wires: int, iterations: list[int], scen
     """Part 2: on each of the first ``wires`` test wires the tuned PI/PID on the mapping and the RTI on the
     self-calibrated observer at each number of steps, per set point."""
     plan, tuning = bench["details"]["plan"], bench["details"]["tuning"][system]
-    gains = {e: (tuning[e]["kp"], tuning[e]["ki"], tuning[e]["kd"]) for e in ("mapping", "observer", "adaptive")}
+    gains = {e: bm.tuned_gains(tuning[e]) for e in ("mapping", "observer", "adaptive")}
     changes = bm.rti_changes(tuning["nmpc"], tuning.get("backoff"))
     task = mc.nominal_task(system, plan["calibration_cycles"])
     shared = mc.shared_nmpcs(task)

@@ -17,6 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
+from mpc import bench_mpc as bm
 from mpc import montecarlo as mc
 from mpc.plant import SensorOptions
 from mpc.population import (
@@ -76,7 +77,7 @@ def main(argv=None) -> None:
         row = {"case": label}
         for estimator in ("mapping", "observer"):
             gains = tuning[estimator]
-            pid = mc.make_pid(task, (gains["kp"], gains["ki"], gains["kd"]), rig.plant.rate_hz)
+            pid = mc.make_pid(task, bm.tuned_gains(gains), rig.plant.rate_hz)
             row[f"{estimator}_measurement_rms_mm"] = mc.run_one(rig, task, estimator, pid, "1.0 Hz", 4.0).metrics()[
                 "measurement_rms_mm"]
         rows.append(row)

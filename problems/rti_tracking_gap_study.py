@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mpc import bench_mpc as bm
 from mpc import montecarlo as mc
 from mpc.harness import rms_window
 from mpc.nmpc import NonlinearMPC, default_settings
@@ -79,7 +80,7 @@ def run_system(system: str, n_wires: int, gains: list[float], duration_s: float,
     nominal, meta = load_parameters(NOMINAL_SETS[system]), nominal_lock(system)
     task = mc.nominal_task(system, 2)
     tuning = json.loads((ROOT / "reports/bench/mpc.json").read_text())["details"]["tuning"][system]["mapping"]
-    pid_gains = (tuning["kp"], tuning["ki"], tuning["kd"])
+    pid_gains = bm.tuned_gains(tuning)
     rows = []
     for i, wire in enumerate(WireSpread().draw(system, n_wires, 2)):
         plant = wire_plant(wire, compiled=True)

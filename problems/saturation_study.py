@@ -92,7 +92,7 @@ def run(bench_json: Path, wires: int, scenarios: tuple[str, ...], log) -> tuple[
     row's per-wire true error of the same run (``bench_rms_mm``)."""
     data = json.loads(bench_json.read_text())
     plan, tuning = data["details"]["plan"], data["details"]["tuning"][SYSTEM]
-    gains = {e: (tuning[e]["kp"], tuning[e]["ki"], tuning[e]["kd"]) for e in ("mapping", "observer", "adaptive")}
+    gains = {e: bm.tuned_gains(tuning[e]) for e in ("mapping", "observer", "adaptive")}
     changes = bm.rti_changes(tuning["nmpc"], tuning.get("backoff"))
     bench = {(r["scenario"], r["estimator"], r["controller"]): r["per_wire"]["true_tracking_rms_mm"]
              for r in data["rows"] if r["system"] == SYSTEM and "per_wire" in r}

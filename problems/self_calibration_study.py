@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mpc import bench_mpc as bm
 from mpc import montecarlo as mc
 from mpc.population import NOMINAL_SETS, WireSpread, nominal_lock, wire_plant
 from mpc.self_calibration import HOLD_S, HOLD_TEMPERATURES_K, self_calibrate, system_observer
@@ -58,7 +59,7 @@ def _bench_details() -> dict:
 def _gains(system: str, estimator: str) -> tuple[float, float, float]:
     """The committed benchmark's tuned gains: the mapping's for the mapping, the observer's for every observer."""
     tuning = _bench_details()["tuning"][system]["mapping" if estimator == "mapping" else "observer"]
-    return tuning["kp"], tuning["ki"], tuning["kd"]
+    return bm.tuned_gains(tuning)
 
 
 @lru_cache(maxsize=4)
