@@ -1255,32 +1255,6 @@ def carry_part(previous_json: str | Path, systems: tuple[str, ...], out_path: st
     return write_json_atomic(part, out_path)
 
 
-def add_peers(json_path: str | Path, systems: tuple[str, ...], steps: int = 400, compile_nlp: bool = False,
-              progress: bool = True) -> dict:
-    """Run the peers of ``systems`` and merge them into a benchmark JSON (``peers``, ``details.peers_added``).
-
-    For a campaign whose plan left the peers out; ``compile_nlp=False`` runs every peer's NLP (ours converged,
-    sqpmethod, do-mpc best) in CasADi's virtual machine, which each row's ``*_compiled`` says.
-    """
-    import json
-
-    from mpc.peers import peer_rows
-    from sma_opt.atomic import write_json_atomic
-
-    path = Path(json_path)
-    data = json.loads(path.read_text())
-    began = time.perf_counter()
-    peers = peer_rows(systems, steps, compile_dompc=compile_nlp, compile_nlp=compile_nlp,
-                      progress=_say if progress else None)
-    data.setdefault("peers", {}).update(peers)
-    data.setdefault("agreement", {}).update(peer_agreement(peers))
-    data["details"].setdefault("peers_added", []).append(
-        {"systems": list(systems), "steps": steps, "compiled": compile_nlp, "runtime_s": time.perf_counter() - began,
-         "machine": machine_info()})
-    write_json_atomic(data, path)
-    return data
-
-
 def rerun_peers(json_path: str | Path, systems: tuple[str, ...], note: str, steps: int | None = None,
                 compiled: bool = True, report_dir: str | Path = REPORT_DIR, progress: bool = True) -> MpcBenchResult:
     """Run the peers of ``systems`` (:func:`mpc.peers.peer_rows`, ``steps`` per run: default the plan's
@@ -1315,10 +1289,19 @@ def rerun_peers(json_path: str | Path, systems: tuple[str, ...], note: str, step
     carried = [s for s in peers if s not in systems]
     kept.append(f"peers of {', '.join(systems)} rerun at commit {commit} ({note}; {steps} steps, "
                 f"{'compiled where it builds' if compiled else 'uncompiled'}; details.peer_reruns)"
-                + (f"; those of {', '.join(carried)} carried (details.peers_from)" if carried else ""))
+                + (f"; those of {', '.join(f'{s} {_peers_source(details, s)}' for s in carried)}" if carried else ""))
     details["reductions"] = kept
     result = _bench_result(data["rows"], peers, details, data.get("known_plant", {}), data.get("quiet_timing", {}))
     return _write_result(result, details, path, report_dir)
+
+
+def _peers_source(details: dict, system: str) -> str:
+    """Where the peers of ``system`` a rerun keeps come from: the last earlier rerun that ran them, else the JSON the
+    campaign carried them from."""
+    for r in reversed(details.get("peer_reruns", ())[:-1]):
+        if system in r["systems"]:
+            return f"carried from the rerun at commit {r['commit']}"
+    return "carried (details.peers_from)"
 
 
 def peer_rerun_lines(details: dict) -> list[str]:

@@ -125,8 +125,8 @@ def test_a_stopped_run_is_finished_with_its_missing_rows_named_and_peers_merged(
     rows = [{"system": "opposing", "scenario": "1.0 Hz", "estimator": e, "controller": c,
              **mc.summarise([_result(2e-4, 1e-3 * (k + 1))])} for k, (e, c) in enumerate((("mapping", "pid"), ("observer", "pid"), ("observer", "rti")))]
     partial = tmp_path / "partial.json"
-    partial.write_text(json.dumps({"rows": rows, "tuning": {}, "details": {
-        "plan": {"systems": ["opposing"]}, "reductions": ["fewer wires"], "partial": True}}))
+    partial.write_text(json.dumps({"rows": rows, "details": {
+        "plan": {"systems": ["opposing"]}, "tuning": {}, "reductions": ["fewer wires"], "partial": True}}))
     out = tmp_path / "mpc.json"
     result = bench_mpc.finish_partial(partial, out, "stopped at the deadline")
     data = json.loads(out.read_text())
@@ -136,8 +136,10 @@ def test_a_stopped_run_is_finished_with_its_missing_rows_named_and_peers_merged(
     assert data["details"]["reductions"] == ["fewer wires", "stopped at the deadline"] and data["details"]["partial"]
     assert result.ours_s == pytest.approx(3e-3)  # the RTI's median time on the 1.0 Hz row
     monkeypatch.setattr("mpc.peers.peer_rows", lambda *a, **k: _peers())
-    merged = bench_mpc.add_peers(out, ("opposing",), progress=False)
-    assert set(merged["peers"]) == {"single_spring", "opposing"} and merged["details"]["peers_added"][0]["systems"] == [
+    bench_mpc.rerun_peers(out, ("opposing",), "peers after the stop", steps=400, report_dir=tmp_path / "report",
+                          progress=False)
+    merged = json.loads(out.read_text())
+    assert set(merged["peers"]) == {"single_spring", "opposing"} and merged["details"]["peer_reruns"][0]["systems"] == [
         "opposing"]
     assert merged["agreement"]["opposing: rti_cost_over_converged"] == pytest.approx(10.0 / 11.0)
 
