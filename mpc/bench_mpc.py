@@ -99,13 +99,25 @@ FULL = {"systems": ("single_spring", "opposing", "nozzle"), "test_wires": 30, "t
         "converged_scenarios": {"single_spring": ("0.2 Hz", "1.0 Hz", "2.0 Hz", "Step"),
                                 "opposing": ("1.0 Hz", "2.0 Hz", "Step"), "nozzle": ()},
         "converged_wires": {"opposing": 10},
-        "known_plant": KNOWN_PLANT_SCENARIOS, "known_plant_changes": KNOWN_PLANT_CHANGES, "quiet_timing_wires": 3}
+        "known_plant": KNOWN_PLANT_SCENARIOS, "known_plant_changes": KNOWN_PLANT_CHANGES, "quiet_timing_wires": 3,
+        "set_points": "wire"}
 
 
 def _per_system(plan: dict, key: str, system: str, default):
     """A plan entry that is one value for every system or a dict by system (``default`` where absent)."""
     value = plan.get(key, default)
     return value.get(system, default) if isinstance(value, dict) else value
+
+
+def plan_task(plan: dict, system: str, cycles: int):
+    """The nominal task of ``system`` (:func:`mpc.montecarlo.nominal_task`) with the set-point rule of ``plan``'s
+    ``set_points`` (one rule or one per system, :data:`mpc.montecarlo.SET_POINT_RULES`; absent: ``"nominal"``, the
+    benchmark's rule before session 23)."""
+    from dataclasses import replace
+
+    from mpc import montecarlo as mc
+
+    return replace(mc.nominal_task(system, cycles), set_points=_per_system(plan, "set_points", system, "nominal"))
 
 
 def row_key(row: dict) -> tuple[str, str, str, str]:
@@ -206,7 +218,7 @@ FULL["reductions"] = plan_reductions(FULL)
 QUICK = {"systems": ("single_spring", "opposing"), "test_wires": 2, "train_wires": 1, "peer_steps": 100,
          "compile_dompc": False, "compile_peers": False, "scenarios": ("1.0 Hz",), "duration_s": 1.0,
          "calibration_cycles": 2, "tuning_scenarios": ("1.0 Hz",), "refine_evaluations": 0, "grids": "quick",
-         "polycrystal": False, "peer_systems": ("single_spring",),
+         "polycrystal": False, "peer_systems": ("single_spring",), "set_points": "wire",
          "converged_scenarios": {"single_spring": ("1.0 Hz",), "opposing": ()},
          "converged_compile": {"single_spring": False, "opposing": False},
          "self_calibrate": {"single_spring": True, "opposing": False},
@@ -324,7 +336,7 @@ def quiet_timing(systems: tuple[str, ...], wires: int, cycles: int, duration_s: 
     for system in systems:
         chosen = scenario.get(system) if isinstance(scenario, dict) else scenario
         chosen = chosen or QUIET_TIMING_SCENARIOS[system]
-        task = mc.nominal_task(system, cycles)
+        task = plan_task(plan or FULL, system, cycles)
         shared = mc.shared_nmpcs(task)
         changes = (nmpc_changes or {}).get(system, {})
         samples: dict[str, list] = {f"{e}/{c}": [] for e, c in QUIET_TIMING_CONFIGS}
@@ -495,7 +507,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
         converged_wires = _per_system(plan, "converged_wires", system, None)
         self_calibrate = bool(_per_system(plan, "self_calibrate", system, True))
         started = time.perf_counter()
-        task = mc.nominal_task(system, cycles)
+        task = plan_task(plan, system, cycles)
         train, test = [], []
         measures_backoff = (_per_system(plan, "backoff", system, False) and runs("adaptive", "rti")
                             and mc.skip_reason(system, "adaptive", self_calibrate) is None)
@@ -587,7 +599,7 @@ def closed_loop_rows(quick: bool = False, test_wires: int | None = None, train_w
                         "converged_compile": plan.get("converged_compile", {}).get(system, True),
                         "scenarios": scenarios, "converged_scenarios": converged_scenarios,
                         "converged_wires": converged_wires, "wires": test_wires, "draws": REJECTION_FACTOR * test_wires,
-                        "self_calibrate": self_calibrate, "nmpc_settings": nmpc_changes,
+                        "self_calibrate": self_calibrate, "nmpc_settings": nmpc_changes, "set_points": task.set_points,
                         **({"configs": sorted(configs)} if configs is not None else {})}
             by_run, rejected_test = runs_of_test_wires(system, settings, workers, scheduler, store, progress,
                                                        _say if progress else None)
@@ -1661,6 +1673,7 @@ def splice_system(json_path: str | Path, part_json: str | Path, system: str, not
     rows = [r for r in data["rows"] if r["system"] != system] + list(part["rows"])
     _sort_rows(rows, details["plan"]["systems"])
     details["tuning"][system] = part["tuning"][system]
+    _splice_plan_entry(details["plan"], part["details"].get("plan", {}), "set_points", system, "nominal")
     known, quiet = dict(data.get("known_plant", {})), dict(data.get("quiet_timing", {}))
     for merged, new in ((known, part.get("known_plant", {})), (quiet, part.get("quiet_timing", {}))):
         merged.pop(system, None)
@@ -1675,6 +1688,16 @@ def splice_system(json_path: str | Path, part_json: str | Path, system: str, not
         "settings and back-off tuned again on its training wires (mpc.bench_mpc.FULL's plan)"]
     result = _bench_result(rows, data.get("peers", {}), details, known, quiet)
     return _write_result(result, details, path, report_dir)
+
+
+def _splice_plan_entry(plan: dict, part_plan: dict, key: str, system: str, default) -> None:
+    """``plan``'s ``key`` for ``system`` set to the part plan's (the entry then one value per system where the systems
+    differ): what a spliced system's rows ran with."""
+    systems = plan["systems"]
+    per = {s: _per_system(plan, key, s, default) for s in systems}
+    per[system] = _per_system(part_plan, key, system, default)
+    values = set(per.values())
+    plan[key] = values.pop() if len(values) == 1 else per
 
 
 def finish_partial(partial_json: str | Path, json_path: str | Path, note: str) -> MpcBenchResult:

@@ -123,6 +123,8 @@ def runs_of_test_wires(system: str, settings: dict[str, Any], workers: int = 0,
         fields["self_calibrate"] = False
     if settings.get("nmpc_settings"):  # likewise
         fields["nmpc_settings"] = settings["nmpc_settings"]
+    if settings.get("set_points", "nominal") != "nominal":  # likewise
+        fields["set_points"] = settings["set_points"]
     records: dict[int, dict[str, Any]] = {}  # draw index -> the result of its task at the position it has now
     status: dict[int, str] = {}  # draw index -> "accepted" / the rejection's reason, once calibrated
     while True:

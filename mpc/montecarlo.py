@@ -133,15 +133,51 @@ class Rig:
         return self._adaptive_rti[key]
 
 
+#: Where a run's set points come from (:attr:`Task.set_points`): ``"nominal"``, the nominal wire's calibration for
+#: every wire; ``"wire"``, each test wire's own calibrated stroke (:func:`wire_task`; the single spring only: the
+#: opposing pair's and the nozzle's set points are fixed positions, not shares of a stroke).
+SET_POINT_RULES = ("nominal", "wire")
+#: The single spring's sinusoid amplitude as a share of the calibrated full scale (about mid-stroke): the set points
+#: span 15 % to 85 % of the stroke.
+STROKE_AMPLITUDE_SHARE = 0.35
+
+
 @dataclass(frozen=True)
 class Task:
-    """A system's task, from the nominal rig: power limits per wire (W) and set-point constants (m)."""
+    """A system's task, from the nominal rig: power limits per wire (W) and set-point constants (m).
+
+    ``set_points`` (:data:`SET_POINT_RULES`): ``"nominal"``, every wire is given these set points; ``"wire"``, each
+    wire takes them from its own calibration as a user of the dissertation's per-wire calibration (2.2.1.1) would
+    (:func:`wire_task`): with the nominal wire's, a quarter of the single spring's test wires were asked for more
+    stroke than they have (reports/mpc/stroke_coverage.md)."""
 
     system: str
     limits: tuple[tuple[float, float], ...]
     centre_m: float = 0.0
     amplitude_m: float = 0.4e-3
     extras: dict = field(default_factory=dict)
+    set_points: str = "nominal"
+
+    def __post_init__(self) -> None:
+        if self.set_points not in SET_POINT_RULES:
+            raise ValueError(f"Task.set_points must be one of {', '.join(SET_POINT_RULES)}, got {self.set_points!r}")
+
+
+def stroke_set_points(mapping) -> tuple[float, float]:
+    """``(centre, amplitude)`` (m) of the single spring's set points on a wire calibrated to ``mapping`` (a
+    :class:`~sma_opt.sensing.LinearMapping`): mid-stroke and :data:`STROKE_AMPLITUDE_SHARE` of its full scale."""
+    return (0.5 * (mapping.displacement_min_m + mapping.displacement_max_m),
+            STROKE_AMPLITUDE_SHARE * mapping.full_scale_m)
+
+
+def wire_task(task: Task, rig: "Rig") -> Task:
+    """The task a run on ``rig`` follows: with ``task.set_points == "wire"`` on a single-spring test wire, its set
+    points from the wire's calibrated mapping (:func:`stroke_set_points`), the power limits the task's; otherwise
+    (the nominal rule, another system, the nominal rig) ``task`` itself."""
+    if task.set_points == "nominal" or task.system != "single_spring" or rig.wire is None:
+        return task
+    centre, amplitude = stroke_set_points(rig.mapping)
+    return replace(task, centre_m=centre, amplitude_m=amplitude)
 
 
 @lru_cache(maxsize=8)
@@ -166,8 +202,7 @@ def nominal_task(system: str, cycles: int = 5) -> Task:
     plant = build_plant(system)
     mapping = calibrate_wire(system, plant, None, cycles)
     if system == "single_spring":
-        centre = 0.5 * (mapping.displacement_min_m + mapping.displacement_max_m)
-        return Task(system, ((mapping.power_min_W, mapping.power_max_W),), centre, 0.35 * mapping.full_scale_m)
+        return Task(system, ((mapping.power_min_W, mapping.power_max_W),), *stroke_set_points(mapping))
     if system == "opposing":
         return Task(system, tuple((lo, OPPOSING_CEILING_W) for lo in mapping.power_min_W))
     return Task(system, tuple((c.power_min_W, c.power_max_W) for c in mapping.channels), 0.0, 4e-3)
@@ -282,13 +317,14 @@ def run_one(rig: Rig, task: Task, estimator: str, controller, scenario: str, dur
 def _run_from_start(rig: Rig, task: Task, estimate, controller, scenario: str, duration_s: float,
                     compute_delay: bool) -> ClosedLoopResult:
     """The closed loop of ``estimate`` and ``controller`` (attached to it if it is an MPC) on the restarted rig, within
-    the task's limits, for ``duration_s``."""
+    the task's limits, for ``duration_s``, towards the set points of :func:`wire_task`."""
     if hasattr(controller, "attach"):
         controller.attach(estimate)
     lo = min(lo for lo, _ in task.limits)
     hi = max(hi for _, hi in task.limits)
-    return run_closed_loop(rig.plant, estimate, controller, reference(task, scenario, rig.start[1]), duration_s,
-                           (lo, hi), position=_position(rig.system), compute_delay=compute_delay)
+    set_point = reference(wire_task(task, rig), scenario, rig.start[1])
+    return run_closed_loop(rig.plant, estimate, controller, set_point, duration_s, (lo, hi),
+                           position=_position(rig.system), compute_delay=compute_delay)
 
 
 def skip_reason(system: str, estimator: str, self_calibrate: bool = True) -> str | None:

@@ -95,7 +95,7 @@ def population(system: str, bench: dict, wires: int, iterations: list[int], scen
     plan, tuning = bench["details"]["plan"], bench["details"]["tuning"][system]
     gains = {e: bm.tuned_gains(tuning[e]) for e in ("mapping", "observer", "adaptive")}
     changes = bm.rti_changes(tuning["nmpc"], tuning.get("backoff"))
-    task = mc.nominal_task(system, plan["calibration_cycles"])
+    task = bm.plan_task(plan, system, plan["calibration_cycles"])  # the rows' set points
     shared = mc.shared_nmpcs(task)
     rigs, _ = bm.calibrated_rigs(system, wires, bm.TEST_SEED, bm.plan_spread(plan, system),
                                  plan["calibration_cycles"], True)

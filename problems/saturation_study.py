@@ -96,7 +96,7 @@ def run(bench_json: Path, wires: int, scenarios: tuple[str, ...], log) -> tuple[
     changes = bm.rti_changes(tuning["nmpc"], tuning.get("backoff"))
     bench = {(r["scenario"], r["estimator"], r["controller"]): r["per_wire"]["true_tracking_rms_mm"]
              for r in data["rows"] if r["system"] == SYSTEM and "per_wire" in r}
-    task = mc.nominal_task(SYSTEM, plan["calibration_cycles"])
+    task = bm.plan_task(plan, SYSTEM, plan["calibration_cycles"])  # the rows' set points
     shared = mc.shared_nmpcs(task)
     rigs, _ = bm.calibrated_rigs(SYSTEM, wires, bm.TEST_SEED, bm.plan_spread(plan, SYSTEM), plan["calibration_cycles"],
                                  True)

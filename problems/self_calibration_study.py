@@ -83,7 +83,7 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
     """Calibrate one wire both ways and run every scenario with every estimator (``carry_drift``: and
     :data:`CARRIED`); per-run metrics (mm)."""
     nominal, meta = load_parameters(NOMINAL_SETS[system]), nominal_lock(system)
-    task = mc.nominal_task(system, cycles)
+    task = bm.plan_task(_bench_details()["plan"], system, cycles)  # the benchmark's set points
     plant = wire_plant(wire, compiled=True)
     observer = ResistanceObserver(nominal, system, meta, plant.rate_hz)
     # the alternative to the fit: the resistivities estimated by the EKF itself, from the lock on, through the same
@@ -195,6 +195,15 @@ def _wire_flags(result: dict) -> str:
     return flags
 
 
+def _set_points_text(result: dict) -> str:
+    """Where the set points came from: the benchmark's rule per system (absent in runs before session 23: the nominal
+    wire's)."""
+    rules = result.get("set_points") or {}
+    own = [s for s, rule in rules.items() if rule == "wire" and s == "single_spring"]
+    return ("the single spring's from each wire's own calibrated stroke, as the benchmark's" if own
+            else "the nominal wire's set points")
+
+
 def markdown(result: dict) -> str:
     drift = result.get("drift_ohm_per_s")
     lines = ["# Self-calibrating observer against the calibrated mapping"
@@ -206,7 +215,8 @@ def markdown(result: dict) -> str:
              + (f"Every wire's contact resistance drifts by {drift * 1e3:g} mohm/s on every channel (the population's "
                 "own drift replaced). " if drift is not None else "")
              + f"Test wires of the closed-loop benchmark (seed {result['seed']}, polycrystalline plants), "
-             f"{result['duration_s']:g} s per set point, {result['cycles']} calibration cycles; hot hold at "
+             f"{result['duration_s']:g} s per set point ({_set_points_text(result)}), {result['cycles']} calibration "
+             "cycles; hot hold at "
              f"{', '.join(f'{t:g}' for t in result['hold_temperatures_K'])} K (nominal wire), {result['hold_s']:g} s each. "
              "The tuned PI/PID of reports/bench/mpc.json drives the pid runs, the RTI NMPC (nominal constants on the "
              "nominal observer, calibrated constants on the self-calibrated one) the rti runs; errors in mm RMS against the plant, "
@@ -280,6 +290,8 @@ def main(argv=None) -> None:
                                         for k in wires[0]["factor_errors"]}}
         result = {"name": stem, "seed": seed, "duration_s": args.duration, "cycles": args.cycles,
                   "drift_ohm_per_s": args.drift_ohm_per_s,
+                  "set_points": {s: bm.plan_task(_bench_details()["plan"], s, args.cycles).set_points
+                                 for s in args.systems},
                   "hold_temperatures_K": list(HOLD_TEMPERATURES_K), "hold_s": HOLD_S, "rows": rows,
                   "calibration": calibration, "wires": per_wire, "runtime_s": time.perf_counter() - begin}
         out = Path(args.out)  # written after every system: a long run keeps what it finished

@@ -357,6 +357,9 @@ class MonteCarloWireTask(Task):
         Estimator -> the RTI NMPC's settings changes on that estimator (names of
         ``mpc.montecarlo.NMPC_SETTING_CHANGES`` -> values, SI: tuned settings and constraint back-offs; default
         none: the defaults).
+    set_points : str
+        Where the runs' set points come from (``mpc.montecarlo.SET_POINT_RULES``): ``"nominal"`` (default), the
+        nominal wire's; ``"wire"``, the wire's own calibrated stroke (``mpc.montecarlo.wire_task``).
 
     Result: ``rejected`` (None, or why the calibration found no stroke: then no runs), ``runs`` (per run its set
     point, configuration, metrics without timing, control period; an NMPC's failures and compilation), the wire's
@@ -376,7 +379,8 @@ class MonteCarloWireTask(Task):
     runs: tuple[tuple[str, str, str], ...] = ()
     self_calibrate: bool = True
     nmpc_settings: dict[str, dict[str, float]] = field(default_factory=dict)
-    omitted_at_default: ClassVar[tuple[str, ...]] = ("self_calibrate", "nmpc_settings")
+    set_points: str = "nominal"
+    omitted_at_default: ClassVar[tuple[str, ...]] = ("self_calibrate", "nmpc_settings", "set_points")
 
     def __post_init__(self) -> None:
         _check_choice("mc_wire.system", self.system, CLOSED_LOOP_SYSTEMS)
@@ -394,6 +398,8 @@ class MonteCarloWireTask(Task):
                 raise CampaignError(f"mc_wire.gains.{estimator} must be [kp, ki, kd], got {gains!r}")
             for name, value in zip(("kp", "ki", "kd"), gains):
                 _check_number(f"mc_wire.gains.{estimator} {name}", value, 0.0, 1e9)
+        if self.set_points != "nominal":
+            _check_choice("mc_wire.set_points", self.set_points, _mpc("montecarlo").SET_POINT_RULES)
         if not isinstance(self.nmpc_settings, dict):
             raise CampaignError(f"mc_wire.nmpc_settings must be an object of estimator -> settings, got "
                                 f"{self.nmpc_settings!r}")
@@ -440,7 +446,7 @@ class MonteCarloWireTask(Task):
     def run(self) -> dict[str, Any]:
         mc, campaign = _mpc("montecarlo"), _mpc("mc_campaign")
         population = _mpc("population")
-        task = _nominal_task(self.system, self.calibration_cycles)
+        task = dataclasses.replace(_nominal_task(self.system, self.calibration_cycles), set_points=self.set_points)
         spread = population.WireSpread() if self.polycrystal else population.WireSpread(polycrystal_stress_spread=None)
         wire = population.draw(self.system, self.wire + 1, self.seed, spread)[self.wire]  # depends on (seed, wire)
         begin = time.perf_counter()

@@ -516,7 +516,7 @@ def test_replace_system_refuses_another_population_an_unknown_system_and_an_ambi
 
 def test_quiet_timing_takes_each_systems_set_point_and_the_plans_population(monkeypatch):
     seen = []
-    monkeypatch.setattr(mc, "nominal_task", lambda system, cycles: system)
+    monkeypatch.setattr(mc, "nominal_task", lambda system, cycles: mc.Task(system, ((0.0, 1.0),)))
     monkeypatch.setattr(mc, "shared_nmpcs", lambda task: None)
     monkeypatch.setattr(mc, "controller_for", lambda *a: object())
 
@@ -528,7 +528,8 @@ def test_quiet_timing_takes_each_systems_set_point_and_the_plans_population(monk
         return [FakeRig()], []
 
     def fake_run(rig, task, estimator, control, scenario, duration, delay, whole_period):
-        seen.append(("run", task, scenario))
+        seen.append(("run", task.system, scenario))
+        assert task.set_points == "wire"  # FULL's rule: the rows' set points
         return _result(0.0)
 
     monkeypatch.setattr(bench_mpc, "calibrated_rigs", fake_rigs)
