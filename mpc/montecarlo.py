@@ -148,7 +148,7 @@ class Task:
 
     ``set_points`` (:data:`SET_POINT_RULES`): ``"nominal"``, every wire is given these set points; ``"wire"``, each
     wire takes them from its own calibration as a user of the dissertation's per-wire calibration (2.2.1.1) would
-    (:func:`wire_task`): with the nominal wire's, a quarter of the single spring's test wires were asked for more
+    (:func:`wire_task`): with the nominal wire's, 11 of the single spring's 30 test wires were asked for more
     stroke than they have (reports/mpc/stroke_coverage.md)."""
 
     system: str
