@@ -62,10 +62,19 @@ def _gains(system: str, estimator: str) -> tuple[float, float, float]:
     return bm.tuned_gains(tuning)
 
 
+def rti_changes(system: str) -> dict:
+    """Estimator -> the committed benchmark's RTI settings changes on ``system`` (its tuned settings and, on the
+    self-calibrated observer, its constraint back-off: :func:`mpc.bench_mpc.rti_changes`; absent: the defaults)."""
+    tuning = _bench_details()["tuning"][system]
+    return bm.rti_changes(tuning.get("nmpc", {}), tuning.get("backoff"))
+
+
 @lru_cache(maxsize=4)
 def _nominal_rti(system: str, cycles: int):
-    """The RTI NMPC on the nominal constants (built once per system; its reset forgets the previous run)."""
-    return mc.model_controllers(mc.nominal_task(system, cycles), ("rti",))["rti"]
+    """The RTI NMPC on the nominal constants with the benchmark's settings on the nominal observer (built once per
+    system; its reset forgets the previous run)."""
+    return mc.model_controllers(mc.nominal_task(system, cycles), ("rti",),
+                                rti_changes=rti_changes(system).get("observer"))["rti"]
 
 
 class _Both:
@@ -107,7 +116,9 @@ def run_wire(system: str, wire, duration_s: float, cycles: int, rti: bool = Fals
         from mpc.nmpc import NonlinearMPC
 
         controllers = {"nominal observer": _nominal_rti(system, cycles),
-                       "self-calibrated observer": NonlinearMPC(calibration.params, system, meta, list(task.limits))}
+                       "self-calibrated observer": NonlinearMPC(
+                           calibration.params, system, meta, list(task.limits),
+                           settings=mc.nmpc_settings(system, rti_changes(system).get("adaptive")))}
     runs = {}
     for scenario in mc.SCENARIOS[system]:
         for name, kind in PID_CONFIGS + (((CARRIED, "pid"),) if carry_drift else ()) + (RTI_CONFIGS if rti else ()):
@@ -219,7 +230,10 @@ def markdown(result: dict) -> str:
              "cycles; hot hold at "
              f"{', '.join(f'{t:g}' for t in result['hold_temperatures_K'])} K (nominal wire), {result['hold_s']:g} s each. "
              "The tuned PI/PID of reports/bench/mpc.json drives the pid runs, the RTI NMPC (nominal constants on the "
-             "nominal observer, calibrated constants on the self-calibrated one) the rti runs; errors in mm RMS against the plant, "
+             "nominal observer, calibrated constants on the self-calibrated one"
+             + (", each with the benchmark's settings for it: " + "; ".join(
+                 f"{s} {e}: {bm._settings_text(c)}" for s, by in result["rti_settings"].items() for e, c in by.items())
+                if result.get("rti_settings") else "") + ") the rti runs; errors in mm RMS against the plant, "
              "median (90th percentile) over the wires; the ratios are each wire's error over that of the "
              "tuned PI/PID on its mapping.", "",
              "| system | scenario | estimator | controller | wires | true tracking | tracking / mapping's PID | "
@@ -292,6 +306,8 @@ def main(argv=None) -> None:
                   "drift_ohm_per_s": args.drift_ohm_per_s,
                   "set_points": {s: bm.plan_task(_bench_details()["plan"], s, args.cycles).set_points
                                  for s in args.systems},
+                  **({"rti_settings": {s: {e: rti_changes(s).get(e, {}) for e in ("observer", "adaptive")}
+                                       for s in args.systems}} if args.rti else {}),
                   "hold_temperatures_K": list(HOLD_TEMPERATURES_K), "hold_s": HOLD_S, "rows": rows,
                   "calibration": calibration, "wires": per_wire, "runtime_s": time.perf_counter() - begin}
         out = Path(args.out)  # written after every system: a long run keeps what it finished
