@@ -71,15 +71,19 @@ def test_key_numbers_tracking_against_the_tuned_baseline_and_the_known_plant(dat
     # first (training cost 0.065 -> 0.051 mm with the offset-free integral): 1 Hz 1.30 -> 0.70 (not met), 2 Hz 0.49 ->
     # 0.42, the step 0.52 -> 0.45 (met). Session 21: chosen again on the three target set points (the geometric mean):
     # the fine grid alone (the integral on it had won at 1 Hz alone, and lost at the step): 1 Hz 0.70, 2 Hz 0.42, the
-    # step 0.43
-    assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.425, abs=0.05)
-    assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.702, abs=0.08)
+    # step 0.43. Session 23: every single-spring row and its tuning run again with each wire's own set points (11 of
+    # the 30 test wires could not reach the nominal wire's, reports/mpc/stroke_coverage.md), the RTI settings chosen on
+    # 2 training wires (FULL's plan): the fine grid with the 1 W power-change scale; 1 Hz 0.70 -> 0.56 (still not met),
+    # 2 Hz 0.42 -> 0.36, the step 0.43 -> 0.42
+    assert data["details"]["plan"]["set_points"]["single_spring"] == "wire"
+    assert t[("single_spring", "2.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.358, abs=0.05)
+    assert t[("single_spring", "1.0 Hz")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.555, abs=0.05)
     assert not t[("single_spring", "1.0 Hz")]["met"]["ratio_to_tuned_baseline"]
-    assert t[("single_spring", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.427, abs=0.04)
+    assert t[("single_spring", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.416, abs=0.04)
     assert t[("single_spring", "Step")]["met"]["ratio_to_tuned_baseline"]
     nmpc = data["details"]["tuning"]["single_spring"]["nmpc"]["adaptive"]
-    assert nmpc["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01}
-    assert len(nmpc["evaluations"]) == 7 and nmpc["training_wires"] == 3
+    assert nmpc["changes"] == {"fine_intervals": 10, "fine_interval_s": 0.01, "power_change_scale_W": 1.0}
+    assert len(nmpc["evaluations"]) == 7 and data["details"]["plan"]["train_wires"] == 2
     assert nmpc["cost_rule"] == "geometric mean over the set points of the mean error (mm)"
     assert t[("opposing", "Step")]["ratio_to_tuned_baseline"]["median"] == pytest.approx(0.325, abs=0.05)
     # session 21: the known-plant reference on its best grid (the fine one): the step 1.36 -> 1.55x, just beyond 1.5x
@@ -229,13 +233,16 @@ def test_key_numbers_the_time_per_sample_alone_on_the_machine(data):
     # opposing 1.22 ms, then the opposing pair three rounds in a row: 1.24 / 1.28 / 1.51 ms (the JSON keeps the last:
     # not met). The PI/PID and the RTI on the nominal observer, whose settings did not change, timed about a fifth
     # faster than in session 20 in the first rounds: much of the drop is the machine's
+    # Session 23: the single spring's timing alone on the machine is its replacement run's (every row again, each
+    # wire's own set points; the RTI settings chosen again): p99 0.94 ms
     quiet = data["quiet_timing"]
-    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.67, abs=0.3)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] == pytest.approx(0.94, abs=0.3)
+    assert quiet["single_spring"]["adaptive/rti"]["p99"] < 1.25
     single = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring"]]
     assert [len(r["rounds"]) for r in single] == [1, 3]
     assert all(one["quiet_timing"]["single_spring"]["adaptive/rti"]["p99"] < 1.25 for r in single for one in r["rounds"])
     both = [r for r in data["details"]["retimed"] if r["systems"] == ["single_spring", "opposing"]]
-    assert both[-1]["rounds"][-1]["quiet_timing"]["single_spring"] == quiet["single_spring"]
+    assert data["details"]["reruns"][-1]["systems"] == ["single_spring"] and data["details"]["reruns"][-1]["retuned"]
     assert both[-1]["rounds"][-1]["quiet_timing"]["opposing"]["adaptive/rti"]["p99"] == pytest.approx(1.22, abs=0.01)
     assert quiet["single_spring"]["adaptive/rti"]["nmpc_settings"] == \
         data["details"]["tuning"]["single_spring"]["nmpc"]["adaptive"]["changes"]

@@ -76,8 +76,9 @@ REPORT = __import__("pathlib").Path(__file__).resolve().parents[2] / "reports" /
 def test_the_committed_report_is_written_from_its_json_and_agrees_with_the_benchmark_rows(problem_script):
     """reports/mpc/saturation.md is what the script writes from its JSON; its runs are the benchmark's (per wire within
     0.03 mm of the row, the computation delay as measured that day; 1 Hz and 2 Hz within 2 um), and its key numbers
-    (session 21, the rows' fine grid): at 1 Hz 13 of 30 wires have most of the RTI's error at a power limit, where the
-    RTI is 0.84 of the tuned PI against 0.65 on the other wires; at 2 Hz every wire does."""
+    (session 23, each wire's own set points; session 21's, with the nominal wire's: 13 wires mostly limited at 1 Hz,
+    0.84 of the PI on those against 0.65 on the others): at 1 Hz 9 of 30 wires have most of the RTI's error at a power
+    limit, and the RTI is about 0.55 of the tuned PI on those and on the others alike; at 2 Hz 29 wires do."""
     import json
 
     study = problem_script("saturation_study")
@@ -87,12 +88,13 @@ def test_the_committed_report_is_written_from_its_json_and_agrees_with_the_bench
     one, two, step = (study.summary(data["rows"], sc) for sc in ("1.0 Hz", "2.0 Hz", "Step"))
     assert one["wires"] == two["wires"] == step["wires"] == 30
     assert one["bench_agreement_mm"] < 2e-3 and two["bench_agreement_mm"] < 2e-3 and step["bench_agreement_mm"] < 0.03
-    assert one["ratio_median"] == pytest.approx(0.70, abs=0.02)
-    assert one["mostly_limited_wires"] == 13
-    assert one["ratio_median_mostly_limited"] == pytest.approx(0.84, abs=0.02)
-    assert one["ratio_median_others"] == pytest.approx(0.65, abs=0.02)
-    assert data["meta"]["settings"] == {"fine_intervals": 10, "fine_interval_s": 0.01}  # the rows' RTI settings
-    assert two["mostly_limited_wires"] == 30
+    assert one["ratio_median"] == pytest.approx(0.55, abs=0.02)
+    assert one["mostly_limited_wires"] == 9
+    assert one["ratio_median_mostly_limited"] == pytest.approx(0.56, abs=0.02)
+    assert one["ratio_median_others"] == pytest.approx(0.51, abs=0.02)
+    # the rows' RTI settings
+    assert data["meta"]["settings"] == {"fine_intervals": 10, "fine_interval_s": 0.01, "power_change_scale_W": 1.0}
+    assert two["mostly_limited_wires"] == 29
     motion = [r["heating_motion_mm_per_s"] * study.HEATING_SIGN for r in data["rows"]
               if r["heating_motion_mm_per_s"] == r["heating_motion_mm_per_s"]]  # runs with samples at the maximum
     assert min(motion) >= 0.0 and sum(m > 0 for m in motion) >= 0.9 * len(motion)  # heating lowered the position
