@@ -62,22 +62,31 @@ def test_drift_option_sets_every_channel_and_refuses_a_wild_value(study):
 
 
 def test_the_drift_study_report_is_what_its_code_writes_and_names_its_command(study):
-    """reports/mpc/self_calibration_drift.* (session 16: 5 single-spring and 3 opposing wires, 1 mohm/s, with the
-    drift-carrying observer beside the self-calibrated one): the rows are the summary of the per-wire runs, the report
-    the markdown of the JSON, with the command that ran it. Key numbers as measured: carrying the fitted drift as a
-    state lowers the median measurement error on all 8 set points (single spring 0.0059 -> 0.0053 mm at 0.2 Hz ...,
-    opposing 0.0171 -> 0.0114 mm at 0.2 Hz), on the same calibrations; per wire it is not better everywhere
-    (single-spring wire 3 reads worse on every set point, opposing wires 1 and 2 at 2 Hz)."""
+    """reports/mpc/self_calibration_drift.* (session 23: 10 single-spring and 10 opposing test wires, 1 mohm/s, the
+    benchmark's set points and RTI settings, with the drift-carrying observer beside the self-calibrated one): the rows
+    are the summary of the per-wire runs, the report the markdown of the JSON, with the command that ran it. Key
+    numbers as measured: issue 17's target there (the self-calibrated observer's measurement error at most a fifth of
+    the mapping's) is missed on every single-spring set point (median 0.21-0.34 under the PI) and met on the opposing
+    pair's but the PI's 2 Hz (0.22); carrying the fitted drift as a state lowers the single spring's median on all four
+    set points (0.0077 -> 0.0058 mm at 0.2 Hz) and raises the opposing pair's on three (session 16's smaller run, with
+    the opposing observer on a single crystal, had it lower on all eight)."""
     drift = json.loads((ROOT / "reports" / "mpc" / "self_calibration_drift.json").read_text())
     rows = [row for system, wires in drift["wires"].items() for row in study.summarise(system, wires)]
     assert rows == drift["rows"] and drift["drift_ohm_per_s"] == 1e-3
     text = (ROOT / "reports" / "mpc" / "self_calibration_drift.md").read_text()
     assert text == study.markdown(drift)
-    assert "self_calibration_study.py --wires 5 --opposing-wires 3 --carry-drift --drift-ohm-per-s 0.001`" in text
-    medians = {(r["system"], r["scenario"], r["estimator"]): r["measurement_rms_mm"]["median"] for r in drift["rows"]}
-    pairs = [(medians[(s, sc, study.CARRIED)], medians[(s, sc, "self-calibrated observer")])
-             for s, sc, e in medians if e == study.CARRIED]
-    assert len(pairs) == 8 and all(carried < plain for carried, plain in pairs)
+    assert "self_calibration_study.py --wires 10 --rti --carry-drift --drift-ohm-per-s 0.001`" in text
+    assert drift["set_points"] == {"single_spring": "wire", "opposing": "nominal"}
+    medians = {(r["system"], r["scenario"], r["estimator"], r["controller"]): r for r in drift["rows"]}
+    plain = {k[:2]: r for k, r in medians.items() if k[2:] == ("self-calibrated observer", "pid")}
+    carried = {k[:2]: r for k, r in medians.items() if k[2:] == (study.CARRIED, "pid")}
+    assert len(plain) == len(carried) == 8
+    ratio = {k: r["measurement_ratio_to_mapping"]["median"] for k, r in plain.items()}
+    assert all(v > 0.2 for (system, _), v in ratio.items() if system == "single_spring")
+    assert [sc for (system, sc), v in ratio.items() if system == "opposing" and v > 0.2] == ["2.0 Hz"]
+    lower = {k: carried[k]["measurement_rms_mm"]["median"] < plain[k]["measurement_rms_mm"]["median"] for k in plain}
+    assert all(v for (system, _), v in lower.items() if system == "single_spring")
+    assert sum(not v for (system, _), v in lower.items() if system == "opposing") == 3
     assert study._wire_flags({"wires": {"opposing": [{}] * 30}}) == " --systems opposing"
 
 
