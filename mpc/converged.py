@@ -107,10 +107,11 @@ def system_settings(system: str, **changes) -> ConvergedSettings:
     objective, relative, one of them at another point of that objective; the applied powers along the 2 Hz
     replay within 3.3e-5 W) except where Ipopt needs 50 to 100 iterations
     and rounding takes it elsewhere (4 of 155 calls converge in one and reach the iteration limit in the other).
-    The single SMA-spring keeps the expanded NLP (compiled as before).
+    The single SMA-spring keeps the expanded NLP (compiled as before). The nozzle's stays an MX graph too (its warm
+    start the default): gcc -O1 had not compiled its expanded NLP after 15 minutes and 10 GB (session 23's peers).
     """
     base = (ConvergedSettings(warm_start=False, mu_init=1e-3, expand=False) if system == "opposing"
-            else ConvergedSettings())
+            else ConvergedSettings(expand=False) if system == "nozzle" else ConvergedSettings())
     return replace(base, **changes)
 
 

@@ -50,6 +50,7 @@ def test_each_system_has_its_measured_warm_start():
     assert not opposing.warm_start and opposing.mu_init == 1e-3
     # the opposing pair's NLP kept MX so that its C compiles (seconds, not tens of minutes); the spring's expanded
     assert not opposing.expand and system_settings("single_spring").expand
+    assert not system_settings("nozzle").expand  # its expanded C did not compile in 15 min (session 23)
     assert system_settings("opposing", compile=False).compile is False
 
 
