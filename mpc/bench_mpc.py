@@ -1268,7 +1268,8 @@ def carry_part(previous_json: str | Path, systems: tuple[str, ...], out_path: st
 
 
 def rerun_peers(json_path: str | Path, systems: tuple[str, ...], note: str, steps: int | None = None,
-                compiled: bool = True, report_dir: str | Path = REPORT_DIR, progress: bool = True) -> MpcBenchResult:
+                compiled: bool = True, report_dir: str | Path = REPORT_DIR, progress: bool = True,
+                dompc_compiled: bool | None = None) -> MpcBenchResult:
     """Run the peers of ``systems`` (:func:`mpc.peers.peer_rows`, ``steps`` per run: default the plan's
     ``peer_steps``; ``compiled``: every NLP compiled where it builds, the peers at their best) again into a benchmark
     JSON.
@@ -1277,7 +1278,9 @@ def rerun_peers(json_path: str | Path, systems: tuple[str, ...], note: str, step
     the agreement figures, the headline timing (do-mpc at its best against our RTI) and the report are rewritten;
     ``details.peer_reruns`` records ``note``, the commit, what each peer measured before (median ms, closed-loop cost,
     true tracking, compiled), the runtime and the machine; the reduction saying the peers were carried from an earlier
-    JSON is replaced by one naming this rerun."""
+    JSON is replaced by one naming this rerun. ``dompc_compiled`` (default ``compiled``): do-mpc at its best with its
+    own compiled NLP (do-mpc's ``compile_nlp`` expands the NLP; on the nozzle gcc had not built it after 14 minutes
+    and 10.6 GB), recorded and said where it differs from ``compiled``."""
     from mpc.peers import PEERS, peer_rows
 
     path = Path(json_path)
@@ -1287,7 +1290,8 @@ def rerun_peers(json_path: str | Path, systems: tuple[str, ...], note: str, step
     if steps < 8:
         raise ValueError(f"rerun_peers: steps must be at least 8 (the RMS window needs a run), got {steps}")
     began = time.perf_counter()
-    fresh = peer_rows(systems, steps, compile_dompc=compiled, compile_nlp=compiled,
+    dompc_compiled = compiled if dompc_compiled is None else bool(dompc_compiled)
+    fresh = peer_rows(systems, steps, compile_dompc=dompc_compiled, compile_nlp=compiled,
                       progress=_say if progress else None)
     old = data.get("peers", {})
     replaced = {s: {n: {k: old[s].get(f"{n}_{k}") for k in ("ms", "cost", "true_tracking_rms_mm", "compiled")}
@@ -1296,15 +1300,23 @@ def rerun_peers(json_path: str | Path, systems: tuple[str, ...], note: str, step
     commit = _commit_of(Path(__file__).resolve().parents[1])
     details.setdefault("peer_reruns", []).append({
         "systems": list(systems), "note": note, "commit": commit, "steps": steps, "compiled": compiled,
-        "replaced": replaced, "runtime_s": time.perf_counter() - began, "machine": machine_info()})
+        "dompc_compiled": dompc_compiled, "replaced": replaced, "runtime_s": time.perf_counter() - began, "machine": machine_info()})
     kept = [r for r in details.get("reductions", []) if not r.startswith(PEERS_CARRIED_PREFIX)]
     carried = [s for s in peers if s not in systems]
     kept.append(f"peers of {', '.join(systems)} rerun at commit {commit} ({note}; {steps} steps, "
-                f"{'compiled where it builds' if compiled else 'uncompiled'}; details.peer_reruns)"
+                f"{_peer_build_text(compiled, dompc_compiled)}; details.peer_reruns)"
                 + (f"; those of {', '.join(f'{s} {_peers_source(details, s)}' for s in carried)}" if carried else ""))
     details["reductions"] = kept
     result = _bench_result(data["rows"], peers, details, data.get("known_plant", {}), data.get("quiet_timing", {}))
     return _write_result(result, details, path, report_dir)
+
+
+def _peer_build_text(compiled: bool, dompc_compiled: bool) -> str:
+    """How a peers rerun built its NLPs, in words."""
+    if compiled == dompc_compiled:
+        return "compiled where it builds" if compiled else "uncompiled"
+    return ("compiled where it builds, do-mpc at its best uncompiled" if compiled
+            else "uncompiled but do-mpc at its best, compiled")
 
 
 def _peers_source(details: dict, system: str) -> str:
@@ -1322,7 +1334,8 @@ def peer_rerun_lines(details: dict) -> list[str]:
     lines = []
     for r in details.get("peer_reruns", ()):
         lines += ["", f"- peers rerun at commit {r['commit']} ({', '.join(r['systems'])}; {r['steps']} steps, "
-                      f"{'compiled where it builds' if r['compiled'] else 'uncompiled'}; {r['runtime_s'] / 60:.0f} min): "
+                      f"{_peer_build_text(r['compiled'], r.get('dompc_compiled', r['compiled']))}; "
+                      f"{r['runtime_s'] / 60:.0f} min): "
                       f"{r['note']}. Before (median ms; cost; true tracking mm; compiled):"]
         for system, by in r["replaced"].items():
             lines.append(f"  - {system}: " + "; ".join(
@@ -1762,6 +1775,8 @@ def main(argv: list[str] | None = None) -> None:
     peers.add_argument("--steps", type=int, default=None, help="control steps per peer run (default: the plan's)")
     peers.add_argument("--uncompiled", action="store_true",
                        help="every NLP in CasADi's virtual machine (default: compiled where it builds)")
+    peers.add_argument("--dompc-uncompiled", action="store_true",
+                       help="do-mpc at its best without its own compiled NLP (the others as --uncompiled says)")
     rows = commands.add_parser("rerun", help="rows of some configurations rerun with the JSON's tuning (rerun_rows)")
     rows.add_argument("json", metavar="JSON")
     rows.add_argument("note", metavar="NOTE")
@@ -1813,7 +1828,8 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "part":
         run(systems=tuple(args.systems), report_dir=args.dir, write=False)
     elif args.command == "peers":
-        rerun_peers(args.json, tuple(args.systems), args.note, steps=args.steps, compiled=not args.uncompiled)
+        rerun_peers(args.json, tuple(args.systems), args.note, steps=args.steps, compiled=not args.uncompiled,
+                    **({"dompc_compiled": False} if args.dompc_uncompiled else {}))
     elif args.command == "known":
         given = json.loads(args.changes) if args.changes is not None else None
         if given is not None and not isinstance(given, dict):

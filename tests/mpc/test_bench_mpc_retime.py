@@ -158,6 +158,15 @@ def test_rerun_peers_replaces_them_and_the_headline_keeps_the_rows_and_says_what
     assert "opposing: ours_converged" in report and "dompc_best True" in report
     with pytest.raises(ValueError, match="steps must be at least 8"):
         bench_mpc.rerun_peers(path, ("opposing",), "a test", steps=2, report_dir=tmp_path / "report", progress=False)
+    # do-mpc at its best uncompiled, the others compiled: asked so, recorded and said
+    bench_mpc.rerun_peers(path, ("opposing",), "again", report_dir=tmp_path / "report", progress=False,
+                          dompc_compiled=False)
+    assert asked[-1]["compile_dompc"] is False and asked[-1]["compile_nlp"] is True
+    again = json.loads(path.read_text())
+    assert again["details"]["peer_reruns"][-1]["dompc_compiled"] is False
+    assert "compiled where it builds, do-mpc at its best uncompiled" in again["details"]["reductions"][-1]
+    assert "(opposing; 400 steps, compiled where it builds, do-mpc at its best uncompiled" in (
+        tmp_path / "report" / "mpc.md").read_text()
 
 
 def test_the_peers_subcommand_hands_its_arguments(monkeypatch):
@@ -165,7 +174,9 @@ def test_the_peers_subcommand_hands_its_arguments(monkeypatch):
     monkeypatch.setattr(bench_mpc, "rerun_peers", lambda *a, **k: called.append((a, k)))
     bench_mpc.main(["peers", "b.json", "why", "opposing", "single_spring"])
     bench_mpc.main(["peers", "b.json", "why", "opposing", "--steps", "100", "--uncompiled"])
+    bench_mpc.main(["peers", "b.json", "why", "nozzle", "--dompc-uncompiled"])
     assert called == [(("b.json", ("opposing", "single_spring"), "why"), {"steps": None, "compiled": True}),
-                      (("b.json", ("opposing",), "why"), {"steps": 100, "compiled": False})]
+                      (("b.json", ("opposing",), "why"), {"steps": 100, "compiled": False}),
+                      (("b.json", ("nozzle",), "why"), {"steps": None, "compiled": True, "dompc_compiled": False})]
     with pytest.raises(SystemExit):
         bench_mpc.main(["peers", "b.json", "why", "toaster"])
