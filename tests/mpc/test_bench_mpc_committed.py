@@ -347,13 +347,29 @@ def test_key_numbers_the_peers_ran_at_their_best(data):
     virtual machine (the closed-loop costs within 1e-5: compiled and interpreted round differently), only the times changed: our converged NMPC on the opposing
     pair about 60 ms per sample (was 158), do-mpc at its best about 17 ms (was 26), our RTI about 0.5 ms."""
     peers = data["peers"]
-    assert set(peers) == {"single_spring", "opposing"}
+    assert set(peers) == {"single_spring", "opposing", "nozzle"}
     for system, p in peers.items():
-        for name in ("ours_converged", "casadi_sqp1", "dompc_best"):
+        for name in ("ours_converged", "casadi_sqp1") + (() if system == "nozzle" else ("dompc_best",)):
             assert p[f"{name}_compiled"] is True, (system, name)
         assert "dompc_best_compile_error" not in p
+        assert p["ours_rti_ms"] < p["casadi_sqp1_ms"] < p["ours_converged_ms"], system
+    for system in ("single_spring", "opposing"):
+        p = peers[system]
         assert p["ours_rti_ms"] < p["casadi_sqp1_ms"] < p["dompc_best_ms"] < p["dompc_default_ms"]
-    rerun = data["details"]["peer_reruns"][-1]
+    # session 23: the nozzle's first peers, do-mpc at its best uncompiled (its own compiled NLP did not build in
+    # 14 min and 10.6 GB of gcc), the others compiled; nothing before them
+    nozzle = data["details"]["peer_reruns"][-1]
+    assert nozzle["systems"] == ["nozzle"] and nozzle["compiled"] and nozzle["dompc_compiled"] is False
+    assert nozzle["replaced"] == {} and peers["nozzle"]["dompc_best_compiled"] is False
+    # there the peers without our escapes from the cold plan leave the tip at rest (the circle's 3 mm radius as the
+    # error, about six times our cost), while our RTI and converged NMPC follow it
+    p = peers["nozzle"]
+    assert p["ours_rti_true_tracking_rms_mm"] < 0.3 and p["ours_converged_true_tracking_rms_mm"] < 0.3
+    for name in ("casadi_sqp1", "dompc_default", "dompc_best"):
+        assert p[f"{name}_true_tracking_rms_mm"] == pytest.approx(3.0, abs=0.05), name
+        assert p[f"{name}_cost"] > 5.0 * p["ours_converged_cost"], name
+    rerun = data["details"]["peer_reruns"][-2]
+    assert rerun["systems"] == ["single_spring", "opposing"]
     for system, before in rerun["replaced"].items():
         for name, was in before.items():
             assert peers[system][f"{name}_cost"] == pytest.approx(was["cost"], rel=1e-5), (system, name)

@@ -149,8 +149,7 @@ def test_rerun_peers_replaces_them_and_the_headline_keeps_the_rows_and_says_what
     reductions = after["details"]["reductions"]
     assert not any(r.startswith(bench_mpc.PEERS_CARRIED_PREFIX) for r in reductions)
     # the single spring's peers come from the last rerun that ran them (session 22's), not from details.peers_from
-    last = before["details"]["peer_reruns"][-1]
-    assert "single_spring" in last["systems"]
+    last = next(r for r in reversed(before["details"]["peer_reruns"]) if "single_spring" in r["systems"])
     assert any(r.startswith("peers of opposing rerun at commit")
                and f"single_spring carried from the rerun at commit {last['commit']}" in r for r in reductions)
     report = (tmp_path / "report" / "mpc.md").read_text()
