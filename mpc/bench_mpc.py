@@ -109,15 +109,20 @@ def _per_system(plan: dict, key: str, system: str, default):
     return value.get(system, default) if isinstance(value, dict) else value
 
 
+def plan_set_points(plan: dict, system: str) -> str:
+    """The set-point rule of ``plan``'s ``set_points`` for ``system`` (one rule or one per system,
+    :data:`mpc.montecarlo.SET_POINT_RULES`; absent: ``"nominal"``, the benchmark's rule before session 23)."""
+    return _per_system(plan, "set_points", system, "nominal")
+
+
 def plan_task(plan: dict, system: str, cycles: int):
-    """The nominal task of ``system`` (:func:`mpc.montecarlo.nominal_task`) with the set-point rule of ``plan``'s
-    ``set_points`` (one rule or one per system, :data:`mpc.montecarlo.SET_POINT_RULES`; absent: ``"nominal"``, the
-    benchmark's rule before session 23)."""
+    """The nominal task of ``system`` (:func:`mpc.montecarlo.nominal_task`) with ``plan``'s set-point rule
+    (:func:`plan_set_points`)."""
     from dataclasses import replace
 
     from mpc import montecarlo as mc
 
-    return replace(mc.nominal_task(system, cycles), set_points=_per_system(plan, "set_points", system, "nominal"))
+    return replace(mc.nominal_task(system, cycles), set_points=plan_set_points(plan, system))
 
 
 def row_key(row: dict) -> tuple[str, str, str, str]:

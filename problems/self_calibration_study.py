@@ -209,8 +209,7 @@ def _wire_flags(result: dict) -> str:
 def _set_points_text(result: dict) -> str:
     """Where the set points came from: the benchmark's rule per system (absent in runs before session 23: the nominal
     wire's)."""
-    rules = result.get("set_points") or {}
-    own = [s for s, rule in rules.items() if rule == "wire" and s == "single_spring"]
+    own = (result.get("set_points") or {}).get("single_spring") == "wire"
     return ("the single spring's from each wire's own calibrated stroke, as the benchmark's" if own
             else "the nominal wire's set points")
 
@@ -304,8 +303,7 @@ def main(argv=None) -> None:
                                         for k in wires[0]["factor_errors"]}}
         result = {"name": stem, "seed": seed, "duration_s": args.duration, "cycles": args.cycles,
                   "drift_ohm_per_s": args.drift_ohm_per_s,
-                  "set_points": {s: bm.plan_task(_bench_details()["plan"], s, args.cycles).set_points
-                                 for s in args.systems},
+                  "set_points": {s: bm.plan_set_points(_bench_details()["plan"], s) for s in args.systems},
                   **({"rti_settings": {s: {e: rti_changes(s).get(e, {}) for e in ("observer", "adaptive")}
                                        for s in args.systems}} if args.rti else {}),
                   "hold_temperatures_K": list(HOLD_TEMPERATURES_K), "hold_s": HOLD_S, "rows": rows,

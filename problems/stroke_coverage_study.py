@@ -99,7 +99,7 @@ def study(wires: int, rows_json: str | None, progress: bool = True) -> dict:
               "runtime_s": None}
     if rows_json is not None:
         rows = json.loads(Path(rows_json).read_text())
-        rule = bm._per_system(rows["details"]["plan"], "set_points", SYSTEM, "nominal")
+        rule = bm.plan_set_points(rows["details"]["plan"], SYSTEM)
         if rule != "nominal":
             raise ValueError(f"--rows {rows_json}: its single-spring rows ran with the '{rule}' set points, not the "
                              "nominal wire's")
